@@ -1,0 +1,334 @@
+"""When a marker is seen (SPEC §3, paper eqs. 4–12) — the one place that decides it.
+
+Two implementations of the same three rules:
+
+* :func:`sees` — the rules evaluated literally at given marker points, with the paper's weights
+  γA, γB (eq. 6) and γP, γW (eq. 8). Vectorised over poses; the reference for tests and the baseline
+  of the visibility benchmark.
+* :func:`seen_intervals` — the exact interval kernel. For a pose and a mountable face, the set of
+  offsets o ∈ [m, W − m] at which a marker is seen is a short union of closed intervals:
+
+  1. *front / incidence*: (P − X)·n = h does not depend on o, so the front rule keeps a face whole or
+     drops it; the incidence limit |u − o| ≤ h·tan θ (u the projection of P on the wall) is an interval;
+  2. *field of view* (eqs. 4–7): γA ≥ 0, γB ≥ 0 and γA + γB ≤ 1 are linear in o, the disc |X − P| ≤ R
+     is an interval of o: together one interval;
+  3. *line of sight* (eqs. 8–11): every other wall j' blocks an open interval of o — the points X for
+     which X lies beyond wall j' (0 < γP < 1) and the ray P→X passes through the wall extended by ε at
+     both ends (−ε < γW·W_j' < W_j' + ε). Both conditions are linear in o, so the shadow is an interval.
+
+  Line of sight does not depend on the heading, so shadows are computed once per *position* and shared
+  by all its headings; the field of view is applied per pose at the end.
+
+Tolerance: every comparison allows ``TOL`` (1e-9 m) in favour of "seen"; results can differ from
+another implementation only for configurations that sit on a boundary (SPEC §3).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .geometry import TOL, cross2
+
+if TYPE_CHECKING:
+    from .poses import Poses
+    from .scenario import Scenario
+
+__all__ = ["SeenIntervals", "seen_intervals", "sees"]
+
+#: Elements (pairs × walls) processed at once by the kernel: bounds memory on large sites.
+CHUNK_ELEMENTS = 4_000_000
+
+
+@dataclass(frozen=True, eq=False)
+class SeenIntervals:
+    """Closed intervals [lo, hi] of offsets on face ``face`` seen from pose ``pose``.
+
+    Sorted by (pose, face, lo); intervals of one (pose, face) are disjoint. Memory is proportional to
+    the number of intervals, never to poses × slots.
+    """
+
+    pose: np.ndarray
+    face: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    n_poses: int
+    n_faces: int
+
+    def __len__(self) -> int:
+        return len(self.pose)
+
+    def on_face(self, f: int) -> "SeenIntervals":
+        keep = self.face == f
+        return SeenIntervals(self.pose[keep], self.face[keep], self.lo[keep], self.hi[keep], self.n_poses, self.n_faces)
+
+    def contains(self, face: int, offset: float) -> np.ndarray:
+        """Poses that see a marker at ``offset`` on ``face`` — sorted unique pose indices."""
+        keep = (self.face == face) & (self.lo <= offset + TOL) & (self.hi >= offset - TOL)
+        return np.unique(self.pose[keep])
+
+
+# ---------------------------------------------------------------------------------------------
+# Reference: the rules of SPEC §3 evaluated at points, as the paper writes them.
+# ---------------------------------------------------------------------------------------------
+
+
+def sees(sc: "Scenario", xy, normal, own_wall, poses: "Poses | None" = None) -> np.ndarray:
+    """Boolean (K, n) matrix: does pose k see a marker at ``xy[i]`` facing ``normal[i]`` on ``own_wall[i]``?
+
+    The literal point test of SPEC §3 (front, eqs. 4–7, eqs. 8–11), one marker at a time, vectorised
+    over poses and walls. Dense in poses × markers: meant for tests and as the benchmark's baseline.
+    """
+    poses = sc.poses if poses is None else poses
+    xy = np.atleast_2d(np.asarray(xy, dtype=float))
+    normal = np.atleast_2d(np.asarray(normal, dtype=float))
+    own_wall = np.atleast_1d(np.asarray(own_wall))
+    cam, eps = sc.camera, sc.los.corner_clearance_m
+    P, psi = poses.xy, poses.yaw
+    R = cam.range_m
+    finite = np.isfinite(R)
+    Rg = R if finite else 1.0  # the wedge of eq. 6 does not depend on R; use 1 when R is infinite
+    t = cam.half_fov_tan
+    c, s = np.cos(psi), np.sin(psi)
+    # eqs. 4–5: corners A and B of the visibility triangle
+    A = P + np.column_stack([Rg * c - Rg * t * s, Rg * s + Rg * t * c])
+    B = P + np.column_stack([Rg * c + Rg * t * s, Rg * s - Rg * t * c])
+    walls = sc.walls
+    I, T = walls.start, walls.end
+    Wj = walls.length  # eq. 10
+    cos_theta = np.cos(np.radians(cam.max_incidence_deg))
+    out = np.zeros((len(P), len(xy)), dtype=bool)
+    for i, (X, n) in enumerate(zip(xy, normal)):
+        D = X - P
+        dist = np.hypot(D[:, 0], D[:, 1])
+        # rule 1: front face, incidence limit
+        h = D @ -n  # (P − X)·n
+        ok = h > TOL
+        if cam.max_incidence_deg < 90.0:
+            ok &= h >= dist * cos_theta - TOL
+        # rule 2, eq. 6: X − P = γA (A − P) + γB (B − P), solved by Cramer's rule
+        a, b = A - P, B - P
+        det = cross2(a, b)
+        gamma_a = cross2(D, b) / det
+        gamma_b = cross2(a, D) / det
+        ok &= (gamma_a >= -TOL / Rg) & (gamma_b >= -TOL / Rg)  # eq. 7, flags a and b
+        if finite and cam.range_model == "triangle":
+            ok &= gamma_a + gamma_b <= 1.0 + TOL / R  # eq. 7, flag c
+        elif finite:
+            ok &= dist <= R + TOL
+        # rule 3, eq. 8: P + γP (X − P) = I_j + γW (T_j − I_j), for every wall at once
+        E = T - I  # (L, 2)
+        den = cross2(D[:, None, :], E[None, :, :])  # (K, L); 0 when parallel
+        rel = I[None, :, :] - P[:, None, :]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            gamma_p = cross2(rel, E[None, :, :]) / den
+            gamma_w = cross2(rel, D[:, None, :]) / den
+        along = gamma_w * Wj[None, :]
+        parallel = np.abs(den) <= TOL * np.hypot(*E.T)[None, :] * np.maximum(dist, TOL)[:, None]
+        # eq. 9 with strict inequalities: r, s, t, u all zero means the wall cuts the sight line
+        blocks = (
+            ~parallel
+            & (gamma_p * dist[:, None] > TOL)
+            & ((1.0 - gamma_p) * dist[:, None] > TOL)
+            & (along > -eps + TOL)
+            & (along < Wj[None, :] + eps - TOL)
+        )
+        blocks[:, own_wall[i]] = False  # γP = 1 on the marker's own wall (eq. 11 never counts it)
+        ok &= ~blocks.any(axis=1)  # v_ik (eq. 11)
+        out[:, i] = ok
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# The interval kernel.
+# ---------------------------------------------------------------------------------------------
+
+
+def _halfline_interval(alpha, beta, lo, hi, strict: bool):
+    """Intersect [lo, hi] with {o : alpha + beta·o > 0} (strict) or ≥ 0, per element, allowing TOL.
+
+    ``alpha`` and ``beta`` are scaled so that alpha + beta·o is a signed distance in metres; a
+    constraint with beta ≈ 0 keeps everything or nothing. Returns the new (lo, hi); empty when lo > hi.
+    """
+    tol = -TOL if strict else TOL  # strict (blocking) conditions need a margin, closed ones get one
+    flat = np.abs(beta) <= 1e-12
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = -(alpha + tol) / beta
+    up = ~flat & (beta > 0)
+    down = ~flat & (beta < 0)
+    lo = np.where(up, np.maximum(lo, t), lo)
+    hi = np.where(down, np.minimum(hi, t), hi)
+    dead = flat & (alpha + tol <= 0) if strict else flat & (alpha + tol < 0)
+    lo = np.where(dead, np.inf, lo)
+    hi = np.where(dead, -np.inf, hi)
+    return lo, hi
+
+
+def _base_intervals(sc: "Scenario", positions: np.ndarray):
+    """Per (position, face): the offsets allowed by the margin, the front/incidence rule and the
+    range reach, before the view is cut by walls or the heading. Returns flat pair arrays."""
+    faces, cam = sc.faces, sc.camera
+    m = sc.markers.edge_margin_m
+    rel = positions[:, None, :] - faces.start[None, :, :]  # P − I_f, (N, F, 2)
+    h = np.einsum("nfk,fk->nf", rel, faces.normal)  # (P − X)·n, the same for every o
+    u = np.einsum("nfk,fk->nf", rel, faces.direction)  # P's projection along the face
+    lo = np.broadcast_to(np.full(len(faces), m), h.shape).copy()
+    hi = np.broadcast_to(faces.length - m, h.shape).copy()
+    ok = h > TOL
+    if cam.max_incidence_deg < 90.0:
+        half = h * np.tan(np.radians(cam.max_incidence_deg))
+        lo, hi = np.maximum(lo, u - half - TOL), np.minimum(hi, u + half + TOL)
+    if np.isfinite(cam.range_m):
+        # a triangle reaches R / cos(FOV/2) at its far corners, a disc R: cut the face to that reach
+        reach = cam.range_m if cam.range_model == "disc" else cam.range_m * np.hypot(1.0, cam.half_fov_tan)
+        tol = TOL if cam.range_model == "disc" else 1e-6  # the triangle's far edge is applied exactly later
+        d2 = (reach + tol) ** 2 - h**2
+        ok &= d2 >= 0
+        half = np.sqrt(np.maximum(d2, 0.0))
+        lo, hi = np.maximum(lo, u - half), np.minimum(hi, u + half)
+    ok &= lo <= hi
+    pos, face = np.nonzero(ok)
+    return pos, face, lo[pos, face], hi[pos, face]
+
+
+def _shadows(sc: "Scenario", P, face, b_lo, b_hi):
+    """Open intervals of offsets hidden by each wall, for pairs (position P, face) — (n_pairs, L) lo, hi.
+
+    Eq. 8–9 as linear conditions on o, for X(o) = I_f + o·d_f:
+    * X beyond the wall's line from P (0 < γP < 1): cross(d_j, X − Q1) has the sign opposite to P's;
+    * the ray P→X strictly inside the cone from P over the extended wall E1 = Q1 − ε d_j,
+      E2 = Q2 + ε d_j (−ε < γW W_j < W_j + ε).
+    """
+    walls, faces = sc.walls, sc.faces
+    eps = sc.los.corner_clearance_m
+    dj = walls.direction  # (L, 2)
+    E1 = walls.start - eps * dj
+    E2 = walls.end + eps * dj
+    I = faces.start[face][:, None, :]  # (n, 1, 2)
+    d = faces.direction[face][:, None, :]
+    Pn = P[:, None, :]
+    shape = (len(P), len(walls))
+    lo = np.broadcast_to(b_lo[:, None], shape)
+    hi = np.broadcast_to(b_hi[:, None], shape)
+    # side of the wall's line: sP for the pose, α0 + β0·o for the marker point (signed distances)
+    sP = cross2(dj[None], Pn - walls.start[None])
+    sign = np.where(sP > TOL, 1.0, np.where(sP < -TOL, -1.0, 0.0))  # P on the line: γP = 0, no block
+    lo, hi = _halfline_interval(
+        -sign * cross2(dj[None], I - walls.start[None]), -sign * cross2(dj[None], d), lo, hi, strict=True
+    )
+    # cone: cross(E1 − P, X − P) and cross(X − P, E2 − P) share the sign of cross(E1 − P, E2 − P)
+    a1, a2 = E1[None] - Pn, E2[None] - Pn
+    kappa = np.sign(cross2(a1, a2))
+    n1 = np.hypot(a1[..., 0], a1[..., 1])
+    n2 = np.hypot(a2[..., 0], a2[..., 1])
+    rel = I - Pn
+    lo, hi = _halfline_interval(kappa * cross2(a1, rel) / n1, kappa * cross2(a1, d) / n1, lo, hi, strict=True)
+    lo, hi = _halfline_interval(kappa * cross2(rel, a2) / n2, kappa * cross2(d, a2) / n2, lo, hi, strict=True)
+    hi = hi.copy()
+    hi[np.arange(len(P)), faces.wall[face]] = -np.inf  # a marker's own wall never blocks (γP = 1)
+    return lo, hi
+
+
+def _subtract(pair_lo, pair_hi, sh_lo, sh_hi):
+    """[lo, hi] minus the union of open shadow intervals, for every pair at once (event sweep).
+
+    Returns (pair index, lo, hi) of the remaining closed intervals, sorted by pair then lo.
+    """
+    n, L = sh_lo.shape
+    live = sh_lo < sh_hi
+    rows, _ = np.nonzero(live)
+    s_lo, s_hi = sh_lo[live], sh_hi[live]
+    # events: +1 at a shadow's start, −1 at its end; the pair's own ends bound the sweep
+    ev_pair = np.concatenate([rows, rows, np.arange(n), np.arange(n)])
+    ev_pos = np.concatenate([s_lo, s_hi, pair_lo, pair_hi])
+    ev_delta = np.concatenate([np.ones(len(rows)), -np.ones(len(rows)), np.zeros(n), np.zeros(n)])
+    # at equal positions, open before close so that touching shadows leave no gap of width zero
+    order = np.lexsort((-ev_delta, ev_pos, ev_pair))
+    ev_pair, ev_pos, ev_delta = ev_pair[order], ev_pos[order], ev_delta[order]
+    depth = np.cumsum(ev_delta)  # every pair's deltas sum to 0, so the running sum resets per pair
+    same = ev_pair[:-1] == ev_pair[1:]
+    g_lo, g_hi = ev_pos[:-1], ev_pos[1:]
+    keep = same & (depth[:-1] == 0) & (g_hi - g_lo > -TOL)
+    keep &= (g_lo >= pair_lo[ev_pair[:-1]] - TOL) & (g_hi <= pair_hi[ev_pair[:-1]] + TOL)
+    pid, g_lo, g_hi = ev_pair[:-1][keep], g_lo[keep], g_hi[keep]
+    # Merge gaps that touch (several zero-width events at one point split one interval).
+    if len(pid):
+        new = np.ones(len(pid), dtype=bool)
+        new[1:] = (pid[1:] != pid[:-1]) | (g_lo[1:] > g_hi[:-1] + TOL)
+        start = np.flatnonzero(new)
+        pid, g_lo, g_hi = pid[start], g_lo[start], np.maximum.reduceat(g_hi, start)
+    return pid, g_lo, g_hi
+
+
+def _fov_intervals(sc: "Scenario", P, yaw, face, lo, hi):
+    """Cut [lo, hi] on ``face`` to the field of view of pose (P, yaw) (eqs. 4–7), per element."""
+    cam, faces = sc.camera, sc.faces
+    I, d = faces.start[face], faces.direction[face]
+    e1 = np.column_stack([np.cos(yaw), np.sin(yaw)])  # optical axis
+    e2 = np.column_stack([-np.sin(yaw), np.cos(yaw)])
+    rel = I - P
+    xi0, xi1 = np.einsum("nk,nk->n", rel, e1), np.einsum("nk,nk->n", d, e1)  # ξ(o) = xi0 + xi1·o
+    eta0, eta1 = np.einsum("nk,nk->n", rel, e2), np.einsum("nk,nk->n", d, e2)  # η(o)
+    t = cam.half_fov_tan
+    k = 1.0 / np.hypot(1.0, t)  # scale the wedge sides to signed distances
+    # γA ≥ 0  ⟺  ξ·t + η ≥ 0 ;  γB ≥ 0  ⟺  ξ·t − η ≥ 0 (eq. 6 solved in the camera frame)
+    lo, hi = _halfline_interval(k * (t * xi0 + eta0), k * (t * xi1 + eta1), lo, hi, strict=False)
+    lo, hi = _halfline_interval(k * (t * xi0 - eta0), k * (t * xi1 - eta1), lo, hi, strict=False)
+    if np.isfinite(cam.range_m) and cam.range_model == "triangle":
+        # γA + γB ≤ 1  ⟺  ξ ≤ R (the far edge of the triangle)
+        lo, hi = _halfline_interval(cam.range_m - xi0, -xi1, lo, hi, strict=False)
+    return lo, hi
+
+
+def seen_intervals(sc: "Scenario", poses: "Poses | None" = None) -> SeenIntervals:
+    """The exact sets of offsets seen from every pose on every mountable face (SPEC §3).
+
+    Vectorised over positions in chunks of about ``CHUNK_ELEMENTS`` pair × wall elements.
+
+    Returns
+    -------
+    SeenIntervals
+        Closed intervals sorted by (pose, face, lo).
+
+    Notes
+    -----
+    Cost O(N·F·L) for N positions, F faces, L walls (line of sight, shared by headings) plus
+    O(K·F) for the field of view of K poses; memory O(chunk + number of intervals).
+    """
+    poses = sc.poses if poses is None else poses
+    faces = sc.faces
+    n_pos = len(poses.positions)
+    out_pose, out_face, out_lo, out_hi = [], [], [], []
+    if len(faces) == 0 or len(poses) == 0:
+        return SeenIntervals(*(np.empty(0, dtype=dt) for dt in (np.int64, np.int64, float, float)), len(poses), len(faces))
+    # poses grouped by position, for the join with per-position results
+    by_pos = np.argsort(poses.position, kind="stable")
+    pos_ptr = np.searchsorted(poses.position[by_pos], np.arange(n_pos + 1))
+    step = max(1, CHUNK_ELEMENTS // max(1, len(faces) * len(sc.walls)))
+    for c0 in range(0, n_pos, step):
+        c1 = min(n_pos, c0 + step)
+        pos, face, b_lo, b_hi = _base_intervals(sc, poses.positions[c0:c1])
+        pos += c0
+        if len(pos) == 0:
+            continue
+        sh_lo, sh_hi = _shadows(sc, poses.positions[pos], face, b_lo, b_hi)
+        pid, s_lo, s_hi = _subtract(b_lo, b_hi, sh_lo, sh_hi)
+        # join every seen interval of (position, face) with every pose at that position
+        p_of = pos[pid]
+        count = pos_ptr[p_of + 1] - pos_ptr[p_of]
+        rep = np.repeat(np.arange(len(pid)), count)
+        first = np.repeat(pos_ptr[p_of], count)
+        within = np.arange(len(rep)) - np.repeat(np.cumsum(count) - count, count)
+        k = by_pos[first + within]
+        f = face[pid][rep]
+        lo, hi = _fov_intervals(sc, poses.xy[k], poses.yaw[k], f, s_lo[rep], s_hi[rep])
+        keep = lo <= hi
+        out_pose.append(k[keep])
+        out_face.append(f[keep])
+        out_lo.append(lo[keep])
+        out_hi.append(hi[keep])
+    cat = lambda parts, dt: np.concatenate(parts) if parts else np.empty(0, dtype=dt)  # noqa: E731
+    pose, face, lo, hi = cat(out_pose, np.int64), cat(out_face, np.int64), cat(out_lo, float), cat(out_hi, float)
+    order = np.lexsort((lo, face, pose))
+    return SeenIntervals(pose[order], face[order], lo[order], hi[order], len(poses), len(faces))
