@@ -8,6 +8,8 @@
 from .coverage import coverage_matrix, evaluate_coverage
 from .errors import LayoutError, MarkeroptError, ScenarioError, SolverError
 from .layout import Marker
+from .placement import solve_placement
+from .result import Placement
 from .scenario import Scenario
 from .scenario_file import load_scenario, save_scenario
 from .visibility import seen_intervals, sees
@@ -19,6 +21,8 @@ __all__ = [
     "Marker",
     "load_scenario",
     "save_scenario",
+    "solve_placement",
+    "Placement",
     "evaluate_coverage",
     "coverage_matrix",
     "seen_intervals",

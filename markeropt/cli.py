@@ -1,0 +1,265 @@
+"""The ``markeropt`` command line: ``info``, ``solve``, ``curve``, ``evaluate``.
+
+``main(argv) -> int`` is callable from tests. Results go to stdout, progress and messages to stderr;
+a bad input prints one line ``markeropt: error: FILE: KEY: problem`` and exits with status 2.
+Output files are written atomically (temporary file, then rename).
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import logging
+import sys
+from pathlib import Path
+
+from .errors import MarkeroptError
+
+log = logging.getLogger("markeropt")
+
+EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_NOT_OPTIMAL, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+
+
+def _out_path(p: str | None, flag: str) -> Path | None:
+    """Check an output path before any work is done: its folder must exist."""
+    if p is None:
+        return None
+    path = Path(p)
+    if not path.parent.exists() and str(path.parent) != "":
+        raise MarkeroptError(f"folder {str(path.parent)!r} does not exist", key=flag)
+    return path
+
+
+def _progress_printer(args):
+    """A progress callback that prints incumbent, bound and gap to stderr (rich when available)."""
+    if args.quiet:
+        return None
+    try:
+        from rich.console import Console
+
+        console = Console(stderr=True, highlight=False)
+        emit = console.print
+    except ImportError:  # pragma: no cover - rich is a dependency
+        def emit(s):
+            print(s, file=sys.stderr)
+
+    def progress(d):
+        tw = args._total_weight
+        emit(
+            f"  {d['time']:7.1f} s  incumbent {100 * d['incumbent'] / tw:7.3f} %  bound {100 * min(d['bound'] / tw, 1):7.3f} %"
+            f"  gap {100 * d['gap']:7.3f} %  nodes {d['nodes']}"
+        )
+
+    return progress
+
+
+def _write_json(path: Path, data) -> None:
+    from .atomic import write_atomic
+
+    write_atomic(path, (data if isinstance(data, str) else json.dumps(data, indent=2)) + "\n")
+
+
+# ------------------------------------------------------------------------------------------ info
+def cmd_info(args) -> int:
+    from .scenario_file import load_scenario
+
+    plot = _out_path(args.plot, "--plot")
+    sc = load_scenario(args.scenario)
+    w, f, p, s = sc.walls, sc.faces, sc.poses, sc.slots
+    info = {
+        "name": sc.name,
+        "description": sc.description,
+        "walls": len(w),
+        "mountable_walls": int(w.mountable.sum()),
+        "faces": len(f),
+        "poses": len(p),
+        "positions": len(p.positions),
+        "total_weight": p.total_weight,
+        "slots": len(s),
+        "camera": {"fov_deg": sc.camera.fov_deg, "range_m": sc.camera.range_m, "range_model": sc.camera.range_model},
+    }
+    if args.json:
+        _write_json(_out_path(args.json, "--json"), info)
+    print(f"{sc.name}: {sc.description}".rstrip(": "))
+    print(f"  walls {len(w)} ({int(w.mountable.sum())} mountable), faces {len(f)}, slots {len(s)}")
+    print(f"  poses {len(p)} at {len(p.positions)} positions, total weight {p.total_weight:g}")
+    print(f"  camera: FOV {sc.camera.fov_deg:g}°, range {sc.camera.range_m:g} m ({sc.camera.range_model})")
+    if args.walls:
+        for j in range(len(w)):
+            faces = [f.side[i] for i in range(len(f)) if f.wall[i] == j]
+            n = int(sum((s.wall == j)))
+            print(f"  wall {j:3d} {w.label[j]:<22} length {w.length[j]:6.2f} m  faces {','.join(faces) or '-':<10} slots {n}")
+    if plot:
+        from .plotting import plot_plan, save_figure
+
+        save_figure(plot_plan(sc), plot)
+        print(f"  plan written to {plot}")
+    return EXIT_OK
+
+
+# ----------------------------------------------------------------------------------------- solve
+def cmd_solve(args) -> int:
+    from .placement import solve_placement
+    from .scenario_file import load_scenario
+
+    json_path = _out_path(args.json, "--json")
+    plot_path = _out_path(args.plot, "--plot")
+    sc = load_scenario(args.scenario)
+    args._total_weight = sc.poses.total_weight
+    if not args.quiet:
+        print(f"markeropt: {args.method} on {sc.name}: {len(sc.poses)} poses, {len(sc.slots)} slots, M = {args.M}", file=sys.stderr)
+    res = solve_placement(
+        sc, args.M, method=args.method, time_limit=args.time_limit, threads=args.threads, seed=args.seed,
+        progress=_progress_printer(args) if args.method == "milp" else None,
+    )
+    if json_path:
+        _write_json(json_path, res.to_json())
+    if plot_path:
+        from .plotting import plot_layout, save_figure
+
+        save_figure(plot_layout(sc, res.markers, title=f"{sc.name}, M = {args.M} ({res.method}, {res.status})"), plot_path)
+    print(res)
+    for i, m in enumerate(res.markers):
+        print(f"  marker {i:2d}: wall {m.wall:3d} {m.face:<5} offset {m.offset_m:6.3f} m  at ({m.x:.3f}, {m.y:.3f})  facing ({m.nx:+.2f}, {m.ny:+.2f})")
+    if res.status == "interrupted":
+        return EXIT_INTERRUPTED
+    return EXIT_OK
+
+
+# ----------------------------------------------------------------------------------------- curve
+def _parse_range(text: str) -> list[int]:
+    try:
+        if ":" in text:
+            a, b = text.split(":")
+            out = list(range(int(a), int(b) + 1))
+        else:
+            out = [int(v) for v in text.split(",")]
+    except ValueError:
+        raise MarkeroptError(f"must be A:B or a comma list of whole numbers, not {text!r}", key="--M") from None
+    if not out or min(out) < 1:
+        raise MarkeroptError(f"must name numbers of markers ≥ 1, not {text!r}", key="--M")
+    return out
+
+
+def cmd_curve(args) -> int:
+    from .placement import solve_placement
+    from .scenario_file import load_scenario
+
+    Ms = _parse_range(args.M)
+    json_path = _out_path(args.json, "--json")
+    plot_path = _out_path(args.plot, "--plot")
+    sc = load_scenario(args.scenario)
+    rows = []
+    print(f"{'M':>3} {'coverage %':>11} {'bound %':>9} {'gap %':>8} {'status':<11} {'time s':>7}")
+    for M in Ms:
+        r = solve_placement(sc, M, method=args.method, time_limit=args.time_limit, threads=args.threads, seed=args.seed)
+        rows.append(r.to_dict())
+        b = "" if r.bound is None else f"{100 * r.bound:9.3f}"
+        g = "" if r.gap is None else f"{100 * r.gap:8.4f}"
+        print(f"{M:3d} {100 * r.coverage:11.3f} {b:>9} {g:>8} {r.status:<11} {r.runtime_s:7.2f}", flush=True)
+    if json_path:
+        _write_json(json_path, {"scenario": sc.name, "method": args.method, "results": rows})
+    if plot_path:
+        from .plotting import _mpl, save_figure
+
+        plt = _mpl()
+        fig, ax = plt.subplots(figsize=(7, 4.5))
+        ax.plot(Ms, [100 * r["coverage"] for r in rows], "o-", label=f"{args.method} layout")
+        if all(r["bound"] is not None for r in rows):
+            ax.plot(Ms, [100 * r["bound"] for r in rows], "v--", ms=4, label="proven bound")
+        ax.set_xlabel("number of markers M")
+        ax.set_ylabel("coverage of poses [%]")
+        ax.set_title(f"{sc.name}: coverage vs number of markers")
+        ax.grid(alpha=0.3)
+        ax.legend()
+        save_figure(fig, plot_path)
+    return EXIT_OK
+
+
+# -------------------------------------------------------------------------------------- evaluate
+def cmd_evaluate(args) -> int:
+    from .coverage import evaluate_coverage
+    from .layout import read_layout, resolve_markers
+    from .scenario_file import load_scenario
+
+    json_path = _out_path(args.json, "--json")
+    sc = load_scenario(args.scenario)
+    markers = read_layout(args.layout)
+    resolve_markers(sc, markers, where=args.layout)  # errors name the layout file
+    ev = evaluate_coverage(sc, markers, detail=True)
+    out = {"coverage": ev.coverage, "covered_weight": ev.covered_weight, "total_weight": ev.total_weight}
+    if json_path:
+        _write_json(json_path, out)
+    print(f"{sc.name}: {len(markers)} markers cover {100 * ev.coverage:.3f} % ({ev.covered_weight:g} of {ev.total_weight:g})")
+    return EXIT_OK
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="markeropt", description="Certified-optimal placement of visual markers on floor plans.")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress output")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    s = sub.add_parser("info", help="summarise a scenario", description="Walls, faces, poses and slots of a scenario.",
+                       epilog="example: markeropt info models/room1.toml --plot plan.png")
+    s.add_argument("scenario")
+    s.add_argument("--walls", action="store_true", help="list every wall")
+    s.add_argument("--plot", metavar="PNG", help="draw the plan with poses and slots")
+    s.add_argument("--json", metavar="FILE", help="write the summary as JSON")
+    s.set_defaults(func=cmd_info)
+
+    s = sub.add_parser("solve", help="place M markers", description="Place M markers; MILP results carry HiGHS's proven bound.",
+                       epilog="example: markeropt solve models/room1.toml -M 10 --json layout.json --plot layout.png")
+    s.add_argument("scenario")
+    s.add_argument("-M", type=int, required=True, help="number of markers")
+    s.add_argument("--method", default="milp", help="milp (exact, default), greedy, sa")
+    s.add_argument("--time-limit", type=float, default=None, metavar="S", help="stop after S seconds with the best layout and its bound")
+    s.add_argument("--threads", type=int, default=None, help="solver threads")
+    s.add_argument("--seed", type=int, default=None, help="seed of randomised methods")
+    s.add_argument("--json", metavar="FILE", help="write the layout (SPEC §5 format)")
+    s.add_argument("--plot", metavar="PNG", help="draw the layout with a coverage heatmap")
+    s.set_defaults(func=cmd_solve)
+
+    s = sub.add_parser("curve", help="coverage vs number of markers", description="Solve for every M and tabulate coverage and bound (paper Figs. 8-9).",
+                       epilog="example: markeropt curve models/room1.toml --M 1:20 --plot curve.png")
+    s.add_argument("scenario")
+    s.add_argument("--M", default="1:20", help="A:B or a comma list (default 1:20)")
+    s.add_argument("--method", default="milp")
+    s.add_argument("--time-limit", type=float, default=None, metavar="S", help="per M")
+    s.add_argument("--threads", type=int, default=None)
+    s.add_argument("--seed", type=int, default=None)
+    s.add_argument("--json", metavar="FILE")
+    s.add_argument("--plot", metavar="PNG")
+    s.set_defaults(func=cmd_curve)
+
+    s = sub.add_parser("evaluate", help="coverage of a saved layout", description="Coverage of the markers in a layout JSON file.",
+                       epilog="example: markeropt evaluate models/room1.toml layout.json --json out.json")
+    s.add_argument("scenario")
+    s.add_argument("layout")
+    s.add_argument("--json", metavar="FILE", help='write {"coverage", "covered_weight", "total_weight"}')
+    s.set_defaults(func=cmd_evaluate)
+
+    for name in COMMAND_MODULES:
+        importlib.import_module(name).register(sub)
+    return p
+
+
+#: Modules whose ``register(subparsers)`` adds further subcommands (each sets ``func`` to its handler).
+COMMAND_MODULES: tuple[str, ...] = ()
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO, format="markeropt: %(message)s")
+    try:
+        return args.func(args)
+    except MarkeroptError as exc:
+        print(f"markeropt: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("markeropt: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

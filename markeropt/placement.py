@@ -1,0 +1,182 @@
+"""``solve_placement``: the front door. Validates the request, runs one method, returns a Placement.
+
+    maximise  coverage(X_1..X_M) = Σ_k w_k z_k / Σ_k w_k     (paper eq. 13)
+    over      M marker positions on mountable wall faces (eqs. 2–3), at least the minimum
+              separation apart on one face, with z_k = 1 when pose k sees a marker (eqs. 4–12).
+
+Methods: ``"milp"`` (exact over the slots, HiGHS proves the bound), ``"greedy"`` (greedy + swap
+local search, heuristic).
+"""
+from __future__ import annotations
+
+import time
+import warnings
+from typing import Callable
+
+import numpy as np
+
+from .candidates import Candidates, slot_candidates
+from .coverage import evaluate_coverage
+from .errors import SolverError
+from .formulations.cover import CoverModel, reduce_cover
+from .result import Placement
+from .scenario import Scenario
+from .solvers.greedy import greedy_swap
+from .solvers.highs import solve_cover_highs
+
+__all__ = ["solve_placement", "METHODS"]
+
+
+def _validate(sc: Scenario, M, method: str, time_limit, threads) -> int:
+    if not isinstance(sc, Scenario):
+        raise SolverError(f"`scenario` must be a Scenario (from load_scenario), not {type(sc).__name__}")
+    if isinstance(M, bool) or not isinstance(M, (int, np.integer)) or M < 1:
+        raise SolverError(f"`M` must be a whole number ≥ 1, not {M!r}", key="M")
+    if method not in METHODS:
+        raise SolverError(f"`method` must be one of {', '.join(map(repr, METHODS))}, not {method!r}", key="method")
+    if time_limit is not None and not (isinstance(time_limit, (int, float)) and time_limit > 0):
+        raise SolverError(f"`time_limit` must be a number of seconds > 0, not {time_limit!r}", key="time_limit")
+    if threads is not None and not (isinstance(threads, int) and threads >= 1):
+        raise SolverError(f"`threads` must be a whole number ≥ 1, not {threads!r}", key="threads")
+    n = len(sc.slots)
+    if M > n:
+        raise SolverError(
+            f"M = {M} is larger than the number of placeable positions ({n} slots on {len(sc.faces)} mountable faces)",
+            path=sc.source,
+            key="M",
+        )
+    return int(M)
+
+
+def _placement(sc, cand: Candidates, model: CoverModel, cols, M, **fields) -> Placement:
+    """Assemble a Placement, re-evaluating the layout independently of the model that chose it."""
+    cols = np.asarray(cols, dtype=np.int64)
+    cand_idx = model.columns[cols] if len(model.columns) else cols
+    markers = tuple(cand.marker(sc, int(c)) for c in cand_idx)
+    if len(markers) < M:
+        # the reduced model dropped useless columns: top up from all candidates, away from conflicts
+        used = set(map(int, cand_idx))
+        close = {int(b) for a, b in cand.conflicts if a in used} | {int(a) for a, b in cand.conflicts if b in used}
+        extra = [c for c in range(len(cand)) if c not in used and c not in close][: M - len(markers)]
+        markers += tuple(cand.marker(sc, c) for c in extra)
+    ev = evaluate_coverage(sc, markers, detail=True)
+    return Placement(
+        markers=markers,
+        coverage=ev.coverage,
+        covered_weight=ev.covered_weight,
+        total_weight=ev.total_weight,
+        scenario=sc.name,
+        M=M,
+        **fields,
+    )
+
+
+def _solve_milp(sc, M, *, time_limit, threads, progress, mip_rel_gap=1e-6, prefix=False, highs_options=None,
+                formulation="compact", **opts):
+    if formulation == "literal":
+        from .solvers.literal import solve_literal  # the paper's eqs. 2–13, linearised (big-M)
+
+        return solve_literal(sc, M, time_limit=time_limit, threads=threads, progress=progress, **opts)
+    if formulation != "compact":
+        raise SolverError(f"`formulation` must be 'compact' or 'literal', not {formulation!r}", key="formulation")
+    t0 = time.perf_counter()
+    cand = slot_candidates(sc)
+    model = reduce_cover(cand)
+    start = greedy_swap(model, M)
+    out = solve_cover_highs(
+        model,
+        M,
+        start=start,
+        time_limit=time_limit,
+        threads=threads,
+        mip_rel_gap=mip_rel_gap,
+        prefix=prefix,
+        progress=progress,
+        options=highs_options,
+    )
+    res = _placement(
+        sc,
+        cand,
+        model,
+        out.columns if len(out.columns) else start,
+        M,
+        bound=min(1.0, out.bound / model.total_weight),
+        gap=out.gap,
+        status=out.status,
+        method="milp",
+        runtime_s=time.perf_counter() - t0,
+        message=out.message,
+        nodes=out.nodes,
+        info={"model": dict(model.stats), "greedy_start": float(model.covered_weight(start) / model.total_weight), "tolerance": mip_rel_gap},
+    )
+    # The model and the independent evaluation must agree on the layout HiGHS returned.
+    if len(out.columns) and abs(res.covered_weight - out.objective) > 1e-6 * max(1.0, res.total_weight):
+        raise RuntimeError(f"internal error: the model counts {out.objective} covered weight, evaluation {res.covered_weight}")
+    return res
+
+
+def _solve_greedy(sc, M, **_):
+    t0 = time.perf_counter()
+    cand = slot_candidates(sc)
+    model = reduce_cover(cand)
+    cols = greedy_swap(model, M)
+    return _placement(
+        sc, cand, model, cols, M, bound=None, gap=None, status="heuristic", method="greedy",
+        runtime_s=time.perf_counter() - t0, message="greedy + 1-swap local search",
+    )
+
+
+METHODS: dict[str, Callable[..., Placement]] = {"milp": _solve_milp, "greedy": _solve_greedy}
+
+
+def solve_placement(
+    scenario: Scenario,
+    M: int,
+    *,
+    method: str = "milp",
+    time_limit: float | None = None,
+    threads: int | None = None,
+    seed: int | None = None,
+    progress: Callable[[dict], None] | None = None,
+    **options,
+) -> Placement:
+    """Place M markers on the walls of ``scenario`` to maximise coverage (paper eq. 13).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        From :func:`markeropt.load_scenario`.
+    M : int
+        Number of markers, 1 ≤ M ≤ number of slots.
+    method : {"milp", "greedy"}
+        ``"milp"`` solves the covering MILP over the slots with HiGHS and reports its proven bound;
+        ``"greedy"`` is greedy + swap local search (no bound).
+    time_limit : float, optional
+        Seconds; the best layout found so far is returned with its bound and status ``time_limit``.
+    threads : int, optional
+        Solver threads.
+    seed : int, optional
+        Seed of randomised methods.
+    progress : callable, optional
+        Called with a dict {"incumbent", "bound", "gap", "nodes", "time"} during a MILP solve.
+    **options
+        Method options: ``mip_rel_gap`` (default 1e-6), ``highs_options`` (dict of HiGHS options).
+        Unknown options warn.
+
+    Returns
+    -------
+    Placement
+        ``status`` is "optimal" (the bound is proven within ``mip_rel_gap``), "time_limit" or
+        "interrupted" (best layout found, bound proven), or "heuristic" (no bound).
+
+    Raises
+    ------
+    SolverError
+        M out of range, unknown method, bad option value.
+    """
+    M = _validate(scenario, M, method, time_limit, threads)
+    known = {"mip_rel_gap", "prefix", "highs_options", "formulation", "restarts", "schedule", "iterations"}
+    for k in options:
+        if k not in known:
+            warnings.warn(f"solve_placement: unknown option {k!r} ignored", stacklevel=2)
+    return METHODS[method](scenario, M, time_limit=time_limit, threads=threads, seed=seed, progress=progress, **options)

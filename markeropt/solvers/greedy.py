@@ -1,0 +1,88 @@
+"""Greedy placement with swap local search, over the columns of a covering model.
+
+Greedy adds, M times, the candidate that covers the most uncovered weight; on a monotone submodular
+objective it is within (1 − 1/e) of the optimum (Nemhauser, Wolsey & Fisher 1978). Swap local
+search then exchanges one chosen candidate for one unchosen while that covers more. Both run on
+the sparse incidence: one sparse product per step, no loop over poses.
+"""
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..formulations.cover import CoverModel
+
+__all__ = ["greedy", "swap_search", "greedy_swap"]
+
+
+def _conflict_matrix(model: CoverModel) -> sp.csr_matrix:
+    cf = model.conflicts
+    n = model.n_cols
+    B = sp.coo_matrix((np.ones(2 * len(cf)), (np.r_[cf[:, 0], cf[:, 1]], np.r_[cf[:, 1], cf[:, 0]])), shape=(n, n))
+    return B.tocsr()
+
+
+def greedy(model: CoverModel, M: int, *, A: sp.csr_matrix | None = None, start=()) -> np.ndarray:
+    """Column indices of the greedy layout (ties to the lowest index), extending ``start``."""
+    A = model.matrix() if A is None else A
+    At = A.T.tocsr()
+    B = _conflict_matrix(model)
+    chosen = list(start)
+    views = np.asarray(A[:, chosen].sum(axis=1)).ravel() if chosen else np.zeros(model.n_rows)
+    blocked = np.zeros(model.n_cols, dtype=bool)
+    for c in chosen:
+        blocked[c] = True
+        blocked[B.indices[B.indptr[c] : B.indptr[c + 1]]] = True
+    while len(chosen) < min(M, model.n_cols):
+        gain = At @ (model.weight * (views == 0))
+        gain[blocked] = -1.0
+        c = int(np.argmax(gain))
+        if gain[c] < 0:
+            break  # every remaining candidate conflicts with a chosen one
+        chosen.append(c)
+        blocked[c] = True
+        blocked[B.indices[B.indptr[c] : B.indptr[c + 1]]] = True
+        views += A[:, c].toarray().ravel()
+    return np.array(chosen, dtype=np.int64)
+
+
+def swap_search(model: CoverModel, chosen, *, A: sp.csr_matrix | None = None, max_rounds: int = 10_000) -> np.ndarray:
+    """Best-improvement 1-swap local search from ``chosen``; stops at a 1-swap local optimum.
+
+    For chosen o and unchosen i: Δ(o, i) = gain(i) − loss(o) + Σ_{rows seen by both, views = 1} w,
+    all M × C values from one sparse product per round.
+    """
+    A = model.matrix() if A is None else A
+    At = A.T.tocsr()
+    B = _conflict_matrix(model)
+    chosen = np.array(chosen, dtype=np.int64)
+    w = model.weight
+    for _ in range(max_rounds):
+        if len(chosen) == 0:
+            break
+        views = np.asarray(A[:, chosen].sum(axis=1)).ravel()
+        gain = At @ (w * (views == 0))  # (C,)
+        single = w * (views == 1)
+        loss = At[chosen] @ single  # (M,)
+        overlap = (At[chosen].multiply(single[None, :]) @ A).toarray()  # (M, C)
+        delta = gain[None, :] - loss[:, None] + overlap
+        delta[:, chosen] = -np.inf
+        if len(model.conflicts):
+            # a swap in must not conflict with the chosen candidates that stay
+            hits = B[:, chosen].toarray() > 0  # (C, M): candidate conflicts with chosen j
+            n_hits = hits.sum(axis=1)
+            for o in range(len(chosen)):
+                bad = (n_hits - hits[:, o]) > 0
+                delta[o, bad] = -np.inf
+        o, i = np.unravel_index(int(np.argmax(delta)), delta.shape)
+        if not delta[o, i] > 1e-9 * max(1.0, float(w.sum())):
+            break
+        chosen = chosen.copy()
+        chosen[o] = i
+    return np.sort(chosen)
+
+
+def greedy_swap(model: CoverModel, M: int) -> np.ndarray:
+    """Greedy, then swap local search: a strong start for the MILP and the ``greedy`` method."""
+    A = model.matrix()
+    return swap_search(model, greedy(model, M, A=A), A=A)

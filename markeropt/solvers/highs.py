@@ -1,0 +1,144 @@
+"""Solving the covering MILP with HiGHS, and turning what HiGHS proves into a :class:`Placement`.
+
+HiGHS gets the model as arrays (:func:`markeropt.formulations.cover.build_highs`), a greedy + swap
+start, a time limit, and callbacks for progress and Ctrl-C. The result carries the incumbent and
+HiGHS's dual bound, converted to coverage; ``status`` is "optimal" only when HiGHS proved the gap
+within ``mip_rel_gap``.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from ..formulations.cover import CoverModel, build_highs
+
+__all__ = ["HighsOutcome", "solve_cover_highs", "map_status"]
+
+
+@dataclass(frozen=True)
+class HighsOutcome:
+    """What one HiGHS run established, in covered weight (not yet coverage)."""
+
+    columns: np.ndarray  # chosen model columns
+    objective: float  # covered weight of the incumbent, as HiGHS computed it
+    bound: float  # proven upper bound on covered weight
+    gap: float
+    status: str
+    message: str
+    nodes: int
+    runtime_s: float
+
+
+def map_status(model_status_name: str, gap: float, tol: float) -> str:
+    """The one place where HiGHS's model status becomes a markeropt status."""
+    name = model_status_name.lower()
+    if name == "optimal":
+        return "optimal" if gap <= tol + 1e-12 else "time_limit"
+    if "time limit" in name:
+        return "time_limit"
+    if "interrupt" in name:
+        return "interrupted"
+    if "limit" in name:
+        return "node_limit"
+    if "infeasible" in name:
+        return "infeasible"
+    return "error"
+
+
+def solve_cover_highs(
+    model: CoverModel,
+    M: int,
+    *,
+    start: np.ndarray | None = None,
+    time_limit: float | None = None,
+    threads: int | None = None,
+    mip_rel_gap: float = 1e-6,
+    prefix: bool = False,
+    progress: Callable[[dict], None] | None = None,
+    options: dict | None = None,
+) -> HighsOutcome:
+    """Solve max Σ w z s.t. the covering rows, with HiGHS; returns the incumbent and the proven bound.
+
+    Parameters
+    ----------
+    start : model columns of a feasible layout, handed to HiGHS as its first incumbent.
+    time_limit : seconds; None for no limit.
+    threads : HiGHS worker threads; None lets HiGHS choose.
+    mip_rel_gap : relative gap at which HiGHS may stop and call the incumbent optimal.
+    progress : called with {"incumbent", "bound", "gap", "nodes", "time"} (covered weight) as HiGHS
+        improves its solution or bound.
+    options : further HiGHS options by name.
+    """
+    import highspy
+
+    t0 = time.perf_counter()
+    h, layout = build_highs(model, M, prefix=prefix)
+    h.setOptionValue("mip_rel_gap", float(mip_rel_gap))
+    h.setOptionValue("mip_abs_gap", 1e-9)
+    if time_limit is not None:
+        h.setOptionValue("time_limit", float(time_limit))
+    if threads is not None:
+        h.setOptionValue("threads", int(threads))
+    for k, v in (options or {}).items():
+        h.setOptionValue(k, v)
+    x0, C = layout["x"], model.n_cols
+    if start is not None and len(start):
+        sol = np.zeros(layout["n_cols"])
+        sol[x0 + np.asarray(start)] = 1.0
+        views = model.matrix() @ sol[x0 : x0 + C]
+        sol[layout["z"] : layout["z"] + model.n_rows] = np.minimum(1.0, views)
+        if layout["Y"] is not None:
+            sol[layout["Y"] : layout["Y"] + C + 1] = np.concatenate([[0.0], np.cumsum(sol[x0 : x0 + C])])
+        h.setSolution(_solution(sol))
+    if progress is not None:
+        last = [0.0]
+
+        def report(e):
+            now = time.perf_counter()
+            if now - last[0] < 0.5 and e.callback_type != highspy.cb.HighsCallbackType.kCallbackMipImprovingSolution:
+                return
+            last[0] = now
+            out = e.data_out
+            progress(
+                {
+                    "incumbent": float(out.mip_primal_bound),
+                    "bound": float(out.mip_dual_bound),
+                    "gap": float(out.mip_gap),
+                    "nodes": int(out.mip_node_count),
+                    "time": now - t0,
+                }
+            )
+
+        h.cbMipImprovingSolution.subscribe(report)
+        h.cbMipInterrupt.subscribe(report)
+    h.HandleKeyboardInterrupt = True  # Ctrl-C stops HiGHS through its interrupt callback
+    h.solve()
+    info = h.getInfo()
+    status_name = h.modelStatusToString(h.getModelStatus())
+    x = np.asarray(h.getSolution().col_value)[x0 : x0 + C] if info.primal_solution_status else np.zeros(C)
+    cols = np.flatnonzero(x > 0.5)
+    obj = float(info.objective_function_value) if info.primal_solution_status else 0.0
+    bound = float(info.mip_dual_bound)
+    gap = float(info.mip_gap) if np.isfinite(info.mip_gap) else float("inf")
+    return HighsOutcome(
+        columns=cols,
+        objective=obj,
+        bound=bound,
+        gap=gap,
+        status=map_status(status_name, gap, mip_rel_gap),
+        message=f"HiGHS: {status_name}",
+        nodes=int(info.mip_node_count),
+        runtime_s=time.perf_counter() - t0,
+    )
+
+
+def _solution(values):
+    import highspy
+
+    s = highspy.HighsSolution()
+    s.col_value = list(map(float, values))
+    s.value_valid = True
+    return s
