@@ -134,10 +134,12 @@ def _polygon(t: _Table, kind: str) -> Polygon:
         i = int(np.flatnonzero(edge <= TOL)[0])
         t.fail("points", f"edge {i} has zero length (repeated point)")
     scale = max(1.0, float(np.ptp(arr, axis=0).max()))
-    if abs(signed_area(pts)) <= 1e-9 * scale**2:
-        t.fail("points", "polygon is degenerate (zero area)")
+    degenerate = abs(signed_area(pts)) <= 1e-9 * scale**2
     if not polygon_is_simple(pts):
-        t.fail("points", "polygon is self-intersecting")
+        # all points on one line fold back on themselves too: call that degenerate, not crossing
+        t.fail("points", "polygon is degenerate (zero area)" if degenerate and np.linalg.matrix_rank(arr - arr[0], tol=1e-9) < 2 else "polygon is self-intersecting")
+    if degenerate:
+        t.fail("points", "polygon is degenerate (zero area)")
     if kind == "interest":
         return Polygon(points=pts)
     bad = t.data.get("unmountable_edges", [])
