@@ -23,6 +23,7 @@ from .result import Placement
 from .scenario import Scenario
 from .solvers.greedy import greedy_swap
 from .solvers.highs import solve_cover_highs
+from .solvers.sa import solve_sa
 
 __all__ = ["solve_placement", "METHODS"]
 
@@ -126,7 +127,7 @@ def _solve_greedy(sc, M, **_):
     )
 
 
-METHODS: dict[str, Callable[..., Placement]] = {"milp": _solve_milp, "greedy": _solve_greedy}
+METHODS: dict[str, Callable[..., Placement]] = {"milp": _solve_milp, "greedy": _solve_greedy, "sa": solve_sa}
 
 
 def solve_placement(
@@ -175,7 +176,8 @@ def solve_placement(
         M out of range, unknown method, bad option value.
     """
     M = _validate(scenario, M, method, time_limit, threads)
-    known = {"mip_rel_gap", "prefix", "highs_options", "formulation", "restarts", "schedule", "iterations"}
+    known = {"mip_rel_gap", "prefix", "highs_options", "formulation", "restarts", "schedule", "iterations",
+             "positions", "step", "jump"}
     for k in options:
         if k not in known:
             warnings.warn(f"solve_placement: unknown option {k!r} ignored", stacklevel=2)

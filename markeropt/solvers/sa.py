@@ -1,0 +1,383 @@
+"""Simulated annealing over continuous wall positions — the paper's optimiser, kept as the baseline.
+
+The state is the paper's decision (eqs. 2–3): for each marker i the wall choice G_ij (here the face)
+and the position λ_i along it, held as the offset o_i = λ_i·W_j ∈ [m, W_j − m] (eq. 10). Two moves:
+
+* **along the wall**: o_i ← o_i + σ·N(0, 1), reflected into [m, W − m] (λ_i changes, G_i stays);
+* **jump**: marker i goes to a uniformly random point of all mountable wall length (G_i changes).
+
+A move that brings two markers on one face closer than the minimum separation is rejected. A
+worsening move by Δ (in coverage, eq. 13) is accepted with the Metropolis probability exp(Δ/T).
+Cooling follows Bertsimas & Tsitsiklis (1993): the logarithmic schedule T_t = T0·log 2 / log(t + 2)
+of their convergence theorem, and the geometric schedule T_t = T0·α^t they describe as the one used
+in practice. ``restarts`` independent runs (the paper: ten) are made, and the best layout is kept.
+
+The objective is updated incrementally on the exact interval kernel (:mod:`markeropt.visibility`):
+a move recounts only the poses whose seen intervals contain the marker's old or new position, found by
+a stabbing query in the face's intervals sorted by their lower end.
+
+References
+----------
+D. Bertsimas and J. Tsitsiklis, "Simulated Annealing", Statistical Science 8(1):10–15, 1993,
+doi:10.1214/ss/1177011077.
+"""
+from __future__ import annotations
+
+import math
+import time
+import warnings
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Callable
+
+import numpy as np
+
+from ..coverage import evaluate_coverage
+from ..errors import SolverError
+from ..geometry import TOL
+from ..layout import marker_on_face
+from ..result import Placement
+
+if TYPE_CHECKING:
+    from ..scenario import Scenario
+    from ..visibility import SeenIntervals
+
+__all__ = ["SCHEDULES", "POSITIONS", "Stabber", "AnnealRun", "anneal", "simulated_annealing", "solve_sa", "temperature"]
+
+SCHEDULES = ("geometric", "logarithmic")
+POSITIONS = ("continuous", "slots")
+
+
+class Stabber:
+    """Which poses see a marker at offset o on face f: a stabbing query on the seen intervals.
+
+    Intervals are sorted by (face, lo). Those containing o (within ``TOL``, as
+    :func:`markeropt.coverage.marker_views` counts) have lo ≤ o + TOL and lo ≥ o − TOL − span_f, with
+    span_f the face's longest interval, so a query scans only that window. Cost O(log n + window).
+    """
+
+    def __init__(self, iv: "SeenIntervals"):
+        order = np.lexsort((iv.lo, iv.face))
+        self.lo, self.hi, self.pose = iv.lo[order], iv.hi[order], iv.pose[order]
+        face = iv.face[order]
+        self.ptr = np.searchsorted(face, np.arange(iv.n_faces + 1))
+        self.span = np.zeros(iv.n_faces)
+        np.maximum.at(self.span, face, self.hi - self.lo)
+        # A pose's intervals on one face are disjoint, but two can touch within TOL: then a point may
+        # stab both, and the pose must still be counted once. Mark the faces where that can happen.
+        self.dup = np.zeros(iv.n_faces, dtype=bool)
+        by_pose = np.lexsort((iv.lo, iv.face, iv.pose))
+        p, f, lo, hi = iv.pose[by_pose], iv.face[by_pose], iv.lo[by_pose], iv.hi[by_pose]
+        close = (p[1:] == p[:-1]) & (f[1:] == f[:-1]) & (lo[1:] <= hi[:-1] + 2 * TOL)
+        self.dup[f[1:][close]] = True
+
+    def __call__(self, f: int, o: float) -> np.ndarray:
+        """Pose indices (unique) that see a marker at offset ``o`` on face ``f``."""
+        a, b = self.ptr[f], self.ptr[f + 1]
+        lo = self.lo[a:b]
+        i0 = a + int(np.searchsorted(lo, o - TOL - self.span[f] - 1e-12, side="left"))
+        i1 = a + int(np.searchsorted(lo, o + TOL, side="right"))
+        poses = self.pose[i0:i1][self.hi[i0:i1] >= o - TOL]
+        return np.unique(poses) if self.dup[f] else poses
+
+
+def temperature(schedule: str, t: np.ndarray, T0: float, T_end: float, n: int) -> np.ndarray:
+    """Temperature at iterations ``t`` of a run of ``n`` (Bertsimas & Tsitsiklis 1993, §2 and §4).
+
+    ``"logarithmic"``: T_t = T0·log 2 / log(t + 2) — their theorem's d / log t, scaled so that T_0 = T0;
+    it converges in probability to the global optimum for d large enough, but slowly.
+    ``"geometric"``: T_t = T0·α^t with α = (T_end/T0)^(1/(n−1)), so that the last iteration is at T_end.
+    """
+    t = np.asarray(t, dtype=float)
+    if schedule == "logarithmic":
+        return T0 * math.log(2.0) / np.log(t + 2.0)
+    alpha = (T_end / T0) ** (1.0 / max(1, n - 1))
+    return T0 * alpha**t
+
+
+@dataclass(frozen=True)
+class AnnealRun:
+    """One annealing run: the best layout it met and how it went."""
+
+    face: np.ndarray  # (M,) face index of each marker
+    offset: np.ndarray  # (M,) offset o_i = λ_i·W (m)
+    covered_weight: float  # of the best layout, as the incremental objective counted it
+    T0: float
+    iterations: int  # iterations done (fewer than asked when the time limit struck)
+    accepted: int
+    infeasible: int  # proposals rejected for the minimum separation
+    seed: int
+
+
+class _Moves:
+    """Proposals for one scenario: positions continuous on the faces, or restricted to the slots."""
+
+    def __init__(self, sc: "Scenario", positions: str, step: float):
+        faces = sc.faces
+        self.m = sc.markers.edge_margin_m
+        self.sep = sc.markers.min_separation_m
+        self.length = faces.length
+        self.lo = np.full(len(faces), self.m)
+        self.hi = faces.length - self.m
+        span = np.maximum(self.hi - self.lo, 0.0)
+        self.slots = positions == "slots"
+        if self.slots:
+            sl = sc.slots
+            self.ptr, self.off = sl.face_ptr, sl.offset
+            counts = np.diff(sl.face_ptr)
+            self.pick = counts / counts.sum()  # a jump lands on a uniformly random slot
+            self.sigma = np.maximum(1.0, step * counts)  # in slots
+        else:
+            # a jump lands on a uniformly random point of the mountable wall length (walls of length 2m
+            # have one position: give them the weight of one slot spacing so that they are reachable)
+            size = np.maximum(span, sc.markers.slot_spacing_m)
+            self.pick = size / size.sum()
+            self.sigma = np.maximum(step * span, self.sep)  # in metres
+        self.cum = np.cumsum(self.pick)
+
+    def random_point(self, u_face: float, u_pos: float) -> tuple[int, float]:
+        f = min(int(np.searchsorted(self.cum, u_face * self.cum[-1], side="right")), len(self.cum) - 1)
+        if self.slots:
+            n = self.ptr[f + 1] - self.ptr[f]
+            return f, float(self.off[self.ptr[f] + min(int(u_pos * n), n - 1)])
+        return f, float(self.lo[f] + u_pos * (self.hi[f] - self.lo[f]))
+
+    def along(self, f: int, o: float, z: float) -> float:
+        if self.slots:
+            base, n = self.ptr[f], self.ptr[f + 1] - self.ptr[f]
+            i = int(np.searchsorted(self.off[base : base + n], o - TOL))
+            k = int(round(z * self.sigma[f])) or (1 if z >= 0 else -1)
+            j = _reflect(i + k, 0, n - 1)
+            return float(self.off[base + int(round(j))])
+        return float(_reflect(o + z * self.sigma[f], self.lo[f], self.hi[f]))
+
+    def feasible(self, face: np.ndarray, offset: np.ndarray, i: int, f: int, o: float) -> bool:
+        """Is marker i at (f, o) at least the minimum separation from every other marker on face f?
+
+        ``i`` may be ``len(face)`` (a marker not yet placed)."""
+        same = face == f
+        if i < len(same):
+            same[i] = False
+        return not np.any(np.abs(offset[same] - o) < self.sep - TOL)
+
+
+def _reflect(x: float, lo: float, hi: float) -> float:
+    """Fold x back into [lo, hi] (a reflecting boundary keeps the walk symmetric)."""
+    if hi <= lo:
+        return lo
+    w = hi - lo
+    y = (x - lo) % (2 * w)
+    return lo + (y if y <= w else 2 * w - y)
+
+
+def _initial(moves: _Moves, M: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """A random feasible layout: markers dropped one by one at random points, far enough apart."""
+    face = np.full(M, -1, dtype=np.int64)
+    offset = np.full(M, np.nan)
+    for i in range(M):
+        for _ in range(1000):
+            f, o = moves.random_point(rng.random(), rng.random())
+            if moves.feasible(face[:i], offset[:i], i, f, o):
+                face[i], offset[i] = f, o
+                break
+        else:
+            raise SolverError(f"could not place {M} markers at the minimum separation apart", key="M")
+    return face, offset
+
+
+def anneal(sc: "Scenario", M: int, rng: np.random.Generator, *, stab: Stabber, moves: _Moves, iterations: int,
+           schedule: str, jump: float = 0.2, deadline: float = math.inf, seed: int = 0) -> AnnealRun:
+    """One annealing run of ``iterations`` Metropolis steps from a random layout (see module docs)."""
+    w = sc.poses.weight
+    total = float(w.sum())
+    face, offset = _initial(moves, M, rng)
+    seen = [stab(int(f), float(o)) for f, o in zip(face, offset)]
+    views = np.zeros(len(w), dtype=np.int64)
+    for s in seen:
+        views[s] += 1
+    covered = float(w[views > 0].sum())
+
+    def propose(u):
+        i = int(u[0] * M) % M
+        if u[1] < jump:
+            f, o = moves.random_point(u[2], u[3])
+        else:
+            f, o = int(face[i]), moves.along(int(face[i]), float(offset[i]), float(u[4]))
+        return i, f, o
+
+    def delta(i, new):
+        """Covered weight gained by moving marker i to see ``new``; leaves views as if i were removed."""
+        old = seen[i]
+        views[old] -= 1
+        loss = float(w[old][views[old] == 0].sum())  # poses only marker i saw
+        gain = float(w[new][views[new] == 0].sum())  # poses no other marker sees
+        return gain - loss
+
+    # T0: a median worsening move of the random start is accepted with probability 1/2.
+    probe = rng.random((200, 5))
+    probe[:, 4] = rng.standard_normal(200)
+    worse = []
+    for u in probe:
+        i, f, o = propose(u)
+        if moves.feasible(face, offset, i, f, o):
+            d = delta(i, stab(f, o))
+            views[seen[i]] += 1  # undo
+            if d < 0:
+                worse.append(-d / total)
+    w_min = float(w[w > 0].min()) / total if total > 0 else 1.0
+    T0 = float(np.median(worse)) / math.log(2.0) if worse else w_min
+    T_end = min(T0, w_min / 10.0)  # at the end a one-pose loss is accepted with probability e^−10
+    T = temperature(schedule, np.arange(iterations), T0, T_end, iterations)
+
+    best_face, best_offset, best = face.copy(), offset.copy(), covered
+    accepted = infeasible = 0
+    chunk = 1024
+    t = 0
+    while t < iterations:
+        n = min(chunk, iterations - t)
+        U = rng.random((n, 5))
+        U[:, 4] = rng.standard_normal(n)
+        A = np.log(rng.random(n))  # accept a worsening Δ when log u < Δ/T (Metropolis)
+        for k in range(n):
+            i, f, o = propose(U[k])
+            if not moves.feasible(face, offset, i, f, o):
+                infeasible += 1
+                continue
+            new = stab(f, o)
+            d = delta(i, new)
+            if d >= 0 or A[k] < d / (total * T[t + k]):
+                views[new] += 1
+                seen[i], face[i], offset[i] = new, f, o
+                covered += d
+                accepted += 1
+                if covered > best + 1e-12 * total:
+                    best, best_face, best_offset = covered, face.copy(), offset.copy()
+            else:
+                views[seen[i]] += 1
+        t += n
+        if time.perf_counter() > deadline:
+            break
+    return AnnealRun(best_face, best_offset, best, T0, t, accepted, infeasible, seed)
+
+
+def simulated_annealing(
+    sc: "Scenario",
+    M: int,
+    *,
+    restarts: int = 10,
+    schedule: str = "geometric",
+    iterations: int | None = None,
+    positions: str = "continuous",
+    step: float = 0.1,
+    jump: float = 0.2,
+    seed: int | None = None,
+    time_limit: float | None = None,
+    progress: Callable[[dict], None] | None = None,
+) -> tuple[AnnealRun, list[AnnealRun]]:
+    """``restarts`` independent annealing runs; returns the best run and all runs.
+
+    Parameters
+    ----------
+    restarts : independent runs, each from its own random layout (the paper: 10).
+    schedule : "geometric" (practical, default) or "logarithmic" (the convergence theorem's).
+    iterations : Metropolis steps per run; default 2000 + 500·M.
+    positions : "continuous" (the paper's λ ∈ [ε, 1−ε]) or "slots" (only the MILP's slots).
+    step : σ of an along-wall move as a share of the face's usable length.
+    jump : probability that a move is a jump to a random point of any wall.
+    seed : seeds the runs through ``numpy.random.SeedSequence(seed).spawn(restarts)``; None means 0,
+        so that a repeated call returns the same layout.
+    time_limit : seconds for all runs together; runs stop early when it strikes.
+    progress : called after each run with {"restart", "covered_weight", "best", "time"}.
+    """
+    _check(restarts, "restarts", int, 1)
+    iterations = default_iterations(M, iterations)
+    _check(iterations, "iterations", int, 1)
+    if schedule not in SCHEDULES:
+        raise SolverError(f"`schedule` must be one of {', '.join(map(repr, SCHEDULES))}, not {schedule!r}", key="schedule")
+    if positions not in POSITIONS:
+        raise SolverError(f"`positions` must be one of {', '.join(map(repr, POSITIONS))}, not {positions!r}", key="positions")
+    if not (isinstance(step, (int, float)) and step > 0):
+        raise SolverError(f"`step` must be a number > 0, not {step!r}", key="step")
+    if not (isinstance(jump, (int, float)) and 0 <= jump <= 1):
+        raise SolverError(f"`jump` must be a probability in [0, 1], not {jump!r}", key="jump")
+    t0 = time.perf_counter()
+    deadline = math.inf if time_limit is None else t0 + float(time_limit)
+    stab = Stabber(sc.visibility)
+    moves = _Moves(sc, positions, float(step))
+    seq = np.random.SeedSequence(0 if seed is None else int(seed))
+    runs: list[AnnealRun] = []
+    for r, child in enumerate(seq.spawn(int(restarts))):
+        run = anneal(sc, M, np.random.default_rng(child), stab=stab, moves=moves, iterations=int(iterations),
+                     schedule=schedule, jump=float(jump), deadline=deadline, seed=r)
+        runs.append(run)
+        if progress is not None:
+            progress({"restart": r, "covered_weight": run.covered_weight,
+                      "best": max(x.covered_weight for x in runs), "time": time.perf_counter() - t0})
+        if time.perf_counter() > deadline:
+            break
+    best = max(runs, key=lambda x: x.covered_weight)  # first of equals: deterministic
+    return best, runs
+
+
+def default_iterations(M: int, iterations: int | None = None) -> int:
+    """Metropolis steps per run: ``iterations``, or 2000 + 500·M when None."""
+    return 2000 + 500 * int(M) if iterations is None else iterations
+
+
+def _check(value, name: str, kind, minimum) -> None:
+    if isinstance(value, bool) or not isinstance(value, (kind, np.integer)) or value < minimum:
+        raise SolverError(f"`{name}` must be a whole number ≥ {minimum}, not {value!r}", key=name)
+
+
+def solve_sa(sc: "Scenario", M: int, *, time_limit=None, threads=None, seed=None, progress=None,
+             restarts: int = 10, schedule: str = "geometric", iterations: int | None = None,
+             positions: str = "continuous", step: float = 0.1, jump: float = 0.2, **other) -> Placement:
+    """``solve_placement(..., method="sa")``: the best of ``restarts`` annealing runs as a Placement.
+
+    The layout's coverage is re-evaluated with :func:`markeropt.evaluate_coverage`, independently of
+    the incremental count, and the two must agree. ``bound`` and ``gap`` are None and the status is
+    "heuristic": annealing proves nothing. ``threads`` is accepted for a uniform signature and unused.
+    """
+    for k in other:
+        warnings.warn(f"solve_placement: option {k!r} does not apply to method 'sa'; ignored", stacklevel=3)
+    t0 = time.perf_counter()
+    best, runs = simulated_annealing(sc, M, restarts=restarts, schedule=schedule, iterations=iterations,
+                                     positions=positions, step=step, jump=jump, seed=seed,
+                                     time_limit=time_limit, progress=progress)
+    order = np.lexsort((best.offset, best.face))
+    markers = tuple(marker_on_face(sc, int(best.face[i]), float(best.offset[i])) for i in order)
+    ev = evaluate_coverage(sc, markers, detail=True)
+    if abs(ev.covered_weight - best.covered_weight) > 1e-9 * max(1.0, ev.total_weight):
+        raise RuntimeError(f"internal error: annealing counted {best.covered_weight} covered weight, "
+                           f"evaluation {ev.covered_weight}")
+    done = sum(r.iterations for r in runs)
+    stopped = done < restarts * default_iterations(M, iterations)
+    message = f"simulated annealing ({schedule}, {positions}): best of {len(runs)} runs"
+    if stopped:
+        message += f"; the time limit stopped it after {done} iterations"
+    return Placement(
+        markers=markers,
+        coverage=ev.coverage,
+        covered_weight=ev.covered_weight,
+        total_weight=ev.total_weight,
+        bound=None,
+        gap=None,
+        status="heuristic",
+        method="sa",
+        runtime_s=time.perf_counter() - t0,
+        scenario=sc.name,
+        M=M,
+        message=message,
+        info={
+            "restarts": len(runs),
+            "schedule": schedule,
+            "positions": positions,
+            "iterations": [r.iterations for r in runs],
+            "run_coverage": [r.covered_weight / ev.total_weight for r in runs],
+            "best_run": best.seed,
+            "T0": [r.T0 for r in runs],
+            "accepted": [r.accepted for r in runs],
+            "infeasible": [r.infeasible for r in runs],
+            "seed": 0 if seed is None else int(seed),
+            "time_limit_hit": stopped,
+        },
+    )
