@@ -1,0 +1,1 @@
+"""Benchmarks: scripts and notebooks that measure markeropt (run from the repository root)."""
