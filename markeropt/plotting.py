@@ -68,8 +68,12 @@ def coverage_grid(sc: "Scenario", views: np.ndarray) -> tuple[np.ndarray, np.nda
     return poses.positions[:, 0], poses.positions[:, 1], seen / tot
 
 
-def plot_layout(sc: "Scenario", markers: Iterable, ax=None, *, title: str | None = None, heatmap: bool = True):
-    """Plan, markers (numbered, an arrow for the way each faces) and a heatmap of covered headings."""
+def plot_layout(sc: "Scenario", markers: Iterable, ax=None, *, title: str | None = None, heatmap: bool = True,
+                labels: Iterable | None = None):
+    """Plan, markers (numbered, an arrow for the way each faces) and a heatmap of covered headings.
+
+    ``labels`` replaces the markers' numbers (0, 1, ...) next to them, e.g. by their printed ids.
+    """
     from .coverage import evaluate_coverage
 
     plt = _mpl()
@@ -84,11 +88,12 @@ def plot_layout(sc: "Scenario", markers: Iterable, ax=None, *, title: str | None
         sc_ = ax.scatter(x, y, c=share, cmap="viridis", vmin=0, vmax=1, s=(g * 40) ** 2 if g else 6, marker="s", zorder=1, linewidths=0)
         cb = plt.colorbar(sc_, ax=ax, fraction=0.035, pad=0.02)
         cb.set_label("share of headings that see a marker")
+    labels = [str(i) for i in range(len(markers))] if labels is None else [str(v) for v in labels]
     for i, m in enumerate(markers):
         mx, my, nx, ny = (m.x, m.y, m.nx, m.ny) if hasattr(m, "x") else (m["x"], m["y"], m["nx"], m["ny"])
         ax.plot(mx, my, "s", ms=7, color="tab:red", mec="white", zorder=6)
         ax.annotate("", xy=(mx + 0.45 * nx, my + 0.45 * ny), xytext=(mx, my), arrowprops=dict(arrowstyle="->", color="tab:red", lw=1.5), zorder=6)
-        ax.text(mx - 0.35 * nx, my - 0.35 * ny, str(i), fontsize=8, ha="center", va="center", color="tab:red", zorder=7)
+        ax.text(mx - 0.35 * nx, my - 0.35 * ny, labels[i], fontsize=8, ha="center", va="center", color="tab:red", zorder=7)
     ax.set_title(title or f"{sc.name}: {len(markers)} markers, coverage {100 * ev.coverage:.1f} %")
     return ax
 
