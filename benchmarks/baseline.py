@@ -124,7 +124,7 @@ def main(argv=None) -> int:
             problems += compare(r, recorded(old, r["scenario"], M))
     print(f"total {time.perf_counter() - t0:.1f} s")
     if args.update:
-        import highspy
+        from importlib.metadata import version
 
         data = {
             "generated_by": "python -m benchmarks.baseline --update",
@@ -133,7 +133,7 @@ def main(argv=None) -> int:
             "sa_options": SA_OPTIONS,
             "milp_options": MILP_OPTIONS,
             "environment": {"python": platform.python_version(), "numpy": np.__version__,
-                            "highspy": getattr(highspy, "__version__", "unknown"), "markeropt": mo.__version__},
+                            "highspy": version("highspy"), "markeropt": mo.__version__},
             "instances": rows,
         }
         write_atomic(BASELINE, json.dumps(data, indent=2) + "\n")

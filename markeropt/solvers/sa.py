@@ -204,13 +204,16 @@ def anneal(sc: "Scenario", M: int, rng: np.random.Generator, *, stab: Stabber, m
             f, o = int(face[i]), moves.along(int(face[i]), float(offset[i]), float(u[4]))
         return i, f, o
 
+    unit = bool(np.all(w == 1.0))  # unit weights: count instead of summing (same value, faster)
+
     def delta(i, new):
         """Covered weight gained by moving marker i to see ``new``; leaves views as if i were removed."""
         old = seen[i]
         views[old] -= 1
-        loss = float(w[old][views[old] == 0].sum())  # poses only marker i saw
-        gain = float(w[new][views[new] == 0].sum())  # poses no other marker sees
-        return gain - loss
+        lost, won = views[old] == 0, views[new] == 0  # poses only marker i saw; poses no other marker sees
+        if unit:
+            return float(np.count_nonzero(won) - np.count_nonzero(lost))
+        return float(w[new][won].sum()) - float(w[old][lost].sum())
 
     # T0: a median worsening move of the random start is accepted with probability 1/2.
     probe = rng.random((200, 5))
