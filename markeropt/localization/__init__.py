@@ -1,0 +1,34 @@
+"""Localisation of the drone from the markers (paper §3.2, §4.2; SPEC §6).
+
+* :mod:`.models` — the constant-velocity and IMU process models and the pixel/bearing measurement
+  of one marker, as CasADi functions with CasADi Jacobians;
+* :mod:`.ekf` — :class:`ExtendedKalmanFilter` (filterpy's names, Joseph form, variable-size updates);
+* :mod:`.trajectory` — ground truth sampled from a scenario's ``[[trajectory]]`` tables;
+* :mod:`.simulate` — one Monte-Carlo flight with simulated measurements (SPEC §3 visibility);
+* :mod:`.study` — the paper's comparison of a given layout with random and evenly spaced ones.
+"""
+from .ekf import ExtendedKalmanFilter
+from .models import constant_velocity, imu_driven, marker_bearing, marker_pixel, white_acceleration_Q
+from .simulate import FilterSettings, Flight, fly, marker_set, visible_markers
+from .study import Study, even_layout, random_layout, run_study
+from .trajectory import GroundTruth, sample_trajectory
+
+__all__ = [
+    "ExtendedKalmanFilter",
+    "constant_velocity",
+    "imu_driven",
+    "marker_pixel",
+    "marker_bearing",
+    "white_acceleration_Q",
+    "FilterSettings",
+    "Flight",
+    "fly",
+    "marker_set",
+    "visible_markers",
+    "Study",
+    "run_study",
+    "random_layout",
+    "even_layout",
+    "GroundTruth",
+    "sample_trajectory",
+]

@@ -1,0 +1,255 @@
+"""The extended Kalman filter of the localisation system (paper eqs. 18–22), with filterpy's names.
+
+Predict (eqs. 18–19)::
+
+    x⁻ = f(x, u)
+    P⁻ = F P Fᵀ + G U Gᵀ + Q            F = ∂f/∂s, G = ∂f/∂u, U the input noise (IMU only)
+
+Update with the n markers in view (eqs. 20–22, n varies from step to step)::
+
+    y = z − h(x⁻)                        wrapped to (−π, π] for angular measurements
+    S = H P⁻ Hᵀ + R
+    K = P⁻ Hᵀ S⁻¹                        the paper's gain G_k (eq. 20)
+    x = x⁻ + K y                         (eq. 21)
+    P = (I − K H) P⁻ (I − K H)ᵀ + K R Kᵀ  Joseph form of eq. 22
+
+Each step is one fused CasADi Function (one per measurement count n, built on first use and cached)
+evaluated through preallocated buffers: no per-call conversion of arguments.
+"""
+from __future__ import annotations
+
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from .models import DIM_X, MeasurementModel, ProcessModel
+
+__all__ = ["ExtendedKalmanFilter"]
+
+
+class _Buffered:
+    """A CasADi Function bound once to numpy arrays: ``run()`` evaluates it in place.
+
+    ``args``/``res`` are flat arrays in CasADi's column-major layout; ``vin``/``vout`` are views of
+    them with the Function's shapes. ``share`` binds inputs to existing flat arrays instead.
+    """
+
+    def __init__(self, fn: ca.Function, share: dict | None = None):
+        share = share or {}
+        self.buf, self.run = fn.buffer()
+        self.args = [share.get(i, np.zeros(fn.nnz_in(i))) for i in range(fn.n_in())]
+        self.res = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
+        for i, a in enumerate(self.args):
+            self.buf.set_arg(i, memoryview(a))
+        for i, r in enumerate(self.res):
+            self.buf.set_res(i, memoryview(r))
+        self.vin = [_mat(a, *fn.size_in(i)) for i, a in enumerate(self.args)]
+        self.vout = [_mat(r, *fn.size_out(i)) for i, r in enumerate(self.res)]
+
+
+def _mat(flat: np.ndarray, rows: int, cols: int) -> np.ndarray:
+    """Column-major (CasADi's layout) view of a flat buffer."""
+    return flat.reshape(cols, rows).T
+
+
+def _compile(fn: ca.Function, jit: bool) -> ca.Function:
+    """``fn`` itself (CasADi's virtual machine) or a JIT-compiled copy (needs a C compiler)."""
+    if not jit:
+        return fn
+    opts = {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"]}}
+    return ca.Function(fn.name() + "_jit", fn.sx_in(), fn.call(fn.sx_in()), fn.name_in(), fn.name_out(), opts)
+
+
+@lru_cache(maxsize=None)
+def _predict_function(process: ProcessModel, jit: bool = False) -> ca.Function:
+    x, P = ca.SX.sym("x", DIM_X), ca.SX.sym("P", DIM_X, DIM_X)
+    u, Q, U = ca.SX.sym("u", process.n_u), ca.SX.sym("Q", DIM_X, DIM_X), ca.SX.sym("U", process.n_u, process.n_u)
+    F, G = process.F(x, u), process.G(x, u)
+    x_prior = process.f(x, u)  # eq. 18
+    P_prior = F @ P @ F.T + G @ U @ G.T + Q  # eq. 19, input noise mapped through G
+    return _compile(ca.Function("predict", [x, P, u, Q, U], [ca.densify(e) for e in (x_prior, P_prior)], ["x", "P", "u", "Q", "U"], ["x_prior", "P_prior"]), jit)
+
+
+@lru_cache(maxsize=None)
+def _update_function(meas: MeasurementModel, n: int, jit: bool = False) -> ca.Function:
+    x, P = ca.SX.sym("x", DIM_X), ca.SX.sym("P", DIM_X, DIM_X)
+    X, z, R = ca.SX.sym("X", 2, n), ca.SX.sym("z", n), ca.SX.sym("R", n, n)
+    hx = ca.vertcat(*[meas.h(x, X[:, i]) for i in range(n)])
+    H = ca.vertcat(*[meas.H(x, X[:, i]) for i in range(n)])
+    y = z - hx  # innovation
+    if meas.angular:
+        y = ca.atan2(ca.sin(y), ca.cos(y))  # an angle's residual lies in (−π, π]
+    PHT = P @ H.T
+    S = H @ PHT + R  # S = H P Hᵀ + R
+    W = ca.solve(S, ca.horzcat(PHT.T, y))  # one factorisation of S for the gain and the NIS
+    K = W[:, :DIM_X].T  # K = P Hᵀ S⁻¹ (eq. 20), S symmetric
+    x_post = x + K @ y  # eq. 21
+    IKH = ca.SX.eye(DIM_X) - K @ H
+    # Joseph form: stays symmetric positive semi-definite under rounding, and is valid for any gain.
+    P_post = IKH @ P @ IKH.T + K @ R @ K.T
+    nis = y.T @ W[:, DIM_X]  # normalised innovation squared yᵀ S⁻¹ y
+    return _compile(ca.Function(
+        f"update{n}", [x, P, X, z, R], [ca.densify(e) for e in (x_post, P_post, y, S, K, H, nis)],
+        ["x", "P", "X", "z", "R"], ["x_post", "P_post", "y", "S", "K", "H", "nis"],
+    ), jit)
+
+
+class ExtendedKalmanFilter:
+    """EKF over the state s = [x, y, vx, vy, ψ, ω] (eq. 23) with a measurement vector of varying size.
+
+    Parameters
+    ----------
+    process : ProcessModel
+        :func:`~markeropt.localization.models.constant_velocity` (the paper's) or
+        :func:`~markeropt.localization.models.imu_driven`.
+    measurement : MeasurementModel
+        :func:`~markeropt.localization.models.marker_pixel` (the paper's eq. 25) or ``marker_bearing``.
+    x : (6,) initial estimate.  P : (6, 6) its covariance (the paper's P0).
+    Q : (6, 6) process noise.  R : float, variance of one marker's measurement (the paper: 1 px²).
+    U : (n_u, n_u) input noise covariance (IMU model only).
+    fast : evaluate the fused CasADi steps through preallocated buffers (default); False runs the
+        same algebra in numpy around ordinary CasADi calls (the reference the tests compare against).
+    jit : compile the fused steps to machine code (CasADi JIT, needs a C compiler; about 1 s per
+        measurement count on first use), instead of CasADi's virtual machine.
+
+    Attributes
+    ----------
+    x : (6,) state estimate.  P : (6, 6) covariance.  Q, R, U as above.
+    x_prior, P_prior : after the last ``predict()``.  x_post, P_post : after the last ``update()``.
+    y : (n,) innovation, S : (n, n) its covariance, K : (6, n) gain, H : (n, 6) Jacobian, nis : yᵀS⁻¹y
+        — of the last update with n ≥ 1 markers.
+
+    Notes
+    -----
+    The prior and the posterior live in two buffers: ``predict`` reads the posterior and writes the
+    prior, ``update`` the reverse, so a step moves no data in Python. ``x`` and ``P`` are the
+    latest of the two (writable in place); ``x_prior`` and friends return copies.
+
+    References
+    ----------
+    R. Labbe, *Kalman and Bayesian Filters in Python* (filterpy), ch. 11. Y. Bar-Shalom, X. R. Li,
+    T. Kirubarajan, *Estimation with Applications to Tracking and Navigation*, Wiley 2001, §5.2.
+    """
+
+    def __init__(self, process: ProcessModel, measurement: MeasurementModel, x, P, Q, R: float = 1.0, U=None, *,
+                 fast: bool = True, jit: bool = False):
+        self.process, self.measurement, self.fast, self.jit = process, measurement, bool(fast), bool(jit)
+        n_u = process.n_u
+        self._predict = _Buffered(_predict_function(process, self.jit))
+        # prior (written by predict, read by update) and posterior (the reverse): flat, column-major
+        self._pre = self._predict.res[0], self._predict.res[1]
+        self._post = self._predict.args[0], self._predict.args[1]
+        self._latest = self._post
+        self.x, self.P, self.Q = x, P, Q
+        self.U = np.zeros((n_u, n_u)) if U is None else U
+        self._pre[0][:], self._pre[1][:] = self._post
+        self.R = float(R)
+        self._updates: dict[int, _Buffered] = {}
+        self._R_in: dict[int, float] = {}
+        self._last: _Buffered | None = None
+
+    # -------------------------------------------------------------------------- the state
+    x = property(lambda self: self._latest[0], lambda self, v: self._latest[0].__setitem__(slice(None), np.reshape(v, DIM_X)),
+                 doc="(6,) state estimate, the latest of prior and posterior (writable in place).")
+    P = property(lambda self: _mat(self._latest[1], DIM_X, DIM_X),
+                 lambda self, v: _mat(self._latest[1], DIM_X, DIM_X).__setitem__(slice(None), np.reshape(v, (DIM_X, DIM_X))),
+                 doc="(6, 6) state covariance (writable in place).")
+    Q = property(lambda self: self._predict.vin[3], lambda self, v: self._predict.vin[3].__setitem__(slice(None), v),
+                 doc="(6, 6) process noise.")
+    U = property(lambda self: self._predict.vin[4], lambda self, v: self._predict.vin[4].__setitem__(slice(None), v),
+                 doc="(n_u, n_u) input (IMU) noise covariance.")
+    x_prior = property(lambda self: self._pre[0].copy())
+    P_prior = property(lambda self: _mat(self._pre[1], DIM_X, DIM_X).copy())
+    x_post = property(lambda self: self._post[0].copy())
+    P_post = property(lambda self: _mat(self._post[1], DIM_X, DIM_X).copy())
+    y = property(lambda self: None if self._last is None else self._last.vout[2][:, 0].copy(), doc="(n,) last innovation.")
+    S = property(lambda self: None if self._last is None else self._last.vout[3].copy(), doc="(n, n) its covariance.")
+    K = property(lambda self: None if self._last is None else self._last.vout[4].copy(), doc="(6, n) last gain.")
+    H = property(lambda self: None if self._last is None else self._last.vout[5].copy(), doc="(n, 6) last Jacobian.")
+    nis = property(lambda self: float("nan") if self._last is None else float(self._last.res[6][0]),
+                   doc="normalised innovation squared yᵀ S⁻¹ y of the last update.")
+
+    def _from(self, src, dst) -> None:
+        """Make ``dst`` the latest state, copying ``src`` into it when it is not already there."""
+        if self._latest is not dst:
+            dst[0][:], dst[1][:] = src
+            self._latest = dst
+
+    # ------------------------------------------------------------------------------ predict
+    def predict(self, u=None) -> None:
+        """x⁻ = f(x, u), P⁻ = F P Fᵀ + G U Gᵀ + Q (eqs. 18–19). ``u`` is the IMU input, if any."""
+        self._from(self._pre, self._post)
+        b = self._predict
+        if u is not None:
+            b.args[2][:] = u
+        if self.fast:
+            b.run()
+        else:
+            self._predict_numpy(b)
+        self._latest = self._pre
+
+    def _predict_numpy(self, b: _Buffered) -> None:
+        x, P, u, Q, U = (v[:, 0] if i in (0, 2) else v for i, v in enumerate(b.vin))
+        F = np.array(self.process.F(x, u))
+        G = np.array(self.process.G(x, u)).reshape(DIM_X, self.process.n_u)
+        b.vout[0][:, 0] = np.array(self.process.f(x, u)).reshape(DIM_X)
+        b.vout[1][:] = F @ P @ F.T + G @ U @ G.T + Q
+
+    # ------------------------------------------------------------------------------- update
+    def _bound_update(self, n: int) -> _Buffered:
+        b = self._updates.get(n)
+        if b is None:
+            fn = _update_function(self.measurement, n, self.jit)
+            b = self._updates[n] = _Buffered(fn, share={0: self._pre[0], 1: self._pre[1]})
+            # ... and its outputs x, P are the posterior buffers
+            b.buf.set_res(0, memoryview(self._post[0]))
+            b.buf.set_res(1, memoryview(self._post[1]))
+            b.res[0], b.res[1] = self._post
+            b.vout[0], b.vout[1] = _mat(self._post[0], DIM_X, 1), _mat(self._post[1], DIM_X, DIM_X)
+        return b
+
+    def update(self, z, markers, R=None) -> None:
+        """Fuse the measurements ``z`` (n,) of the markers at world points ``markers`` (n, 2).
+
+        With n = 0 (no marker in view) the filter keeps its prediction. ``R`` overrides the
+        per-marker variance: a float, or an (n, n) matrix.
+        """
+        n = len(z)
+        if n == 0:
+            self._from(self._pre, self._post)
+            return
+        self._from(self._post, self._pre)
+        b = self._bound_update(n)
+        b.args[3][:] = z
+        b.vin[2][:] = np.reshape(markers, (n, 2)).T
+        r = self.R if R is None else R
+        if np.ndim(r) != 0:
+            b.vin[4][:] = r
+            self._R_in[n] = None
+        elif self._R_in.get(n) != r:
+            b.vin[4][:] = r * np.eye(n)
+            self._R_in[n] = r
+        if self.fast:
+            b.run()
+        else:
+            self._update_numpy(b)
+        self._last = b
+        self._latest = self._post
+
+    def _update_numpy(self, b: _Buffered) -> None:
+        meas = self.measurement
+        x, P, X, z, Rm = b.vin[0][:, 0], b.vin[1], b.vin[2], b.vin[3][:, 0], b.vin[4]
+        hx = np.array([float(meas.h(x, m)) for m in X.T])
+        H = np.vstack([np.array(meas.H(x, m)).reshape(1, DIM_X) for m in X.T])
+        y = z - hx  # y = z − h(x⁻)
+        if meas.angular:
+            y = np.arctan2(np.sin(y), np.cos(y))
+        PHT = P @ H.T
+        S = H @ PHT + Rm  # S = H P Hᵀ + R
+        K = np.linalg.solve(S, PHT.T).T  # K = P Hᵀ S⁻¹
+        IKH = np.eye(DIM_X) - K @ H
+        b.vout[0][:, 0] = x + K @ y
+        b.vout[1][:] = IKH @ P @ IKH.T + K @ Rm @ K.T  # Joseph form
+        b.vout[2][:, 0], b.vout[3][:], b.vout[4][:], b.vout[5][:] = y, S, K, H
+        b.res[6][0] = y @ np.linalg.solve(S, y)

@@ -1,0 +1,195 @@
+"""Process and measurement models of the localisation EKF as CasADi functions (paper §3.2, SPEC §6).
+
+State (eq. 23): s = [x, y, vx, vy, ψ, ω] of the camera in the world frame.
+
+* :func:`constant_velocity` — the paper's discrete constant-velocity model (eqs. 16, 18–19):
+  p' = p + v·Δt, v' = v, ψ' = ψ + ω·Δt, ω' = ω; no input.
+* :func:`imu_driven` — beyond the paper (its future work): body-frame acceleration a = (a_x, a_y)
+  and gyro rate g as inputs u = [a_x, a_y, g]:
+  p' = p + v·Δt + ½·Rot(ψ)·a·Δt², v' = v + Rot(ψ)·a·Δt, ψ' = ψ + g·Δt, ω' = g.
+* :func:`marker_pixel` — the measurement of one marker (eqs. 14, 24–25): its horizontal image
+  coordinate X = f·x_C/z_C, with z_C the depth along the optical axis, x_C the lateral offset (to
+  the right in the image) and f = (image_width/2)/tan(FOV/2) the paper's K·D.
+* :func:`marker_bearing` — the same marker as an angle atan2(x_C, z_C) [rad]; its innovation is an
+  angle and is wrapped to (−π, π].
+
+Every model carries its CasADi Jacobians (``F = ∂f/∂s``, ``G = ∂f/∂u``, ``H = ∂h/∂s``), computed by
+CasADi's algorithmic differentiation, never by hand.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+__all__ = [
+    "STATE",
+    "ProcessModel",
+    "MeasurementModel",
+    "constant_velocity",
+    "imu_driven",
+    "marker_pixel",
+    "marker_bearing",
+    "white_acceleration_Q",
+    "wrap_angle",
+]
+
+#: Names of the state components (eq. 23).
+STATE = ("x", "y", "vx", "vy", "psi", "omega")
+DIM_X = 6
+
+
+@dataclass(frozen=True, eq=False)
+class ProcessModel:
+    """s' = f(s, u) with its Jacobians, as CasADi Functions of (s, u) (eq. 16).
+
+    Attributes
+    ----------
+    f : Function (s[6], u[n_u]) -> s'[6].
+    F : Function (s, u) -> (6, 6), ∂f/∂s (eq. 19's F_k).
+    G : Function (s, u) -> (6, n_u), ∂f/∂u: maps input noise into the state.
+    dt : the sampling period Δt, s.
+    n_u : input size (0 for the constant-velocity model).
+    name : "constant_velocity" or "imu".
+    sym_s, sym_u, expr : the CasADi symbols and the expression of f (to build fused steps).
+    """
+
+    f: ca.Function
+    F: ca.Function
+    G: ca.Function
+    dt: float
+    n_u: int
+    name: str
+    sym_s: ca.SX
+    sym_u: ca.SX
+    expr: ca.SX
+
+
+@dataclass(frozen=True, eq=False)
+class MeasurementModel:
+    """z = h(s; X) of one marker at world point X = (x_W, y_W) (eqs. 24–25), and its Jacobian.
+
+    Attributes
+    ----------
+    h : Function (s[6], X[2]) -> scalar.
+    H : Function (s, X) -> (1, 6), ∂h/∂s.
+    angular : True when z is an angle: the innovation is wrapped to (−π, π].
+    name : "pixel" or "bearing"; unit : "px" or "rad".
+    sym_s, sym_m, expr : the CasADi symbols and expression of h.
+    """
+
+    h: ca.Function
+    H: ca.Function
+    angular: bool
+    name: str
+    unit: str
+    sym_s: ca.SX
+    sym_m: ca.SX
+    expr: ca.SX
+
+
+def _process(name: str, s: ca.SX, u: ca.SX, expr: ca.SX, dt: float) -> ProcessModel:
+    f = ca.Function("f", [s, u], [expr], ["s", "u"], ["s_next"])
+    F = ca.Function("F", [s, u], [ca.jacobian(expr, s)], ["s", "u"], ["F"])
+    G = ca.Function("G", [s, u], [ca.jacobian(expr, u)], ["s", "u"], ["G"])
+    return ProcessModel(f, F, G, float(dt), int(u.numel()), name, s, u, expr)
+
+
+@lru_cache(maxsize=None)  # one model object per setting: compiled steps are cached on it
+def constant_velocity(dt: float = 1.0) -> ProcessModel:
+    """The paper's discrete constant-velocity model (eqs. 16, 18–19), Δt = ``dt`` seconds."""
+    s = ca.SX.sym("s", DIM_X)
+    u = ca.SX.sym("u", 0)
+    x, y, vx, vy, psi, om = (s[i] for i in range(DIM_X))
+    expr = ca.vertcat(x + vx * dt, y + vy * dt, vx, vy, psi + om * dt, om)
+    return _process("constant_velocity", s, u, expr, dt)
+
+
+@lru_cache(maxsize=None)  # one model object per setting: compiled steps are cached on it
+def imu_driven(dt: float = 1.0) -> ProcessModel:
+    """IMU-driven prediction: body-frame acceleration and gyro rate as inputs (beyond the paper).
+
+    The inputs are the IMU's readings averaged over the step, the acceleration expressed in the
+    body frame at the start of the step; Rot(ψ) turns it into the world frame.
+    """
+    s = ca.SX.sym("s", DIM_X)
+    u = ca.SX.sym("u", 3)
+    x, y, vx, vy, psi, _ = (s[i] for i in range(DIM_X))
+    c, si = ca.cos(psi), ca.sin(psi)
+    awx = c * u[0] - si * u[1]  # Rot(ψ)·a
+    awy = si * u[0] + c * u[1]
+    expr = ca.vertcat(
+        x + vx * dt + 0.5 * awx * dt**2,
+        y + vy * dt + 0.5 * awy * dt**2,
+        vx + awx * dt,
+        vy + awy * dt,
+        psi + u[2] * dt,
+        u[2],
+    )
+    return _process("imu", s, u, expr, dt)
+
+
+def _camera_frame(s: ca.SX, m: ca.SX):
+    """(x_C, z_C) of world point m seen from state s (eq. 14 restricted to the horizontal plane).
+
+    The optical axis is (cos ψ, sin ψ); the image's x axis points to the camera's right,
+    (sin ψ, −cos ψ) in the world.
+    """
+    dx, dy = m[0] - s[0], m[1] - s[1]
+    c, si = ca.cos(s[4]), ca.sin(s[4])
+    z_c = c * dx + si * dy
+    x_c = si * dx - c * dy
+    return x_c, z_c
+
+
+def _measurement(name: str, unit: str, s, m, expr, angular: bool) -> MeasurementModel:
+    h = ca.Function("h", [s, m], [expr], ["s", "X"], ["z"])
+    H = ca.Function("H", [s, m], [ca.jacobian(expr, s)], ["s", "X"], ["H"])
+    return MeasurementModel(h, H, angular, name, unit, s, m, expr)
+
+
+@lru_cache(maxsize=None)  # one model object per setting: compiled steps are cached on it
+def marker_pixel(focal_px: float) -> MeasurementModel:
+    """Horizontal pixel coordinate of a marker centre, X_n = f·x_C/z_C (eq. 25), f = ``focal_px``.
+
+    The coordinate is measured from the image centre; with f = (width/2)/tan(FOV/2) a marker on
+    the edge of the field of view sits at ±width/2.
+    """
+    s, m = ca.SX.sym("s", DIM_X), ca.SX.sym("X", 2)
+    x_c, z_c = _camera_frame(s, m)
+    return _measurement("pixel", "px", s, m, focal_px * x_c / z_c, angular=False)
+
+
+@lru_cache(maxsize=None)  # one model object per setting: compiled steps are cached on it
+def marker_bearing() -> MeasurementModel:
+    """Bearing of a marker centre from the optical axis, atan2(x_C, z_C) in radians (wrapped innovation)."""
+    s, m = ca.SX.sym("s", DIM_X), ca.SX.sym("X", 2)
+    x_c, z_c = _camera_frame(s, m)
+    return _measurement("bearing", "rad", s, m, ca.atan2(x_c, z_c), angular=True)
+
+
+def white_acceleration_Q(dt: float, sigma_a: float, sigma_alpha: float) -> np.ndarray:
+    """Process noise Q of the constant-velocity model: piecewise-constant white acceleration.
+
+    Per axis (Bar-Shalom, Li & Kirubarajan 2001, §6.3.3), with acceleration std ``sigma_a``
+    [m/s²] for x, y and angular acceleration std ``sigma_alpha`` [rad/s²] for ψ::
+
+        Q_axis = σ² · [[Δt⁴/4, Δt³/2],
+                       [Δt³/2, Δt² ]]
+
+    arranged in the state order [x, y, vx, vy, ψ, ω].
+    """
+    q = np.array([[dt**4 / 4.0, dt**3 / 2.0], [dt**3 / 2.0, dt**2]])
+    Q = np.zeros((DIM_X, DIM_X))
+    for (i, j), sig in (((0, 2), sigma_a), ((1, 3), sigma_a), ((4, 5), sigma_alpha)):
+        idx = np.ix_([i, j], [i, j])
+        Q[idx] = sig**2 * q
+    return Q
+
+
+def wrap_angle(a):
+    """Angles wrapped to (−π, π] (numpy arrays or scalars)."""
+    return np.pi - np.mod(np.pi - np.asarray(a, dtype=float), 2.0 * math.pi)

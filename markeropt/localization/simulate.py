@@ -1,0 +1,194 @@
+"""Monte-Carlo flights: the EKF run along a ground-truth trajectory with simulated marker measurements.
+
+Per step k (paper §4.2, SPEC §6): the markers the true pose sees — by exactly the rules of SPEC §3,
+:func:`markeropt.visibility.sees` — each give one measurement z = h(s_k; X) + v, v ~ N(0, R) (R = 1 px²
+by default, eq. 25); the filter predicts (eqs. 18–19) and fuses them (eqs. 20–22). When no marker is
+in view it only predicts. The initial estimate is the true state plus an error drawn from P0.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from ..poses import Poses
+from ..visibility import sees
+from .ekf import ExtendedKalmanFilter
+from .models import constant_velocity, imu_driven, marker_bearing, marker_pixel, white_acceleration_Q, wrap_angle
+from .trajectory import GroundTruth
+
+if TYPE_CHECKING:
+    from ..scenario import Scenario
+
+__all__ = ["FilterSettings", "Flight", "MarkerSet", "marker_set", "visible_markers", "fly"]
+
+
+@dataclass(frozen=True)
+class FilterSettings:
+    """Everything the filter and the simulated sensors need (defaults: the paper's, SPEC §6).
+
+    Attributes
+    ----------
+    dt : sampling period Δt, s (paper: 1 s).
+    R_px2 : variance of one marker's pixel measurement (paper: 1 px²).
+    P0_diag : the paper's P0 = diag(0.04 m², 0.04 m², 0.02 (m/s)², 0.02 (m/s)², 1 deg², 0.25 (deg/s)²),
+        in those units.
+    sigma_a : std of the white acceleration in Q, m/s² (see docs/localization.md for the choice).
+    sigma_alpha_deg : std of the white angular acceleration in Q, deg/s².
+    imu : predict with body-frame acceleration and gyro rate as inputs (beyond the paper).
+    sigma_acc, sigma_gyro_deg : noise std of the step-averaged IMU readings, m/s² and deg/s.
+    imu_sigma_a, imu_sigma_alpha_deg : the (small) Q kept in IMU mode for what the input model misses.
+    measurement : "pixel" (eq. 25) or "bearing" (the same marker as an angle; R then in rad²).
+    lost_m : a flight has lost track once its position error exceeds this, m.
+    jit : compile the filter's steps to machine code (needs a C compiler).
+    """
+
+    dt: float = 1.0
+    R_px2: float = 1.0
+    P0_diag: tuple[float, ...] = (0.04, 0.04, 0.02, 0.02, 1.0, 0.25)
+    sigma_a: float = 0.25
+    sigma_alpha_deg: float = 10.0
+    imu: bool = False
+    sigma_acc: float = 0.05
+    sigma_gyro_deg: float = 0.5
+    imu_sigma_a: float = 0.1
+    imu_sigma_alpha_deg: float = 1.0
+    measurement: str = "pixel"
+    lost_m: float = 1.0
+    jit: bool = False
+
+    @property
+    def P0(self) -> np.ndarray:
+        """P0 in the state's units (degrees converted to radians)."""
+        d = np.array(self.P0_diag, dtype=float)
+        d[4:] *= (math.pi / 180.0) ** 2
+        return np.diag(d)
+
+    @property
+    def Q(self) -> np.ndarray:
+        if self.imu:
+            return white_acceleration_Q(self.dt, self.imu_sigma_a, math.radians(self.imu_sigma_alpha_deg))
+        return white_acceleration_Q(self.dt, self.sigma_a, math.radians(self.sigma_alpha_deg))
+
+    @property
+    def U(self) -> np.ndarray | None:
+        """Input noise covariance of the IMU readings (IMU mode), else None."""
+        return np.diag([self.sigma_acc**2, self.sigma_acc**2, math.radians(self.sigma_gyro_deg) ** 2]) if self.imu else None
+
+    def models(self, sc: "Scenario"):
+        process = imu_driven(self.dt) if self.imu else constant_velocity(self.dt)
+        meas = marker_pixel(sc.camera.focal_px) if self.measurement == "pixel" else marker_bearing()
+        return process, meas
+
+
+@dataclass(frozen=True, eq=False)
+class MarkerSet:
+    """Marker centres X (n, 2), unit normals (n, 2) and own walls (n,), as visibility needs them."""
+
+    xy: np.ndarray
+    normal: np.ndarray
+    wall: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.xy)
+
+
+def marker_set(sc: "Scenario", markers) -> MarkerSet:
+    """Markers given as :class:`~markeropt.layout.Marker` objects, layout dicts or (face, offset) pairs."""
+    from ..layout import resolve_markers
+
+    face, offset = resolve_markers(sc, markers)
+    faces = sc.faces
+    return MarkerSet(faces.point(face, offset).reshape(-1, 2), faces.normal[face].reshape(-1, 2), faces.wall[face])
+
+
+def visible_markers(sc: "Scenario", ms: MarkerSet, xy, yaw) -> np.ndarray:
+    """(N, n) bool: which markers each pose (xy[k], yaw[k]) sees, by the rules of SPEC §3 (``sees``)."""
+    if len(ms) == 0:
+        return np.zeros((len(yaw), 0), dtype=bool)
+    return sees(sc, ms.xy, ms.normal, ms.wall, poses=Poses.from_arrays(xy, yaw))
+
+
+@dataclass(frozen=True, eq=False)
+class Flight:
+    """One filter run along one trajectory.
+
+    Attributes
+    ----------
+    truth : GroundTruth.  x : (N, 6) estimates after each step's update.  P : (N, 6, 6) covariances.
+    n_seen : (N,) markers in view at each step.  nis : (N,) yᵀS⁻¹y, NaN when nothing was seen.
+    """
+
+    truth: GroundTruth
+    x: np.ndarray
+    P: np.ndarray
+    n_seen: np.ndarray
+    nis: np.ndarray
+
+    @property
+    def error(self) -> np.ndarray:
+        """(N, 6) estimate − truth, the yaw difference wrapped to (−π, π]."""
+        e = self.x - self.truth.s
+        e[:, 4] = wrap_angle(e[:, 4])
+        return e
+
+    @property
+    def position_error(self) -> np.ndarray:
+        """(N,) distance from the true to the estimated position, m (paper §4.2)."""
+        e = self.error
+        return np.hypot(e[:, 0], e[:, 1])
+
+    @property
+    def yaw_error_deg(self) -> np.ndarray:
+        """(N,) |estimated − true yaw|, wrapped, degrees."""
+        return np.degrees(np.abs(self.error[:, 4]))
+
+    @property
+    def nees(self) -> np.ndarray:
+        """(N,) normalised estimation error squared eᵀP⁻¹e (6 degrees of freedom)."""
+        e = self.error
+        try:
+            w = np.linalg.solve(self.P, e[..., None])[..., 0]
+        except np.linalg.LinAlgError:  # a filter that has lost track may end with a singular P
+            w = np.einsum("kij,kj->ki", np.linalg.pinv(self.P), e)
+        return np.einsum("ki,ki->k", e, w)
+
+
+def fly(sc: "Scenario", ms: MarkerSet, truth: GroundTruth, settings: FilterSettings, rng: np.random.Generator,
+        visible: np.ndarray | None = None) -> Flight:
+    """Run the EKF along ``truth`` with noisy measurements of the markers in view.
+
+    ``visible`` (N, n) may be passed when already computed (it depends on the layout and the
+    trajectory only, not on the noise). Random draws, in this order: the initial error, then per
+    step the IMU noise (IMU mode) and the measurement noise.
+    """
+    process, meas = settings.models(sc)
+    N = len(truth)
+    vis = visible_markers(sc, ms, truth.xy, truth.yaw) if visible is None else visible
+    P0 = settings.P0
+    x0 = truth.s[0] + np.linalg.cholesky(P0) @ rng.standard_normal(6)
+    R = settings.R_px2
+    ekf = ExtendedKalmanFilter(process, meas, x0, P0, settings.Q, R, settings.U, jit=settings.jit)
+    # noise-free measurements of every (step, marker) in view, with one vectorised CasADi call
+    k_idx, m_idx = np.nonzero(vis)
+    if len(k_idx):
+        h = np.asarray(meas.h.map(len(k_idx))(truth.s[k_idx].T, ms.xy[m_idx].T)).reshape(-1)
+    else:
+        h = np.empty(0)
+    ptr = np.searchsorted(k_idx, np.arange(N + 1))
+    U_chol = np.linalg.cholesky(settings.U) if settings.imu else None
+    xs, Ps = np.empty((N, 6)), np.empty((N, 6, 6))
+    n_seen, nis = np.diff(ptr), np.full(N, np.nan)
+    for k in range(N):
+        if k > 0:
+            u = truth.imu[k - 1] + U_chol @ rng.standard_normal(3) if U_chol is not None else None
+            ekf.predict(u)
+        a, b = ptr[k], ptr[k + 1]
+        z = h[a:b] + math.sqrt(R) * rng.standard_normal(b - a)
+        if b > a:
+            ekf.update(z, ms.xy[m_idx[a:b]])
+            nis[k] = ekf.nis
+        xs[k], Ps[k] = ekf.x, ekf.P
+    return Flight(truth, xs, Ps, n_seen, nis)

@@ -1,0 +1,225 @@
+"""The paper's flight study (§4.2, Figs. 10–13): a given layout against random and evenly spaced ones.
+
+For every trajectory of the scenario and every Monte-Carlo run, the EKF flies with
+
+* ``given`` — the layout under test (e.g. the certified MILP layout),
+* ``random`` — M slots drawn uniformly at random, a fresh layout every run (the paper's baseline),
+* ``even`` — M markers evenly spaced along the total length of the mountable faces (what a person
+  would do by hand),
+
+with the same noise draws for every layout in a run (common random numbers: differences between
+layouts are not noise). The numbers: mean position and yaw error with 95 % confidence intervals over
+runs, their variance, the fraction of steps with no marker in view, the fraction of flights that
+lose track, and NEES/NIS consistency.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+from scipy import stats
+
+from ..layout import Marker, marker_on_face
+from .simulate import FilterSettings, fly, marker_set, visible_markers
+from .trajectory import GroundTruth, sample_trajectory
+
+if TYPE_CHECKING:
+    from ..scenario import Scenario
+
+__all__ = ["random_layout", "even_layout", "LayoutRuns", "Study", "run_study"]
+
+
+def random_layout(sc: "Scenario", M: int, rng: np.random.Generator) -> list[Marker]:
+    """M distinct slots drawn uniformly at random (slots are ≥ slot spacing apart on a face)."""
+    slots = sc.slots
+    pick = np.sort(rng.choice(len(slots), size=M, replace=False))
+    return [marker_on_face(sc, int(slots.face[i]), float(slots.offset[i])) for i in pick]
+
+
+def even_layout(sc: "Scenario", M: int) -> list[Marker]:
+    """M markers evenly spaced along the total usable length of the mountable faces.
+
+    The faces' usable stretches [m, W − m] are laid end to end in face order; marker i sits at
+    (i + ½)·total/M along that line.
+    """
+    faces, m = sc.faces, sc.markers.edge_margin_m
+    usable = np.maximum(faces.length - 2.0 * m, 0.0)
+    ends = np.cumsum(usable)
+    at = (np.arange(M) + 0.5) * ends[-1] / M
+    f = np.searchsorted(ends, at, side="right").clip(0, len(faces) - 1)
+    offset = m + at - (ends[f] - usable[f])
+    return [marker_on_face(sc, int(fi), float(o)) for fi, o in zip(f, offset)]
+
+
+@dataclass(frozen=True, eq=False)
+class LayoutRuns:
+    """All flights of one layout: per trajectory, arrays of shape (runs, steps).
+
+    ``markers`` is the layout (for ``random``, the first run's, for drawing).
+    """
+
+    name: str
+    markers: tuple
+    position_error: list
+    yaw_error_deg: list
+    n_seen: list
+    nees: list
+    nis: list
+    lost_m: float
+
+    @property
+    def runs(self) -> int:
+        return self.position_error[0].shape[0]
+
+    def _per_run(self, arrays) -> np.ndarray:
+        return np.concatenate(arrays, axis=1).mean(axis=1)  # every step of every trajectory, per run
+
+    def summary(self) -> dict:
+        """The numbers of the study for this layout (keys of ``--json``), with 95 % intervals."""
+        runs = self.runs
+        pos, yaw = self._per_run(self.position_error), self._per_run(self.yaw_error_deg)
+        blind = self._per_run([n == 0 for n in self.n_seen])
+        lost_flights = np.stack([e.max(axis=1) > self.lost_m for e in self.position_error], axis=1)  # (runs, traj)
+        n_lost, n_flights = int(lost_flights.sum()), lost_flights.size
+        all_pos = np.concatenate(self.position_error, axis=1)
+        all_yaw = np.concatenate(self.yaw_error_deg, axis=1)
+        nees_ok, nis_ok = self.consistency()
+        return {
+            "mean_position_error_m": float(pos.mean()),
+            "mean_position_error_ci95_m": _t_interval(pos),
+            "median_position_error_m": float(np.median(all_pos)),
+            "position_error_var_m2": float(all_pos.var()),
+            "mean_yaw_error_deg": float(yaw.mean()),
+            "mean_yaw_error_ci95_deg": _t_interval(yaw),
+            "median_yaw_error_deg": float(np.median(all_yaw)),
+            "yaw_error_var_deg2": float(all_yaw.var()),
+            "blind_fraction": float(blind.mean()),
+            "blind_fraction_ci95": _t_interval(blind),
+            "lost_fraction": n_lost / n_flights,
+            "lost_fraction_ci95": _wilson(n_lost, n_flights),
+            "lost_threshold_m": self.lost_m,
+            "nees_in_band_fraction": nees_ok,
+            "nis_in_band_fraction": nis_ok,
+            "runs": runs,
+            "flights": n_flights,
+        }
+
+    def consistency(self, level: float = 0.95) -> tuple[float | None, float | None]:
+        """Share of steps whose run-averaged NEES / NIS lies inside its two-sided χ² band.
+
+        NEES (6 dof per run) counts the steps at which every run sees a marker; NIS (n dof per
+        run with n markers in view) the steps at which some run does. None when no step qualifies.
+        """
+        lo_q, hi_q = (1 - level) / 2, (1 + level) / 2
+        nees_in, nees_n, nis_in, nis_n = 0, 0, 0, 0
+        for nees, nis, n in zip(self.nees, self.nis, self.n_seen):
+            runs = nees.shape[0]
+            every = (n > 0).all(axis=0)
+            s = nees[:, every].sum(axis=0)
+            nees_in += int(((s >= stats.chi2.ppf(lo_q, 6 * runs)) & (s <= stats.chi2.ppf(hi_q, 6 * runs))).sum())
+            nees_n += int(every.sum())
+            dof = n.sum(axis=0)
+            some = dof > 0
+            s = np.nansum(nis, axis=0)[some]
+            d = dof[some]
+            nis_in += int(((s >= stats.chi2.ppf(lo_q, d)) & (s <= stats.chi2.ppf(hi_q, d))).sum())
+            nis_n += int(some.sum())
+        return (nees_in / nees_n if nees_n else None), (nis_in / nis_n if nis_n else None)
+
+    def mean_curves(self):
+        """Per step along the trajectories laid end to end: mean and std over runs of both errors."""
+        pos = np.concatenate(self.position_error, axis=1)
+        yaw = np.concatenate(self.yaw_error_deg, axis=1)
+        return pos.mean(axis=0), pos.std(axis=0), yaw.mean(axis=0), yaw.std(axis=0)
+
+
+def _t_interval(per_run: np.ndarray) -> list[float]:
+    n = len(per_run)
+    m = float(per_run.mean())
+    if n < 2:
+        return [m, m]
+    half = float(stats.t.ppf(0.975, n - 1) * per_run.std(ddof=1) / math.sqrt(n))
+    return [m - half, m + half]
+
+
+def _wilson(k: int, n: int, z: float = 1.959963984540054) -> list[float]:
+    """Wilson score interval of a proportion k/n."""
+    p = k / n
+    den = 1 + z**2 / n
+    c = (p + z**2 / (2 * n)) / den
+    half = z * math.sqrt(p * (1 - p) / n + z**2 / (4 * n**2)) / den
+    return [max(0.0, c - half), min(1.0, c + half)]
+
+
+@dataclass(frozen=True, eq=False)
+class Study:
+    """The result of :func:`run_study`: one :class:`LayoutRuns` per layout name, and the setup."""
+
+    scenario: str
+    M: int
+    truths: tuple
+    layouts: dict
+    settings: FilterSettings
+    seed: int
+    info: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        """The ``--json`` document: ``{"layouts": {NAME: {...}}}`` plus the setup."""
+        return {
+            "scenario": self.scenario,
+            "M": self.M,
+            "seed": self.seed,
+            "trajectories": [t.name for t in self.truths],
+            "settings": {k: getattr(self.settings, k) for k in self.settings.__dataclass_fields__},
+            "layouts": {name: lr.summary() for name, lr in self.layouts.items()},
+            **self.info,
+        }
+
+
+def run_study(sc: "Scenario", markers, *, runs: int = 50, seed: int = 0, settings: FilterSettings | None = None,
+              truths: list[GroundTruth] | None = None, layouts=("given", "random", "even")) -> Study:
+    """Fly every trajectory ``runs`` times with the given, random and even layouts of M = len(markers).
+
+    Seeds: run r draws its noise from ``default_rng([seed, r, trajectory])`` for every layout; the
+    random layout of run r from ``default_rng([seed, r, 2**31 - 1])``.
+    """
+    from ..errors import MarkeroptError
+
+    settings = settings or FilterSettings()
+    if truths is None:
+        if not sc.trajectories:
+            raise MarkeroptError("the scenario has no [[trajectory]] table to fly", path=sc.source, key="trajectory")
+        truths = [sample_trajectory(tr, settings.dt) for tr in sc.trajectories]
+    given = list(markers)
+    M = len(given)
+    fixed = {"given": given, "even": even_layout(sc, M) if M else []}
+    out = {}
+    for name in layouts:
+        acc = {k: [[] for _ in truths] for k in ("pos", "yaw", "n", "nees", "nis")}
+        first = None
+        vis_fixed = None
+        for r in range(runs):
+            if name == "random":
+                lay = random_layout(sc, M, np.random.default_rng([seed, r, 2**31 - 1]))
+                vis = None
+            else:
+                lay = fixed[name]
+            ms = marker_set(sc, lay)
+            if first is None:
+                first = tuple(lay)
+            if name != "random" and vis_fixed is None:
+                vis_fixed = [visible_markers(sc, ms, t.xy, t.yaw) for t in truths]  # fixed layout: once
+            for j, truth in enumerate(truths):
+                vis = vis_fixed[j] if name != "random" else visible_markers(sc, ms, truth.xy, truth.yaw)
+                f = fly(sc, ms, truth, settings, np.random.default_rng([seed, r, j]), visible=vis)
+                acc["pos"][j].append(f.position_error)
+                acc["yaw"][j].append(f.yaw_error_deg)
+                acc["n"][j].append(f.n_seen)
+                with np.errstate(all="ignore"):
+                    acc["nees"][j].append(f.nees)
+                acc["nis"][j].append(f.nis)
+        stack = {k: [np.array(v) for v in lists] for k, lists in acc.items()}
+        out[name] = LayoutRuns(name, first if first is not None else (), stack["pos"], stack["yaw"], stack["n"], stack["nees"], stack["nis"], settings.lost_m)
+    return Study(sc.name, M, tuple(truths), out, settings, seed)

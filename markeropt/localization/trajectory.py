@@ -1,0 +1,158 @@
+"""Ground truth of a flight: a scenario's ``[[trajectory]]`` sampled every Δt (paper §4.2).
+
+The drone flies the waypoints in order at constant speed, each corner rounded by a circular arc
+(radius 1 m by default, less where segments are short). Where the camera looks (``Trajectory.yaw``):
+
+* ``"tangent"`` — along the direction of flight (turning with the arcs; ``yaw_rate_deg_s`` unused).
+* ``"fixed"`` — always ``yaw_deg``.
+* ``"rotate"`` — ``yaw_deg`` at the start, turning at ``yaw_rate_deg_s`` (counter-clockwise > 0).
+
+Yaw is continuous (not wrapped), as the filter's state is.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from ..scenario import Trajectory
+
+__all__ = ["GroundTruth", "sample_trajectory", "flown_path", "path_points"]
+
+
+@dataclass(frozen=True, eq=False)
+class GroundTruth:
+    """The true states of one flight at t_k = k·Δt.
+
+    Attributes
+    ----------
+    name : the trajectory's name.
+    t : (N,) times, s.
+    s : (N, 6) true states [x, y, vx, vy, ψ, ω] (eq. 23).
+    imu : (N−1, 3) noise-free IMU inputs of each step k → k+1: the mean acceleration over the step
+        in the body frame at t_k, and the mean yaw rate (what ``imu_driven`` expects).
+    """
+
+    name: str
+    t: np.ndarray
+    s: np.ndarray
+    imu: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    @property
+    def xy(self) -> np.ndarray:
+        return self.s[:, :2]
+
+    @property
+    def yaw(self) -> np.ndarray:
+        return self.s[:, 4]
+
+
+def _wrap(a):
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def _pieces(wp: np.ndarray, radius: float):
+    """The flown path: straight pieces joined by circular arcs of radius ≤ ``radius`` at the waypoints.
+
+    Returns rows (kind, length, start point, start heading, turn sign, arc radius); kind 0 = line,
+    1 = arc. An arc's tangent length r·tan(|θ|/2) is capped at half of each adjacent segment.
+    """
+    d = np.diff(wp, axis=0)
+    L = np.hypot(*d.T)
+    keep = L > 1e-12  # a repeated waypoint is no segment
+    d, L = d[keep], L[keep]
+    pts = np.vstack([wp[:1], wp[1:][keep]])
+    u = d / L[:, None]
+    head = np.arctan2(u[:, 1], u[:, 0])
+    turn = _wrap(np.diff(head))  # θ at each interior waypoint
+    cut = np.zeros(len(turn))
+    r_eff = np.zeros(len(turn))
+    for i, th in enumerate(turn):
+        if abs(th) > 1e-9 and radius > 0:
+            cut[i] = min(radius * math.tan(abs(th) / 2.0), L[i] / 2.0, L[i + 1] / 2.0)
+            r_eff[i] = cut[i] / math.tan(abs(th) / 2.0)
+    pieces, h = [], head[0]
+    for i in range(len(L)):
+        a = pts[i] + (cut[i - 1] if i > 0 else 0.0) * u[i]
+        length = L[i] - (cut[i - 1] if i > 0 else 0.0) - (cut[i] if i < len(turn) else 0.0)
+        pieces.append((0, length, a, h, 0.0, 0.0))
+        if i < len(turn) and r_eff[i] > 0:
+            pieces.append((1, r_eff[i] * abs(turn[i]), a + length * u[i], h, math.copysign(1.0, turn[i]), r_eff[i]))
+        if i < len(turn):
+            h = h + turn[i]  # headings accumulate: yaw stays continuous
+    return pieces
+
+
+def _fly_path(pieces, sigma):
+    """Position, unit velocity direction, heading and turn rate per unit length at arc lengths ``sigma``."""
+    lengths = np.array([p[1] for p in pieces])
+    s0 = np.concatenate([[0.0], np.cumsum(lengths)])
+    idx = np.clip(np.searchsorted(s0, sigma, side="right") - 1, 0, len(pieces) - 1)
+    xy, head, curv = np.empty((len(sigma), 2)), np.empty(len(sigma)), np.zeros(len(sigma))
+    for i, (kind, _, a, h0, sign, r) in enumerate(pieces):  # pieces are few; samples are vectorised
+        on = idx == i
+        ds = sigma[on] - s0[i]
+        if kind == 0:
+            head[on] = h0
+            xy[on] = a + ds[:, None] * np.array([math.cos(h0), math.sin(h0)])
+        else:
+            h = h0 + sign * ds / r
+            centre = a + sign * r * np.array([-math.sin(h0), math.cos(h0)])
+            head[on] = h
+            xy[on] = centre + sign * r * np.column_stack([np.sin(h), -np.cos(h)])
+            curv[on] = sign / r
+    return xy, np.column_stack([np.cos(head), np.sin(head)]), head, curv
+
+
+def sample_trajectory(tr: "Trajectory", dt: float = 1.0, corner_radius_m: float = 1.0) -> GroundTruth:
+    """Sample ``tr`` every ``dt`` seconds from its first waypoint to its last (inclusive when it
+    falls on the grid): positions, velocities, yaw and yaw rate, and the IMU inputs between samples.
+
+    The drone flies at constant speed along the waypoints' polyline with each corner rounded by
+    an arc of radius ``corner_radius_m`` (less where the segments are short): a drone does not
+    turn on the spot at speed, and the velocity then changes smoothly.
+    """
+    wp = np.asarray(tr.waypoints, dtype=float)
+    pieces = _pieces(wp, corner_radius_m)
+    v = float(tr.speed_m_s)
+    T = sum(p[1] for p in pieces) / v
+    t = dt * np.arange(int(math.floor(T / dt + 1e-9)) + 1)
+    xy, direction, head, curv = _fly_path(pieces, v * t)
+    vel = v * direction
+    if tr.yaw == "tangent":
+        yaw, omega = head, v * curv
+    elif tr.yaw == "fixed":
+        yaw, omega = np.full(len(t), math.radians(tr.yaw_deg)), np.zeros(len(t))
+    else:  # "rotate"
+        rate = math.radians(tr.yaw_rate_deg_s)
+        yaw, omega = math.radians(tr.yaw_deg) + rate * t, np.full(len(t), rate)
+    s = np.column_stack([xy, vel, yaw, omega])
+    # IMU inputs of step k: mean world acceleration turned into the body frame at t_k, mean yaw rate
+    acc = np.diff(vel, axis=0) / dt
+    c, sn = np.cos(yaw[:-1]), np.sin(yaw[:-1])
+    body = np.column_stack([c * acc[:, 0] + sn * acc[:, 1], -sn * acc[:, 0] + c * acc[:, 1]])
+    imu = np.column_stack([body, np.diff(yaw) / dt])
+    return GroundTruth(tr.name, t, s, imu)
+
+
+def flown_path(tr: "Trajectory", corner_radius_m: float = 1.0, step: float = 0.05) -> np.ndarray:
+    """Points every ``step`` metres along the path actually flown (corners rounded)."""
+    pieces = _pieces(np.asarray(tr.waypoints, dtype=float), corner_radius_m)
+    total = sum(p[1] for p in pieces)
+    return _fly_path(pieces, np.linspace(0.0, total, max(2, int(math.ceil(total / step)) + 1)))[0]
+
+
+def path_points(tr: "Trajectory", step: float = 0.05) -> np.ndarray:
+    """Points every ``step`` metres along the trajectory's polyline (to check it stays in free space)."""
+    wp = np.asarray(tr.waypoints, dtype=float)
+    out = [wp[:1]]
+    for a, b in zip(wp[:-1], wp[1:]):
+        n = max(1, int(math.ceil(np.hypot(*(b - a)) / step)))
+        out.append(a + np.linspace(0.0, 1.0, n + 1)[1:, None] * (b - a))
+    return np.vstack(out)
