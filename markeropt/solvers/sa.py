@@ -105,7 +105,7 @@ class AnnealRun:
     iterations: int  # iterations done (fewer than asked when the time limit struck)
     accepted: int
     infeasible: int  # proposals rejected for the minimum separation
-    seed: int
+    run: int  # index of the run among the restarts
 
 
 class _Moves:
@@ -116,8 +116,9 @@ class _Moves:
         self.m = sc.markers.edge_margin_m
         self.sep = sc.markers.min_separation_m
         self.length = faces.length
-        self.lo = np.full(len(faces), self.m)
-        self.hi = faces.length - self.m
+        short = faces.length < 2 * self.m  # within TOL of 2m (shorter faces do not exist): one position, W/2
+        self.lo = np.where(short, faces.length / 2, self.m)
+        self.hi = np.where(short, faces.length / 2, faces.length - self.m)
         span = np.maximum(self.hi - self.lo, 0.0)
         self.slots = positions == "slots"
         if self.slots:
@@ -185,8 +186,12 @@ def _initial(moves: _Moves, M: int, rng: np.random.Generator) -> tuple[np.ndarra
 
 
 def anneal(sc: "Scenario", M: int, rng: np.random.Generator, *, stab: Stabber, moves: _Moves, iterations: int,
-           schedule: str, jump: float = 0.2, deadline: float = math.inf, seed: int = 0) -> AnnealRun:
-    """One annealing run of ``iterations`` Metropolis steps from a random layout (see module docs)."""
+           schedule: str, jump: float = 0.2, deadline: float = math.inf, run: int = 0) -> AnnealRun:
+    """One annealing run of ``iterations`` Metropolis steps from a random layout (see module docs).
+
+    ``stab`` answers which poses see a position, ``moves`` proposes positions; ``jump`` is the share of
+    jumps among the moves; the run stops early after ``deadline`` (a ``time.perf_counter()`` value).
+    """
     w = sc.poses.weight
     total = float(w.sum())
     face, offset = _initial(moves, M, rng)
@@ -259,7 +264,7 @@ def anneal(sc: "Scenario", M: int, rng: np.random.Generator, *, stab: Stabber, m
         t += n
         if time.perf_counter() > deadline:
             break
-    return AnnealRun(best_face, best_offset, best, T0, t, accepted, infeasible, seed)
+    return AnnealRun(best_face, best_offset, best, T0, t, accepted, infeasible, run)
 
 
 def simulated_annealing(
@@ -290,6 +295,12 @@ def simulated_annealing(
         so that a repeated call returns the same layout.
     time_limit : seconds for all runs together; runs stop early when it strikes.
     progress : called after each run with {"restart", "covered_weight", "best", "time"}.
+
+    Notes
+    -----
+    Cost O(restarts · iterations · (log n + w)) after the interval kernel, n the intervals of a face
+    and w the stabbing window (at most n); memory O(K + n). No guarantee: the logarithmic schedule
+    converges to a global optimum only as the number of steps grows without bound.
     """
     _check(restarts, "restarts", int, 1)
     iterations = default_iterations(M, iterations)
@@ -310,7 +321,7 @@ def simulated_annealing(
     runs: list[AnnealRun] = []
     for r, child in enumerate(seq.spawn(int(restarts))):
         run = anneal(sc, M, np.random.default_rng(child), stab=stab, moves=moves, iterations=int(iterations),
-                     schedule=schedule, jump=float(jump), deadline=deadline, seed=r)
+                     schedule=schedule, jump=float(jump), deadline=deadline, run=r)
         runs.append(run)
         if progress is not None:
             progress({"restart": r, "covered_weight": run.covered_weight,
@@ -376,7 +387,7 @@ def solve_sa(sc: "Scenario", M: int, *, time_limit=None, threads=None, seed=None
             "positions": positions,
             "iterations": [r.iterations for r in runs],
             "run_coverage": [r.covered_weight / ev.total_weight for r in runs],
-            "best_run": best.seed,
+            "best_run": best.run,
             "T0": [r.T0 for r in runs],
             "accepted": [r.accepted for r in runs],
             "infeasible": [r.infeasible for r in runs],
