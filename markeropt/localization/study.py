@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy import stats
 
-from ..layout import Marker, marker_on_face
+from ..layout import Marker, marker_on_face, resolve_markers
 from .simulate import FilterSettings, fly, marker_set, visible_markers
 from .trajectory import GroundTruth, sample_trajectory
 
@@ -192,7 +192,8 @@ def run_study(sc: "Scenario", markers, *, runs: int = 50, seed: int = 0, setting
         if not sc.trajectories:
             raise MarkeroptError("the scenario has no [[trajectory]] table to fly", path=sc.source, key="trajectory")
         truths = [sample_trajectory(tr, settings.dt) for tr in sc.trajectories]
-    given = list(markers)
+    face, offset = resolve_markers(sc, list(markers))  # Marker objects, layout dicts or (face, offset)
+    given = [marker_on_face(sc, int(f), float(o)) for f, o in zip(face, offset)]
     M = len(given)
     fixed = {"given": given, "even": even_layout(sc, M) if M else []}
     out = {}

@@ -1,0 +1,77 @@
+"""``markeropt simulate``: fly the scenario's trajectories with a layout, random and even layouts."""
+from __future__ import annotations
+
+import json
+import sys
+
+__all__ = ["register", "cmd_simulate"]
+
+EPILOG = """example:
+  markeropt solve models/room1.toml -M 10 --json layout.json
+  markeropt simulate models/room1.toml --layout layout.json --runs 100 --json flights.json --plot flights.png
+
+--json writes {"layouts": {"given"|"random"|"even": {"mean_position_error_m", "mean_yaw_error_deg",
+"blind_fraction", "lost_fraction", "runs", ... confidence intervals ...}}}."""
+
+
+def register(subparsers) -> None:
+    s = subparsers.add_parser(
+        "simulate", help="EKF flights with a layout vs random and even layouts",
+        description="Fly every [[trajectory]] of the scenario with the EKF (paper §4.2): the --layout markers, "
+                    "random layouts of the same M and evenly spaced markers, over Monte-Carlo noise seeds.",
+        epilog=EPILOG, formatter_class=__import__("argparse").RawDescriptionHelpFormatter,
+    )
+    s.add_argument("scenario")
+    s.add_argument("--layout", required=True, metavar="JSON", help="layout file (markeropt solve --json)")
+    s.add_argument("--runs", type=int, default=50, help="Monte-Carlo runs per layout (default 50)")
+    s.add_argument("--seed", type=int, default=0, help="seed of noise and random layouts (default 0)")
+    s.add_argument("--imu", action="store_true", help="predict with IMU acceleration and gyro inputs (beyond the paper)")
+    s.add_argument("--lost-m", type=float, default=1.0, metavar="M", help="position error at which a flight has lost track (default 1 m)")
+    s.add_argument("--json", metavar="FILE", help="write the numbers as JSON")
+    s.add_argument("--plot", metavar="PNG", help="draw trajectories, layouts and errors")
+    s.set_defaults(func=cmd_simulate)
+
+
+def cmd_simulate(args) -> int:
+    from ..cli import EXIT_OK, _out_path, _write_json
+    from ..errors import MarkeroptError
+    from ..layout import read_layout, resolve_markers
+    from ..scenario_file import load_scenario
+    from .simulate import FilterSettings
+    from .study import run_study
+
+    json_path = _out_path(args.json, "--json")
+    plot_path = _out_path(args.plot, "--plot")
+    if args.runs < 1:
+        raise MarkeroptError(f"must be a whole number ≥ 1, not {args.runs}", key="--runs")
+    if not args.lost_m > 0:
+        raise MarkeroptError(f"must be > 0, not {args.lost_m}", key="--lost-m")
+    sc = load_scenario(args.scenario)
+    markers = read_layout(args.layout)
+    resolve_markers(sc, markers, where=args.layout)  # errors name the layout file
+    if not markers:
+        raise MarkeroptError("the layout has no marker", path=args.layout, key="markers")
+    if not sc.trajectories:
+        raise MarkeroptError("the scenario has no [[trajectory]] table to fly", path=sc.source, key="trajectory")
+    settings = FilterSettings(imu=args.imu, lost_m=args.lost_m)
+    if not args.quiet:
+        print(f"markeropt: {len(sc.trajectories)} trajectories × {args.runs} runs × 3 layouts, M = {len(markers)}", file=sys.stderr)
+    study = run_study(sc, markers, runs=args.runs, seed=args.seed, settings=settings)
+    doc = study.to_dict()
+    doc["layout_file"] = str(args.layout)
+    if json_path:
+        _write_json(json_path, json.dumps(doc, indent=2))
+    if plot_path:
+        from ..plotting import save_figure
+        from .figures import plot_study
+
+        save_figure(plot_study(sc, study), plot_path)
+    mode = "IMU-driven prediction" if args.imu else "constant-velocity model (paper)"
+    print(f"{sc.name}: M = {len(markers)}, {args.runs} runs, {mode}, lost = position error > {args.lost_m:g} m")
+    print(f"  {'layout':<7} {'pos. error m (95% CI)':>24} {'median':>7} {'yaw error ° (95% CI)':>24} {'blind':>6} {'lost':>6}")
+    for name, s in doc["layouts"].items():
+        lo, hi = s["mean_position_error_ci95_m"]
+        ylo, yhi = s["mean_yaw_error_ci95_deg"]
+        print(f"  {name:<7} {s['mean_position_error_m']:9.3g} [{lo:.3g}, {hi:.3g}]".ljust(34) + f" {s['median_position_error_m']:7.3f}"
+              f" {s['mean_yaw_error_deg']:9.3g} [{ylo:.3g}, {yhi:.3g}]".ljust(26) + f" {s['blind_fraction']:6.3f} {s['lost_fraction']:6.3f}")
+    return EXIT_OK

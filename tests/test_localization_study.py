@@ -1,0 +1,141 @@
+"""Trajectories, simulated flights, the layout study and ``markeropt simulate``."""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import markeropt as mo
+from markeropt.cli import main
+from markeropt.localization import FilterSettings, even_layout, fly, marker_set, random_layout, run_study, sample_trajectory
+from markeropt.localization.trajectory import flown_path
+from markeropt.poses import Poses, free_space_mask
+from markeropt.scenario import Trajectory
+
+MODELS = Path(__file__).resolve().parents[1] / "models"
+
+
+@pytest.fixture(scope="module")
+def room1():
+    return mo.load_scenario(MODELS / "room1.toml")
+
+
+@pytest.mark.parametrize("room", ["room1", "room2"])
+def test_five_trajectories_per_room_fly_in_free_space(room):
+    sc = mo.load_scenario(MODELS / f"{room}.toml")
+    assert len(sc.trajectories) == 5
+    for tr in sc.trajectories:
+        assert free_space_mask(sc, np.asarray(tr.waypoints), 0.3).all(), tr.name
+        assert free_space_mask(sc, flown_path(tr, step=0.02), 0.3 - 1e-6).all(), tr.name
+
+
+def test_sampled_truth_is_consistent():
+    """Constant speed along the path, velocity = derivative of position, yaw rules as documented."""
+    tr = Trajectory("L", ((0.0, 0.0), (4.0, 0.0), (4.0, 3.0)), speed_m_s=0.5, yaw="tangent")
+    g = sample_trajectory(tr, dt=0.1, corner_radius_m=1.0)
+    speed = np.hypot(g.s[:, 2], g.s[:, 3])
+    np.testing.assert_allclose(speed, 0.5, atol=1e-12)
+    # position differences match the velocity (midpoint rule, smooth path)
+    mid = 0.5 * (g.s[1:, 2:4] + g.s[:-1, 2:4])
+    np.testing.assert_allclose(np.diff(g.xy, axis=0) / 0.1, mid, atol=5e-3)
+    # no velocity jump at the corner: |Δv| per step is at most the arc's v²/r·Δt
+    assert np.abs(np.diff(g.s[:, 2:4], axis=0)).max() <= 0.5**2 / 1.0 * 0.1 + 1e-12
+    np.testing.assert_allclose(g.yaw, np.arctan2(g.s[:, 3], g.s[:, 2]), atol=1e-12)  # tangent
+    # the corner arc: path length 4 + 3 − 2 + π/2 (radius 1, a quarter circle replaces 2 m of legs)
+    assert g.t[-1] == pytest.approx(math.floor((5 + math.pi / 2) / 0.5 / 0.1 + 1e-9) * 0.1)
+    rot = sample_trajectory(Trajectory("r", ((0, 0), (3, 0)), yaw="rotate", yaw_deg=30, yaw_rate_deg_s=-10), dt=1.0)
+    np.testing.assert_allclose(np.degrees(rot.yaw), 30 - 10 * rot.t)
+    np.testing.assert_allclose(np.degrees(rot.s[:, 5]), -10)
+
+
+def test_measurements_follow_the_spec_visibility_rules(room1):
+    """The markers a flight measures are exactly those ``sees()`` says the true pose sees."""
+    res = mo.solve_placement(room1, 6, method="greedy")
+    ms = marker_set(room1, res.markers)
+    g = sample_trajectory(room1.trajectories[1])
+    f = fly(room1, ms, g, FilterSettings(), np.random.default_rng(0))
+    seen = mo.sees(room1, ms.xy, ms.normal, ms.wall, poses=Poses.from_arrays(g.xy, g.yaw))
+    np.testing.assert_array_equal(f.n_seen, seen.sum(axis=1))
+    assert np.all(np.isnan(f.nis[f.n_seen == 0])) and np.all(np.isfinite(f.nis[f.n_seen > 0]))
+
+
+def test_even_layout_spaces_markers_evenly_along_the_mountable_faces(room1):
+    M = 12
+    lay = even_layout(room1, M)
+    faces, m = room1.faces, room1.markers.edge_margin_m
+    usable = faces.length - 2 * m
+    starts = np.concatenate([[0.0], np.cumsum(usable)[:-1]])
+    f_idx = [faces.index(mk.wall, mk.face) for mk in lay]
+    pos = np.array([starts[f] + mk.offset_m - m for f, mk in zip(f_idx, lay)])
+    np.testing.assert_allclose(np.diff(pos), usable.sum() / M, atol=1e-9)
+    assert all(m - 1e-12 <= mk.offset_m <= faces.length[f] - m + 1e-12 for f, mk in zip(f_idx, lay))
+
+
+def test_random_layout_is_seeded_and_uses_distinct_slots(room1):
+    a = random_layout(room1, 10, np.random.default_rng(3))
+    b = random_layout(room1, 10, np.random.default_rng(3))
+    c = random_layout(room1, 10, np.random.default_rng(4))
+    assert a == b and a != c
+    assert len({(mk.wall, mk.face, mk.offset_m) for mk in a}) == 10
+
+
+def test_seeded_study_repeats_exactly(room1):
+    res = mo.solve_placement(room1, 5, method="greedy")
+    settings = FilterSettings()
+    truths = [sample_trajectory(t) for t in room1.trajectories[:2]]
+    one = run_study(room1, res.markers, runs=3, seed=11, settings=settings, truths=truths).to_dict()
+    two = run_study(room1, res.markers, runs=3, seed=11, settings=settings, truths=truths).to_dict()
+    other = run_study(room1, res.markers, runs=3, seed=12, settings=settings, truths=truths).to_dict()
+    assert json.dumps(one) == json.dumps(two)
+    assert one["layouts"]["given"]["mean_position_error_m"] != other["layouts"]["given"]["mean_position_error_m"]
+    # the fixed layouts do not depend on the seed: their blind fraction is a property of the layout
+    assert one["layouts"]["given"]["blind_fraction"] == other["layouts"]["given"]["blind_fraction"]
+
+
+def test_blind_fraction_is_the_share_of_steps_without_a_marker(room1):
+    res = mo.solve_placement(room1, 4, method="greedy")
+    truths = [sample_trajectory(t) for t in room1.trajectories]
+    st = run_study(room1, res.markers, runs=1, truths=truths, layouts=("given",))
+    ms = marker_set(room1, res.markers)
+    xy = np.vstack([t.xy for t in truths])
+    yaw = np.concatenate([t.yaw for t in truths])
+    blind = ~mo.sees(room1, ms.xy, ms.normal, ms.wall, poses=Poses.from_arrays(xy, yaw)).any(axis=1)
+    assert st.layouts["given"].summary()["blind_fraction"] == pytest.approx(blind.mean())
+
+
+def test_cli_simulate_writes_the_documented_json(tmp_path):
+    layout = tmp_path / "layout.json"
+    assert main(["-q", "solve", str(MODELS / "room1.toml"), "-M", "6", "--method", "greedy", "--json", str(layout)]) == 0
+    out, fig = tmp_path / "flights.json", tmp_path / "flights.png"
+    rc = main(["-q", "simulate", str(MODELS / "room1.toml"), "--layout", str(layout), "--runs", "2", "--seed", "5",
+               "--json", str(out), "--plot", str(fig)])
+    assert rc == 0
+    doc = json.loads(out.read_text())
+    assert set(doc["layouts"]) == {"given", "random", "even"}
+    for s in doc["layouts"].values():
+        assert {"mean_position_error_m", "mean_yaw_error_deg", "blind_fraction", "lost_fraction", "runs"} <= set(s)
+        assert s["runs"] == 2 and 0 <= s["blind_fraction"] <= 1 and 0 <= s["lost_fraction"] <= 1
+        lo, hi = s["mean_position_error_ci95_m"]
+        assert lo <= s["mean_position_error_m"] <= hi
+    assert fig.stat().st_size > 10_000
+
+
+def test_cli_simulate_bad_inputs_exit_2(tmp_path, capsys):
+    scen = str(MODELS / "room1.toml")
+    assert main(["simulate", scen, "--layout", str(tmp_path / "missing.json")]) == 2
+    assert "missing.json: file does not exist" in capsys.readouterr().err
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"markers": [{"wall": 99, "face": "left", "offset_m": 1.0}]}))
+    assert main(["simulate", scen, "--layout", str(bad)]) == 2
+    assert "markers[0].wall" in capsys.readouterr().err
+    ok = tmp_path / "ok.json"
+    ok.write_text(json.dumps({"markers": [{"wall": 0, "face": "left", "offset_m": 1.0}]}))
+    assert main(["simulate", scen, "--layout", str(ok), "--runs", "0"]) == 2
+    assert "--runs" in capsys.readouterr().err
+    bare = tmp_path / "bare.toml"
+    bare.write_text('[[boundary]]\npoints = [[0, 0], [4, 0], [4, 3], [0, 3]]\n')
+    assert main(["simulate", str(bare), "--layout", str(ok)]) == 2
+    assert "trajectory" in capsys.readouterr().err
