@@ -170,6 +170,14 @@ class ExtendedKalmanFilter:
     nis = property(lambda self: float("nan") if self._last is None else float(self._last.res[6][0]),
                    doc="normalised innovation squared yᵀ S⁻¹ y of the last update.")
 
+    def reset(self, x, P) -> None:
+        """Start again from estimate ``x`` and covariance ``P`` (keeps the compiled, bound steps:
+        binding a step to its buffers costs ~0.3 ms, a step a few µs)."""
+        self._latest = self._post
+        self.x, self.P = x, P
+        self._pre[0][:], self._pre[1][:] = self._post
+        self._last = None
+
     def _from(self, src, dst) -> None:
         """Make ``dst`` the latest state, copying ``src`` into it when it is not already there."""
         if self._latest is not dst:
@@ -220,16 +228,16 @@ class ExtendedKalmanFilter:
             self._from(self._pre, self._post)
             return
         self._from(self._post, self._pre)
-        b = self._bound_update(n)
+        b = self._updates.get(n) or self._bound_update(n)
         b.args[3][:] = z
-        b.vin[2][:] = np.reshape(markers, (n, 2)).T
-        r = self.R if R is None else R
-        if np.ndim(r) != 0:
-            b.vin[4][:] = r
+        b.args[2][:] = np.ravel(markers)  # (n, 2) row-major is CasADi's 2 × n column-major
+        if R is None:
+            if self._R_in.get(n) != self.R:
+                b.vin[4][:] = self.R * np.eye(n)
+                self._R_in[n] = self.R
+        else:
+            b.vin[4][:] = R * np.eye(n) if np.ndim(R) == 0 else R
             self._R_in[n] = None
-        elif self._R_in.get(n) != r:
-            b.vin[4][:] = r * np.eye(n)
-            self._R_in[n] = r
         if self.fast:
             b.run()
         else:

@@ -22,7 +22,7 @@ from .trajectory import GroundTruth
 if TYPE_CHECKING:
     from ..scenario import Scenario
 
-__all__ = ["FilterSettings", "Flight", "MarkerSet", "marker_set", "visible_markers", "fly"]
+__all__ = ["FilterSettings", "Flight", "MarkerSet", "marker_set", "visible_markers", "make_filter", "fly"]
 
 
 @dataclass(frozen=True)
@@ -156,21 +156,29 @@ class Flight:
         return np.einsum("ki,ki->k", e, w)
 
 
+def make_filter(sc: "Scenario", settings: FilterSettings) -> ExtendedKalmanFilter:
+    """The EKF the settings describe, at x = 0, P = P0 (``fly`` resets it per flight)."""
+    process, meas = settings.models(sc)
+    return ExtendedKalmanFilter(process, meas, np.zeros(6), settings.P0, settings.Q, settings.R_px2, settings.U, jit=settings.jit)
+
+
 def fly(sc: "Scenario", ms: MarkerSet, truth: GroundTruth, settings: FilterSettings, rng: np.random.Generator,
-        visible: np.ndarray | None = None) -> Flight:
+        visible: np.ndarray | None = None, ekf: ExtendedKalmanFilter | None = None) -> Flight:
     """Run the EKF along ``truth`` with noisy measurements of the markers in view.
 
     ``visible`` (N, n) may be passed when already computed (it depends on the layout and the
-    trajectory only, not on the noise). Random draws, in this order: the initial error, then per
+    trajectory only, not on the noise). ``ekf`` may be a filter from :func:`make_filter` with the
+    same settings, reused across flights. Random draws, in this order: the initial error, then per
     step the IMU noise (IMU mode) and the measurement noise.
     """
-    process, meas = settings.models(sc)
+    _, meas = settings.models(sc)
     N = len(truth)
     vis = visible_markers(sc, ms, truth.xy, truth.yaw) if visible is None else visible
     P0 = settings.P0
     x0 = truth.s[0] + np.linalg.cholesky(P0) @ rng.standard_normal(6)
     R = settings.R_px2
-    ekf = ExtendedKalmanFilter(process, meas, x0, P0, settings.Q, R, settings.U, jit=settings.jit)
+    ekf = ekf or make_filter(sc, settings)
+    ekf.reset(x0, P0)
     # noise-free measurements of every (step, marker) in view, with one vectorised CasADi call
     k_idx, m_idx = np.nonzero(vis)
     if len(k_idx):

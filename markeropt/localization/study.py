@@ -22,7 +22,7 @@ import numpy as np
 from scipy import stats
 
 from ..layout import Marker, marker_on_face, resolve_markers
-from .simulate import FilterSettings, fly, marker_set, visible_markers
+from .simulate import FilterSettings, fly, make_filter, marker_set, visible_markers
 from .trajectory import GroundTruth, sample_trajectory
 
 if TYPE_CHECKING:
@@ -197,6 +197,7 @@ def run_study(sc: "Scenario", markers, *, runs: int = 50, seed: int = 0, setting
     M = len(given)
     fixed = {"given": given, "even": even_layout(sc, M) if M else []}
     out = {}
+    ekf = make_filter(sc, settings)  # one filter, reset per flight: its compiled steps stay bound
     for name in layouts:
         acc = {k: [[] for _ in truths] for k in ("pos", "yaw", "n", "nees", "nis")}
         first = None
@@ -214,7 +215,7 @@ def run_study(sc: "Scenario", markers, *, runs: int = 50, seed: int = 0, setting
                 vis_fixed = [visible_markers(sc, ms, t.xy, t.yaw) for t in truths]  # fixed layout: once
             for j, truth in enumerate(truths):
                 vis = vis_fixed[j] if name != "random" else visible_markers(sc, ms, truth.xy, truth.yaw)
-                f = fly(sc, ms, truth, settings, np.random.default_rng([seed, r, j]), visible=vis)
+                f = fly(sc, ms, truth, settings, np.random.default_rng([seed, r, j]), visible=vis, ekf=ekf)
                 acc["pos"][j].append(f.position_error)
                 acc["yaw"][j].append(f.yaw_error_deg)
                 acc["n"][j].append(f.n_seen)

@@ -1,0 +1,194 @@
+"""Per-step time of markeropt's EKF against filterpy's ExtendedKalmanFilter on the same model and data.
+
+    /work/venv/bin/python benchmarks/ekf_speed.py [--runs 5] [--repeat 5]
+
+The paper's model (constant velocity, one horizontal pixel per marker in view, R = 1 px², Δt = 1 s)
+on room 1's five trajectories with a greedy M = 10 layout. Measurements are simulated once (SPEC §3
+visibility, seeded noise); every filter then consumes exactly the same sequence of
+(z, marker positions) from the same initial estimate, and the estimates are compared step by step.
+
+filterpy is run twice: with hand-written numpy h(x) and H(x) (its best case), and with the very
+CasADi Functions markeropt uses, called the ordinary way. markeropt is run on CasADi's virtual
+machine (default) and JIT-compiled (``jit=True``, needs a C compiler).
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+from filterpy.kalman import ExtendedKalmanFilter as FilterpyEKF
+
+import markeropt as mo
+from markeropt.localization import ExtendedKalmanFilter, FilterSettings, marker_set, sample_trajectory, visible_markers
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def make_sequences(runs: int, seed: int = 0):
+    """(x0, P0, Q, list of (z, X) per step) for every run × trajectory, and the models."""
+    sc = mo.load_scenario(ROOT / "models" / "room1.toml")
+    layout = mo.solve_placement(sc, 10, method="greedy")
+    ms = marker_set(sc, layout.markers)
+    st = FilterSettings()
+    process, meas = st.models(sc)
+    seqs = []
+    for r in range(runs):
+        for j, tr in enumerate(sc.trajectories):
+            g = sample_trajectory(tr, st.dt)
+            rng = np.random.default_rng([seed, r, j])
+            vis = visible_markers(sc, ms, g.xy, g.yaw)
+            x0 = g.s[0] + np.linalg.cholesky(st.P0) @ rng.standard_normal(6)
+            steps = []
+            for k in range(len(g)):
+                X = ms.xy[vis[k]]
+                z = np.array([float(meas.h(g.s[k], m)) for m in X]) + math.sqrt(st.R_px2) * rng.standard_normal(len(X))
+                steps.append((z, X))
+            seqs.append((x0, steps, g.xy))
+    return sc, st, process, meas, seqs
+
+
+def numpy_model(focal: float):
+    """h(x) and H(x) of eq. 25 for markers X (n, 2), written by hand for filterpy's best case."""
+
+    def hx(x, X):
+        dx, dy = X[:, 0] - x[0], X[:, 1] - x[1]
+        c, s = math.cos(x[4]), math.sin(x[4])
+        return focal * (s * dx - c * dy) / (c * dx + s * dy)
+
+    def HJ(x, X):
+        dx, dy = X[:, 0] - x[0], X[:, 1] - x[1]
+        c, s = math.cos(x[4]), math.sin(x[4])
+        zc, xc = c * dx + s * dy, s * dx - c * dy
+        H = np.zeros((len(X), 6))
+        H[:, 0] = focal * (-s * zc + c * xc) / zc**2
+        H[:, 1] = focal * (c * zc + s * xc) / zc**2
+        H[:, 4] = focal * ((c * dx + s * dy) * zc - xc * (-s * dx + c * dy)) / zc**2
+        return H
+
+    return hx, HJ
+
+
+def casadi_model(meas):
+    def hx(x, X):
+        return np.array([float(meas.h(x, m)) for m in X])
+
+    def HJ(x, X):
+        return np.vstack([np.array(meas.H(x, m)) for m in X])
+
+    return hx, HJ
+
+
+def run_markeropt(process, meas, st, seqs, jit: bool):
+    out = []
+    ekf = ExtendedKalmanFilter(process, meas, np.zeros(6), st.P0, st.Q, st.R_px2, jit=jit)  # one filter, reset per flight
+    t0 = time.perf_counter()
+    for x0, steps, _ in seqs:
+        ekf.reset(x0, st.P0)
+        est = np.empty((len(steps), 6))
+        for k, (z, X) in enumerate(steps):
+            if k:
+                ekf.predict()
+            ekf.update(z, X)
+            est[k] = ekf.x
+        out.append(est)
+    return time.perf_counter() - t0, out
+
+
+def run_filterpy(process, st, seqs, hx, HJ):
+    F = np.array(process.F(np.zeros(6), []))
+    eye = {n: st.R_px2 * np.eye(n) for n in range(64)}
+    out = []
+    f = FilterpyEKF(dim_x=6, dim_z=1)
+    f.F, f.Q = F, st.Q
+    t0 = time.perf_counter()
+    for x0, steps, _ in seqs:
+        f.x, f.P = x0.copy(), st.P0.copy()
+        est = np.empty((len(steps), 6))
+        for k, (z, X) in enumerate(steps):
+            if k:
+                f.predict()
+            if len(z):
+                f.update(z, HJ, hx, R=eye[len(z)], args=(X,), hx_args=(X,))
+            est[k] = f.x
+        out.append(est)
+    return time.perf_counter() - t0, out
+
+
+def lockstep_difference(process, meas, st, seqs, hx, HJ) -> tuple[float, float]:
+    """Largest difference of one step's posterior when both filters start the step from the same
+    state: the step functions compared without the chaos of flights that lose track.
+
+    Returns the largest relative difference of x and P over the steps at which the estimate is
+    within 1 m of the truth, and over all steps (where a lost filter's P reaches 1e6 m² and S is
+    ill-conditioned, so that filterpy's explicit inverse and CasADi's solve differ more)."""
+    F = np.array(process.F(np.zeros(6), []))
+    ours = ExtendedKalmanFilter(process, meas, np.zeros(6), st.P0, st.Q, st.R_px2)
+    f = FilterpyEKF(dim_x=6, dim_z=1)
+    f.F, f.Q = F, st.Q
+    worst, worst_tracking = 0.0, 0.0
+    for x0, steps, xy in seqs:
+        ours.reset(x0, st.P0)
+        for k, (z, X) in enumerate(steps):
+            f.x, f.P = ours.x.copy(), ours.P.copy()
+            if k:
+                ours.predict()
+                f.predict()
+            ours.update(z, X)
+            if len(z):
+                f.update(z, HJ, hx, R=st.R_px2 * np.eye(len(z)), args=(X,), hx_args=(X,))
+            scale = np.maximum(1.0, np.abs(f.x))
+            d = max(float((np.abs(ours.x - f.x) / scale).max()), float(np.abs(ours.P - f.P).max() / max(1.0, np.abs(f.P).max())))
+            worst = max(worst, d)
+            if np.hypot(*(f.x[:2] - xy[k])) < 1.0:
+                worst_tracking = max(worst_tracking, d)
+    return worst_tracking, worst
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=5, help="Monte-Carlo runs (× 5 trajectories)")
+    ap.add_argument("--repeat", type=int, default=5, help="timing repetitions (the fastest is kept)")
+    args = ap.parse_args(argv)
+    sc, st, process, meas, seqs = make_sequences(args.runs)
+    n_steps = sum(len(s) for _, s, _ in seqs)
+    n_meas = sum(len(z) for _, s, _ in seqs for z, _ in s)
+    print(f"{len(seqs)} flights, {n_steps} steps, {n_meas} marker measurements (room1, greedy M = 10)")
+    # warm up: build and cache the fused CasADi steps (one per measurement count), JIT included
+    run_markeropt(process, meas, st, seqs[:3], jit=False)
+    run_markeropt(process, meas, st, seqs, jit=True)
+    cases = {
+        "markeropt (CasADi VM)": lambda: run_markeropt(process, meas, st, seqs, jit=False),
+        "markeropt (CasADi JIT)": lambda: run_markeropt(process, meas, st, seqs, jit=True),
+        "filterpy + numpy h, H": lambda: run_filterpy(process, st, seqs, *numpy_model(sc.camera.focal_px)),
+        "filterpy + CasADi h, H": lambda: run_filterpy(process, st, seqs, *casadi_model(meas)),
+    }
+    # interleaved repetitions, the fastest of each kept: load on the machine hits every case alike
+    times, ests = {name: math.inf for name in cases}, {}
+    for _ in range(args.repeat):
+        for name, fn in cases.items():
+            t, ests[name] = fn()
+            times[name] = min(times[name], t / n_steps)
+    ref = ests["filterpy + numpy h, H"]
+    # flights on which the filters keep track (position error < 1 m throughout): there the
+    # estimates must agree to rounding; on flights that diverge, rounding differences grow chaotically
+    kept = [i for i, (_, _, xy) in enumerate(seqs) if np.hypot(*(ref[i][:, :2] - xy).T).max() < 1.0]
+    print(f"{len(kept)} of {len(seqs)} flights keep track (position error < 1 m at every step)")
+    print(f"\n{'filter':<25} {'µs/step':>9} {'max |Δx|, kept flights':>23} {'all flights':>12}")
+    for name in cases:
+        d_kept = max((float(np.abs(ests[name][i] - ref[i]).max()) for i in kept), default=float("nan"))
+        d_all = max(float(np.abs(a - b).max()) for a, b in zip(ests[name], ref))
+        print(f"{name:<25} {1e6 * times[name]:9.2f} {d_kept:23.3e} {d_all:12.3e}")
+    lock_ok, lock_all = lockstep_difference(process, meas, st, seqs, *numpy_model(sc.camera.focal_px))
+    print(f"one step from the same state: max relative |Δx|, |ΔP| = {lock_ok:.3e} on steps within 1 m of the truth, "
+          f"{lock_all:.3e} on all steps")
+    base = times["filterpy + numpy h, H"]
+    for name in ("markeropt (CasADi VM)", "markeropt (CasADi JIT)"):
+        print(f"speed-up of {name} over filterpy + numpy h, H: {base / times[name]:.1f}×  "
+              f"(over filterpy + CasADi h, H: {times['filterpy + CasADi h, H'] / times[name]:.1f}×)")
+
+
+if __name__ == "__main__":
+    main()
