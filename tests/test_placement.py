@@ -1,0 +1,172 @@
+"""Certified placement: brute force optima, status discipline, separation, cross-checked formulations."""
+from __future__ import annotations
+
+import itertools
+import json
+
+import numpy as np
+import pytest
+
+import markeropt as mo
+from markeropt.candidates import slot_candidates
+from markeropt.cli import main
+from markeropt.formulations.cover import build_pyomo, reduce_cover
+from markeropt.formulations.cover_cvxpy import slot_values, solve_cover_cvxpy
+
+from _factory import scenario
+
+
+def _tiny(**kw):
+    base = dict(
+        markers={"slot_spacing_m": 0.6},
+        poses={"grid_m": 0.6, "headings": 6, "clearance_m": 0.3},
+        obstacle=[{"points": [[2.5, 1.5], [3.3, 1.5], [3.3, 2.3], [2.5, 2.3]]}],
+        wall=[{"from": [4.5, 0.0], "to": [4.5, 2.2]}],
+        camera={"range_m": 3.0},
+    )
+    base.update(kw)
+    return scenario(**base)
+
+
+def _brute_force(sc, M):
+    """Best covered weight over every M-subset of slots that respects the min separation."""
+    A = mo.coverage_matrix(sc).toarray().astype(bool)
+    w = sc.poses.weight
+    conflicts = {tuple(p) for p in sc.slots.conflicts(sc.markers.min_separation_m)}
+    best = -1.0
+    for S in itertools.combinations(range(A.shape[1]), M):
+        if any((a, b) in conflicts for a, b in itertools.combinations(S, 2)):
+            continue
+        best = max(best, float(w[A[:, list(S)].any(axis=1)].sum()))
+    return best
+
+
+@pytest.mark.parametrize("M", [1, 2, 3])
+def test_milp_optimum_equals_brute_force(M):
+    sc = _tiny()
+    assert len(sc.slots) <= 60
+    res = mo.solve_placement(sc, M)
+    assert res.status == "optimal" and res.success
+    assert res.covered_weight == pytest.approx(_brute_force(sc, M), abs=1e-9)
+    assert res.bound >= res.coverage - 1e-12
+    assert res.bound - res.coverage <= 1e-6 * res.coverage + 1e-12
+
+
+def test_min_separation_is_respected_and_optimal_under_conflicts():
+    sc = _tiny(markers={"slot_spacing_m": 0.4, "min_separation_m": 0.9})
+    assert len(sc.slots.conflicts(0.9)) > 0
+    res = mo.solve_placement(sc, 3)
+    by_face = {}
+    for m in res.markers:
+        by_face.setdefault((m.wall, m.face), []).append(m.offset_m)
+    for offs in by_face.values():
+        offs.sort()
+        assert all(b - a >= 0.9 - 1e-9 for a, b in zip(offs, offs[1:]))
+    assert res.covered_weight == pytest.approx(_brute_force(sc, 3), abs=1e-9)
+
+
+def test_reported_coverage_is_the_independent_evaluation():
+    sc = _tiny(interest=[{"points": [[0, 0], [2, 0], [2, 2], [0, 2]], "weight": 2.5}])
+    res = mo.solve_placement(sc, 4)
+    assert mo.evaluate_coverage(sc, res.markers) == pytest.approx(res.coverage, abs=1e-12)
+    again = mo.solve_placement(sc, 4)
+    assert [m.to_dict() for m in again.markers] == [m.to_dict() for m in res.markers]  # deterministic
+
+
+def test_time_limit_returns_incumbent_with_a_valid_bound():
+    sc = mo.load_scenario(__import__("pathlib").Path(__file__).parent.parent / "models" / "room1.toml")
+    res = mo.solve_placement(sc, 8, time_limit=0.5)
+    assert res.status == "time_limit" and not res.success
+    assert len(res.markers) == 8
+    assert res.bound is not None and 1.0 >= res.bound >= res.coverage
+    assert res.coverage >= res.info["greedy_start"] - 1e-12  # never worse than the start it was given
+
+
+def test_greedy_is_heuristic_and_never_above_the_certified_optimum():
+    sc = _tiny()
+    g = mo.solve_placement(sc, 3, method="greedy")
+    assert g.status == "heuristic" and g.bound is None and g.gap is None
+    assert g.covered_weight <= _brute_force(sc, 3) + 1e-9
+
+
+def test_pyomo_and_cvxpy_models_agree_with_the_highspy_arrays():
+    import pyomo.environ as pyo
+
+    sc = _tiny()
+    model = reduce_cover(slot_candidates(sc))
+    for M in (2, 4):
+        res = mo.solve_placement(sc, M)
+        m = build_pyomo(model, M)
+        pyo.SolverFactory("highs").solve(m)
+        assert pyo.value(m.coverage) == pytest.approx(res.covered_weight, abs=1e-6)
+        cols, val, status = solve_cover_cvxpy(model, M)
+        assert status == "optimal" and val == pytest.approx(res.covered_weight, abs=1e-6)
+        assert model.covered_weight(cols) == pytest.approx(val, abs=1e-6)
+
+
+def test_reductions_keep_the_optimum():
+    sc = _tiny(interest=[{"points": [[0, 0], [2, 0], [2, 2], [0, 2]], "weight": 3.0}])
+    cand = slot_candidates(sc)
+    full = reduce_cover(cand, aggregate=False, dominance=False)
+    red = reduce_cover(cand)
+    assert red.n_rows < full.n_rows
+    for M in (1, 3):
+        a = solve_cover_cvxpy(full, M)[1]
+        b = solve_cover_cvxpy(red, M)[1]
+        assert a == pytest.approx(b, abs=1e-6)
+
+
+def test_lp_slot_values_price_the_lp_bound():
+    sc = _tiny()
+    model = reduce_cover(slot_candidates(sc))
+    v = slot_values(model, 3)
+    res = mo.solve_placement(sc, 3)
+    assert v.lp_bound >= res.covered_weight - 1e-6  # the LP relaxation bounds the optimum
+    assert np.all(v.value >= -1e-9) and v.value.max() > 0
+
+
+def test_cli_solve_writes_layout_that_evaluate_reads(tmp_path, capsys):
+    sc_path = tmp_path / "tiny.json"
+    from markeropt.scenario_file import save_scenario
+
+    sc = _tiny()
+    save_scenario(sc, sc_path)
+    lay = tmp_path / "layout.json"
+    assert main(["-q", "solve", str(sc_path), "-M", "2", "--json", str(lay), "--plot", str(tmp_path / "l.png")]) == 0
+    data = json.loads(lay.read_text())
+    assert data["status"] == "optimal" and data["M"] == 2 and len(data["markers"]) == 2
+    assert set(data) >= {"markers", "coverage", "covered_weight", "total_weight", "bound", "gap", "status", "method", "runtime_s", "scenario"}
+    out = tmp_path / "ev.json"
+    assert main(["evaluate", str(sc_path), str(lay), "--json", str(out)]) == 0
+    ev = json.loads(out.read_text())
+    assert ev["coverage"] == pytest.approx(data["coverage"], abs=1e-12)
+    # markers given by position and normal only evaluate the same
+    pos = {"markers": [{k: m[k] for k in ("x", "y", "nx", "ny")} for m in data["markers"]]}
+    (tmp_path / "pos.json").write_text(json.dumps(pos))
+    assert main(["evaluate", str(sc_path), str(tmp_path / "pos.json"), "--json", str(out)]) == 0
+    assert json.loads(out.read_text())["coverage"] == pytest.approx(data["coverage"], abs=1e-12)
+    assert (tmp_path / "l.png").stat().st_size > 10_000
+
+
+def test_evaluate_rejects_markers_off_the_walls(tmp_path, capsys):
+    from markeropt.scenario_file import save_scenario
+
+    sc_path = tmp_path / "tiny.json"
+    save_scenario(_tiny(), sc_path)
+    (tmp_path / "bad.json").write_text(json.dumps({"markers": [{"wall": 0, "face": "left", "offset_m": 5.99}]}))
+    assert main(["evaluate", str(sc_path), str(tmp_path / "bad.json")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"markeropt: error: {tmp_path / 'bad.json'}: markers[0].offset_m: offset 5.99 m is outside")
+    (tmp_path / "bad2.json").write_text(json.dumps({"markers": [{"x": 3.0, "y": 2.0, "nx": 0, "ny": 1}]}))
+    assert main(["evaluate", str(sc_path), str(tmp_path / "bad2.json")]) == 2
+    assert "no mountable wall face at (3.0, 2.0)" in capsys.readouterr().err
+
+
+def test_solve_refuses_bad_arguments():
+    sc = _tiny()
+    with pytest.raises(mo.SolverError, match="`M` must be a whole number ≥ 1"):
+        mo.solve_placement(sc, 0)
+    with pytest.raises(mo.SolverError, match="`method` must be one of"):
+        mo.solve_placement(sc, 1, method="magic")
+    with pytest.warns(UserWarning, match="unknown option 'colour'"):
+        mo.solve_placement(sc, 1, colour="red")
