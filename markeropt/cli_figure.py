@@ -1,0 +1,143 @@
+"""``markeropt figure NAME SCENARIO``: the paper's figures for a scenario, as PNG and SVG.
+
+Names: ``layout`` (plan + layout + coverage heatmap), ``landscape`` (Figs. 6–7: one marker's
+coverage along every wall), ``curve`` (Figs. 8–9: coverage vs M). ``fig6``/``fig7`` are aliases of
+``landscape`` and ``fig8``/``fig9`` of ``curve`` (the paper's room 1 and room 2 are
+models/room1.toml and models/room2.toml).
+"""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from .errors import MarkeroptError
+
+__all__ = ["register", "cmd_figure", "FIGURES"]
+
+FIGURES = {"layout": "layout", "landscape": "landscape", "fig6": "landscape", "fig7": "landscape",
+           "curve": "curve", "fig8": "curve", "fig9": "curve"}
+
+
+def _targets(out: str) -> list[Path]:
+    """``-o fig`` writes fig.png and fig.svg; ``-o fig.png`` (or .svg, .pdf) only that file."""
+    p = Path(out)
+    if not p.parent.exists() and str(p.parent) not in ("", "."):
+        raise MarkeroptError(f"folder {str(p.parent)!r} does not exist", key="-o")
+    if p.suffix.lower() in (".png", ".svg", ".pdf"):
+        return [p]
+    if p.suffix:
+        raise MarkeroptError(f"unknown figure format {p.suffix!r} (use .png, .svg, .pdf, or no suffix for PNG and SVG)", key="-o")
+    return [p.with_suffix(".png"), p.with_suffix(".svg")]
+
+
+def _save(fig, targets) -> None:
+    from .plotting import _mpl
+    from .atomic import write_atomic
+    import io
+
+    for t in targets:
+        buf = io.BytesIO()
+        fig.savefig(buf, format=t.suffix[1:].lower(), dpi=150)
+        write_atomic(t, buf.getvalue())
+    _mpl().close(fig)
+
+
+def cmd_figure(args) -> int:
+    from .progress import bar, emit_json, step
+    from .scenario_file import load_scenario
+
+    kind = FIGURES[args.name]
+    targets = _targets(args.output)
+    sc = load_scenario(args.scenario)
+    with step(args, f"poses and visibility of {sc.name} ({len(sc.poses)} poses, {len(sc.slots)} slots)"):
+        sc.visibility  # noqa: B018
+    data: dict = {"figure": kind, "scenario": sc.name, "files": [str(t) for t in targets]}
+    if kind == "layout":
+        from .figures import figure_layout
+
+        if args.layout is not None:
+            from .layout import read_layout
+
+            markers = read_layout(args.layout)
+            from .layout import marker_on_face, resolve_markers
+
+            face, off = resolve_markers(sc, markers, where=args.layout)
+            markers = [marker_on_face(sc, int(f), float(o)) for f, o in zip(face, off)]
+            title = None
+        elif args.M is not None and ":" not in args.M and "," not in args.M:
+            from .placement import solve_placement
+
+            with step(args, f"placing M = {args.M} markers ({args.method})"):
+                res = solve_placement(sc, int(args.M), method=args.method, time_limit=args.time_limit, seed=args.seed)
+            markers = list(res.markers)
+            title = f"{sc.name}: M = {res.M} ({res.method}, {res.status}), coverage {100 * res.coverage:.1f} %"
+            data["placement"] = res.to_dict()
+        else:
+            raise MarkeroptError("the layout figure needs a layout file (--layout layout.json) or a number of markers (-M N)", key="--layout")
+        fig = figure_layout(sc, markers, title=title)
+        from .coverage import evaluate_coverage
+
+        data["coverage"] = float(evaluate_coverage(sc, markers))
+    elif kind == "landscape":
+        from .figures import figure_landscape, single_marker_landscape
+
+        with step(args, "single-marker coverage at every slot"):
+            ls = single_marker_landscape(sc, args.spacing)
+        fig = figure_landscape(sc, args.spacing)
+        s = ls.scenario.slots
+        data["best"] = {"wall": int(s.wall[ls.best]), "offset_m": float(s.offset[ls.best]), "coverage": float(ls.coverage[ls.best])}
+        data["slots"] = [{"wall": int(w), "offset_m": float(o), "coverage": float(c)} for w, o, c in zip(s.wall, s.offset, ls.coverage)]
+    else:
+        from .figures import figure_curve
+
+        if args.from_json:
+            import json
+
+            try:
+                rows = json.loads(Path(args.from_json).read_text(encoding="utf-8"))["results"]
+            except (OSError, ValueError, KeyError, TypeError) as exc:
+                raise MarkeroptError(f"not a `markeropt curve --json` file: {exc}", path=args.from_json) from None
+        else:
+            from .cli import _parse_range
+            from .placement import solve_placement
+
+            Ms = _parse_range(args.M or "1:20")
+            rows = []
+            with bar(args, f"solving M = {Ms[0]}..{Ms[-1]} ({args.method})", total=len(Ms)) as advance:
+                for M in Ms:
+                    rows.append(solve_placement(sc, M, method=args.method, time_limit=args.time_limit, seed=args.seed).to_dict())
+                    advance()
+        fig = figure_curve(sc.name, rows, target=args.target)
+        data["results"] = [{k: r.get(k) for k in ("M", "coverage", "bound", "gap", "status", "method")} for r in rows]
+    _save(fig, targets)
+    emit_json(args.json, data)
+    if args.json != "-":
+        print(f"{kind} figure of {sc.name}: {', '.join(map(str, targets))}")
+    return 0
+
+
+def register(sub) -> None:
+    s = sub.add_parser(
+        "figure", help="the paper's figures: layout, landscape (Figs. 6-7), curve (Figs. 8-9)",
+        description="Draw one figure for a scenario as PNG and SVG (or one format, by the suffix of -o).\n"
+                    "  layout     plan, layout and coverage heatmap (--layout FILE or -M N)\n"
+                    "  landscape  one marker's coverage at every slot of every wall (paper Figs. 6-7; alias fig6, fig7)\n"
+                    "  curve      coverage vs number of markers, bound and gain per marker (Figs. 8-9; alias fig8, fig9)",
+        epilog="examples:\n  markeropt figure fig6 models/room1.toml -o figs/fig6\n"
+               "  markeropt figure curve models/room1.toml --M 1:12 -o figs/fig8\n"
+               "  markeropt figure layout models/room1.toml --layout layout.json -o figs/layout.png",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    s.add_argument("name", choices=sorted(FIGURES), metavar="NAME", help=", ".join(sorted(FIGURES)))
+    s.add_argument("scenario")
+    s.add_argument("-o", "--output", required=True, metavar="PATH", help="PATH.png, PATH.svg, PATH.pdf, or PATH (PNG and SVG)")
+    s.add_argument("--layout", metavar="FILE", help="layout: a layout JSON (markeropt solve --json)")
+    s.add_argument("-M", "--M", dest="M", metavar="M", help="layout: number of markers to place; curve: A:B or a list (default 1:20)")
+    s.add_argument("--method", default="milp", help="how to place markers (milp, greedy, sa; default milp)")
+    s.add_argument("--time-limit", type=float, default=None, metavar="S", help="per solve")
+    s.add_argument("--seed", type=int, default=None)
+    s.add_argument("--spacing", type=float, default=None, metavar="M", help="landscape: slot spacing (default: the scenario's)")
+    s.add_argument("--from", dest="from_json", metavar="FILE", help="curve: draw from `markeropt curve --json FILE` instead of solving")
+    s.add_argument("--target", type=float, default=None, help="curve: a coverage target to draw (e.g. 0.8)")
+    s.add_argument("--json", metavar="FILE", help="write the figure's data as JSON ('-' for stdout)")
+    s.set_defaults(func=cmd_figure)

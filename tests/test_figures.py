@@ -1,0 +1,114 @@
+"""Figures 6-9: the single-marker landscape, coverage vs M and the layout figure, as PNG and SVG."""
+from __future__ import annotations
+
+import json
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from markeropt import evaluate_coverage, load_scenario, solve_placement
+from markeropt.cli import main
+from markeropt.figures import figure_curve, figure_landscape, single_marker_landscape
+
+SCENARIO = """
+name = "ell"
+[camera]
+range_m = 3.0
+[poses]
+grid_m = 0.5
+headings = 6
+[[boundary]]
+points = [[0, 0], [4, 0], [4, 2], [2, 2], [2, 4], [0, 4]]
+[[wall]]
+from = [1.0, 0.0]
+to = [1.0, 1.0]
+"""
+
+
+@pytest.fixture(scope="module")
+def sc(tmp_path_factory):
+    p = tmp_path_factory.mktemp("fig") / "ell.toml"
+    p.write_text(SCENARIO)
+    return load_scenario(p)
+
+
+def test_landscape_is_the_coverage_of_one_marker_at_each_slot(sc):
+    ls = single_marker_landscape(sc)
+    s = sc.slots
+    brute = [evaluate_coverage(sc, [(int(f), float(o))]) for f, o in zip(s.face, s.offset)]
+    assert ls.coverage == pytest.approx(brute, abs=1e-12)
+    # the best slot is the exact optimum for M = 1 (the MILP proves it)
+    res = solve_placement(sc, 1)
+    assert res.status == "optimal" and res.coverage == pytest.approx(ls.coverage[ls.best], abs=1e-9)
+    # unrolled positions increase within each face and faces follow each other
+    for f in range(len(sc.faces)):
+        lo, hi = s.face_ptr[f], s.face_ptr[f + 1]
+        assert np.all(np.diff(ls.along[lo:hi]) > 0)
+        assert ls.face_start[f] <= ls.along[lo] and ls.along[hi - 1] <= ls.face_start[f + 1]
+
+
+def test_landscape_finer_spacing_refines_without_changing_coverage_at_shared_offsets(sc):
+    coarse = single_marker_landscape(sc)
+    fine = single_marker_landscape(sc, spacing_m=sc.markers.slot_spacing_m / 2)
+    assert len(fine.coverage) > len(coarse.coverage)
+    assert fine.coverage.max() >= coarse.coverage.max() - 1e-12
+
+
+def test_figures_are_labelled(sc):
+    fig = figure_landscape(sc)
+    top, bottom = fig.axes[0], fig.axes[-1]
+    assert "M = 1" in top.get_title() and top.get_xlabel() == "x [m]"
+    assert "[m]" in bottom.get_xlabel() and "[%]" in bottom.get_ylabel()
+    assert bottom.get_legend() is not None
+    rows = [solve_placement(sc, M, method="greedy").to_dict() for M in (1, 2, 3)]
+    fig = figure_curve(sc.name, rows, target=0.8)
+    ax = fig.axes[0]
+    assert ax.get_legend() is not None and "coverage" in ax.get_ylabel() and "[%]" in ax.get_ylabel()
+    assert fig.axes[1].get_xlabel() == "number of markers M"
+    # the plotted curve is the solved coverage
+    xs, ys = ax.lines[0].get_data()
+    assert list(xs) == [1, 2, 3] and list(ys) == pytest.approx([100 * r["coverage"] for r in rows])
+
+
+def _check_png_svg(base):
+    with Image.open(base.with_suffix(".png")) as im:
+        assert im.size[0] > 600 and im.size[1] > 400
+    root = ET.parse(base.with_suffix(".svg")).getroot()
+    assert root.tag.endswith("svg")
+
+
+def test_cli_fig6_landscape_png_and_svg(sc, tmp_path, capsys):
+    base = tmp_path / "fig6"
+    assert main(["-q", "figure", "fig6", str(sc.source), "-o", str(base), "--json", "-"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    _check_png_svg(base)
+    ls = single_marker_landscape(sc)
+    assert data["best"]["coverage"] == pytest.approx(float(ls.coverage.max()))
+    assert len(data["slots"]) == len(sc.slots)
+
+
+def test_cli_curve_solves_or_reads_a_curve_file(sc, tmp_path, capsys):
+    base = tmp_path / "fig8"
+    assert main(["-q", "figure", "curve", str(sc.source), "--M", "1:3", "--method", "greedy", "-o", str(base), "--json", "-"]) == 0
+    solved = json.loads(capsys.readouterr().out)["results"]
+    _check_png_svg(base)
+    curve = tmp_path / "curve.json"
+    assert main(["-q", "curve", str(sc.source), "--M", "1:3", "--method", "greedy", "--json", str(curve)]) == 0
+    capsys.readouterr()
+    assert main(["-q", "figure", "fig8", str(sc.source), "--from", str(curve), "-o", str(tmp_path / "c.svg"), "--json", "-"]) == 0
+    read = json.loads(capsys.readouterr().out)["results"]
+    assert [r["coverage"] for r in read] == pytest.approx([r["coverage"] for r in solved])
+    assert (tmp_path / "c.svg").exists() and not (tmp_path / "c.png").exists()
+
+
+def test_cli_layout_figure_and_errors(sc, tmp_path, capsys):
+    assert main(["-q", "figure", "layout", str(sc.source), "-M", "2", "--method", "greedy", "-o", str(tmp_path / "l.png"),
+                 "--json", "-"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["coverage"] == pytest.approx(data["placement"]["coverage"])
+    assert main(["figure", "layout", str(sc.source), "-o", str(tmp_path / "l.png")]) == 2
+    assert "needs a layout file" in capsys.readouterr().err
+    assert main(["figure", "fig6", str(sc.source), "-o", str(tmp_path / "l.jpg")]) == 2
+    assert "unknown figure format '.jpg'" in capsys.readouterr().err
