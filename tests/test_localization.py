@@ -226,3 +226,23 @@ def test_imu_prediction_is_exact_without_corners_and_noise():
     for k in range(len(g) - 1):
         s = np.array(proc.f(s, g.imu[k])).ravel()
         np.testing.assert_allclose(s, g.s[k + 1], atol=1e-9)
+
+
+def test_reset_filter_repeats_a_fresh_filter_exactly():
+    proc, meas = constant_velocity(1.0), marker_pixel(F_PX)
+    Q = white_acceleration_Q(1.0, 0.2, 0.1)
+    rng = np.random.default_rng(8)
+    data = [(rng.normal(size=n), RING[:n]) for n in (2, 0, 1, 3, 2)]
+
+    def run(ekf):
+        out = []
+        for z, X in data:
+            ekf.predict()
+            ekf.update(z, X)
+            out.append(ekf.x.copy())
+        return np.array(out)
+
+    used = ExtendedKalmanFilter(proc, meas, np.ones(6), np.eye(6), Q)
+    run(used)
+    used.reset(np.zeros(6), P0)
+    np.testing.assert_array_equal(run(used), run(ExtendedKalmanFilter(proc, meas, np.zeros(6), P0, Q)))

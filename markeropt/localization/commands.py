@@ -26,6 +26,7 @@ def register(subparsers) -> None:
     s.add_argument("--runs", type=int, default=50, help="Monte-Carlo runs per layout (default 50)")
     s.add_argument("--seed", type=int, default=0, help="seed of noise and random layouts (default 0)")
     s.add_argument("--imu", action="store_true", help="predict with IMU acceleration and gyro inputs (beyond the paper)")
+    s.add_argument("--dt", type=float, default=1.0, metavar="S", help="sampling period Δt (default: the paper's 1 s)")
     s.add_argument("--lost-m", type=float, default=1.0, metavar="M", help="position error at which a flight has lost track (default 1 m)")
     s.add_argument("--json", metavar="FILE", help="write the numbers as JSON")
     s.add_argument("--plot", metavar="PNG", help="draw trajectories, layouts and errors")
@@ -44,6 +45,8 @@ def cmd_simulate(args) -> int:
     plot_path = _out_path(args.plot, "--plot")
     if args.runs < 1:
         raise MarkeroptError(f"must be a whole number ≥ 1, not {args.runs}", key="--runs")
+    if not args.dt > 0:
+        raise MarkeroptError(f"must be > 0, not {args.dt}", key="--dt")
     if not args.lost_m > 0:
         raise MarkeroptError(f"must be > 0, not {args.lost_m}", key="--lost-m")
     sc = load_scenario(args.scenario)
@@ -53,7 +56,7 @@ def cmd_simulate(args) -> int:
         raise MarkeroptError("the layout has no marker", path=args.layout, key="markers")
     if not sc.trajectories:
         raise MarkeroptError("the scenario has no [[trajectory]] table to fly", path=sc.source, key="trajectory")
-    settings = FilterSettings(imu=args.imu, lost_m=args.lost_m)
+    settings = FilterSettings(dt=args.dt, imu=args.imu, lost_m=args.lost_m)
     if not args.quiet:
         print(f"markeropt: {len(sc.trajectories)} trajectories × {args.runs} runs × 3 layouts, M = {len(markers)}", file=sys.stderr)
     study = run_study(sc, markers, runs=args.runs, seed=args.seed, settings=settings)
@@ -67,11 +70,11 @@ def cmd_simulate(args) -> int:
 
         save_figure(plot_study(sc, study), plot_path)
     mode = "IMU-driven prediction" if args.imu else "constant-velocity model (paper)"
-    print(f"{sc.name}: M = {len(markers)}, {args.runs} runs, {mode}, lost = position error > {args.lost_m:g} m")
-    print(f"  {'layout':<7} {'pos. error m (95% CI)':>24} {'median':>7} {'yaw error ° (95% CI)':>24} {'blind':>6} {'lost':>6}")
+    print(f"{sc.name}: M = {len(markers)}, {args.runs} runs, {mode}, Δt = {args.dt:g} s, lost = position error > {args.lost_m:g} m")
+    print(f"  {'layout':<7} {'pos. error m (95% CI)':>24} {'median':>7} {'yaw error ° (95% CI)':>24} {'blind':>6} {'≥2 seen':>7} {'lost':>6}")
     for name, s in doc["layouts"].items():
         lo, hi = s["mean_position_error_ci95_m"]
         ylo, yhi = s["mean_yaw_error_ci95_deg"]
         print(f"  {name:<7} {s['mean_position_error_m']:9.3g} [{lo:.3g}, {hi:.3g}]".ljust(34) + f" {s['median_position_error_m']:7.3f}"
-              f" {s['mean_yaw_error_deg']:9.3g} [{ylo:.3g}, {yhi:.3g}]".ljust(26) + f" {s['blind_fraction']:6.3f} {s['lost_fraction']:6.3f}")
+              f" {s['mean_yaw_error_deg']:9.3g} [{ylo:.3g}, {yhi:.3g}]".ljust(26) + f" {s['blind_fraction']:6.3f} {s['two_or_more_in_view_fraction']:7.3f} {s['lost_fraction']:6.3f}")
     return EXIT_OK

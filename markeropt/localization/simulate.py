@@ -149,11 +149,18 @@ class Flight:
     def nees(self) -> np.ndarray:
         """(N,) normalised estimation error squared eᵀP⁻¹e (6 degrees of freedom)."""
         e = self.error
+        out = np.full(len(e), np.nan)
+        ok = np.isfinite(self.P).all(axis=(1, 2)) & np.isfinite(e).all(axis=1)
+        idx = np.flatnonzero(ok)
         try:
-            w = np.linalg.solve(self.P, e[..., None])[..., 0]
-        except np.linalg.LinAlgError:  # a filter that has lost track may end with a singular P
-            w = np.einsum("kij,kj->ki", np.linalg.pinv(self.P), e)
-        return np.einsum("ki,ki->k", e, w)
+            out[idx] = np.einsum("ki,ki->k", e[idx], np.linalg.solve(self.P[idx], e[idx][..., None])[..., 0])
+        except np.linalg.LinAlgError:  # a filter that has lost track may hold a singular P: step by step
+            for k in idx:
+                try:
+                    out[k] = e[k] @ np.linalg.solve(self.P[k], e[k])
+                except np.linalg.LinAlgError:
+                    pass
+        return out
 
 
 def make_filter(sc: "Scenario", settings: FilterSettings) -> ExtendedKalmanFilter:

@@ -96,6 +96,8 @@ class LayoutRuns:
             "median_yaw_error_deg": float(np.median(all_yaw)),
             "yaw_error_var_deg2": float(all_yaw.var()),
             "blind_fraction": float(blind.mean()),
+            "mean_markers_in_view": float(np.concatenate(self.n_seen, axis=1).mean()),
+            "two_or_more_in_view_fraction": float((np.concatenate(self.n_seen, axis=1) >= 2).mean()),
             "blind_fraction_ci95": _t_interval(blind),
             "lost_fraction": n_lost / n_flights,
             "lost_fraction_ci95": _wilson(n_lost, n_flights),
