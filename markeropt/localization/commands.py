@@ -14,6 +14,11 @@ EPILOG = """example:
 "blind_fraction", "lost_fraction", "runs", ... confidence intervals ...}}}."""
 
 
+def _g(v) -> str:
+    """A number for the table; ``None`` (an overflowed filter's mean, null in JSON) prints as inf."""
+    return "inf" if v is None else f"{v:.3g}"
+
+
 def register(subparsers) -> None:
     s = subparsers.add_parser(
         "simulate", help="EKF flights with a layout vs random and even layouts",
@@ -75,6 +80,8 @@ def cmd_simulate(args) -> int:
     for name, s in doc["layouts"].items():
         lo, hi = s["mean_position_error_ci95_m"]
         ylo, yhi = s["mean_yaw_error_ci95_deg"]
-        print(f"  {name:<7} {s['mean_position_error_m']:9.3g} [{lo:.3g}, {hi:.3g}]".ljust(34) + f" {s['median_position_error_m']:7.3f}"
-              f" {s['mean_yaw_error_deg']:9.3g} [{ylo:.3g}, {yhi:.3g}]".ljust(26) + f" {s['blind_fraction']:6.3f} {s['two_or_more_in_view_fraction']:7.3f} {s['lost_fraction']:6.3f}")
+        pos = f"{_g(s['mean_position_error_m'])} [{_g(lo)}, {_g(hi)}]"
+        yaw = f"{_g(s['mean_yaw_error_deg'])} [{_g(ylo)}, {_g(yhi)}]"
+        print(f"  {name:<7} {pos:>24} {_g(s['median_position_error_m']):>7} {yaw:>24} {s['blind_fraction']:6.3f}"
+              f" {s['two_or_more_in_view_fraction']:7.3f} {s['lost_fraction']:6.3f}")
     return EXIT_OK

@@ -138,12 +138,14 @@ class Flight:
     def position_error(self) -> np.ndarray:
         """(N,) distance from the true to the estimated position, m (paper §4.2)."""
         e = self.error
-        return np.hypot(e[:, 0], e[:, 1])
+        d = np.hypot(e[:, 0], e[:, 1])
+        return np.where(np.isfinite(d), d, np.inf)  # a filter that overflowed is infinitely far off
 
     @property
     def yaw_error_deg(self) -> np.ndarray:
         """(N,) |estimated − true yaw|, wrapped, degrees."""
-        return np.degrees(np.abs(self.error[:, 4]))
+        d = np.degrees(np.abs(self.error[:, 4]))
+        return np.where(np.isfinite(d), d, 180.0)  # an overflowed yaw is as wrong as a yaw can be
 
     @property
     def nees(self) -> np.ndarray:

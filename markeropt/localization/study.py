@@ -175,9 +175,18 @@ class Study:
             "seed": self.seed,
             "trajectories": [t.name for t in self.truths],
             "settings": {k: getattr(self.settings, k) for k in self.settings.__dataclass_fields__},
-            "layouts": {name: lr.summary() for name, lr in self.layouts.items()},
+            "layouts": {name: _finite(lr.summary()) for name, lr in self.layouts.items()},
             **self.info,
         }
+
+
+def _finite(d):
+    """JSON has no infinity: a mean over a flight whose filter overflowed is written as null."""
+    if isinstance(d, dict):
+        return {k: _finite(v) for k, v in d.items()}
+    if isinstance(d, list):
+        return [_finite(v) for v in d]
+    return None if isinstance(d, float) and not math.isfinite(d) else d
 
 
 def run_study(sc: "Scenario", markers, *, runs: int = 50, seed: int = 0, settings: FilterSettings | None = None,
