@@ -2,8 +2,9 @@
 
 Names: ``layout`` (plan + layout + coverage heatmap), ``landscape`` (Figs. 6–7: one marker's
 coverage along every wall), ``curve`` (Figs. 8–9: coverage vs M). ``fig6``/``fig7`` are aliases of
-``landscape`` and ``fig8``/``fig9`` of ``curve`` (the paper's room 1 and room 2 are
-models/room1.toml and models/room2.toml).
+``landscape``, ``fig8``/``fig9`` of ``curve``, ``fig10``/``fig11`` of ``trajectories`` (the flights
+over the optimised and a random layout) and ``fig12``/``fig13`` of ``errors`` (the EKF's errors);
+the paper's room 1 and room 2 are models/room1.toml and models/room2.toml.
 """
 from __future__ import annotations
 
@@ -15,7 +16,9 @@ from .errors import MarkeroptError
 __all__ = ["register", "cmd_figure", "FIGURES"]
 
 FIGURES = {"layout": "layout", "landscape": "landscape", "fig6": "landscape", "fig7": "landscape",
-           "curve": "curve", "fig8": "curve", "fig9": "curve"}
+           "curve": "curve", "fig8": "curve", "fig9": "curve",
+           "trajectories": "trajectories", "fig10": "trajectories", "fig11": "trajectories",
+           "errors": "errors", "fig12": "errors", "fig13": "errors"}
 
 
 def _targets(out: str) -> list[Path]:
@@ -42,6 +45,29 @@ def _save(fig, targets) -> None:
     _mpl().close(fig)
 
 
+def _layout_markers(args, sc, data):
+    """The markers of ``--layout FILE``, or of a fresh solve with ``-M N``; and a figure title."""
+    from .layout import marker_on_face, read_layout, resolve_markers
+    from .progress import step
+
+    if args.layout is not None:
+        face, off = resolve_markers(sc, read_layout(args.layout), where=args.layout)
+        return [marker_on_face(sc, int(f), float(o)) for f, o in zip(face, off)], None
+    if args.M is not None and ":" not in args.M and "," not in args.M:
+        from .placement import solve_placement
+
+        try:
+            M = int(args.M)
+        except ValueError:
+            raise MarkeroptError(f"must be a whole number, not {args.M!r}", key="-M") from None
+        with step(args, f"placing M = {M} markers ({args.method})"):
+            res = solve_placement(sc, M, method=args.method, time_limit=args.time_limit, seed=args.seed)
+        data["placement"] = res.to_dict()
+        return list(res.markers), f"{sc.name}: M = {res.M} ({res.method}, {res.status}), coverage {100 * res.coverage:.1f} %"
+    raise MarkeroptError(f"the {args.name} figure needs a layout file (--layout layout.json) or a number of markers (-M N)",
+                         key="--layout")
+
+
 def cmd_figure(args) -> int:
     from .progress import bar, emit_json, step
     from .scenario_file import load_scenario
@@ -52,32 +78,23 @@ def cmd_figure(args) -> int:
     with step(args, f"poses and visibility of {sc.name} ({len(sc.poses)} poses, {len(sc.slots)} slots)"):
         sc.visibility  # noqa: B018
     data: dict = {"figure": kind, "scenario": sc.name, "files": [str(t) for t in targets]}
+    if kind in ("layout", "trajectories", "errors"):
+        markers, title = _layout_markers(args, sc, data)
     if kind == "layout":
+        from .coverage import evaluate_coverage
         from .figures import figure_layout
 
-        if args.layout is not None:
-            from .layout import read_layout
-
-            markers = read_layout(args.layout)
-            from .layout import marker_on_face, resolve_markers
-
-            face, off = resolve_markers(sc, markers, where=args.layout)
-            markers = [marker_on_face(sc, int(f), float(o)) for f, o in zip(face, off)]
-            title = None
-        elif args.M is not None and ":" not in args.M and "," not in args.M:
-            from .placement import solve_placement
-
-            with step(args, f"placing M = {args.M} markers ({args.method})"):
-                res = solve_placement(sc, int(args.M), method=args.method, time_limit=args.time_limit, seed=args.seed)
-            markers = list(res.markers)
-            title = f"{sc.name}: M = {res.M} ({res.method}, {res.status}), coverage {100 * res.coverage:.1f} %"
-            data["placement"] = res.to_dict()
-        else:
-            raise MarkeroptError("the layout figure needs a layout file (--layout layout.json) or a number of markers (-M N)", key="--layout")
         fig = figure_layout(sc, markers, title=title)
-        from .coverage import evaluate_coverage
-
         data["coverage"] = float(evaluate_coverage(sc, markers))
+    elif kind in ("trajectories", "errors"):
+        from .figures_flight import figure_errors, figure_trajectories
+        from .localization import run_study
+
+        runs = 1 if kind == "trajectories" else args.runs
+        with step(args, f"flying {len(sc.trajectories)} trajectories x {runs} runs with the optimised and a random layout"):
+            study = run_study(sc, markers, runs=runs, seed=args.seed or 0, layouts=("given", "random"))
+        fig = (figure_trajectories if kind == "trajectories" else figure_errors)(sc, study)
+        data["study"] = study.to_dict()
     elif kind == "landscape":
         from .figures import figure_landscape, single_marker_landscape
 
@@ -118,11 +135,13 @@ def cmd_figure(args) -> int:
 
 def register(sub) -> None:
     s = sub.add_parser(
-        "figure", help="the paper's figures: layout, landscape (Figs. 6-7), curve (Figs. 8-9)",
+        "figure", help="the paper's figures: layout, landscape (Figs. 6-7), curve (8-9), trajectories (10-11), errors (12-13)",
         description="Draw one figure for a scenario as PNG and SVG (or one format, by the suffix of -o).\n"
                     "  layout     plan, layout and coverage heatmap (--layout FILE or -M N)\n"
                     "  landscape  one marker's coverage at every slot of every wall (paper Figs. 6-7; alias fig6, fig7)\n"
-                    "  curve      coverage vs number of markers, bound and gain per marker (Figs. 8-9; alias fig8, fig9)",
+                    "  curve      coverage vs number of markers, bound and gain per marker (Figs. 8-9; alias fig8, fig9)\n"
+                    "  trajectories  the scenario's [[trajectory]] flights over the layout and a random one (Figs. 10-11)\n"
+                    "  errors     EKF position and yaw errors, mean and variance over --runs runs (Figs. 12-13)",
         epilog="examples:\n  markeropt figure fig6 models/room1.toml -o figs/fig6\n"
                "  markeropt figure curve models/room1.toml --M 1:12 -o figs/fig8\n"
                "  markeropt figure layout models/room1.toml --layout layout.json -o figs/layout.png",
@@ -138,6 +157,7 @@ def register(sub) -> None:
     s.add_argument("--seed", type=int, default=None)
     s.add_argument("--spacing", type=float, default=None, metavar="M", help="landscape: slot spacing (default: the scenario's)")
     s.add_argument("--from", dest="from_json", metavar="FILE", help="curve: draw from `markeropt curve --json FILE` instead of solving")
+    s.add_argument("--runs", type=int, default=10, help="errors: Monte-Carlo runs per layout (default 10)")
     s.add_argument("--target", type=float, default=None, help="curve: a coverage target to draw (e.g. 0.8)")
     s.add_argument("--json", metavar="FILE", help="write the figure's data as JSON ('-' for stdout)")
     s.set_defaults(func=cmd_figure)

@@ -112,3 +112,29 @@ def test_cli_layout_figure_and_errors(sc, tmp_path, capsys):
     assert "needs a layout file" in capsys.readouterr().err
     assert main(["figure", "fig6", str(sc.source), "-o", str(tmp_path / "l.jpg")]) == 2
     assert "unknown figure format '.jpg'" in capsys.readouterr().err
+
+
+def test_flight_figures_10_to_13_from_a_study(tmp_path, capsys):
+    """The trajectories (Figs. 10-11) and errors (Figs. 12-13) figures draw the study's own curves."""
+    from markeropt.figures_flight import figure_errors, figure_trajectories
+    from markeropt.localization import run_study
+
+    p = tmp_path / "fly.toml"
+    p.write_text(SCENARIO + '\n[[trajectory]]\nname = "across"\nwaypoints = [[0.6, 0.6], [3.4, 0.6], [3.4, 1.4]]\n')
+    sc = load_scenario(p)
+    markers = solve_placement(sc, 2, method="greedy").markers
+    study = run_study(sc, markers, runs=2, seed=3, layouts=("given", "random"))
+    fig = figure_trajectories(sc, study)
+    assert [ax.get_title() for ax in fig.axes[:2]] == ["optimised layout, M = 2", "random layout, M = 2"]
+    fig = figure_errors(sc, study)
+    pm = study.layouts["given"].mean_curves()[0]
+    drawn = fig.axes[0].lines[0].get_ydata()
+    assert np.allclose(drawn, np.maximum(pm, 1e-4))
+    assert "position error [m]" in fig.axes[0].get_ylabel() and "[deg²]" in fig.axes[3].get_ylabel()
+    lay = tmp_path / "lay.json"
+    lay.write_text(json.dumps({"markers": [m.to_dict() for m in markers]}))
+    assert main(["-q", "figure", "fig12", str(p), "--layout", str(lay), "--runs", "2", "-o", str(tmp_path / "f12"),
+                 "--json", "-"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert set(data["study"]["layouts"]) == {"given", "random"}
+    _check_png_svg(tmp_path / "f12")
