@@ -1,0 +1,43 @@
+"""The scripts in examples/ run and produce what they say (in-process, into a temporary folder)."""
+from __future__ import annotations
+
+import runpy
+import sys
+from pathlib import Path
+
+import pytest
+
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+
+#: what each example must leave in its output folder
+OUTPUTS = {
+    "quickstart.py": [],
+    "import_dxf.py": ["plan.dxf", "plan.toml"],
+    "import_rosmap.py": ["map.yaml", "map.pgm", "map.toml"],
+    "marker_kit.py": ["kit/markers.pdf", "kit/map.txt", "kit/tags.yaml", "kit/installation.csv", "kit/plan.png"],
+    "choosing_m.py": ["curve.png"],
+    "paper_figures.py": ["fig6.png", "fig6.svg", "layout.png"],
+}
+
+
+def test_every_example_is_tested():
+    assert sorted(p.name for p in EXAMPLES.glob("*.py")) == sorted(OUTPUTS)
+
+
+@pytest.mark.parametrize("name", sorted(OUTPUTS))
+def test_example_runs(name, tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(sys, "argv", [name, str(tmp_path)])
+    runpy.run_path(str(EXAMPLES / name), run_name="__main__")
+    for rel in OUTPUTS[name]:
+        assert (tmp_path / rel).is_file(), rel
+    assert capsys.readouterr().out.strip()
+
+
+def test_imported_dxf_example_has_the_window_unmountable(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(sys, "argv", ["import_dxf.py", str(tmp_path)])
+    runpy.run_path(str(EXAMPLES / "import_dxf.py"), run_name="__main__")
+    from markeropt import load_scenario
+
+    sc = load_scenario(tmp_path / "plan.toml")
+    bad = [j for j in range(len(sc.walls)) if not sc.walls.mountable[j]]
+    assert len(bad) == 1 and sorted(map(tuple, [sc.walls.start[bad[0]], sc.walls.end[bad[0]]])) == [(0.0, 1.5), (0.0, 4.5)]
