@@ -21,7 +21,8 @@ from .errors import SolverError
 from .formulations.cover import CoverModel, reduce_cover
 from .result import Placement
 from .scenario import Scenario
-from .solvers.greedy import greedy_swap
+from .solvers.benders import branch_and_cut
+from .solvers.greedy import greedy_swap, swap_search
 from .solvers.highs import solve_cover_highs
 from .solvers.sa import solve_sa
 
@@ -73,7 +74,7 @@ def _placement(sc, cand: Candidates, model: CoverModel, cols, M, **fields) -> Pl
 
 
 def _solve_milp(sc, M, *, time_limit, threads, progress, mip_rel_gap=1e-6, prefix=False, highs_options=None,
-                formulation="compact", **opts):
+                formulation="compact", bc_time=10.0, **opts):
     if formulation == "literal":
         from .solvers.literal import solve_literal  # the paper's eqs. 2–13, linearised (big-M)
 
@@ -84,35 +85,39 @@ def _solve_milp(sc, M, *, time_limit, threads, progress, mip_rel_gap=1e-6, prefi
     cand = slot_candidates(sc)
     model = reduce_cover(cand)
     start = greedy_swap(model, M)
-    out = solve_cover_highs(
-        model,
-        M,
-        start=start,
-        time_limit=time_limit,
-        threads=threads,
-        mip_rel_gap=mip_rel_gap,
-        prefix=prefix,
-        progress=progress,
-        options=highs_options,
-    )
+    info = {"model": dict(model.stats), "greedy_start": float(model.covered_weight(start) / model.total_weight), "tolerance": mip_rel_gap}
+    # 1. branch-and-Benders-cut: node LPs of C + 1 columns; proves small and easy cases in a blink
+    budget = bc_time if time_limit is None else min(bc_time, 0.5 * time_limit)
+    bc = branch_and_cut(model, M, start=start, time_limit=budget, mip_rel_gap=mip_rel_gap, progress=progress,
+                        heuristic=lambda x: swap_search(model, np.argsort(-x)[:M], max_rounds=20))
+    info["branch_and_cut"] = {"status": bc.status, "nodes": bc.nodes, "cuts": bc.cuts, "lp_solves": bc.lp_solves,
+                              "bound": bc.bound / model.total_weight, "runtime_s": bc.runtime_s}
+    cols, bound, status, nodes = bc.columns, bc.bound, bc.status, bc.nodes
+    message = f"branch-and-Benders-cut ({bc.nodes} nodes, {bc.cuts} cuts, HiGHS LPs): {bc.status}"
+    objective = bc.objective
+    if bc.status != "optimal":
+        # 2. the full MILP in HiGHS, started from the best layout so far
+        left = None if time_limit is None else max(0.1, time_limit - (time.perf_counter() - t0))
+        out = solve_cover_highs(model, M, start=cols, time_limit=left, threads=threads, mip_rel_gap=mip_rel_gap,
+                                prefix=prefix, progress=progress, options=highs_options)
+        info["highs"] = {"status": out.status, "nodes": out.nodes, "bound": out.bound / model.total_weight, "runtime_s": out.runtime_s}
+        if len(out.columns) and out.objective >= objective:
+            cols, objective = out.columns, out.objective
+        bound = min(bound, out.bound)  # both bounds are proven: keep the tighter
+        nodes += out.nodes
+        status = out.status
+        message += f"; then {out.message}"
+        if status in ("time_limit", "node_limit") and bound - objective <= mip_rel_gap * max(objective, 1e-12):
+            status = "optimal"
+    gap = (bound - objective) / max(objective, 1e-12)
     res = _placement(
-        sc,
-        cand,
-        model,
-        out.columns if len(out.columns) else start,
-        M,
-        bound=min(1.0, out.bound / model.total_weight),
-        gap=out.gap,
-        status=out.status,
-        method="milp",
-        runtime_s=time.perf_counter() - t0,
-        message=out.message,
-        nodes=out.nodes,
-        info={"model": dict(model.stats), "greedy_start": float(model.covered_weight(start) / model.total_weight), "tolerance": mip_rel_gap},
+        sc, cand, model, cols, M,
+        bound=min(1.0, bound / model.total_weight), gap=max(0.0, gap), status=status, method="milp",
+        runtime_s=time.perf_counter() - t0, message=message, nodes=nodes, info=info,
     )
-    # The model and the independent evaluation must agree on the layout HiGHS returned.
-    if len(out.columns) and abs(res.covered_weight - out.objective) > 1e-6 * max(1.0, res.total_weight):
-        raise RuntimeError(f"internal error: the model counts {out.objective} covered weight, evaluation {res.covered_weight}")
+    # The model and the independent evaluation must agree on the layout the solver returned.
+    if abs(res.covered_weight - objective) > 1e-6 * max(1.0, res.total_weight):
+        raise RuntimeError(f"internal error: the model counts {objective} covered weight, evaluation {res.covered_weight}")
     return res
 
 
@@ -150,7 +155,9 @@ def solve_placement(
     M : int
         Number of markers, 1 ≤ M ≤ number of slots.
     method : {"milp", "greedy"}
-        ``"milp"`` solves the covering MILP over the slots with HiGHS and reports its proven bound;
+        ``"milp"`` solves the covering MILP over the slots exactly: first by branch-and-Benders-cut
+        (node LPs solved by HiGHS, at most ``bc_time`` s), then, if that has not closed the gap, by
+        HiGHS's MIP solver on the full model from the best layout found; the bound is proven either way;
         ``"greedy"`` is greedy + swap local search (no bound).
     time_limit : float, optional
         Seconds; the best layout found so far is returned with its bound and status ``time_limit``.
@@ -161,7 +168,8 @@ def solve_placement(
     progress : callable, optional
         Called with a dict {"incumbent", "bound", "gap", "nodes", "time"} during a MILP solve.
     **options
-        Method options: ``mip_rel_gap`` (default 1e-6), ``highs_options`` (dict of HiGHS options).
+        Method options: ``mip_rel_gap`` (default 1e-6), ``bc_time`` (seconds for branch-and-cut,
+        default 10), ``highs_options`` (dict of HiGHS options), ``formulation`` ("compact" or "literal").
         Unknown options warn.
 
     Returns
@@ -176,7 +184,7 @@ def solve_placement(
         M out of range, unknown method, bad option value.
     """
     M = _validate(scenario, M, method, time_limit, threads)
-    known = {"mip_rel_gap", "prefix", "highs_options", "formulation", "restarts", "schedule", "iterations",
+    known = {"mip_rel_gap", "prefix", "highs_options", "formulation", "bc_time", "restarts", "schedule", "iterations",
              "positions", "step", "jump"}
     for k in options:
         if k not in known:
