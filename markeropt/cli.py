@@ -13,6 +13,8 @@ import logging
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from .errors import MarkeroptError
 
 log = logging.getLogger("markeropt")
@@ -104,6 +106,7 @@ def cmd_solve(args) -> int:
 
     json_path = _out_path(args.json, "--json")
     plot_path = _out_path(args.plot, "--plot")
+    value_path = _out_path(args.plot_value, "--plot-value")
     sc = load_scenario(args.scenario)
     args._total_weight = sc.poses.total_weight
     if not args.quiet:
@@ -118,6 +121,18 @@ def cmd_solve(args) -> int:
         from .plotting import plot_layout, save_figure
 
         save_figure(plot_layout(sc, res.markers, title=f"{sc.name}, M = {args.M} ({res.method}, {res.status})"), plot_path)
+    if value_path:
+        from .candidates import slot_candidates
+        from .formulations.cover import reduce_cover
+        from .formulations.cover_cvxpy import slot_values
+        from .plotting import plot_slot_values, save_figure
+
+        model = reduce_cover(slot_candidates(sc))
+        v = slot_values(model, args.M)
+        per_slot = np.full(len(sc.slots), np.nan)
+        per_slot[model.columns] = v.value
+        save_figure(plot_slot_values(sc, per_slot, res.markers, title=f"{sc.name}, M = {args.M}: LP value of each slot "
+                                     f"(LP bound {100 * v.lp_bound / model.total_weight:.2f} %)"), value_path)
     print(res)
     for i, m in enumerate(res.markers):
         print(f"  marker {i:2d}: wall {m.wall:3d} {m.face:<5} offset {m.offset_m:6.3f} m  at ({m.x:.3f}, {m.y:.3f})  facing ({m.nx:+.2f}, {m.ny:+.2f})")
@@ -217,6 +232,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=None, help="seed of randomised methods")
     s.add_argument("--json", metavar="FILE", help="write the layout (SPEC §5 format)")
     s.add_argument("--plot", metavar="PNG", help="draw the layout with a coverage heatmap")
+    s.add_argument("--plot-value", metavar="PNG", help="draw each slot's marginal value from the LP relaxation's duals (cvxpy)")
     s.set_defaults(func=cmd_solve)
 
     s = sub.add_parser("curve", help="coverage vs number of markers", description="Solve for every M and tabulate coverage and bound (paper Figs. 8-9).",

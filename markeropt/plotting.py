@@ -108,3 +108,26 @@ def save_figure(fig_or_ax, path) -> None:
     fig.savefig(buf, format=fmt, dpi=150)
     plt.close(fig)
     write_atomic(path, buf.getvalue())
+
+
+def plot_slot_values(sc: "Scenario", values: np.ndarray, markers: Iterable = (), ax=None, *, title: str | None = None):
+    """Each slot coloured by its marginal value (share of pose weight per marker at the LP optimum).
+
+    ``values`` has one entry per slot of ``sc.slots`` (NaN for slots the reduced model dropped).
+    """
+    plt = _mpl()
+    if ax is None:
+        _, ax = plt.subplots(figsize=(8, 8 * _aspect(sc)))
+    plot_plan(sc, ax, poses=False, slots=False, title=title)
+    s = sc.slots
+    share = 100 * np.asarray(values, dtype=float) / sc.poses.total_weight
+    off = s.xy + 0.12 * s.normal  # draw just in front of the face, so both faces of a thin wall show
+    dead = ~np.isfinite(share)
+    ax.scatter(off[dead, 0], off[dead, 1], s=10, color="0.75", marker="o", zorder=4, label="dominated slot")
+    pts = ax.scatter(off[~dead, 0], off[~dead, 1], c=share[~dead], cmap="magma", s=14, zorder=5)
+    cb = plt.colorbar(pts, ax=ax, fraction=0.035, pad=0.02)
+    cb.set_label("LP marginal value of a marker [% of pose weight]")
+    for m in markers:
+        ax.plot(m.x, m.y, "s", ms=7, color="tab:cyan", mec="black", zorder=6)
+    ax.set_title(title or f"{sc.name}: where markers pay (LP duals)")
+    return ax

@@ -170,3 +170,27 @@ def test_solve_refuses_bad_arguments():
         mo.solve_placement(sc, 1, method="magic")
     with pytest.warns(UserWarning, match="unknown option 'colour'"):
         mo.solve_placement(sc, 1, colour="red")
+
+
+def test_cli_plot_value_draws_lp_prices(tmp_path):
+    from markeropt.scenario_file import save_scenario
+
+    sc_path = tmp_path / "tiny.json"
+    save_scenario(_tiny(), sc_path)
+    out = tmp_path / "value.png"
+    assert main(["-q", "solve", str(sc_path), "-M", "2", "--plot-value", str(out)]) == 0
+    assert out.stat().st_size > 10_000
+
+
+def test_curve_tabulates_certified_coverage(tmp_path, capsys):
+    from markeropt.scenario_file import save_scenario
+
+    sc_path = tmp_path / "tiny.json"
+    save_scenario(_tiny(), sc_path)
+    out = tmp_path / "curve.json"
+    assert main(["-q", "curve", str(sc_path), "--M", "1:3", "--json", str(out), "--plot", str(tmp_path / "c.png")]) == 0
+    rows = json.loads(out.read_text())["results"]
+    cov = [r["coverage"] for r in rows]
+    assert [r["M"] for r in rows] == [1, 2, 3] and all(r["status"] == "optimal" for r in rows)
+    assert cov == sorted(cov)  # more markers never cover less
+    assert cov[2] * rows[2]["total_weight"] == pytest.approx(_brute_force(_tiny(), 3), abs=1e-9)
