@@ -163,3 +163,41 @@ def test_rosmap_bad_yaml_key(tmp_path, capsys):
     p.write_text(p.read_text().replace("resolution: 0.05", "resolution: -1"))
     assert main(["import", str(p), "-o", str(tmp_path / "m.toml")]) == 2
     assert "map.yaml: resolution: must be a number > 0" in capsys.readouterr().err
+
+
+def test_dxf_outline_lines_split_at_a_partition_foot_and_blocks(tmp_path):
+    """An outline drawn as lines that also end where a partition meets it; a pillar as a block, twice."""
+    doc = ezdxf.new(units=6)
+    msp = doc.modelspace()
+    for a, b in [((0, 0), (6.5, 0)), ((6.5, 0), (10, 0)), ((10, 0), (10, 8)), ((10, 8), (0, 8)), ((0, 8), (0, 0))]:
+        msp.add_line(a, b)
+    msp.add_line((6.5, 0), (6.5, 4.5))  # the partition starts where two outline lines end
+    blk = doc.blocks.new("PILLAR")
+    blk.add_lwpolyline([(0, 0), (0.6, 0), (0.6, 0.6), (0, 0.6)], close=True)  # layer 0: takes the INSERT's layer
+    doc.layers.add("COLUMNS")
+    msp.add_blockref("PILLAR", (2.7, 4.7), dxfattribs={"layer": "COLUMNS"})
+    msp.add_blockref("PILLAR", (8.0, 6.0), dxfattribs={"layer": "COLUMNS", "xscale": 0.5, "yscale": 0.5})
+    msp.add_polyline2d([(1, 1), (2, 1), (2, 2), (1, 2)], close=True)  # a closed POLYLINE obstacle
+    doc.saveas(tmp_path / "t.dxf")
+    plan = read_plan(tmp_path / "t.dxf")
+    assert sorted(plan.boundary.points) == [(0, 0), (0, 8), (10, 0), (10, 8)]  # the collinear foot is merged away
+    assert [(w.start, w.end) for w in plan.walls] == [((6.5, 0.0), (6.5, 4.5))]
+    boxes = sorted(tuple(np.round(np.min(o.points, axis=0), 9)) + tuple(np.round(np.max(o.points, axis=0), 9)) for o in plan.obstacles)
+    assert boxes == [(1, 1, 2, 2), (2.7, 4.7, 3.3, 5.3), (8.0, 6.0, 8.3, 6.3)]
+    only = read_plan(tmp_path / "t.dxf", layers=["0"])  # the block's pillars are on COLUMNS, not 0
+    assert len(only.obstacles) == 1
+
+
+def test_rosmap_seed_picks_the_free_region(tmp_path):
+    img = np.full((60, 100), 0, np.uint8)
+    img[5:55, 5:45] = 254  # west room, 40 x 50 cells (the larger)
+    img[5:35, 55:95] = 254  # east room, 40 x 30 cells
+    Image.fromarray(img).save(tmp_path / "two.png")
+    (tmp_path / "two.yaml").write_text("image: two.png\nresolution: 0.1\norigin: [0, 0, 0]\nnegate: 0\n"
+                                       "occupied_thresh: 0.65\nfree_thresh: 0.196\n")
+    west = read_plan(tmp_path / "two.yaml")
+    assert sorted(west.boundary.points) == [(0.5, 0.5), (0.5, 5.5), (4.5, 0.5), (4.5, 5.5)]
+    east = read_plan(tmp_path / "two.yaml", seed_xy=(7.0, 4.0))
+    assert sorted(east.boundary.points) == [(5.5, 2.5), (5.5, 5.5), (9.5, 2.5), (9.5, 5.5)]
+    with pytest.raises(ScenarioError, match=r"--seed: \(5.0, 5.0\) is not in free space"):
+        read_plan(tmp_path / "two.yaml", seed_xy=(5.0, 5.0))

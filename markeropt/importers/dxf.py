@@ -7,7 +7,8 @@ How the drawing becomes a plan (see docs/user_guide.md, "Importing a plan"):
   that stay within ``arc_tolerance_m`` of the arc. Block references (INSERT) are exploded; an entity
   on layer ``0`` inside a block takes the layer of the INSERT, as CAD programs draw it.
 - A closed polyline, or LINEs and open polylines whose ends join (within ``snap_m``) into one loop in
-  which every vertex joins exactly two pieces, is a closed polygon. The polygon of largest area is
+  which every vertex joins exactly two pieces — after chains hanging off the loop (partitions) are
+  peeled off — is a closed polygon. The polygon of largest area is
   the outline (the boundary); every other polygon inside it is an obstacle.
 - Everything else is a thin wall, one per segment.
 - Entities on ``unmountable_layers`` (windows, doors, glass) block sight but take no marker. Where
@@ -100,7 +101,12 @@ def _pieces(doc, factor, arc_tol):
 
 
 def _join_loops(segments, snap):
-    """Split open segments into loops (components whose vertices all join two segments) and the rest."""
+    """Split open segments into loops and the rest.
+
+    Segments hanging off a loop (a partition ending on the outline, where the outline's lines also
+    end) are peeled off first, leaf by leaf; a connected group whose remaining corners each join
+    exactly two segments is a loop. Everything else stays open.
+    """
     key = lambda p: (round(p[0] / snap), round(p[1] / snap))  # noqa: E731
     node_of, coords = {}, []
     edges = []
@@ -114,16 +120,28 @@ def _join_loops(segments, snap):
             ids.append(node_of[k])
         if ids[0] != ids[1]:
             edges.append((ids[0], ids[1], info))
-    adj = defaultdict(list)
+    adj = defaultdict(set)
     for i, (u, v, _) in enumerate(edges):
-        adj[u].append(i)
-        adj[v].append(i)
-    seen, loops, rest = set(), [], []
+        adj[u].add(i)
+        adj[v].add(i)
+    rest_ids = set()
+    leaves = [n for n in list(adj) if len(adj[n]) == 1]
+    while leaves:  # peel dangling chains
+        n = leaves.pop()
+        if len(adj[n]) != 1:
+            continue
+        i = adj[n].pop()
+        rest_ids.add(i)
+        other = edges[i][1] if edges[i][0] == n else edges[i][0]
+        adj[other].discard(i)
+        if len(adj[other]) == 1:
+            leaves.append(other)
+    seen, loops = set(rest_ids), []
     for start in range(len(edges)):
         if start in seen:
             continue
         comp, stack = set(), [start]
-        while stack:  # the connected component of this edge
+        while stack:  # the connected component of this edge, among the unpeeled ones
             i = stack.pop()
             if i in comp:
                 continue
@@ -133,11 +151,10 @@ def _join_loops(segments, snap):
         seen |= comp
         nodes = {n for i in comp for n in edges[i][:2]}
         if len(comp) >= 3 and all(len(adj[n]) == 2 for n in nodes):
-            # walk the cycle
             first = min(comp)
             u, v, info = edges[first]
             order, infos, prev, cur = [u], [info], first, v
-            while cur != u:
+            while cur != u:  # walk the cycle
                 order.append(cur)
                 nxt = next(i for i in adj[cur] if i != prev)
                 a, b, info = edges[nxt]
@@ -145,7 +162,8 @@ def _join_loops(segments, snap):
                 prev, cur = nxt, (b if a == cur else a)
             loops.append((np.array([coords[n] for n in order]), infos))
         else:
-            rest += [(np.array(coords[edges[i][0]]), np.array(coords[edges[i][1]]), edges[i][2]) for i in sorted(comp)]
+            rest_ids |= comp
+    rest = [(np.array(coords[edges[i][0]]), np.array(coords[edges[i][1]]), edges[i][2]) for i in sorted(rest_ids)]
     return loops, rest
 
 
