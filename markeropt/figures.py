@@ -136,7 +136,8 @@ def figure_curve(name: str, results, *, title: str | None = None, target: float 
     method = ", ".join(sorted({str(r["method"]) for r in rows}))
     ax.plot(M, cov, "-", color="tab:blue", lw=1.5, zorder=2)
     proven = np.array([r["status"] == "optimal" for r in rows])
-    ax.plot(M[proven], cov[proven], "o", color="tab:blue", label=f"layout found ({method}), proven optimal", zorder=3)
+    if proven.any():
+        ax.plot(M[proven], cov[proven], "o", color="tab:blue", label=f"layout found ({method}), proven optimal", zorder=3)
     if (~proven).any():
         ax.plot(M[~proven], cov[~proven], "o", mfc="white", color="tab:blue", label=f"layout found ({method}), not proven", zorder=3)
     has_bound = np.array([r["bound"] is not None for r in rows])

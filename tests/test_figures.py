@@ -70,6 +70,8 @@ def test_figures_are_labelled(sc):
     # the plotted curve is the solved coverage
     xs, ys = ax.lines[0].get_data()
     assert list(xs) == [1, 2, 3] and list(ys) == pytest.approx([100 * r["coverage"] for r in rows])
+    # greedy layouts are not proven: the legend must not claim they are
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["layout found (greedy), not proven", "target 80 %"]
 
 
 def _check_png_svg(base):
