@@ -48,7 +48,7 @@ def _save(fig, targets) -> None:
 def _layout_markers(args, sc, data):
     """The markers of ``--layout FILE``, or of a fresh solve with ``-M N``; and a figure title."""
     from .layout import marker_on_face, read_layout, resolve_markers
-    from .progress import step
+    from .progress import step, stdout_to_stderr
 
     if args.layout is not None:
         face, off = resolve_markers(sc, read_layout(args.layout), where=args.layout)
@@ -60,7 +60,7 @@ def _layout_markers(args, sc, data):
             M = int(args.M)
         except ValueError:
             raise MarkeroptError(f"must be a whole number, not {args.M!r}", key="-M") from None
-        with step(args, f"placing M = {M} markers ({args.method})"):
+        with step(args, f"placing M = {M} markers ({args.method})"), stdout_to_stderr():
             res = solve_placement(sc, M, method=args.method, time_limit=args.time_limit, seed=args.seed)
         data["placement"] = res.to_dict()
         return list(res.markers), f"{sc.name}: M = {res.M} ({res.method}, {res.status}), coverage {100 * res.coverage:.1f} %"
@@ -69,7 +69,7 @@ def _layout_markers(args, sc, data):
 
 
 def cmd_figure(args) -> int:
-    from .progress import bar, emit_json, step
+    from .progress import bar, emit_json, step, stdout_to_stderr
     from .scenario_file import load_scenario
 
     kind = FIGURES[args.name]
@@ -120,7 +120,7 @@ def cmd_figure(args) -> int:
 
             Ms = _parse_range(args.M or "1:20")
             rows = []
-            with bar(args, f"solving M = {Ms[0]}..{Ms[-1]} ({args.method})", total=len(Ms)) as advance:
+            with bar(args, f"solving M = {Ms[0]}..{Ms[-1]} ({args.method})", total=len(Ms)) as advance, stdout_to_stderr():
                 for M in Ms:
                     rows.append(solve_placement(sc, M, method=args.method, time_limit=args.time_limit, seed=args.seed).to_dict())
                     advance()

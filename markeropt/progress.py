@@ -13,7 +13,7 @@ import time
 from contextlib import contextmanager
 from pathlib import Path
 
-__all__ = ["step", "bar", "emit_json"]
+__all__ = ["step", "bar", "emit_json", "stdout_to_stderr"]
 
 
 def _console(args):
@@ -50,6 +50,30 @@ def bar(args, description: str, total: int):
                   console=console, transient=False) as progress:
         task = progress.add_task(description, total=total)
         yield lambda n=1: progress.advance(task, n)
+
+
+@contextmanager
+def stdout_to_stderr():
+    """Send what native libraries print on file descriptor 1 (HiGHS's banner) to stderr meanwhile.
+
+    Results are the only thing on stdout, so ``--json -`` output stays parseable.
+    """
+    import os
+
+    sys.stdout.flush()
+    try:
+        fd = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):  # captured stdout (tests): nothing native to redirect
+        yield
+        return
+    saved = os.dup(fd)
+    try:
+        os.dup2(sys.stderr.fileno(), fd)
+        yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, fd)
+        os.close(saved)
 
 
 def emit_json(target: str | None, data) -> None:
