@@ -185,3 +185,18 @@ def test_cli_kit_and_errors(scenario, tmp_path, capsys):
     bad.write_text(json.dumps({"markers": [{"wall": 99, "face": "left", "offset_m": 1.0}]}))
     assert main(["kit", sc, str(bad), "-o", str(tmp_path / "k3")]) == 2
     assert "bad.json: markers[0].wall: wall 99 does not exist" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("name, cv_name", [("APRILTAG_36h11", "DICT_APRILTAG_36h11"), ("dict_6x6_250", "DICT_6X6_250")])
+def test_other_dictionaries_decode_from_the_pdf(scenario, tmp_path, name, cv_name):
+    k = make_kit(scenario, _layout()[:2], tmp_path / "k", dictionary=name, size_m=0.10, quiet_zone_m=0.02, first_id=30)
+    detector = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, cv_name)), cv2.aruco.DetectorParameters())
+    doc = pdfium.PdfDocument(str(k.files["pdf"]))
+    found = []
+    for page in doc:
+        _, ids, _ = detector.detectMarkers(np.array(page.render(scale=150 / 72).to_pil().convert("L")))
+        found += ids.ravel().tolist()
+    doc.close()
+    assert found == [30, 31]
+    header = k.files["tags_yaml"].read_text().splitlines()[1]
+    assert ("tag36h11" in header) == name.startswith("APRILTAG")
