@@ -4,6 +4,7 @@ simulation, and the IMU model's exactness."""
 from __future__ import annotations
 
 import math
+import shutil
 
 import casadi as ca
 import numpy as np
@@ -113,7 +114,8 @@ def test_linear_gaussian_case_equals_filterpy_kalman_filter():
         np.testing.assert_allclose(ekf.K, kf.K, atol=1e-9)
 
 
-@pytest.mark.parametrize("jit", [False, True], ids=["vm", "jit"])
+@pytest.mark.parametrize("jit", [False, pytest.param(True, marks=pytest.mark.skipif(
+    shutil.which("gcc") is None, reason="CasADi's JIT needs a C compiler (gcc)"))], ids=["vm", "jit"])
 def test_fast_path_equals_the_numpy_reference(jit):
     proc, meas = imu_driven(1.0), marker_pixel(F_PX)
     Q, U = white_acceleration_Q(1.0, 0.1, 0.02), np.diag([0.01, 0.01, 1e-4])

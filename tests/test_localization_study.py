@@ -86,7 +86,7 @@ def test_seeded_study_repeats_exactly(room1):
     res = mo.solve_placement(room1, 5, method="greedy")
     settings = FilterSettings()
     truths = [sample_trajectory(t) for t in room1.trajectories[:2]]
-    one = run_study(room1, res.markers, runs=3, seed=11, settings=settings, truths=truths).to_dict()
+    one = run_study(room1, res, runs=3, seed=11, settings=settings, truths=truths).to_dict()
     two = run_study(room1, res.markers, runs=3, seed=11, settings=settings, truths=truths).to_dict()
     other = run_study(room1, res.markers, runs=3, seed=12, settings=settings, truths=truths).to_dict()
     assert json.dumps(one) == json.dumps(two)

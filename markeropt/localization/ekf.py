@@ -54,27 +54,35 @@ def _mat(flat: np.ndarray, rows: int, cols: int) -> np.ndarray:
 
 
 def _compile(fn: ca.Function, jit: bool) -> ca.Function:
-    """``fn`` itself (CasADi's virtual machine) or a JIT-compiled copy (needs a C compiler)."""
-    if not jit:
-        return fn
-    opts = {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"]}}
-    return ca.Function(fn.name() + "_jit", fn.sx_in(), fn.call(fn.sx_in()), fn.name_in(), fn.name_out(), opts)
+    """``fn`` with common subexpressions merged, for CasADi's virtual machine, or JIT-compiled to
+    machine code (needs a C compiler)."""
+    opts = {"cse": True}
+    if jit:
+        opts.update({"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"]}})
+    return ca.Function(fn.name(), fn.sx_in(), fn.call(fn.sx_in()), fn.name_in(), fn.name_out(), opts)
+
+
+def _symmetric(M: ca.SX) -> ca.SX:
+    """The symmetric matrix of M's upper triangle: reads (and computes) only that triangle."""
+    return ca.triu(M) + ca.triu(M, False).T
 
 
 @lru_cache(maxsize=None)
 def _predict_function(process: ProcessModel, jit: bool = False) -> ca.Function:
-    x, P = ca.SX.sym("x", DIM_X), ca.SX.sym("P", DIM_X, DIM_X)
+    x, P_in = ca.SX.sym("x", DIM_X), ca.SX.sym("P", DIM_X, DIM_X)
     u, Q, U = ca.SX.sym("u", process.n_u), ca.SX.sym("Q", DIM_X, DIM_X), ca.SX.sym("U", process.n_u, process.n_u)
+    P = _symmetric(P_in)
     F, G = process.F(x, u), process.G(x, u)
     x_prior = process.f(x, u)  # eq. 18
-    P_prior = F @ P @ F.T + G @ U @ G.T + Q  # eq. 19, input noise mapped through G
-    return _compile(ca.Function("predict", [x, P, u, Q, U], [ca.densify(e) for e in (x_prior, P_prior)], ["x", "P", "u", "Q", "U"], ["x_prior", "P_prior"]), jit)
+    P_prior = _symmetric(F @ P @ F.T + G @ U @ G.T + Q)  # eq. 19, input noise mapped through G
+    return _compile(ca.Function("predict", [x, P_in, u, Q, U], [ca.densify(e) for e in (x_prior, P_prior)], ["x", "P", "u", "Q", "U"], ["x_prior", "P_prior"]), jit)
 
 
 @lru_cache(maxsize=None)
 def _update_function(meas: MeasurementModel, n: int, jit: bool = False) -> ca.Function:
-    x, P = ca.SX.sym("x", DIM_X), ca.SX.sym("P", DIM_X, DIM_X)
+    x, P_in = ca.SX.sym("x", DIM_X), ca.SX.sym("P", DIM_X, DIM_X)
     X, z, R = ca.SX.sym("X", 2, n), ca.SX.sym("z", n), ca.SX.sym("R", n, n)
+    P = _symmetric(P_in)
     hx = ca.vertcat(*[meas.h(x, X[:, i]) for i in range(n)])
     H = ca.vertcat(*[meas.H(x, X[:, i]) for i in range(n)])
     y = z - hx  # innovation
@@ -85,12 +93,14 @@ def _update_function(meas: MeasurementModel, n: int, jit: bool = False) -> ca.Fu
     W = ca.solve(S, ca.horzcat(PHT.T, y))  # one factorisation of S for the gain and the NIS
     K = W[:, :DIM_X].T  # K = P Hᵀ S⁻¹ (eq. 20), S symmetric
     x_post = x + K @ y  # eq. 21
-    IKH = ca.SX.eye(DIM_X) - K @ H
-    # Joseph form: stays symmetric positive semi-definite under rounding, and is valid for any gain.
-    P_post = IKH @ P @ IKH.T + K @ R @ K.T
+    # Joseph form (I − KH) P (I − KH)ᵀ + K R Kᵀ: stays positive semi-definite under rounding and is
+    # valid for any gain. Products with (I − KH) are taken as A − (A Hᵀ) Kᵀ (fewer operations),
+    # and only the upper triangle is computed, then mirrored (P stays exactly symmetric).
+    AP = P - K @ PHT.T  # (I − KH) P
+    P_post = _symmetric(AP - (AP @ H.T) @ K.T + K @ R @ K.T)
     nis = y.T @ W[:, DIM_X]  # normalised innovation squared yᵀ S⁻¹ y
     return _compile(ca.Function(
-        f"update{n}", [x, P, X, z, R], [ca.densify(e) for e in (x_post, P_post, y, S, K, H, nis)],
+        f"update{n}", [x, P_in, X, z, R], [ca.densify(e) for e in (x_post, P_post, y, S, K, H, nis)],
         ["x", "P", "X", "z", "R"], ["x_post", "P_post", "y", "S", "K", "H", "nis"],
     ), jit)
 
@@ -105,7 +115,8 @@ class ExtendedKalmanFilter:
         :func:`~markeropt.localization.models.imu_driven`.
     measurement : MeasurementModel
         :func:`~markeropt.localization.models.marker_pixel` (the paper's eq. 25) or ``marker_bearing``.
-    x : (6,) initial estimate.  P : (6, 6) its covariance (the paper's P0).
+    x : (6,) initial estimate.  P : (6, 6) its covariance (the paper's P0); covariances are symmetric,
+        and the fused update reads only the upper triangle of P.
     Q : (6, 6) process noise.  R : float, variance of one marker's measurement (the paper: 1 px²).
     U : (n_u, n_u) input noise covariance (IMU model only).
     fast : evaluate the fused CasADi steps through preallocated buffers (default); False runs the

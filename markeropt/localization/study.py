@@ -193,6 +193,9 @@ def run_study(sc: "Scenario", markers, *, runs: int = 50, seed: int = 0, setting
               truths: list[GroundTruth] | None = None, layouts=("given", "random", "even")) -> Study:
     """Fly every trajectory ``runs`` times with the given, random and even layouts of M = len(markers).
 
+    ``markers``: a :class:`~markeropt.result.Placement`, :class:`~markeropt.layout.Marker` objects,
+    layout dicts (SPEC §5) or (face, offset) pairs.
+
     Seeds: run r draws its noise from ``default_rng([seed, r, trajectory])`` for every layout; the
     random layout of run r from ``default_rng([seed, r, 2**31 - 1])``.
     """
@@ -203,6 +206,7 @@ def run_study(sc: "Scenario", markers, *, runs: int = 50, seed: int = 0, setting
         if not sc.trajectories:
             raise MarkeroptError("the scenario has no [[trajectory]] table to fly", path=sc.source, key="trajectory")
         truths = [sample_trajectory(tr, settings.dt) for tr in sc.trajectories]
+    markers = getattr(markers, "markers", markers)  # a Placement, or its markers
     face, offset = resolve_markers(sc, list(markers))  # Marker objects, layout dicts or (face, offset)
     given = [marker_on_face(sc, int(f), float(o)) for f, o in zip(face, offset)]
     M = len(given)
