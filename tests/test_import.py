@@ -201,3 +201,15 @@ def test_rosmap_seed_picks_the_free_region(tmp_path):
     assert sorted(east.boundary.points) == [(5.5, 2.5), (5.5, 5.5), (9.5, 2.5), (9.5, 5.5)]
     with pytest.raises(ScenarioError, match=r"--seed: \(5.0, 5.0\) is not in free space"):
         read_plan(tmp_path / "two.yaml", seed_xy=(5.0, 5.0))
+
+
+def test_vectorised_touching_test_agrees_with_the_geometry_kernel():
+    from markeropt.geometry import segments_intersect
+    from markeropt.importers.rosmap import _touching
+
+    rng = np.random.default_rng(7)
+    P = rng.integers(0, 5, (120, 4)).astype(float)  # small integer grid: many touching and collinear cases
+    Q = rng.integers(0, 5, (90, 4)).astype(float)
+    got = _touching(P[:, :2], P[:, 2:], Q[:, :2], Q[:, 2:])
+    ref = np.array([[segments_intersect(p[:2], p[2:], q[:2], q[2:]) for q in Q] for p in P])
+    assert np.array_equal(got, ref)

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ScenarioError
-from ..geometry import polygon_is_simple, segments_intersect, signed_area
+from ..geometry import signed_area
 from .plan import Plan, PlanPolygon, drop_collinear
 
 __all__ = ["read_map_yaml", "read_occupancy", "classify_cells", "trace_outlines", "simplify_closed"]
@@ -179,13 +179,42 @@ def simplify_closed(points: np.ndarray, tol: float) -> np.ndarray:
     return out if len(out) >= 3 else points
 
 
+def _touching(a0, a1, b0, b1, tol=1e-9) -> np.ndarray:
+    """(n, m) bool: closed segments a0[i]–a1[i] and b0[j]–b1[j] share a point (vectorised, touching counts)."""
+    def cross(u, v):
+        return u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
+
+    A0, A1 = a0[:, None, :], a1[:, None, :]
+    B0, B1 = b0[None, :, :], b1[None, :, :]
+    d1, d2 = cross(B1 - B0, A0 - B0), cross(B1 - B0, A1 - B0)
+    d3, d4 = cross(A1 - A0, B0 - A0), cross(A1 - A0, B1 - A0)
+    proper = (((d1 > tol) & (d2 < -tol)) | ((d1 < -tol) & (d2 > tol))) & (((d3 > tol) & (d4 < -tol)) | ((d3 < -tol) & (d4 > tol)))
+
+    def on(p, q, c, d):  # c collinear with p–q and inside its box
+        lo, hi = np.minimum(p, q) - tol, np.maximum(q, p) + tol
+        return (np.abs(d) <= tol) & np.all((c >= lo) & (c <= hi), axis=-1)
+
+    return proper | on(B0, B1, A0, d1) | on(B0, B1, A1, d2) | on(A0, A1, B0, d3) | on(A0, A1, B1, d4)
+
+
 def _valid(poly, others) -> bool:
-    if len(poly) < 3 or abs(signed_area(poly)) <= 0 or not polygon_is_simple(poly):
+    """A simple polygon of non-zero area that touches none of ``others`` (bounding boxes first)."""
+    if len(poly) < 3 or abs(signed_area(poly)) <= 0:
         return False
-    a, b = poly, np.roll(poly, -1, axis=0)
+    a0, a1 = poly, np.roll(poly, -1, axis=0)
+    n = len(poly)
+    hit = _touching(a0, a1, a0, a1)
+    i, j = np.nonzero(np.triu(hit, 1))
+    if np.any((j - i > 1) & ~((i == 0) & (j == n - 1))):  # non-adjacent edges touch
+        return False
+    u, v = a1 - a0, np.roll(a1 - a0, -1, axis=0)
+    if np.any((np.abs(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]) <= 1e-12) & (np.einsum("ij,ij->i", u, v) < 0)):
+        return False  # a spike: an edge folding back onto the previous one
+    lo, hi = poly.min(axis=0), poly.max(axis=0)
     for o in others:
-        oa, ob = o, np.roll(o, -1, axis=0)
-        if any(segments_intersect(p, q, r, s) for p, q in zip(a, b) for r, s in zip(oa, ob)):
+        if np.any(o.max(axis=0) < lo - 1e-9) or np.any(o.min(axis=0) > hi + 1e-9):
+            continue
+        if _touching(a0, a1, o, np.roll(o, -1, axis=0)).any():
             return False
     return True
 
