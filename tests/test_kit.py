@@ -200,3 +200,14 @@ def test_other_dictionaries_decode_from_the_pdf(scenario, tmp_path, name, cv_nam
     assert found == [30, 31]
     header = k.files["tags_yaml"].read_text().splitlines()[1]
     assert ("tag36h11" in header) == name.startswith("APRILTAG")
+
+
+def test_progress_on_stderr_and_quiet_silences_it(scenario, tmp_path, capsys):
+    layout = tmp_path / "layout.json"
+    layout.write_text(json.dumps({"markers": _layout()}))
+    assert main(["kit", str(scenario.source), str(layout), "-o", str(tmp_path / "a")]) == 0
+    out, err = capsys.readouterr()
+    assert "writing marker pages" in err and "4 markers" in out
+    assert main(["-q", "kit", str(scenario.source), str(layout), "-o", str(tmp_path / "b")]) == 0
+    out, err = capsys.readouterr()
+    assert err == "" and "4 markers" in out
