@@ -151,10 +151,13 @@ def figure_curve(name: str, results, *, title: str | None = None, target: float 
     ax.grid(alpha=0.3)
     ax.legend(loc="lower right", fontsize=8)
     ax.set_title(title or f"{name}: coverage vs number of markers")
-    gain = np.diff(np.r_[0.0, cov]) if len(M) and M[0] == 1 else np.r_[np.nan, np.diff(cov)]
-    ax2.bar(M, gain, color="tab:green", width=0.7, label="gain of the M-th marker")
+    # coverage gained per added marker since the previous M (0 markers cover nothing)
+    gain = np.diff(np.r_[0.0, cov]) / np.diff(np.r_[0, M]) if len(M) else np.empty(0)
+    consecutive = len(M) > 0 and M[0] == 1 and np.all(np.diff(M) == 1)
+    ax2.bar(M, gain, color="tab:green", width=0.7,
+            label="gain of the M-th marker" if consecutive else "gain per added marker since the previous M")
     ax2.set_xlabel("number of markers M")
-    ax2.set_ylabel("gain [% points]")
+    ax2.set_ylabel("gain [% points per marker]")
     ax2.grid(alpha=0.3, axis="y")
     ax2.legend(loc="upper right", fontsize=8)
     ax2.set_xticks(M if len(M) <= 25 else M[:: max(1, len(M) // 20)])

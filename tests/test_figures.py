@@ -140,3 +140,13 @@ def test_flight_figures_10_to_13_from_a_study(tmp_path, capsys):
     data = json.loads(capsys.readouterr().out)
     assert set(data["study"]["layouts"]) == {"given", "random"}
     _check_png_svg(tmp_path / "f12")
+
+
+def test_curve_gain_is_per_added_marker():
+    rows = [{"M": 1, "coverage": 0.1, "bound": None, "status": "heuristic", "method": "greedy"},
+            {"M": 5, "coverage": 0.3, "bound": None, "status": "heuristic", "method": "greedy"},
+            {"M": 10, "coverage": 0.4, "bound": None, "status": "heuristic", "method": "greedy"}]
+    fig = figure_curve("x", rows)
+    heights = [p.get_height() for p in fig.axes[1].patches]
+    assert heights == pytest.approx([10.0, 5.0, 2.0])  # 10 points for the first, then 20/4 and 10/5
+    assert fig.axes[1].get_legend().get_texts()[0].get_text() == "gain per added marker since the previous M"
