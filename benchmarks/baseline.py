@@ -35,7 +35,7 @@ BASELINE = Path(__file__).with_name("baseline.json")
 #: (scenario file relative to the repository, numbers of markers)
 INSTANCES = (
     ("models/ci/box4x3.toml", (1, 2, 3, 4, 5)),
-    ("models/ci/lroom.toml", (1, 2, 3, 4)),
+    ("models/ci/lroom.toml", (1, 2, 3, 4, 5, 6)),
     ("models/ci/partition.toml", (1, 2, 3, 4, 5)),
 )
 OPTIMUM_TOL = 1e-9  # coverage: the certified optimum may not move by more
