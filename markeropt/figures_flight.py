@@ -42,10 +42,17 @@ def figure_trajectories(sc: "Scenario", study: "Study", layouts=("given", "rando
         mk = study.layouts[name].markers
         ax.plot([m.x for m in mk], [m.y for m in mk], "s", ms=8, color=color, mec="black", mew=0.6, zorder=6, ls="none",
                 label=f"{label} markers")
-        ax.plot([], [], marker=r"$\rightarrow$", color="tab:blue", ls="none", ms=10, label="camera heading")
-        ax.legend(loc="upper right", fontsize=7, framealpha=0.9, numpoints=1)
+    axes[0][0].plot([], [], marker=r"$\rightarrow$", color="tab:blue", ls="none", ms=10, label="camera heading")
+    handles, labels = [], []
+    for ax in axes[0]:  # one legend for all panels, under them, so that no trajectory is hidden
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            if lab not in labels:
+                handles.append(h)
+                labels.append(lab)
+    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 5), fontsize=8, numpoints=1, frameon=False)
     fig.suptitle(title or f"{sc.name}: the {len(study.truths)} trajectories with optimised and random markers")
-    fig.tight_layout()
+    rows = -(-len(labels) // 5)
+    fig.tight_layout(rect=(0, 0.035 + 0.04 * rows, 1, 0.96))
     return fig
 
 
