@@ -1,0 +1,414 @@
+"""The paper's MINLP (eqs. 2–13), modelled literally and linearised over the slots for HiGHS.
+
+Every marker i chooses one slot, ``y[i, s] ∈ {0, 1}``, Σ_s y[i, s] = 1. Then the paper's G_ij
+(eq. 2), λ_i and X_i (eq. 3) and the weights γA, γB (eq. 6), γP, γW (eq. 8) are *linear* in the
+slot binaries, because each is a fixed number at each slot. Those numbers are computed here once,
+in numpy (:func:`literal_data`), with the kernel's conventions of :func:`markeropt.visibility.sees`;
+the Pyomo model (:func:`build_literal`) only indexes them.
+
+Every product of a flag and a continuous quantity (eqs. 7 and 9) becomes a big-M row whose M is the
+largest violation any slot can produce for that very row (pose k, wall j) — the tightest constant
+valid for that row. The binary products of eq. 11 ((r+s)(t+u)) and eq. 12 (a·b·c·v, with the front
+flag φ the paper leaves implicit) are linearised exactly. docs/formulation.md gives the reading of
+each equation, the big-M values and the proof that the optimum equals the compact model's.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from ..geometry import TOL, cross2
+
+if TYPE_CHECKING:
+    from ..scenario import Scenario
+
+__all__ = ["LiteralData", "literal_data", "sight_flags", "build_literal", "model_size"]
+
+#: γP is clipped to [−1, 2] and γW to [−1 − ε/W, 2 + ε/W]: only the side of 0, 1 (γP) and of
+#: −ε/W, 1 + ε/W (γW) matters to eq. 9, and near-parallel sight lines would otherwise give huge big-Ms.
+GAMMA_P_CLIP = (-1.0, 2.0)
+
+
+@dataclass(frozen=True, eq=False)
+class LiteralData:
+    """The paper's quantities evaluated at every slot s, pose k and wall j.
+
+    Attributes
+    ----------
+    A, B : (K, 2) corners of the visibility triangles (eqs. 4–5; R = 1 when the range is infinite).
+    gamma_a, gamma_b : (S, K) the weights of eq. 6 at each slot.
+    front : (S, K) SPEC §3 rule 1 (front face, incidence limit), which the paper leaves implicit.
+    in_range : (S, K) |X − P| ≤ R, used by flag c only when ``range_kind == "disc"``.
+    gamma_p, gamma_w : (S, L, K) the weights of eq. 8, snapped to the thresholds of eq. 9 within the
+        kernel's TOL and clipped (see :data:`GAMMA_P_CLIP`); γP = 1 on the marker's own wall and for
+        parallel lines, where eq. 8 has no unique solution and the wall does not block.
+    raw_gamma_p, raw_gamma_w : (S, L, K) the same before snapping and clipping (NaN when parallel).
+    parallel, own : (S, L, K) bool.
+    dist : (S, K) |X − P|.
+    range_kind : "triangle", "disc" or "inf" (flag c: γA + γB ≤ 1, |X − P| ≤ R, or none).
+    Rg : the R of eq. 5 (1 when the range is infinite; the wedge of eq. 6 does not depend on it).
+    """
+
+    P: np.ndarray
+    weight: np.ndarray
+    A: np.ndarray
+    B: np.ndarray
+    slot_xy: np.ndarray
+    slot_wall: np.ndarray
+    lam: np.ndarray
+    wall_start: np.ndarray
+    wall_end: np.ndarray
+    wall_length: np.ndarray
+    eps: float
+    range_kind: str
+    Rg: float
+    gamma_a: np.ndarray
+    gamma_b: np.ndarray
+    front: np.ndarray
+    in_range: np.ndarray
+    dist: np.ndarray
+    gamma_p: np.ndarray
+    gamma_w: np.ndarray
+    raw_gamma_p: np.ndarray
+    raw_gamma_w: np.ndarray
+    parallel: np.ndarray
+    own: np.ndarray
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        """(S, L, K): slots, walls, poses."""
+        return self.gamma_p.shape
+
+
+def literal_data(sc: "Scenario", slots=None, poses=None) -> LiteralData:
+    """Evaluate eqs. 4–10 at every (slot, wall, pose), vectorised; the same arithmetic as ``sees()``.
+
+    ``slots`` (an object with ``xy, normal, wall, offset``) and ``poses`` default to the scenario's.
+    Memory is O(S·L·K).
+    """
+    slots = sc.slots if slots is None else slots
+    poses = sc.poses if poses is None else poses
+    cam, walls, eps = sc.camera, sc.walls, float(sc.los.corner_clearance_m)
+    P, psi = poses.xy, poses.yaw
+    R = cam.range_m
+    finite = bool(np.isfinite(R))
+    Rg = R if finite else 1.0
+    t = cam.half_fov_tan
+    c, s = np.cos(psi), np.sin(psi)
+    # eqs. 4–5: V1 = (R, R tan FOV/2), V2 = (R, −R tan FOV/2), rotated by ψ and moved to P
+    A = P + np.column_stack([Rg * c - Rg * t * s, Rg * s + Rg * t * c])
+    B = P + np.column_stack([Rg * c + Rg * t * s, Rg * s - Rg * t * c])
+    X = np.asarray(slots.xy, dtype=float).reshape(-1, 2)
+    normal = np.asarray(slots.normal, dtype=float).reshape(-1, 2)
+    D = X[:, None, :] - P[None, :, :]  # X − P, (S, K, 2)
+    dist = np.hypot(D[..., 0], D[..., 1])
+    # eq. 6 by Cramer's rule: X − P = γA (A − P) + γB (B − P)
+    a, b = A - P, B - P
+    det = cross2(a, b)
+    gamma_a = cross2(D, b[None]) / det
+    gamma_b = cross2(a[None], D) / det
+    # SPEC §3 rule 1: (P − X)·n > 0, and (P − X)·n ≥ |P − X| cos θ under an incidence limit
+    h = -np.einsum("skd,sd->sk", D, normal)
+    front = h > TOL
+    if cam.max_incidence_deg < 90.0:
+        front &= h >= dist * np.cos(np.radians(cam.max_incidence_deg)) - TOL
+    in_range = dist <= R + TOL
+    range_kind = "inf" if not finite else cam.range_model
+    # eq. 8: P + γP (X − P) = I_j + γW (T_j − I_j), every (slot, wall, pose) at once
+    I, T = walls.start, walls.end
+    E = T - I
+    W = walls.length
+    Dj = D[:, None, :, :]  # (S, 1, K, 2)
+    Ej = E[None, :, None, :]  # (1, L, 1, 2)
+    rel = I[None, :, None, :] - P[None, None, :, :]  # I_j − P_k, (1, L, K, 2)
+    den = cross2(Dj, Ej)  # (S, L, K)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        raw_p = cross2(rel, Ej) / den
+        raw_w = cross2(rel, Dj) / den
+    parallel = np.abs(den) <= TOL * W[None, :, None] * np.maximum(dist, TOL)[:, None, :]
+    wall_of = np.asarray(slots.wall)
+    own = np.broadcast_to((wall_of[:, None] == np.arange(len(W))[None, :])[:, :, None], den.shape)
+    raw_p = np.where(parallel, np.nan, raw_p)
+    raw_w = np.where(parallel, np.nan, raw_w)
+    lam = np.asarray(slots.offset, dtype=float) / W[wall_of]
+    fl = _los_flags(raw_p, raw_w, dist[:, None, :], W[None, :, None], eps, parallel | own)
+    # snap onto the thresholds of eq. 9 what the kernel's TOL already counts as "not blocking"
+    Wb = W[None, :, None]
+    gp = np.where(fl["t"], np.minimum(raw_p, 0.0), raw_p)
+    gp = np.where(fl["u"], np.maximum(gp, 1.0), gp)
+    gp = np.where(parallel | own, 1.0, gp)  # the marker's own wall and parallel lines: γP = 1
+    gw = np.where(fl["r"], np.minimum(raw_w, -eps / Wb), raw_w)
+    gw = np.where(fl["s"], np.maximum(gw, 1.0 + eps / Wb), gw)
+    gw = np.where(own, lam[:, None, None], np.where(parallel, 0.5, gw))  # own wall: γW = λ
+    gp = np.clip(gp, *GAMMA_P_CLIP)
+    gw = np.clip(gw, -1.0 - eps / Wb, 2.0 + eps / Wb)
+    return LiteralData(
+        P=P, weight=poses.weight, A=A, B=B, slot_xy=X, slot_wall=wall_of, lam=lam,
+        wall_start=I, wall_end=T, wall_length=W, eps=eps, range_kind=range_kind, Rg=float(Rg),
+        gamma_a=gamma_a, gamma_b=gamma_b, front=front, in_range=in_range, dist=dist,
+        gamma_p=gp, gamma_w=gw, raw_gamma_p=raw_p, raw_gamma_w=raw_w, parallel=parallel, own=np.array(own),
+    )
+
+
+def _los_flags(gp, gw, dist, W, eps, free):
+    """The largest feasible r, s, t, u of eq. 9, with the kernel's TOL in favour of "not blocked"."""
+    along = gw * W
+    with np.errstate(invalid="ignore"):
+        r = (along <= -eps + TOL) & ~free
+        s = (along >= W + eps - TOL) & ~free
+        t = (gp * dist <= TOL) & ~free
+        u = ((1.0 - gp) * dist <= TOL) | free
+    return {"r": r, "s": s, "t": t, "u": u}
+
+
+def sight_flags(data: LiteralData) -> dict:
+    """The flag values the maximiser of eq. 13 can take at each slot (Table 1 of the paper).
+
+    Returns a dict of arrays: ``r, s, t, u, term`` (S, L, K) with term = r + s + t + u − (r+s)(t+u)
+    (eq. 11's summand, 1 when wall j does not block), ``v`` (S, K) (eq. 11: all L terms are 1),
+    ``a, b, c, front`` (S, K) (eq. 7, SPEC §3 rule 1) and ``seen`` (S, K) = a·b·c·front·v (eq. 12).
+    """
+    S, L, K = data.shape
+    fl = _los_flags(data.raw_gamma_p, data.raw_gamma_w, data.dist[:, None, :], data.wall_length[None, :, None],
+                    data.eps, data.parallel | data.own)
+    r, s, t, u = (fl[k].astype(np.int8) for k in "rstu")
+    term = r + s + t + u - (r + s) * (t + u)
+    v = term.sum(axis=1) >= L  # eq. 11: v ≤ (1/L) Σ_j term
+    Rg = data.Rg
+    a = data.gamma_a >= -TOL / Rg
+    b = data.gamma_b >= -TOL / Rg
+    if data.range_kind == "triangle":
+        c = data.gamma_a + data.gamma_b <= 1.0 + TOL / Rg
+    elif data.range_kind == "disc":
+        c = data.in_range.copy()
+    else:
+        c = np.ones_like(a)
+    seen = a & b & c & data.front & v
+    return {"r": r, "s": s, "t": t, "u": u, "term": term, "v": v, "a": a, "b": b, "c": c,
+            "front": data.front, "seen": seen}
+
+
+def big_m(data: LiteralData) -> dict:
+    """The tightest constant of each big-M row: the largest violation any slot can produce there.
+
+    Keys (arrays over k, or (L, K) over (j, k)): ``a`` (−min_s γA), ``b`` (−min_s γB), ``c``
+    (max_s γA + γB − 1), ``r`` (max_s W γW + ε), ``s`` (max_s W + ε − W γW), ``t`` (max_s γP),
+    ``u`` (max_s 1 − γP); each floored at 0 (a row that no slot can violate needs no M).
+    """
+    W = data.wall_length[:, None]
+    return {
+        "a": np.maximum(0.0, -data.gamma_a.min(axis=0)),
+        "b": np.maximum(0.0, -data.gamma_b.min(axis=0)),
+        "c": np.maximum(0.0, (data.gamma_a + data.gamma_b).max(axis=0) - 1.0),
+        "r": np.maximum(0.0, (W * data.gamma_w + data.eps).max(axis=0)),
+        "s": np.maximum(0.0, (W + data.eps - W * data.gamma_w).max(axis=0)),
+        "t": np.maximum(0.0, data.gamma_p.max(axis=0)),
+        "u": np.maximum(0.0, (1.0 - data.gamma_p).max(axis=0)),
+    }
+
+
+#: Valid inequalities added to the big-M model (all exact on integer points; see docs/formulation.md).
+STRENGTHS = ("bigm", "flags", "cover")
+
+
+def build_literal(sc: "Scenario", M: int, data: LiteralData | None = None, *, symmetry: bool = True,
+                  strength: str = "flags"):
+    """The slot-linearised MINLP of the paper as a Pyomo ``ConcreteModel`` (a MILP).
+
+    Component names follow the paper: ``G`` (eq. 2), ``lam``, ``X`` (eq. 3), ``gamma_A``, ``gamma_B``
+    (eq. 6), ``a, b, c`` (eq. 7), ``phi`` (front face, SPEC §3 rule 1), ``gamma_P``, ``gamma_W``
+    (eq. 8), ``r, s, t, u`` (eq. 9), ``v`` (eq. 11), ``z`` (eq. 12), ``coverage`` (eq. 13). The slot
+    choice is ``y``; every component's ``doc`` names its equation. ``symmetry`` orders the markers by
+    slot index (exact: markers are interchangeable).
+
+    ``strength`` adds valid inequalities, implied by the big-M rows at every integer point:
+    ``"bigm"`` none (the paper's rows only); ``"flags"`` (default) one indicator row per flag,
+    flag ≤ Σ_{s where its condition holds} y_is — the convex hull of each flag's big-M row; ``"cover"``
+    also q_ik ≤ Σ_{s seen from k} y_is (the compact model's covering row, per marker).
+    """
+    if strength not in STRENGTHS:
+        raise ValueError(f"`strength` must be one of {STRENGTHS}, not {strength!r}")
+    import pyomo.environ as pyo
+
+    d = literal_data(sc) if data is None else data
+    S, L, K = d.shape
+    BM = big_m(d)
+    Wl, eps = d.wall_length, d.eps
+    slot_of_wall = [np.flatnonzero(d.slot_wall == j) for j in range(L)]
+    m = pyo.ConcreteModel(name="paper eqs. 2-13, slot-linearised")
+    m.I = pyo.RangeSet(0, M - 1, doc="markers i")
+    m.J = pyo.RangeSet(0, L - 1, doc="walls j (SPEC §2 numbering)")
+    m.K = pyo.RangeSet(0, K - 1, doc="poses k")
+    m.S = pyo.RangeSet(0, S - 1, doc="slots s")
+    m.D = pyo.Set(initialize=[0, 1], doc="coordinates 1, 2 of the paper")
+
+    # --- marker positions: eqs. 2–3 -------------------------------------------------------------
+    m.y = pyo.Var(m.I, m.S, domain=pyo.Binary, doc="slot form of eqs. 2-3: marker i at slot s")
+    m.G = pyo.Var(m.I, m.J, domain=pyo.Binary, doc="eq. 2: G_ij = 1 if marker i is on wall j")
+    m.mu = pyo.Var(m.I, m.J, bounds=(0, 1), doc="eq. 3: the product lambda_i * G_ij (linearised)")
+    m.lam = pyo.Var(m.I, bounds=(0, 1), doc="eq. 3: lambda_i, position of marker i along its wall")
+    lo, hi = d.slot_xy.min(axis=0), d.slot_xy.max(axis=0)
+    m.X = pyo.Var(m.I, m.D, bounds=lambda m, i, k: (lo[k], hi[k]), doc="eq. 3: X_i, position of marker i")
+
+    m.one_slot = pyo.Constraint(m.I, rule=lambda m, i: sum(m.y[i, s] for s in m.S) == 1,
+                                doc="eqs. 2-3, slot form: each marker takes exactly one slot")
+    m.G_def = pyo.Constraint(m.I, m.J, rule=lambda m, i, j: m.G[i, j] == sum(m.y[i, int(s)] for s in slot_of_wall[j]),
+                             doc="eq. 2: G_ij = sum of the slots of wall j")
+    m.eq2 = pyo.Constraint(m.I, rule=lambda m, i: sum(m.G[i, j] for j in m.J) == 1, doc="eq. 2: sum_j G_ij = 1")
+    m.mu_def = pyo.Constraint(
+        m.I, m.J, rule=lambda m, i, j: m.mu[i, j] == sum(float(d.lam[s]) * m.y[i, int(s)] for s in slot_of_wall[j]),
+        doc="eq. 3: lambda_i G_ij = sum_s lambda_s y_is over the slots of wall j (exact: one y is 1)")
+    m.lam_def = pyo.Constraint(m.I, rule=lambda m, i: m.lam[i] == sum(m.mu[i, j] for j in m.J),
+                               doc="eq. 3: lambda_i = sum_j lambda_i G_ij (sum_j G_ij = 1)")
+    E = d.wall_end - d.wall_start
+    m.eq3 = pyo.Constraint(
+        m.I, m.D, rule=lambda m, i, k: m.X[i, k] == sum(float(d.wall_start[j, k]) * m.G[i, j] + float(E[j, k]) * m.mu[i, j] for j in m.J),
+        doc="eq. 3: X_i = sum_j G_ij I_j + lambda_i sum_j G_ij (T_j - I_j)")
+
+    # --- field of view: eqs. 4–7 ------------------------------------------------------------------
+    ga_lo, ga_hi = d.gamma_a.min(axis=0), d.gamma_a.max(axis=0)
+    gb_lo, gb_hi = d.gamma_b.min(axis=0), d.gamma_b.max(axis=0)
+    m.gamma_A = pyo.Var(m.I, m.K, bounds=lambda m, i, k: (ga_lo[k], ga_hi[k]), doc="eq. 6: weight of PA")
+    m.gamma_B = pyo.Var(m.I, m.K, bounds=lambda m, i, k: (gb_lo[k], gb_hi[k]), doc="eq. 6: weight of PB")
+    AP, BP = d.A - d.P, d.B - d.P
+    m.eq6 = pyo.Constraint(
+        m.I, m.K, m.D,
+        rule=lambda m, i, k, q: m.X[i, q] == float(d.P[k, q]) + float(AP[k, q]) * m.gamma_A[i, k] + float(BP[k, q]) * m.gamma_B[i, k],
+        doc="eq. 6: X_i = P_k + gamma_A (A_k - P_k) + gamma_B (B_k - P_k)")
+    m.a = pyo.Var(m.I, m.K, domain=pyo.Binary, doc="eq. 7: a_ik = 1 only if gamma_A >= 0")
+    m.b = pyo.Var(m.I, m.K, domain=pyo.Binary, doc="eq. 7: b_ik = 1 only if gamma_B >= 0")
+    m.c = pyo.Var(m.I, m.K, domain=pyo.Binary, doc="eq. 7: c_ik = 1 only if gamma_A + gamma_B <= 1 (the range)")
+    m.eq7_a = pyo.Constraint(m.I, m.K, rule=lambda m, i, k: m.gamma_A[i, k] >= -float(BM["a"][k]) * (1 - m.a[i, k]),
+                             doc="eq. 7: a gamma_A >= 0 as big-M, M = -min_s gamma_A")
+    m.eq7_b = pyo.Constraint(m.I, m.K, rule=lambda m, i, k: m.gamma_B[i, k] >= -float(BM["b"][k]) * (1 - m.b[i, k]),
+                             doc="eq. 7: b gamma_B >= 0 as big-M, M = -min_s gamma_B")
+
+    def eq7_c(m, i, k):
+        if d.range_kind == "triangle":
+            return m.gamma_A[i, k] + m.gamma_B[i, k] - 1 <= float(BM["c"][k]) * (1 - m.c[i, k])
+        if d.range_kind == "disc":  # the disc |X - P| <= R replaces the triangle's far edge (SPEC §3)
+            return m.c[i, k] <= sum(m.y[i, int(s)] for s in np.flatnonzero(d.in_range[:, k]))
+        return m.c[i, k] == 1  # infinite range: the paper's third case, no range condition
+
+    m.eq7_c = pyo.Constraint(m.I, m.K, rule=eq7_c, doc="eq. 7: c (gamma_A + gamma_B - 1) <= 0 as big-M, M = max_s gamma_A + gamma_B - 1")
+    m.phi = pyo.Var(m.I, m.K, domain=pyo.Binary, doc="SPEC §3 rule 1 (implicit in the paper): marker i faces pose k")
+    m.front = pyo.Constraint(m.I, m.K, rule=lambda m, i, k: m.phi[i, k] <= sum(m.y[i, int(s)] for s in np.flatnonzero(d.front[:, k])),
+                             doc="front face: phi_ik <= sum of the slots whose face pose k is in front of")
+
+    # --- line of sight: eqs. 8–11 -----------------------------------------------------------------
+    m.IJK = pyo.Set(initialize=m.I * m.J * m.K, dimen=3)
+    m.gamma_P = pyo.Var(m.IJK, bounds=GAMMA_P_CLIP, doc="eq. 8: gamma_P, along the sight line P_k -> X_i")
+    m.gamma_W = pyo.Var(m.IJK, bounds=lambda m, i, j, k: (-1 - eps / Wl[j], 2 + eps / Wl[j]), doc="eq. 8: gamma_W, along wall j")
+    gp = d.gamma_p.transpose(1, 2, 0).tolist()  # [j][k][s]: plain floats build Pyomo rows faster
+    gw = d.gamma_w.transpose(1, 2, 0).tolist()
+    m.eq8_P = pyo.Constraint(m.IJK, rule=lambda m, i, j, k: m.gamma_P[i, j, k] == sum(g * m.y[i, s] for s, g in enumerate(gp[j][k]) if g),
+                             doc="eq. 8 solved per slot: gamma_P = sum_s gamma_P(s) y_is")
+    m.eq8_W = pyo.Constraint(m.IJK, rule=lambda m, i, j, k: m.gamma_W[i, j, k] == sum(g * m.y[i, s] for s, g in enumerate(gw[j][k]) if g),
+                             doc="eq. 8 solved per slot: gamma_W = sum_s gamma_W(s) y_is")
+    for name, what in zip("rstu", ("W gamma_W <= -eps (passes before I_j)", "W gamma_W >= W + eps (passes beyond T_j)",
+                                   "gamma_P <= 0 (wall behind the camera)", "gamma_P >= 1 (wall beyond the marker)")):
+        setattr(m, name, pyo.Var(m.IJK, domain=pyo.Binary, doc=f"eq. 9: {name}_ijk = 1 only if {what}"))
+    m.eq9_r = pyo.Constraint(m.IJK, rule=lambda m, i, j, k: Wl[j] * m.gamma_W[i, j, k] + eps <= float(BM["r"][j, k]) * (1 - m.r[i, j, k]),
+                             doc="eq. 9: r (W_j gamma_W + eps) <= 0 as big-M, M = max_s W_j gamma_W + eps")
+    m.eq9_s = pyo.Constraint(m.IJK, rule=lambda m, i, j, k: Wl[j] * (m.gamma_W[i, j, k] - 1) - eps >= -float(BM["s"][j, k]) * (1 - m.s[i, j, k]),
+                             doc="eq. 9: s (W_j (gamma_W - 1) - eps) >= 0 as big-M, M = max_s W_j + eps - W_j gamma_W")
+    m.eq9_t = pyo.Constraint(m.IJK, rule=lambda m, i, j, k: m.gamma_P[i, j, k] <= float(BM["t"][j, k]) * (1 - m.t[i, j, k]),
+                             doc="eq. 9: t gamma_P <= 0 as big-M, M = max_s gamma_P")
+    m.eq9_u = pyo.Constraint(m.IJK, rule=lambda m, i, j, k: m.gamma_P[i, j, k] - 1 >= -float(BM["u"][j, k]) * (1 - m.u[i, j, k]),
+                             doc="eq. 9: u (gamma_P - 1) >= 0 as big-M, M = max_s 1 - gamma_P")
+    m.eq9_rs = pyo.Constraint(m.IJK, rule=lambda m, i, j, k: m.r[i, j, k] + m.s[i, j, k] <= 1,
+                              doc="eq. 9 (text): only one of r, s can be 1 (implied; stated so that r + s is binary)")
+    m.eq9_tu = pyo.Constraint(m.IJK, rule=lambda m, i, j, k: m.t[i, j, k] + m.u[i, j, k] <= 1,
+                              doc="eq. 9 (text): only one of t, u can be 1 (implied; stated so that t + u is binary)")
+    m.pi = pyo.Var(m.IJK, bounds=(0, 1), doc="eq. 11: the product (r + s)(t + u), linearised exactly")
+    m.eq11_pi1 = pyo.Constraint(m.IJK, rule=lambda m, i, j, k: m.pi[i, j, k] <= m.r[i, j, k] + m.s[i, j, k], doc="eq. 11: pi <= r + s")
+    m.eq11_pi2 = pyo.Constraint(m.IJK, rule=lambda m, i, j, k: m.pi[i, j, k] <= m.t[i, j, k] + m.u[i, j, k], doc="eq. 11: pi <= t + u")
+    m.eq11_pi3 = pyo.Constraint(m.IJK, rule=lambda m, i, j, k: m.pi[i, j, k] >= m.r[i, j, k] + m.s[i, j, k] + m.t[i, j, k] + m.u[i, j, k] - 1,
+                                doc="eq. 11: pi >= (r + s) + (t + u) - 1")
+    m.v = pyo.Var(m.I, m.K, domain=pyo.Binary, doc="eq. 11: v_ik = 1 only if no wall blocks the sight line")
+    m.eq11 = pyo.Constraint(
+        m.I, m.K,
+        rule=lambda m, i, k: L * m.v[i, k] <= sum(m.r[i, j, k] + m.s[i, j, k] + m.t[i, j, k] + m.u[i, j, k] - m.pi[i, j, k] for j in m.J),
+        doc="eq. 11: v <= (1/L) sum_j (r + s + t + u - (r + s)(t + u)), multiplied by L")
+
+    # --- coverage: eqs. 12–13 ---------------------------------------------------------------------
+    m.q = pyo.Var(m.I, m.K, bounds=(0, 1), doc="eq. 12: the product a b c phi v, linearised exactly")
+    m.eq12_q = pyo.ConstraintList(doc="eq. 12: q <= a, b, c, phi, v and q >= a + b + c + phi + v - 4")
+    for i in range(M):
+        for k in range(K):
+            flags = (m.a[i, k], m.b[i, k], m.c[i, k], m.phi[i, k], m.v[i, k])
+            for f in flags:
+                m.eq12_q.add(m.q[i, k] <= f)
+            m.eq12_q.add(m.q[i, k] >= sum(flags) - 4)
+    m.z = pyo.Var(m.K, domain=pyo.Binary, doc="eq. 12: z_k = 1 if pose k sees at least one marker")
+    m.eq12 = pyo.Constraint(m.K, rule=lambda m, k: m.z[k] <= sum(m.q[i, k] for i in m.I), doc="eq. 12: z_k <= sum_i a b c phi v")
+    m.coverage = pyo.Objective(expr=sum(float(d.weight[k]) * m.z[k] for k in m.K), sense=pyo.maximize,
+                               doc="eq. 13: max sum_k w_k z_k (the paper's w_k = 1)")
+
+    # --- SPEC §2 rules the paper does not state: min separation; marker order (symmetry) ------------
+    slots = sc.slots
+    conflicts = slots.conflicts(sc.markers.min_separation_m) if len(slots) == S else np.empty((0, 2), dtype=int)
+    m.separation = pyo.ConstraintList(doc="SPEC §2: markers on one face at least min_separation_m apart")
+    for p, q_ in conflicts:
+        m.separation.add(sum(m.y[i, int(p)] + m.y[i, int(q_)] for i in m.I) <= 1)
+    if sc.markers.min_separation_m > TOL:
+        for s_ in range(S):
+            m.separation.add(sum(m.y[i, s_] for i in m.I) <= 1)
+    if symmetry and M > 1:
+        m.order = pyo.Constraint(pyo.RangeSet(0, M - 2), rule=lambda m, i: sum(s * m.y[i, s] for s in m.S) <= sum(s * m.y[i + 1, s] for s in m.S),
+                                 doc="markers are interchangeable: marker i takes a slot index <= marker i+1's (exact)")
+    if strength != "bigm":
+        _add_indicator_rows(m, d, M, cover=strength == "cover")
+    for i in range(M):
+        for j in range(L):
+            if len(slot_of_wall[j]) == 0:
+                m.G[i, j].fix(0)  # a wall that takes no marker (unmountable, too short)
+    return m
+
+
+def _add_indicator_rows(m, d: LiteralData, M: int, cover: bool) -> None:
+    """flag ≤ Σ_{s ∈ ok} y_is, written over the complement (flag ≤ 1 − Σ_{s ∉ ok} y_is, as Σ_s y_is = 1)
+    when that is shorter. Exact: at y = e_s the big-M row already forces the flag to 0 when s ∉ ok."""
+    import pyomo.environ as pyo
+
+    fl = sight_flags(d)
+    S, L, K = d.shape
+    m.indicator = pyo.ConstraintList(doc="valid inequalities: flag <= sum of the slots at which its eq. 7/9 condition holds")
+
+    def add(flag, ok):
+        yes, no = np.flatnonzero(ok), np.flatnonzero(~ok)
+        for i in range(M):
+            if len(no) == 0:
+                continue
+            if len(yes) <= len(no):
+                m.indicator.add(flag[i] <= sum(m.y[i, int(s)] for s in yes))
+            else:
+                m.indicator.add(flag[i] <= 1 - sum(m.y[i, int(s)] for s in no))
+
+    for k in range(K):
+        for name in ("a", "b", "c"):
+            if d.range_kind == "triangle" or name != "c":
+                add([getattr(m, name)[i, k] for i in range(M)], fl[name][:, k])
+        if cover:
+            add([m.q[i, k] for i in range(M)], fl["seen"][:, k])
+        for j in range(L):
+            for name in "rstu":
+                add([getattr(m, name)[i, j, k] for i in range(M)], fl[name][:, j, k].astype(bool))
+
+
+def model_size(m) -> dict:
+    """Variables (binary / continuous, fixed ones left out) and constraints of a Pyomo model."""
+    import pyomo.environ as pyo
+
+    n_bin = n_cont = 0
+    for v in m.component_data_objects(pyo.Var, active=True):
+        if v.fixed:
+            continue
+        if v.is_integer():
+            n_bin += 1
+        else:
+            n_cont += 1
+    n_con = sum(1 for _ in m.component_data_objects(pyo.Constraint, active=True))
+    return {"variables": n_bin + n_cont, "binaries": n_bin, "continuous": n_cont, "constraints": n_con}
