@@ -1,0 +1,66 @@
+"""The paper's MINLP with continuous λ, solved globally by SCIP, against the slot optimum (tiny only)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import markeropt as mo
+from markeropt.coverage import evaluate_coverage, marker_views
+from markeropt.formulations.literal import literal_data
+from markeropt.formulations.literal_continuous import build_continuous, default_gamma_bound
+from markeropt.scenario_file import scenario_from_dict
+from markeropt.solvers.literal import solve_literal, solve_literal_continuous
+
+pytest.importorskip("pyscipopt")
+
+GAMMA = 20.0  # bounds on γP, γW of eq. 8 (docs/formulation.md: SCIP needs them; larger is slower)
+
+
+def micro(K=6, seed=1):
+    """A triangular room (3 walls), K random poses: the size SCIP proves in about ten seconds."""
+    return scenario_from_dict({
+        "name": "micro",
+        "camera": {"fov_deg": 94.0, "range_m": 3.0},
+        "markers": {"slot_spacing_m": 0.5},
+        "poses": {"random": K, "seed": seed, "clearance_m": 0.3},
+        "boundary": [{"points": [[0, 0], [4, 0], [3.2, 3]]}],
+    })
+
+
+def test_continuous_model_names_the_papers_components():
+    sc = micro()
+    m = build_continuous(sc, 2, gamma_bound=GAMMA)
+    for name in ("G", "lam", "X", "gamma_A", "gamma_B", "a", "b", "c", "phi", "gamma_P", "gamma_W",
+                 "r", "s", "t", "u", "v", "z", "eq2", "eq3", "eq6", "eq7_a", "eq8", "eq9_r", "eq11", "eq12"):
+        assert hasattr(m, name), name
+        assert "eq." in getattr(m, name).doc or "SPEC" in getattr(m, name).doc
+    assert m.gamma_bound == GAMMA
+    assert default_gamma_bound(sc) >= 10.0
+
+
+def test_scip_continuous_optimum_is_at_least_the_slot_optimum():
+    sc = micro()
+    slot = solve_literal(sc, 1, time_limit=60)
+    compact = mo.solve_placement(sc, 1)
+    assert slot.status == compact.status == "optimal"
+    assert slot.covered_weight == pytest.approx(compact.covered_weight)
+    # the slot optimum's own sight lines stay within the γ bounds, so it is a point of the MINLP
+    d = literal_data(sc)
+    s = slot.info["slots"][0]
+    g = np.concatenate([d.raw_gamma_p[s][~d.parallel[s]], d.raw_gamma_w[s][~d.parallel[s]]])
+    assert np.abs(g).max() <= GAMMA
+    cont = solve_literal_continuous(sc, 1, time_limit=120, gamma_bound=GAMMA)
+    assert cont.status == "optimal", cont.message
+    assert cont.method == "minlp" and cont.info["formulation"] == "literal_continuous"
+    assert cont.covered_weight >= slot.covered_weight - 1e-9
+    assert cont.bound >= cont.coverage - 1e-9
+    # both layouts, re-evaluated independently, give the coverage they report
+    for res in (slot, cont):
+        assert evaluate_coverage(sc, res.markers) == pytest.approx(res.coverage)
+    assert cont.info["polished"]
+    assert cont.covered_weight >= cont.info["model_covered_weight"] - 1e-9
+    assert marker_views(sc, cont.markers).tolist() == cont.info["views"]
+    margin = sc.markers.edge_margin_m
+    for mk in cont.markers:
+        f = sc.faces.index(mk.wall, mk.face)
+        assert margin - 1e-9 <= mk.offset_m <= sc.faces.length[f] - margin + 1e-9
