@@ -69,17 +69,22 @@ def _symmetric(M: ca.SX) -> ca.SX:
 
 @lru_cache(maxsize=None)
 def _predict_function(process: ProcessModel, jit: bool = False) -> ca.Function:
+    """(x, P, u, Q, U) -> (x⁻, P⁻) of eqs. 18–19, one fused Function per process model."""
     x, P_in = ca.SX.sym("x", DIM_X), ca.SX.sym("P", DIM_X, DIM_X)
     u, Q, U = ca.SX.sym("u", process.n_u), ca.SX.sym("Q", DIM_X, DIM_X), ca.SX.sym("U", process.n_u, process.n_u)
     P = _symmetric(P_in)
     F, G = process.F(x, u), process.G(x, u)
     x_prior = process.f(x, u)  # eq. 18
     P_prior = _symmetric(F @ P @ F.T + G @ U @ G.T + Q)  # eq. 19, input noise mapped through G
-    return _compile(ca.Function("predict", [x, P_in, u, Q, U], [ca.densify(e) for e in (x_prior, P_prior)], ["x", "P", "u", "Q", "U"], ["x_prior", "P_prior"]), jit)
+    return _compile(ca.Function(
+        "predict", [x, P_in, u, Q, U], [ca.densify(e) for e in (x_prior, P_prior)],
+        ["x", "P", "u", "Q", "U"], ["x_prior", "P_prior"],
+    ), jit)
 
 
 @lru_cache(maxsize=None)
 def _update_function(meas: MeasurementModel, n: int, jit: bool = False) -> ca.Function:
+    """(x⁻, P⁻, X, z, R) -> (x, P, y, S, K, H, NIS) of eqs. 20–22 for n markers, one Function per n."""
     x, P_in = ca.SX.sym("x", DIM_X), ca.SX.sym("P", DIM_X, DIM_X)
     X, z, R = ca.SX.sym("X", 2, n), ca.SX.sym("z", n), ca.SX.sym("R", n, n)
     P = _symmetric(P_in)

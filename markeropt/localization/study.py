@@ -78,6 +78,10 @@ class LayoutRuns:
 
     def summary(self) -> dict:
         """The numbers of the study for this layout (keys of ``--json``), with 95 % intervals."""
+        with np.errstate(invalid="ignore", over="ignore"):  # a diverged filter makes some of them ∞
+            return self._summary()
+
+    def _summary(self) -> dict:
         runs = self.runs
         pos, yaw = self._per_run(self.position_error), self._per_run(self.yaw_error_deg)
         blind = self._per_run([n == 0 for n in self.n_seen])

@@ -20,7 +20,7 @@ import numpy as np
 if TYPE_CHECKING:
     from ..scenario import Trajectory
 
-__all__ = ["GroundTruth", "sample_trajectory", "flown_path", "path_points"]
+__all__ = ["GroundTruth", "sample_trajectory", "flown_path"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -146,13 +146,3 @@ def flown_path(tr: "Trajectory", corner_radius_m: float = 1.0, step: float = 0.0
     pieces = _pieces(np.asarray(tr.waypoints, dtype=float), corner_radius_m)
     total = sum(p[1] for p in pieces)
     return _fly_path(pieces, np.linspace(0.0, total, max(2, int(math.ceil(total / step)) + 1)))[0]
-
-
-def path_points(tr: "Trajectory", step: float = 0.05) -> np.ndarray:
-    """Points every ``step`` metres along the trajectory's polyline (to check it stays in free space)."""
-    wp = np.asarray(tr.waypoints, dtype=float)
-    out = [wp[:1]]
-    for a, b in zip(wp[:-1], wp[1:]):
-        n = max(1, int(math.ceil(np.hypot(*(b - a)) / step)))
-        out.append(a + np.linspace(0.0, 1.0, n + 1)[1:, None] * (b - a))
-    return np.vstack(out)
