@@ -154,6 +154,10 @@ def solve_literal(sc, M: int, *, time_limit: float | None = None, threads: int |
         h.cbMipImprovingSolution.subscribe(report)
         h.cbMipInterrupt.subscribe(report)
     size = model_size(m) | {"nonzeros": int(h.getNumNz())}
+    if threads is not None:
+        # HiGHS keeps one thread pool per process: a pool sized by an earlier solve makes a different
+        # `threads` value fail with "Not Set", so start a fresh pool
+        highspy.Highs.resetGlobalScheduler(True)
     res = opt.solve(m, time_limit=time_limit, threads=threads, rel_gap=mip_rel_gap, abs_gap=1e-9,
                     solver_options={"presolve": "off", **(highs_options or {})}, load_solutions=False,
                     raise_exception_on_nonoptimal_result=False)
