@@ -4,7 +4,7 @@
 
 Textbook: the covering model of paper eqs. 12–13 over the slots exactly as written — one row per
 pose, no reductions, no start — handed to HiGHS's MIP solver. markeropt: ``solve_placement``
-(exact reductions, greedy + swap start, branch-and-Benders-cut, then HiGHS on the reduced model).
+(exact reductions, greedy + swap start, multi-cut branch-and-Benders-cut with HiGHS node LPs).
 Both get the same time limit and gap tolerance (1e-6) in the same run. Printed per M: status,
 coverage, proven bound, seconds, and the speed ratio where both certify. Targets (issue 3): every
 M = 1..20 certified in ≤ 60 s per solve, ≥ 10× faster than textbook wherever textbook finishes.
@@ -36,7 +36,7 @@ def ours(sc, M, time_limit):
     t = time.perf_counter()
     r = mo.solve_placement(sc, M, time_limit=time_limit)
     return {"status": r.status, "coverage": r.coverage, "bound": r.bound, "time_s": time.perf_counter() - t,
-            "certificate": "branch-and-cut" if r.info["branch_and_cut"]["status"] == "optimal" else "highs"}
+            "nodes": r.nodes, "certificate": r.info["solver"]}
 
 
 def parse_m(text):

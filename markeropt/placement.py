@@ -73,46 +73,41 @@ def _placement(sc, cand: Candidates, model: CoverModel, cols, M, **fields) -> Pl
     )
 
 
-def _solve_milp(sc, M, *, time_limit, threads, progress, mip_rel_gap=1e-6, prefix=False, highs_options=None,
-                formulation="compact", bc_time=10.0, **opts):
+def _solve_milp(sc, M, *, time_limit, threads, progress, mip_rel_gap=1e-6, solver="branch-and-cut", highs_options=None,
+                formulation="compact", n_groups=512, **opts):
     if formulation == "literal":
         from .solvers.literal import solve_literal  # the paper's eqs. 2–13, linearised (big-M)
 
         return solve_literal(sc, M, time_limit=time_limit, threads=threads, progress=progress, **opts)
     if formulation != "compact":
         raise SolverError(f"`formulation` must be 'compact' or 'literal', not {formulation!r}", key="formulation")
+    if solver not in ("branch-and-cut", "highs"):
+        raise SolverError(f"`solver` must be 'branch-and-cut' or 'highs', not {solver!r}", key="solver")
     t0 = time.perf_counter()
     cand = slot_candidates(sc)
     model = reduce_cover(cand)
     start = greedy_swap(model, M)
-    info = {"model": dict(model.stats), "greedy_start": float(model.covered_weight(start) / model.total_weight), "tolerance": mip_rel_gap}
-    # 1. branch-and-Benders-cut: node LPs of C + 1 columns; proves small and easy cases in a blink
-    budget = bc_time if time_limit is None else min(bc_time, 0.5 * time_limit)
-    bc = branch_and_cut(model, M, start=start, time_limit=budget, mip_rel_gap=mip_rel_gap, progress=progress,
-                        heuristic=lambda x: swap_search(model, np.argsort(-x)[:M], max_rounds=20))
-    info["branch_and_cut"] = {"status": bc.status, "nodes": bc.nodes, "cuts": bc.cuts, "lp_solves": bc.lp_solves,
-                              "bound": bc.bound / model.total_weight, "runtime_s": bc.runtime_s}
-    cols, bound, status, nodes = bc.columns, bc.bound, bc.status, bc.nodes
-    message = f"branch-and-Benders-cut ({bc.nodes} nodes, {bc.cuts} cuts, HiGHS LPs): {bc.status}"
-    objective = bc.objective
-    if bc.status != "optimal":
-        # 2. the full MILP in HiGHS, started from the best layout so far
-        left = None if time_limit is None else max(0.1, time_limit - (time.perf_counter() - t0))
-        out = solve_cover_highs(model, M, start=cols, time_limit=left, threads=threads, mip_rel_gap=mip_rel_gap,
-                                prefix=prefix, progress=progress, options=highs_options)
-        info["highs"] = {"status": out.status, "nodes": out.nodes, "bound": out.bound / model.total_weight, "runtime_s": out.runtime_s}
-        if len(out.columns) and out.objective >= objective:
-            cols, objective = out.columns, out.objective
-        bound = min(bound, out.bound)  # both bounds are proven: keep the tighter
-        nodes += out.nodes
-        status = out.status
-        message += f"; then {out.message}"
-        if status in ("time_limit", "node_limit") and bound - objective <= mip_rel_gap * max(objective, 1e-12):
-            status = "optimal"
-    gap = (bound - objective) / max(objective, 1e-12)
+    info = {"model": dict(model.stats), "greedy_start": float(model.covered_weight(start) / model.total_weight),
+            "tolerance": mip_rel_gap, "solver": solver}
+    if solver == "branch-and-cut":
+        # node LPs of C + G columns, solved by HiGHS; the tree and the Benders cuts are ours
+        bc = branch_and_cut(model, M, start=start, time_limit=time_limit, mip_rel_gap=mip_rel_gap, progress=progress,
+                            n_groups=n_groups, heuristic=lambda x: swap_search(model, np.argsort(-x)[:M], max_rounds=20))
+        cols, objective, bound, status, nodes = bc.columns, bc.objective, bc.bound, bc.status, bc.nodes
+        message = f"branch-and-Benders-cut: {bc.nodes} nodes, {bc.cuts} cuts, {bc.lp_solves} HiGHS LP solves"
+        info.update(cuts=bc.cuts, lp_solves=bc.lp_solves, root_bound=bc.root_bound / model.total_weight)
+    else:
+        # HiGHS's own branch-and-cut on the full (reduced) model, started from greedy + swap
+        out = solve_cover_highs(model, M, start=start, time_limit=time_limit, threads=threads, mip_rel_gap=mip_rel_gap,
+                                progress=progress, options=highs_options)
+        cols, objective, bound, status, nodes = out.columns, out.objective, out.bound, out.status, out.nodes
+        message = out.message
+        if not len(cols):
+            cols, objective = start, model.covered_weight(start)
+    gap = max(0.0, (bound - objective) / max(objective, 1e-12))
     res = _placement(
         sc, cand, model, cols, M,
-        bound=min(1.0, bound / model.total_weight), gap=max(0.0, gap), status=status, method="milp",
+        bound=min(1.0, bound / model.total_weight), gap=gap, status=status, method="milp",
         runtime_s=time.perf_counter() - t0, message=message, nodes=nodes, info=info,
     )
     # The model and the independent evaluation must agree on the layout the solver returned.
@@ -155,9 +150,9 @@ def solve_placement(
     M : int
         Number of markers, 1 ≤ M ≤ number of slots.
     method : {"milp", "greedy"}
-        ``"milp"`` solves the covering MILP over the slots exactly: first by branch-and-Benders-cut
-        (node LPs solved by HiGHS, at most ``bc_time`` s), then, if that has not closed the gap, by
-        HiGHS's MIP solver on the full model from the best layout found; the bound is proven either way;
+        ``"milp"`` solves the covering MILP over the slots exactly, by branch-and-Benders-cut with
+        every node LP solved by HiGHS (``solver="branch-and-cut"``, default) or by HiGHS's MIP solver
+        on the whole reduced model (``solver="highs"``); the bound is proven either way;
         ``"greedy"`` is greedy + swap local search (no bound).
     time_limit : float, optional
         Seconds; the best layout found so far is returned with its bound and status ``time_limit``.
@@ -168,8 +163,9 @@ def solve_placement(
     progress : callable, optional
         Called with a dict {"incumbent", "bound", "gap", "nodes", "time"} during a MILP solve.
     **options
-        Method options: ``mip_rel_gap`` (default 1e-6), ``bc_time`` (seconds for branch-and-cut,
-        default 10), ``highs_options`` (dict of HiGHS options), ``formulation`` ("compact" or "literal").
+        Method options: ``mip_rel_gap`` (default 1e-6), ``solver``, ``n_groups`` (θ's of the
+        multi-cut master, default 512), ``highs_options`` (dict of HiGHS options, with
+        ``solver="highs"``), ``formulation`` ("compact" or "literal").
         Unknown options warn.
 
     Returns
@@ -184,7 +180,7 @@ def solve_placement(
         M out of range, unknown method, bad option value.
     """
     M = _validate(scenario, M, method, time_limit, threads)
-    known = {"mip_rel_gap", "prefix", "highs_options", "formulation", "bc_time", "restarts", "schedule", "iterations",
+    known = {"mip_rel_gap", "solver", "n_groups", "highs_options", "formulation", "restarts", "schedule", "iterations",
              "positions", "step", "jump"}
     for k in options:
         if k not in known:

@@ -13,7 +13,7 @@ Two implementations of the same three rules:
   2. *field of view* (eqs. 4–7): γA ≥ 0, γB ≥ 0 and γA + γB ≤ 1 are linear in o, the disc |X − P| ≤ R
      is an interval of o: together one interval;
   3. *line of sight* (eqs. 8–11): every other wall j' blocks an open interval of o — the points X for
-     which X lies beyond wall j' (0 < γP < 1) and the ray P→X passes through the wall extended by ε at
+     which X lies beyond wall j' (0 < γP ≤ 1) and the ray P→X passes through the wall extended by ε at
      both ends (−ε < γW·W_j' < W_j' + ε). Both conditions are linear in o, so the shadow is an interval.
 
   Line of sight does not depend on the heading, so shadows are computed once per *position* and shared
@@ -36,6 +36,9 @@ if TYPE_CHECKING:
     from .scenario import Scenario
 
 __all__ = ["SeenIntervals", "seen_intervals", "sees"]
+
+#: How far (m) in front of another wall's line a marker still counts as sitting in that wall.
+JUNCTION_M = 1e-7
 
 #: Elements (pairs × walls) processed at once by the kernel: bounds memory on large sites.
 CHUNK_ELEMENTS = 4_000_000
@@ -130,7 +133,7 @@ def sees(sc: "Scenario", xy, normal, own_wall, poses: "Poses | None" = None) -> 
         blocks = (
             ~parallel
             & (gamma_p * dist[:, None] > TOL)
-            & ((1.0 - gamma_p) * dist[:, None] > TOL)
+            & ((1.0 - gamma_p) * dist[:, None] >= -TOL)  # γP = 1: X on another wall (docs/visibility.md)
             & (along > -eps + TOL)
             & (along < Wj[None, :] + eps - TOL)
         )
@@ -214,9 +217,13 @@ def _shadows(sc: "Scenario", P, face, b_lo, b_hi):
     # side of the wall's line: sP for the pose, α0 + β0·o for the marker point (signed distances)
     sP = cross2(dj[None], Pn - walls.start[None])
     sign = np.where(sP > TOL, 1.0, np.where(sP < -TOL, -1.0, 0.0))  # P on the line: γP = 0, no block
+    # X beyond the line, or on it (γP = 1): a marker sitting on another wall — at a T-junction — is
+    # embedded in that wall and hidden from both sides (docs/visibility.md)
+    # (the shadow reaches JUNCTION_M in front of the line: shadows are open sets, their ends stay seen)
     lo, hi = _halfline_interval(
-        -sign * cross2(dj[None], I - walls.start[None]), -sign * cross2(dj[None], d), lo, hi, strict=True
+        -sign * cross2(dj[None], I - walls.start[None]) + JUNCTION_M, -sign * cross2(dj[None], d), lo, hi, strict=False
     )
+    lo = np.where(sign == 0.0, np.inf, lo)
     # cone: cross(E1 − P, X − P) and cross(X − P, E2 − P) share the sign of cross(E1 − P, E2 − P)
     a1, a2 = E1[None] - Pn, E2[None] - Pn
     kappa = np.sign(cross2(a1, a2))

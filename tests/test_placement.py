@@ -77,9 +77,21 @@ def test_time_limit_returns_incumbent_with_a_valid_bound():
     sc = mo.load_scenario(__import__("pathlib").Path(__file__).parent.parent / "models" / "room1.toml")
     res = mo.solve_placement(sc, 8, time_limit=0.5)
     assert res.status == "time_limit" and not res.success
+    hs = mo.solve_placement(sc, 8, time_limit=0.5, solver="highs")
+    assert hs.status == "time_limit" and 1.0 >= hs.bound >= hs.coverage
     assert len(res.markers) == 8
     assert res.bound is not None and 1.0 >= res.bound >= res.coverage
     assert res.coverage >= res.info["greedy_start"] - 1e-12  # never worse than the start it was given
+
+
+def test_both_solvers_certify_the_same_optimum():
+    sc = _tiny(interest=[{"points": [[3, 2], [6, 2], [6, 4], [3, 4]], "weight": 2.0}])
+    for M in (2, 5):
+        a = mo.solve_placement(sc, M)
+        b = mo.solve_placement(sc, M, solver="highs")
+        assert a.status == b.status == "optimal"
+        assert a.covered_weight == pytest.approx(b.covered_weight, abs=1e-9)
+        assert a.info["solver"] == "branch-and-cut" and b.info["solver"] == "highs"
 
 
 def test_greedy_is_heuristic_and_never_above_the_certified_optimum():

@@ -182,3 +182,14 @@ def test_weighted_coverage_counts_weights():
     assert ev.total_weight == pytest.approx(float(w.sum()))
     # markers on the west wall are mostly seen from the weighted west half
     assert ev.coverage > (ev.views > 0).mean()
+
+
+def test_marker_at_a_t_junction_is_hidden_from_both_sides():
+    # partition standing on the south wall at x = 3: a marker exactly at its foot is inside the joint
+    sc = scenario(wall=[{"from": [3.0, 0.0], "to": [3.0, 2.0]}], camera={"range_m": "inf", "fov_deg": 120})
+    west, east = _one_pose(sc, 2.0, 1.0, -90.0), _one_pose(sc, 4.0, 1.0, -90.0)
+    assert _seen(sc, west, 0, "left", 3.0) is False and _seen(sc, east, 0, "left", 3.0) is False
+    assert _seen(sc, west, 0, "left", 2.9) is True and _seen(sc, east, 0, "left", 2.9) is False
+    assert _seen(sc, east, 0, "left", 3.1) is True and _seen(sc, west, 0, "left", 3.1) is False
+    f = sc.faces.index(0, "left")
+    assert mo.evaluate_coverage(sc, [(f, 3.0)]) == 0.0

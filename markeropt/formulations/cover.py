@@ -22,7 +22,33 @@ import scipy.sparse as sp
 
 from ..candidates import Candidates
 
-__all__ = ["CoverModel", "reduce_cover", "build_highs", "build_pyomo"]
+__all__ = ["CoverModel", "reduce_cover", "build_highs", "build_pyomo", "new_highs"]
+
+
+def new_highs():
+    """A silent ``highspy.Highs``. HiGHS prints a banner on file descriptor 1 when the first instance
+    of a process is made; it is sent to stderr so that stdout carries results only."""
+    import os
+    import sys
+
+    import highspy
+
+    try:
+        sys.stdout.flush()
+        fd = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):  # no real stdout (captured): nothing to protect
+        fd = None
+    saved = os.dup(fd) if fd is not None else None
+    try:
+        if fd is not None:
+            os.dup2(sys.stderr.fileno(), fd)
+        h = highspy.Highs()
+    finally:
+        if saved is not None:
+            os.dup2(saved, fd)
+            os.close(saved)
+    h.setOptionValue("output_flag", False)
+    return h
 
 
 @dataclass(frozen=True, eq=False)
@@ -183,7 +209,7 @@ def reduce_cover(cand: Candidates, *, aggregate: bool = True, dominance: bool = 
     )
 
 
-def build_highs(model: CoverModel, M: int, *, prefix: bool = True, branch_on_prefix: bool = False):
+def build_highs(model: CoverModel, M: int, *, prefix: bool = False):
     """The model as a ``highspy.Highs`` instance (maximisation), built from arrays in one pass.
 
     Columns: x_0..x_{C−1} (binary), z_0..z_{R−1} (continuous in [0, 1]), and with ``prefix`` the
@@ -300,14 +326,8 @@ def build_highs(model: CoverModel, M: int, *, prefix: bool = True, branch_on_pre
     integrality = [highspy.HighsVarType.kContinuous] * n
     for c in range(C):
         integrality[x0 + c] = highspy.HighsVarType.kInteger
-    if prefix and branch_on_prefix:
-        for c in range(C):
-            integrality[x0 + c] = highspy.HighsVarType.kContinuous
-        for c in range(C + 1):
-            integrality[y0 + c] = highspy.HighsVarType.kInteger
     lp.integrality_ = integrality
-    h = highspy.Highs()
-    h.setOptionValue("output_flag", False)
+    h = new_highs()
     h.passModel(lp)
     return h, {"x": x0, "z": z0, "Y": y0 if prefix else None, "n_cols": n, "n_rows": len(lo_r)}
 

@@ -25,7 +25,7 @@ from typing import Callable
 
 import numpy as np
 
-from ..formulations.cover import CoverModel
+from ..formulations.cover import CoverModel, new_highs
 
 __all__ = ["BranchAndCutResult", "branch_and_cut"]
 
@@ -44,50 +44,62 @@ class BranchAndCutResult:
 
 
 class _Master:
-    """The master LP in HiGHS: columns x_0..x_{C−1}, θ; the budget, conflicts and cuts as rows."""
+    """The master LP in HiGHS: columns x_0..x_{C−1}, θ_0..θ_{G−1}; budget, conflicts and cuts as rows.
 
-    def __init__(self, model: CoverModel, M: int):
+    Rows are split into G groups with a θ_g each (multi-cut Benders): a group's cut involves only
+    the columns its rows see, and separating per group converges in far fewer rounds than one θ.
+    """
+
+    def __init__(self, model: CoverModel, M: int, group_weight: np.ndarray):
         import highspy
 
         self.hp = highspy
         self.C = C = model.n_cols
-        self.h = h = highspy.Highs()
-        h.setOptionValue("output_flag", False)
+        self.G = G = len(group_weight)
+        self.h = h = new_highs()
         h.setOptionValue("presolve", "off")  # every solve is a warm re-solve of a small LP
         inf = highspy.kHighsInf
-        h.addCols(C + 1, np.r_[np.zeros(C), 1.0], np.zeros(C + 1), np.r_[np.ones(C), model.total_weight],
+        h.addCols(C + G, np.r_[np.zeros(C), np.ones(G)], np.zeros(C + G), np.r_[np.ones(C), group_weight],
                   0, np.array([], np.int32), np.array([], np.int32), np.array([]))
         h.changeObjectiveSense(highspy.ObjSense.kMaximize)
         h.addRow(-inf, float(M), C, np.arange(C, dtype=np.int32), np.ones(C))
         for a, b in model.conflicts:
             h.addRow(-inf, 1.0, 2, np.array([a, b], np.int32), np.ones(2))
         self.n_fixed_rows = h.getNumRow()
-        self.idx = np.arange(C + 1, dtype=np.int32)
         self.lo = np.zeros(C)
         self.hi = np.ones(C)
         self.cuts = 0
-        self.age: list[int] = []
+        self.age = np.zeros(0, dtype=np.int64)
 
-    def add_cut(self, g: np.ndarray, const: float) -> None:
-        # θ − g·x ≤ const
-        self.h.addRow(-self.hp.kHighsInf, const, self.C + 1, self.idx, np.r_[-g, 1.0])
-        self.cuts += 1
-        self.age.append(0)
+    def add_cuts(self, groups: np.ndarray, coef, const: np.ndarray) -> None:
+        """Rows θ_g − Σ_c coef[g, c] x_c ≤ const[g] for the groups listed (coef: sparse G × C)."""
+        import scipy.sparse as sp
+
+        if len(groups) == 0:
+            return
+        B = sp.csr_matrix(coef)[groups]
+        B.eliminate_zeros()
+        n = len(groups)
+        starts = (B.indptr[:-1] + np.arange(n)).astype(np.int32)
+        idx = np.empty(B.nnz + n, dtype=np.int32)
+        val = np.empty(B.nnz + n)
+        row_of = np.repeat(np.arange(n), np.diff(B.indptr))
+        pos = B.indices.size and (np.arange(B.nnz) + row_of)
+        idx[pos] = B.indices
+        val[pos] = -B.data
+        idx[starts + np.diff(B.indptr)] = self.C + groups
+        val[starts + np.diff(B.indptr)] = 1.0
+        self.h.addRows(n, np.full(n, -self.hp.kHighsInf), const[groups].astype(float), len(idx), starts, idx, val)
+        self.cuts += n
+        self.age = np.r_[self.age, np.zeros(n, dtype=np.int64)]
 
     def purge(self, max_age: int) -> None:
-        """Drop cut rows that have been slack for ``max_age`` solves (they can be separated again)."""
-        age = np.asarray(self.age)
-        old = np.flatnonzero(age > max_age)
-        if len(old) and len(old) < len(age):
+        """Drop cut rows slack for ``max_age`` solves (they can be separated again when needed)."""
+        old = np.flatnonzero(self.age > max_age)
+        if len(old) and len(old) < len(self.age):
             rows = (self.n_fixed_rows + old).astype(np.int32)
             self.h.deleteRows(len(rows), rows)
-            self.age = list(age[age <= max_age])
-
-    def _update_ages(self, theta: float, scale: float) -> None:
-        act = np.asarray(self.h.getSolution().row_value)[self.n_fixed_rows :]
-        up = np.asarray(self.h.getLp().row_upper_)[self.n_fixed_rows :]
-        slack = up - act
-        self.age = [0 if sl <= 1e-7 * scale else a + 1 for a, sl in zip(self.age, slack)]
+            self.age = self.age[self.age <= max_age]
 
     def set_bounds(self, lo: np.ndarray, hi: np.ndarray) -> None:
         changed = np.flatnonzero((lo != self.lo) | (hi != self.hi)).astype(np.int32)
@@ -96,13 +108,30 @@ class _Master:
             self.lo, self.hi = lo.copy(), hi.copy()
 
     def solve(self):
-        """(x̄, θ̄) of the current LP, or None when infeasible."""
+        """(x̄, θ̄ per group) of the current LP, or None when infeasible."""
         self.h.run()
         if self.h.getModelStatus() != self.hp.HighsModelStatus.kOptimal:
             return None
-        v = np.asarray(self.h.getSolution().col_value)
-        self._update_ages(float(v[self.C]), float(self.h.getLp().col_upper_[self.C]))
-        return v[: self.C], float(v[self.C])
+        sol = self.h.getSolution()
+        v = np.asarray(sol.col_value)
+        if len(self.age):
+            act = np.asarray(sol.row_value)[self.n_fixed_rows :]
+            up = np.asarray(self.h.getLp().row_upper_)[self.n_fixed_rows :]
+            self.age = np.where(up - act <= 1e-7 * max(1.0, float(v[self.C :].sum())), 0, self.age + 1)
+        return v[: self.C], v[self.C :]
+
+
+def _row_groups(model: CoverModel, n_groups: int) -> np.ndarray:
+    """Group rows by the columns they see (rows of one group share most columns): the first column
+    of each row, cut into ``n_groups`` contiguous ranges of equal weight along the walls."""
+    first = np.full(model.n_rows, model.n_cols, dtype=np.int64)
+    np.minimum.at(first, model.run_row, model.run_first)
+    order = np.argsort(first, kind="stable")
+    cum = np.cumsum(model.weight[order])
+    g = np.minimum((cum / cum[-1] * n_groups).astype(np.int64), n_groups - 1)
+    group = np.empty(model.n_rows, dtype=np.int64)
+    group[order] = g
+    return np.unique(group, return_inverse=True)[1].reshape(-1)
 
 
 def branch_and_cut(
@@ -115,6 +144,9 @@ def branch_and_cut(
     mip_rel_gap: float = 1e-6,
     progress: Callable[[dict], None] | None = None,
     heuristic: Callable[[np.ndarray], np.ndarray] | None = None,
+    lagrange: np.ndarray | None = None,
+    n_groups: int = 256,
+    purge_age: int = 5,
 ) -> BranchAndCutResult:
     """Maximise covered weight over layouts of at most M columns; returns the incumbent and proof.
 
@@ -122,7 +154,12 @@ def branch_and_cut(
     ----------
     start : columns of a feasible layout (the first incumbent).
     heuristic : maps a fractional x̄ to a layout (columns); called at some nodes.
+    lagrange : (R,) multipliers of the cover rows (e.g. LP duals) for first Lagrangian cuts.
+    n_groups : number of θ's (row groups) of the multi-cut master.
+    purge_age : cuts slack for this many LP solves are dropped (checked every 10 nodes).
     """
+    import scipy.sparse as sp
+
     t0 = time.perf_counter()
     A = model.matrix().tocsr()
     At = A.T.tocsr()
@@ -130,117 +167,115 @@ def branch_and_cut(
     W = float(w.sum())
     C = model.n_cols
     tol = 1e-9 * max(1.0, W)
-    master = _Master(model, M)
+    group = _row_groups(model, max(1, min(n_groups, model.n_rows)))
+    G = int(group.max()) + 1 if len(group) else 1
+    S = sp.csr_matrix((np.ones(len(group)), (group, np.arange(len(group)))), shape=(G, len(group)))  # G × R
+    master = _Master(model, M, np.bincount(group, weights=w, minlength=G))
 
     def value(cols) -> float:
         x = np.zeros(C)
         x[np.asarray(cols, dtype=np.int64)] = 1.0
         return float(w[A @ x >= 0.5].sum())
 
-    def lp_value(x):
-        return float(w @ np.minimum(1.0, A @ x))
+    def group_lp_value(x):
+        return S @ (w * np.minimum(1.0, A @ x))
 
-    def cut_at(x, level=1.0):
-        H = (A @ x) >= level - 1e-9
-        return At @ (w * ~H), float(w[H].sum())
+    def cuts_at(x, level=1.0, lam=None):
+        """Per group: θ_g ≤ Σ_{r∈g} (w_r − λ_r) + (Sλ-weighted A)x, λ_r = w_r·1[A_r x < level] by default."""
+        if lam is None:
+            lam = w * ((A @ x) < level - 1e-9)
+        return (S.multiply(lam[None, :]) @ A).tocsr(), S @ (w - lam)
 
+    def add_violated(x, theta, level=1.0):
+        coef, const = cuts_at(x, level)
+        viol = np.flatnonzero(theta > const + coef @ x + tol / G)
+        master.add_cuts(viol, coef, const)
+        return len(viol)
+
+    all_groups = np.arange(G)
     best_cols = np.asarray(start, dtype=np.int64)
     best = value(best_cols)
     x_best = np.zeros(C)
     x_best[best_cols] = 1.0
     for level in (1.0, 2.0):  # tight at the incumbent, and tight for removing one of its markers
-        x0 = np.zeros(C)
-        x0[best_cols] = 1.0
-        master.add_cut(*cut_at(x0, level))
+        master.add_cuts(all_groups, *cuts_at(x_best, level))
+    if lagrange is not None:
+        # Lagrangian cuts: for any 0 ≤ λ ≤ w, Σ_{r∈g} w_r z_r ≤ Σ_{r∈g} (w_r − λ_r) + (λ restricted to g)ᵀ A x.
+        # With λ the LP duals of the cover rows the root master LP is exact at once (strong duality).
+        master.add_cuts(all_groups, *cuts_at(None, lam=np.clip(np.asarray(lagrange, dtype=float), 0.0, w)))
 
     lp_solves = 0
     nodes = 0
     counter = 0
-    # open nodes: (−bound, −depth, id, lo, hi); best bound first, deeper first among ties
-    heap: list = [(-W, 0, 0, np.zeros(C), np.ones(C))]
+    heap: list = [(-W, 0, 0, np.zeros(C), np.ones(C))]  # (−bound, −depth, id, lo, hi)
     root_bound = None
     status = "optimal"
-    pruned = best  # largest bound of a node pruned only by the gap tolerance
+    pruned = best  # largest bound of a node closed only by the gap tolerance
 
     def closed(b):
         nonlocal pruned
         if b <= best + max(tol, mip_rel_gap * best):
-            pruned = max(pruned, min(b, W)) if b > best + tol else pruned
+            if b > best + tol:
+                pruned = max(pruned, min(b, W))
             return True
         return False
 
-    def open_bound():
-        return max([-heap[0][0]] if heap else [best])
+    def out_of_time():
+        return time_limit is not None and time.perf_counter() - t0 > time_limit
 
     while heap:
         neg_bound, neg_depth, _, lo, hi = heapq.heappop(heap)
         if closed(-neg_bound):
             continue
-        if time_limit is not None and time.perf_counter() - t0 > time_limit:
+        if out_of_time() or (node_limit is not None and nodes >= node_limit):
             heapq.heappush(heap, (neg_bound, neg_depth, counter := counter + 1, lo, hi))
-            status = "time_limit"
-            break
-        if node_limit is not None and nodes >= node_limit:
-            heapq.heappush(heap, (neg_bound, neg_depth, counter := counter + 1, lo, hi))
-            status = "node_limit"
+            status = "time_limit" if out_of_time() else "node_limit"
             break
         nodes += 1
         master.set_bounds(lo, hi)
         bound = -neg_bound
-        x = None
-        x_in = np.clip(x_best, lo, hi)  # in-out stabilisation (Ben-Ameur & Neto 2007): a core point
-        for _ in range(500):  # separate until the master is exact at x̄
-            if time_limit is not None and time.perf_counter() - t0 > time_limit:
+        sol = None
+        for _ in range(200):  # separate until the master is exact at x̄
+            if out_of_time():
                 break  # θ̄ so far is still a valid bound for this node
             sol = master.solve()
             lp_solves += 1
             if sol is None:
                 break
             x, theta = sol
-            bound = min(bound, theta)
+            bound = min(bound, float(theta.sum()))
             if bound <= best + tol:
                 break
-            fx = lp_value(x)
-            if theta <= fx + tol:
+            if add_violated(x, theta) == 0:
                 break
-            x_sep = 0.5 * (x + x_in)
-            g, const = cut_at(x_sep)
-            if theta > const + g @ x + tol:
-                master.add_cut(g, const)
-                x_in = x_sep
-            else:  # the stabilised cut does not cut x̄ off: separate at x̄ itself
-                master.add_cut(*cut_at(x))
-        if lp_solves % 25 == 0:
-            master.purge(30)
-        if sol is None or x is None:
-            continue  # infeasible node
+        if nodes % 10 == 0:
+            master.purge(purge_age)
+        if sol is None:
+            continue  # infeasible node (or out of time before its first LP)
         if root_bound is None:
             root_bound = bound
         if closed(bound):
             continue
         frac = np.minimum(x, 1.0 - x)
         if frac.max() <= 1e-6:
-            cols = np.flatnonzero(x > 0.5)
+            xr = np.round(x)
+            cols = np.flatnonzero(xr > 0.5)
+            v = value(cols)
+            if v > best:
+                best, best_cols, x_best = v, cols, xr
+            add_violated(xr, theta, 2.0)
+            if v < bound - tol:  # θ̄ overestimated this integer point: the cuts now fix it; look again
+                heapq.heappush(heap, (-bound, neg_depth, counter := counter + 1, lo, hi))
+            continue
+        if heuristic is not None and (nodes <= 20 or nodes % 50 == 0):
+            cols = np.asarray(heuristic(x), dtype=np.int64)
             v = value(cols)
             if v > best:
                 best, best_cols = v, cols
-                x_best = np.round(x)
-            master.add_cut(*cut_at(np.round(x), 2.0))
-            if v >= bound - tol:
-                continue
-            # θ̄ overestimated this integer point: the new cut fixes it; look again
-            heapq.heappush(heap, (-bound, neg_depth, counter := counter + 1, lo, hi))
-            continue
-        if heuristic is not None and (nodes <= 20 or nodes % 50 == 0):
-            cols = heuristic(x)
-            v = value(cols)
-            if v > best:
-                best, best_cols = v, np.asarray(cols, dtype=np.int64)
                 x_best = np.zeros(C)
-                x_best[best_cols] = 1.0
+                x_best[cols] = 1.0
         # branch on the most fractional column, weighted by what it covers
-        score = frac * (At @ w)
-        c = int(np.argmax(score))
+        c = int(np.argmax(frac * (At @ w)))
         for val in (1.0, 0.0):
             l2, h2 = lo.copy(), hi.copy()
             l2[c] = h2[c] = val
@@ -248,10 +283,10 @@ def branch_and_cut(
                 continue
             heapq.heappush(heap, (-bound, neg_depth - 1, counter := counter + 1, l2, h2))
         if progress is not None and nodes % 25 == 0:
-            ub = open_bound()
+            ub = max(best, -heap[0][0]) if heap else best
             progress({"incumbent": best, "bound": ub, "gap": (ub - best) / max(best, tol), "nodes": nodes,
                       "time": time.perf_counter() - t0})
-    ub = max(best, pruned, open_bound() if heap else best)
+    ub = max(best, pruned, -heap[0][0] if heap else best)
     return BranchAndCutResult(
         columns=np.sort(best_cols), objective=best, bound=ub, status=status if heap else "optimal", nodes=nodes,
         cuts=master.cuts, lp_solves=lp_solves, root_bound=root_bound if root_bound is not None else best,

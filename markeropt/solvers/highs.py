@@ -56,7 +56,6 @@ def solve_cover_highs(
     time_limit: float | None = None,
     threads: int | None = None,
     mip_rel_gap: float = 1e-6,
-    prefix: bool = False,
     progress: Callable[[dict], None] | None = None,
     options: dict | None = None,
 ) -> HighsOutcome:
@@ -75,7 +74,7 @@ def solve_cover_highs(
     import highspy
 
     t0 = time.perf_counter()
-    h, layout = build_highs(model, M, prefix=prefix)
+    h, layout = build_highs(model, M, prefix=False)
     h.setOptionValue("mip_rel_gap", float(mip_rel_gap))
     h.setOptionValue("mip_abs_gap", 1e-9)
     if time_limit is not None:
