@@ -89,6 +89,7 @@ class LayoutRuns:
         n_lost, n_flights = int(lost_flights.sum()), lost_flights.size
         all_pos = np.concatenate(self.position_error, axis=1)
         all_yaw = np.concatenate(self.yaw_error_deg, axis=1)
+        all_n = np.concatenate(self.n_seen, axis=1)
         nees_ok, nis_ok = self.consistency()
         return {
             "mean_position_error_m": float(pos.mean()),
@@ -100,8 +101,10 @@ class LayoutRuns:
             "median_yaw_error_deg": float(np.median(all_yaw)),
             "yaw_error_var_deg2": float(all_yaw.var()),
             "blind_fraction": float(blind.mean()),
-            "mean_markers_in_view": float(np.concatenate(self.n_seen, axis=1).mean()),
-            "two_or_more_in_view_fraction": float((np.concatenate(self.n_seen, axis=1) >= 2).mean()),
+            "median_position_error_blind_m": _median(all_pos[all_n == 0]),
+            "median_position_error_in_view_m": _median(all_pos[all_n > 0]),
+            "mean_markers_in_view": float(all_n.mean()),
+            "two_or_more_in_view_fraction": float((all_n >= 2).mean()),
             "blind_fraction_ci95": _t_interval(blind),
             "lost_fraction": n_lost / n_flights,
             "lost_fraction_ci95": _wilson(n_lost, n_flights),
@@ -139,6 +142,10 @@ class LayoutRuns:
         pos = np.concatenate(self.position_error, axis=1)
         yaw = np.concatenate(self.yaw_error_deg, axis=1)
         return pos.mean(axis=0), pos.std(axis=0), yaw.mean(axis=0), yaw.std(axis=0)
+
+
+def _median(v: np.ndarray) -> float | None:
+    return float(np.median(v)) if v.size else None
 
 
 def _t_interval(per_run: np.ndarray) -> list[float]:
