@@ -111,9 +111,10 @@ def cmd_solve(args) -> int:
     args._total_weight = sc.poses.total_weight
     if not args.quiet:
         print(f"markeropt: {args.method} on {sc.name}: {len(sc.poses)} poses, {len(sc.slots)} slots, M = {args.M}", file=sys.stderr)
+    extra = {"solver": args.solver} if args.method == "milp" else {}
     res = solve_placement(
         sc, args.M, method=args.method, time_limit=args.time_limit, threads=args.threads, seed=args.seed,
-        progress=_progress_printer(args) if args.method == "milp" else None,
+        progress=_progress_printer(args) if args.method == "milp" else None, **extra,
     )
     if json_path:
         _write_json(json_path, res.to_json())
@@ -228,7 +229,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("-M", type=int, required=True, help="number of markers")
     s.add_argument("--method", default="milp", help="milp (exact, default), greedy, sa")
     s.add_argument("--time-limit", type=float, default=None, metavar="S", help="stop after S seconds with the best layout and its bound")
-    s.add_argument("--threads", type=int, default=None, help="solver threads")
+    s.add_argument("--threads", type=int, default=None, help="solver threads (HiGHS MIP)")
+    s.add_argument("--solver", default="branch-and-cut", choices=("branch-and-cut", "highs"),
+                   help="exact solver of the milp method: our branch-and-Benders-cut on HiGHS LPs (default) or HiGHS's MIP")
     s.add_argument("--seed", type=int, default=None, help="seed of randomised methods")
     s.add_argument("--json", metavar="FILE", help="write the layout (SPEC §5 format)")
     s.add_argument("--plot", metavar="PNG", help="draw the layout with a coverage heatmap")

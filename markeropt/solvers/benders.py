@@ -223,69 +223,77 @@ def branch_and_cut(
     def out_of_time():
         return time_limit is not None and time.perf_counter() - t0 > time_limit
 
-    while heap:
-        neg_bound, neg_depth, _, lo, hi = heapq.heappop(heap)
-        if closed(-neg_bound):
-            continue
-        if out_of_time() or (node_limit is not None and nodes >= node_limit):
-            heapq.heappush(heap, (neg_bound, neg_depth, counter := counter + 1, lo, hi))
-            status = "time_limit" if out_of_time() else "node_limit"
-            break
-        nodes += 1
-        master.set_bounds(lo, hi)
-        bound = -neg_bound
-        sol = None
-        for _ in range(200):  # separate until the master is exact at x̄
-            if out_of_time():
-                break  # θ̄ so far is still a valid bound for this node
-            sol = master.solve()
-            lp_solves += 1
-            if sol is None:
-                break
-            x, theta = sol
-            bound = min(bound, float(theta.sum()))
-            if bound <= best + tol:
-                break
-            if add_violated(x, theta) == 0:
-                break
-        if nodes % 10 == 0:
-            master.purge(purge_age)
-        if sol is None:
-            continue  # infeasible node (or out of time before its first LP)
-        if root_bound is None:
-            root_bound = bound
-        if closed(bound):
-            continue
-        frac = np.minimum(x, 1.0 - x)
-        if frac.max() <= 1e-6:
-            xr = np.round(x)
-            cols = np.flatnonzero(xr > 0.5)
-            v = value(cols)
-            if v > best:
-                best, best_cols, x_best = v, cols, xr
-            add_violated(xr, theta, 2.0)
-            if v < bound - tol:  # θ̄ overestimated this integer point: the cuts now fix it; look again
-                heapq.heappush(heap, (-bound, neg_depth, counter := counter + 1, lo, hi))
-            continue
-        if heuristic is not None and (nodes <= 20 or nodes % 50 == 0):
-            cols = np.asarray(heuristic(x), dtype=np.int64)
-            v = value(cols)
-            if v > best:
-                best, best_cols = v, cols
-                x_best = np.zeros(C)
-                x_best[cols] = 1.0
-        # branch on the most fractional column, weighted by what it covers
-        c = int(np.argmax(frac * (At @ w)))
-        for val in (1.0, 0.0):
-            l2, h2 = lo.copy(), hi.copy()
-            l2[c] = h2[c] = val
-            if val == 1.0 and l2.sum() > M:
+    try:
+        current = None
+        while heap:
+            current = heapq.heappop(heap)
+            neg_bound, neg_depth, _, lo, hi = current
+            if closed(-neg_bound):
                 continue
-            heapq.heappush(heap, (-bound, neg_depth - 1, counter := counter + 1, l2, h2))
-        if progress is not None and nodes % 25 == 0:
-            ub = max(best, -heap[0][0]) if heap else best
-            progress({"incumbent": best, "bound": ub, "gap": (ub - best) / max(best, tol), "nodes": nodes,
-                      "time": time.perf_counter() - t0})
+            if out_of_time() or (node_limit is not None and nodes >= node_limit):
+                heapq.heappush(heap, (neg_bound, neg_depth, counter := counter + 1, lo, hi))
+                status = "time_limit" if out_of_time() else "node_limit"
+                break
+            nodes += 1
+            master.set_bounds(lo, hi)
+            bound = -neg_bound
+            sol = None
+            for _ in range(200):  # separate until the master is exact at x̄
+                if out_of_time():
+                    break  # θ̄ so far is still a valid bound for this node
+                sol = master.solve()
+                lp_solves += 1
+                if sol is None:
+                    break
+                x, theta = sol
+                bound = min(bound, float(theta.sum()))
+                if bound <= best + tol:
+                    break
+                if add_violated(x, theta) == 0:
+                    break
+            if nodes % 10 == 0:
+                master.purge(purge_age)
+            if sol is None:
+                continue  # infeasible node (or out of time before its first LP)
+            if root_bound is None:
+                root_bound = bound
+            if closed(bound):
+                continue
+            frac = np.minimum(x, 1.0 - x)
+            if frac.max() <= 1e-6:
+                xr = np.round(x)
+                cols = np.flatnonzero(xr > 0.5)
+                v = value(cols)
+                if v > best:
+                    best, best_cols, x_best = v, cols, xr
+                add_violated(xr, theta, 2.0)
+                if v < bound - tol:  # θ̄ overestimated this integer point: the cuts now fix it; look again
+                    heapq.heappush(heap, (-bound, neg_depth, counter := counter + 1, lo, hi))
+                continue
+            if heuristic is not None and (nodes <= 20 or nodes % 50 == 0):
+                cols = np.asarray(heuristic(x), dtype=np.int64)
+                v = value(cols)
+                if v > best:
+                    best, best_cols = v, cols
+                    x_best = np.zeros(C)
+                    x_best[cols] = 1.0
+            # branch on the most fractional column, weighted by what it covers
+            c = int(np.argmax(frac * (At @ w)))
+            for val in (1.0, 0.0):
+                l2, h2 = lo.copy(), hi.copy()
+                l2[c] = h2[c] = val
+                if val == 1.0 and l2.sum() > M:
+                    continue
+                heapq.heappush(heap, (-bound, neg_depth - 1, counter := counter + 1, l2, h2))
+            if progress is not None and (nodes == 1 or nodes % 25 == 0):
+                ub = max(best, -heap[0][0]) if heap else best
+                progress({"incumbent": best, "bound": ub, "gap": (ub - best) / max(best, tol), "nodes": nodes,
+                          "time": time.perf_counter() - t0})
+    except KeyboardInterrupt:
+        # Ctrl-C: keep the node being worked on open, so that the bound stays proven
+        if current is not None:
+            heapq.heappush(heap, current)
+        status = "interrupted"
     ub = max(best, pruned, -heap[0][0] if heap else best)
     return BranchAndCutResult(
         columns=np.sort(best_cols), objective=best, bound=ub, status=status if heap else "optimal", nodes=nodes,
