@@ -229,18 +229,14 @@ def run_study(sc: "Scenario", markers, *, runs: int = 50, seed: int = 0, setting
         first = None
         vis_fixed = None
         for r in range(runs):
-            if name == "random":
-                lay = random_layout(sc, M, np.random.default_rng([seed, r, 2**31 - 1]))
-                vis = None
-            else:
-                lay = fixed[name]
+            lay = random_layout(sc, M, np.random.default_rng([seed, r, 2**31 - 1])) if name == "random" else fixed[name]
             ms = marker_set(sc, lay)
             if first is None:
                 first = tuple(lay)
-            if name != "random" and vis_fixed is None:
-                vis_fixed = [visible_markers(sc, ms, t.xy, t.yaw) for t in truths]  # fixed layout: once
+            if name == "random" or vis_fixed is None:  # a fixed layout's views do not change between runs
+                vis_fixed = [visible_markers(sc, ms, t.xy, t.yaw) for t in truths]
             for j, truth in enumerate(truths):
-                vis = vis_fixed[j] if name != "random" else visible_markers(sc, ms, truth.xy, truth.yaw)
+                vis = vis_fixed[j]
                 f = fly(sc, ms, truth, settings, np.random.default_rng([seed, r, j]), visible=vis, ekf=ekf)
                 acc["pos"][j].append(f.position_error)
                 acc["yaw"][j].append(f.yaw_error_deg)
@@ -249,5 +245,6 @@ def run_study(sc: "Scenario", markers, *, runs: int = 50, seed: int = 0, setting
                     acc["nees"][j].append(f.nees)
                 acc["nis"][j].append(f.nis)
         stack = {k: [np.array(v) for v in lists] for k, lists in acc.items()}
-        out[name] = LayoutRuns(name, first if first is not None else (), stack["pos"], stack["yaw"], stack["n"], stack["nees"], stack["nis"], settings.lost_m)
+        out[name] = LayoutRuns(name, first if first is not None else (), stack["pos"], stack["yaw"], stack["n"],
+                               stack["nees"], stack["nis"], settings.lost_m)
     return Study(sc.name, M, tuple(truths), out, settings, seed)
