@@ -113,7 +113,10 @@ def test_cli_simulate_writes_the_documented_json(tmp_path):
     rc = main(["-q", "simulate", str(MODELS / "room1.toml"), "--layout", str(layout), "--runs", "2", "--seed", "5",
                "--json", str(out), "--plot", str(fig)])
     assert rc == 0
-    doc = json.loads(out.read_text())
+    def no_constants(name):
+        raise AssertionError(f"{name} is not JSON")
+
+    doc = json.loads(out.read_text(), parse_constant=no_constants)  # an overflowed mean is null, never Infinity
     assert set(doc["layouts"]) == {"given", "random", "even"}
     for s in doc["layouts"].values():
         assert {"mean_position_error_m", "mean_yaw_error_deg", "blind_fraction", "lost_fraction", "runs"} <= set(s)
