@@ -101,6 +101,14 @@ class _Master:
             self.h.deleteRows(len(rows), rows)
             self.age = self.age[self.age <= max_age]
 
+    def reduced_costs(self) -> tuple[np.ndarray, np.ndarray]:
+        """|reduced cost| of the x columns and which sit at their lower bound, at the last LP optimum."""
+        d = np.abs(np.asarray(self.h.getSolution().col_dual)[: self.C])
+        st = self.h.getBasis().col_status
+        at_lower = np.array([s == self.hp.HighsBasisStatus.kLower for s in st[: self.C]])
+        at_upper = np.array([s == self.hp.HighsBasisStatus.kUpper for s in st[: self.C]])
+        return d, at_lower, at_upper
+
     def set_bounds(self, lo: np.ndarray, hi: np.ndarray) -> None:
         changed = np.flatnonzero((lo != self.lo) | (hi != self.hi)).astype(np.int32)
         if len(changed):
@@ -147,6 +155,7 @@ def branch_and_cut(
     lagrange: np.ndarray | None = None,
     n_groups: int = 256,
     purge_age: int = 5,
+    rc_fixing: bool = True,
 ) -> BranchAndCutResult:
     """Maximise covered weight over layouts of at most M columns; returns the incumbent and proof.
 
@@ -157,6 +166,7 @@ def branch_and_cut(
     lagrange : (R,) multipliers of the cover rows (e.g. LP duals) for first Lagrangian cuts.
     n_groups : number of θ's (row groups) of the multi-cut master.
     purge_age : cuts slack for this many LP solves are dropped (checked every 10 nodes).
+    rc_fixing : fix columns by their LP reduced costs in the subtree of each node.
     """
     import scipy.sparse as sp
 
@@ -277,6 +287,15 @@ def branch_and_cut(
                     best, best_cols = v, cols
                     x_best = np.zeros(C)
                     x_best[cols] = 1.0
+            # reduced-cost fixing: a column at 0 whose reduced cost exceeds bound − best can take no
+            # marker anywhere below this node (and one at 1 must keep it): LP duality
+            if rc_fixing:
+                d, at_lower, at_upper = master.reduced_costs()
+                slack = bound - best + 1e-7 * W  # a margin for the LP tolerances: fix only when clearly out
+                free = lo < hi
+                lo, hi = lo.copy(), hi.copy()
+                hi[free & at_lower & (d > slack)] = 0.0
+                lo[free & at_upper & (d > slack)] = 1.0
             # branch on the most fractional column, weighted by what it covers
             c = int(np.argmax(frac * (At @ w)))
             for val in (1.0, 0.0):
