@@ -226,3 +226,15 @@ def test_greedy_start_is_a_feasible_point_of_the_model():
     views = mo.coverage.marker_views(sc, [(int(sc.slots.face[s]), float(sc.slots.offset[s]))
                                           for s in range(len(sc.slots)) for i in range(2) if m.y[i, s].value > 0.5])
     assert pyo.value(m.coverage) == pytest.approx(float(sc.poses.weight[views > 0].sum()))
+
+
+def test_progress_reports_incumbent_below_bound_and_bad_strength_is_one_clear_error():
+    sc = tiny(K=8, seed=5, spacing=1.0)
+    seen = []
+    res = solve_literal(sc, 1, time_limit=60, start=False, progress=seen.append)
+    assert res.status == "optimal"
+    assert seen and all({"incumbent", "bound", "gap", "nodes", "time"} <= set(p) for p in seen)
+    assert all(p["incumbent"] <= p["bound"] + 1e-9 for p in seen)
+    assert seen[-1]["incumbent"] == pytest.approx(res.covered_weight)
+    with pytest.raises(mo.errors.SolverError, match="`strength` must be one of 'bigm', 'flags', 'cover', not 'strong'"):
+        solve_literal(sc, 1, strength="strong")

@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..errors import SolverError
 from ..geometry import TOL, cross2
 
 if TYPE_CHECKING:
@@ -229,7 +230,7 @@ def build_literal(sc: "Scenario", M: int, data: LiteralData | None = None, *, sy
     also q_ik ≤ Σ_{s seen from k} y_is (the compact model's covering row, per marker).
     """
     if strength not in STRENGTHS:
-        raise ValueError(f"`strength` must be one of {STRENGTHS}, not {strength!r}")
+        raise SolverError(f"`strength` must be one of {', '.join(map(repr, STRENGTHS))}, not {strength!r}", key="strength")
     import pyomo.environ as pyo
 
     d = literal_data(sc) if data is None else data
