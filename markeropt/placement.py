@@ -89,6 +89,8 @@ def _solve_milp(sc, M, *, time_limit, threads, progress, mip_rel_gap=1e-6, solve
     start = greedy_swap(model, M)
     info = {"model": dict(model.stats), "greedy_start": float(model.covered_weight(start) / model.total_weight),
             "tolerance": mip_rel_gap, "solver": solver}
+    if time_limit is not None:  # the time already spent on visibility, reductions and the start counts
+        time_limit = max(0.05, time_limit - (time.perf_counter() - t0))
     if solver == "branch-and-cut":
         # node LPs of C + G columns, solved by HiGHS; the tree and the Benders cuts are ours
         bc = branch_and_cut(model, M, start=start, time_limit=time_limit, mip_rel_gap=mip_rel_gap, progress=progress,
