@@ -15,7 +15,7 @@ import numpy as np
 
 from ..formulations.cover import CoverModel, build_highs
 
-__all__ = ["HighsOutcome", "solve_cover_highs", "map_status"]
+__all__ = ["HighsOutcome", "solve_cover_highs", "map_status", "attach_progress"]
 
 
 @dataclass(frozen=True)
@@ -93,26 +93,7 @@ def solve_cover_highs(
             sol[layout["Y"] : layout["Y"] + C + 1] = np.concatenate([[0.0], np.cumsum(sol[x0 : x0 + C])])
         h.setSolution(_solution(sol))
     if progress is not None:
-        last = [0.0]
-
-        def report(e):
-            now = time.perf_counter()
-            if now - last[0] < 0.5 and e.callback_type != highspy.cb.HighsCallbackType.kCallbackMipImprovingSolution:
-                return
-            last[0] = now
-            out = e.data_out
-            progress(
-                {
-                    "incumbent": float(out.mip_primal_bound),
-                    "bound": float(out.mip_dual_bound),
-                    "gap": float(out.mip_gap),
-                    "nodes": int(out.mip_node_count),
-                    "time": now - t0,
-                }
-            )
-
-        h.cbMipImprovingSolution.subscribe(report)
-        h.cbMipInterrupt.subscribe(report)
+        attach_progress(h, progress, t0)
     h.HandleKeyboardInterrupt = True  # Ctrl-C stops HiGHS through its interrupt callback
     h.solve()
     info = h.getInfo()
@@ -132,6 +113,26 @@ def solve_cover_highs(
         nodes=int(info.mip_node_count),
         runtime_s=time.perf_counter() - t0,
     )
+
+
+def attach_progress(h, progress: Callable[[dict], None], t0: float) -> None:
+    """Report HiGHS's incumbent, bound, gap and nodes to ``progress`` (at most every 0.5 s, and at
+    every improving solution) through its MIP callbacks."""
+    import highspy
+
+    last = [0.0]
+
+    def report(e):
+        now = time.perf_counter()
+        if now - last[0] < 0.5 and e.callback_type != highspy.cb.HighsCallbackType.kCallbackMipImprovingSolution:
+            return
+        last[0] = now
+        out = e.data_out
+        progress({"incumbent": float(out.mip_primal_bound), "bound": float(out.mip_dual_bound),
+                  "gap": float(out.mip_gap), "nodes": int(out.mip_node_count), "time": now - t0})
+
+    h.cbMipImprovingSolution.subscribe(report)
+    h.cbMipInterrupt.subscribe(report)
 
 
 def _solution(values):
