@@ -152,8 +152,7 @@ def branch_and_cut(
     mip_rel_gap: float = 1e-6,
     progress: Callable[[dict], None] | None = None,
     heuristic: Callable[[np.ndarray], np.ndarray] | None = None,
-    lagrange: np.ndarray | None = None,
-    n_groups: int = 256,
+    n_groups: int = 512,
     purge_age: int = 5,
     rc_fixing: bool = True,
 ) -> BranchAndCutResult:
@@ -163,7 +162,6 @@ def branch_and_cut(
     ----------
     start : columns of a feasible layout (the first incumbent).
     heuristic : maps a fractional x̄ to a layout (columns); called at some nodes.
-    lagrange : (R,) multipliers of the cover rows (e.g. LP duals) for first Lagrangian cuts.
     n_groups : number of θ's (row groups) of the multi-cut master.
     purge_age : cuts slack for this many LP solves are dropped (checked every 10 nodes).
     rc_fixing : fix columns by their LP reduced costs in the subtree of each node.
@@ -187,13 +185,9 @@ def branch_and_cut(
         x[np.asarray(cols, dtype=np.int64)] = 1.0
         return float(w[A @ x >= 0.5].sum())
 
-    def group_lp_value(x):
-        return S @ (w * np.minimum(1.0, A @ x))
-
-    def cuts_at(x, level=1.0, lam=None):
-        """Per group: θ_g ≤ Σ_{r∈g} (w_r − λ_r) + (Sλ-weighted A)x, λ_r = w_r·1[A_r x < level] by default."""
-        if lam is None:
-            lam = w * ((A @ x) < level - 1e-9)
+    def cuts_at(x, level=1.0):
+        """Per group g: θ_g ≤ Σ_{r∈g} (w_r − λ_r) + Σ_{r∈g} λ_r A_r x with λ_r = w_r·1[A_r x < level]."""
+        lam = w * ((A @ x) < level - 1e-9)
         return (S.multiply(lam[None, :]) @ A).tocsr(), S @ (w - lam)
 
     def add_violated(x, theta, level=1.0):
@@ -209,10 +203,6 @@ def branch_and_cut(
     x_best[best_cols] = 1.0
     for level in (1.0, 2.0):  # tight at the incumbent, and tight for removing one of its markers
         master.add_cuts(all_groups, *cuts_at(x_best, level))
-    if lagrange is not None:
-        # Lagrangian cuts: for any 0 ≤ λ ≤ w, Σ_{r∈g} w_r z_r ≤ Σ_{r∈g} (w_r − λ_r) + (λ restricted to g)ᵀ A x.
-        # With λ the LP duals of the cover rows the root master LP is exact at once (strong duality).
-        master.add_cuts(all_groups, *cuts_at(None, lam=np.clip(np.asarray(lagrange, dtype=float), 0.0, w)))
 
     lp_solves = 0
     nodes = 0
