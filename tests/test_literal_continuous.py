@@ -17,7 +17,7 @@ GAMMA = 20.0  # bounds on γP, γW of eq. 8 (docs/formulation.md: SCIP needs the
 
 
 def micro(K=6, seed=1):
-    """A triangular room (3 walls), K random poses: the size SCIP proves in about ten seconds."""
+    """A triangular room (3 walls), K random poses: the size SCIP proves in 10–15 s (M = 1, 2)."""
     return scenario_from_dict({
         "name": "micro",
         "camera": {"fov_deg": 94.0, "range_m": 3.0},
@@ -38,18 +38,19 @@ def test_continuous_model_names_the_papers_components():
     assert default_gamma_bound(sc) >= 10.0
 
 
-def test_scip_continuous_optimum_is_at_least_the_slot_optimum():
+@pytest.mark.parametrize("M", [1, 2])
+def test_scip_continuous_optimum_is_at_least_the_slot_optimum(M):
     sc = micro()
-    slot = solve_literal(sc, 1, time_limit=60)
-    compact = mo.solve_placement(sc, 1)
+    slot = solve_literal(sc, M, time_limit=60)
+    compact = mo.solve_placement(sc, M)
     assert slot.status == compact.status == "optimal"
     assert slot.covered_weight == pytest.approx(compact.covered_weight)
     # the slot optimum's own sight lines stay within the γ bounds, so it is a point of the MINLP
     d = literal_data(sc)
-    s = slot.info["slots"][0]
-    g = np.concatenate([d.raw_gamma_p[s][~d.parallel[s]], d.raw_gamma_w[s][~d.parallel[s]]])
-    assert np.abs(g).max() <= GAMMA
-    cont = solve_literal_continuous(sc, 1, time_limit=120, gamma_bound=GAMMA)
+    for s in slot.info["slots"]:
+        g = np.concatenate([d.raw_gamma_p[s][~d.parallel[s]], d.raw_gamma_w[s][~d.parallel[s]]])
+        assert np.abs(g).max() <= GAMMA
+    cont = solve_literal_continuous(sc, M, time_limit=120, gamma_bound=GAMMA)
     assert cont.status == "optimal", cont.message
     assert cont.method == "minlp" and cont.info["formulation"] == "literal_continuous"
     assert cont.covered_weight >= slot.covered_weight - 1e-9
@@ -60,6 +61,9 @@ def test_scip_continuous_optimum_is_at_least_the_slot_optimum():
     assert cont.info["polished"]
     assert cont.covered_weight >= cont.info["model_covered_weight"] - 1e-9
     assert marker_views(sc, cont.markers).tolist() == cont.info["views"]
+    assert len(cont.markers) == M
+    if M == 2 and cont.markers[0].wall == cont.markers[1].wall and cont.markers[0].face == cont.markers[1].face:
+        assert abs(cont.markers[0].offset_m - cont.markers[1].offset_m) >= sc.markers.min_separation_m - 1e-6
     margin = sc.markers.edge_margin_m
     for mk in cont.markers:
         f = sc.faces.index(mk.wall, mk.face)
