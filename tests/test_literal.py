@@ -182,7 +182,7 @@ def _brute_force(sc, M):
     return best, sets
 
 
-@pytest.mark.parametrize("M, seed, strength", [(1, 1, "bigm"), (1, 2, "flags"), (2, 1, "cover"), (2, 4, "cover")])
+@pytest.mark.parametrize("M, seed, strength", [(1, 4, "bigm"), (1, 3, "flags"), (2, 1, "cover"), (2, 4, "cover")])
 def test_literal_optimum_equals_compact_optimum(M, seed, strength):
     sc = tiny(K=20, seed=seed, spacing=1.0)
     lit = solve_literal(sc, M, time_limit=60, strength=strength)
@@ -195,10 +195,10 @@ def test_literal_optimum_equals_compact_optimum(M, seed, strength):
     assert evaluate_coverage(sc, lit.markers) == pytest.approx(lit.coverage)
     assert len(lit.markers) == M and lit.method == "milp" and lit.info["formulation"] == "literal"
     views = mo.coverage.marker_views(sc, lit.markers)
-    if len(sets) == 1:  # unique optimal covered set: both models must find exactly it
-        (only,) = sets
-        assert tuple(np.flatnonzero(views > 0)) == only
-        assert tuple(np.flatnonzero(mo.coverage.marker_views(sc, cmp_.markers) > 0)) == only
+    assert len(sets) == 1  # these seeds have a unique optimal covered set (brute force): both models must find it
+    (only,) = sets
+    assert tuple(np.flatnonzero(views > 0)) == only
+    assert tuple(np.flatnonzero(mo.coverage.marker_views(sc, cmp_.markers) > 0)) == only
 
 
 def test_solve_placement_dispatches_to_the_literal_formulation():
