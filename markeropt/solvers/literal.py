@@ -18,7 +18,7 @@ from ..formulations.literal import build_literal, literal_data, model_size, sigh
 from ..geometry import TOL
 from ..layout import marker_on_face
 from ..result import Placement
-from .highs import map_status
+from .highs import attach_progress, map_status
 
 __all__ = ["solve_literal", "solve_literal_continuous", "literal_start"]
 
@@ -140,19 +140,7 @@ def solve_literal(sc, M: int, *, time_limit: float | None = None, threads: int |
         hs.value_valid = True
         h.setSolution(hs)
     if progress is not None:
-        last = [0.0]
-
-        def report(e):
-            now = time.perf_counter()
-            if now - last[0] < 0.5 and e.callback_type != highspy.cb.HighsCallbackType.kCallbackMipImprovingSolution:
-                return
-            last[0] = now
-            out = e.data_out
-            progress({"incumbent": float(out.mip_primal_bound), "bound": float(out.mip_dual_bound),
-                      "gap": float(out.mip_gap), "nodes": int(out.mip_node_count), "time": now - t0})
-
-        h.cbMipImprovingSolution.subscribe(report)
-        h.cbMipInterrupt.subscribe(report)
+        attach_progress(h, progress, t0)
     size = model_size(m) | {"nonzeros": int(h.getNumNz())}
     if threads is not None:
         # HiGHS keeps one thread pool per process: a pool sized by an earlier solve makes a different
