@@ -93,7 +93,8 @@ def solve_literal(sc, M: int, *, time_limit: float | None = None, threads: int |
 
     Parameters
     ----------
-    time_limit, threads : HiGHS's limits (seconds, worker threads).
+    time_limit : seconds for the whole call (the model build and the start included).
+    threads : HiGHS worker threads.
     progress : called with {"incumbent", "bound", "gap", "nodes", "time"} (covered weight).
     mip_rel_gap : the relative gap at which HiGHS may call the incumbent optimal.
     highs_options : further HiGHS options by name. Presolve is off unless asked for: HiGHS 1.16's
@@ -146,7 +147,8 @@ def solve_literal(sc, M: int, *, time_limit: float | None = None, threads: int |
         # HiGHS keeps one thread pool per process: a pool sized by an earlier solve makes a different
         # `threads` value fail with "Not Set", so start a fresh pool
         highspy.Highs.resetGlobalScheduler(True)
-    res = opt.solve(m, time_limit=time_limit, threads=threads, rel_gap=mip_rel_gap, abs_gap=1e-9,
+    left = None if time_limit is None else max(1e-3, time_limit - (time.perf_counter() - t0))  # the limit covers the build too
+    res = opt.solve(m, time_limit=left, threads=threads, rel_gap=mip_rel_gap, abs_gap=1e-9,
                     solver_options={"presolve": "off", **(highs_options or {})}, load_solutions=False,
                     raise_exception_on_nonoptimal_result=False)
     info = h.getInfo()
