@@ -78,7 +78,8 @@ def _solve_milp(sc, M, *, time_limit, threads, progress, mip_rel_gap=1e-6, solve
     if formulation == "literal":
         from .solvers.literal import solve_literal  # the paper's eqs. 2–13, linearised (big-M)
 
-        return solve_literal(sc, M, time_limit=time_limit, threads=threads, progress=progress, **opts)
+        return solve_literal(sc, M, time_limit=time_limit, threads=threads, progress=progress, mip_rel_gap=mip_rel_gap,
+                             highs_options=highs_options, **opts)
     if formulation != "compact":
         raise SolverError(f"`formulation` must be 'compact' or 'literal', not {formulation!r}", key="formulation")
     if solver not in ("branch-and-cut", "highs"):
@@ -182,8 +183,9 @@ def solve_placement(
         M out of range, unknown method, bad option value.
     """
     M = _validate(scenario, M, method, time_limit, threads)
-    known = {"mip_rel_gap", "solver", "n_groups", "highs_options", "formulation", "restarts", "schedule", "iterations",
-             "positions", "step", "jump"}
+    known = {"mip_rel_gap", "solver", "n_groups", "highs_options", "formulation",  # milp
+             "strength", "symmetry",  # milp, formulation="literal"
+             "restarts", "schedule", "iterations", "positions", "step", "jump"}  # sa
     for k in options:
         if k not in known:
             warnings.warn(f"solve_placement: unknown option {k!r} ignored", stacklevel=2)

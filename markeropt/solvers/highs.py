@@ -80,6 +80,9 @@ def solve_cover_highs(
     if time_limit is not None:
         h.setOptionValue("time_limit", float(time_limit))
     if threads is not None:
+        # HiGHS keeps one thread pool per process; a pool sized by an earlier solve would refuse
+        # another count ("Not Set"), so start a fresh one
+        highspy.Highs.resetGlobalScheduler(True)
         h.setOptionValue("threads", int(threads))
     for k, v in (options or {}).items():
         h.setOptionValue(k, v)
