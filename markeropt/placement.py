@@ -15,6 +15,7 @@ from typing import Callable
 
 import numpy as np
 
+from .arrangement import exact_candidates
 from .candidates import Candidates, slot_candidates
 from .coverage import evaluate_coverage
 from .errors import SolverError
@@ -74,7 +75,7 @@ def _placement(sc, cand: Candidates, model: CoverModel, cols, M, **fields) -> Pl
 
 
 def _solve_milp(sc, M, *, time_limit, threads, progress, mip_rel_gap=1e-6, solver="branch-and-cut", highs_options=None,
-                formulation="compact", n_groups=512, **opts):
+                formulation="compact", n_groups=512, candidates="slots", **opts):
     if formulation == "literal":
         from .solvers.literal import solve_literal  # the paper's eqs. 2–13, linearised (big-M)
 
@@ -84,12 +85,17 @@ def _solve_milp(sc, M, *, time_limit, threads, progress, mip_rel_gap=1e-6, solve
         raise SolverError(f"`formulation` must be 'compact' or 'literal', not {formulation!r}", key="formulation")
     if solver not in ("branch-and-cut", "highs"):
         raise SolverError(f"`solver` must be 'branch-and-cut' or 'highs', not {solver!r}", key="solver")
+    if candidates not in ("slots", "exact"):
+        raise SolverError(f"`candidates` must be 'slots' or 'exact', not {candidates!r}", key="candidates")
     t0 = time.perf_counter()
-    cand = slot_candidates(sc)
+    cand = slot_candidates(sc) if candidates == "slots" else exact_candidates(sc)  # exact: docs/exact.md
     model = reduce_cover(cand)
     start = greedy_swap(model, M)
     info = {"model": dict(model.stats), "greedy_start": float(model.covered_weight(start) / model.total_weight),
-            "tolerance": mip_rel_gap, "solver": solver}
+            "tolerance": mip_rel_gap, "solver": solver,
+            "candidates": {"kind": cand.kind, "count": len(cand), "conflicts": len(cand.conflicts),
+                           # exact over continuous positions only when no two candidates conflict (docs/exact.md)
+                           "continuous_exact": cand.kind == "exact" and not len(cand.conflicts)}}
     if time_limit is not None:  # the time already spent on visibility, reductions and the start counts
         time_limit = max(0.05, time_limit - (time.perf_counter() - t0))
     if solver == "branch-and-cut":
@@ -168,7 +174,8 @@ def solve_placement(
     **options
         Method options: ``mip_rel_gap`` (default 1e-6), ``solver``, ``n_groups`` (θ's of the
         multi-cut master, default 512), ``highs_options`` (dict of HiGHS options, with
-        ``solver="highs"``), ``formulation`` ("compact" or "literal").
+        ``solver="highs"``), ``formulation`` ("compact" or "literal"), ``candidates`` ("slots", default,
+        or "exact": the maximal cells of the interval arrangement, docs/exact.md).
         Unknown options warn.
 
     Returns
@@ -183,7 +190,7 @@ def solve_placement(
         M out of range, unknown method, bad option value.
     """
     M = _validate(scenario, M, method, time_limit, threads)
-    known = {"mip_rel_gap", "solver", "n_groups", "highs_options", "formulation",  # milp
+    known = {"mip_rel_gap", "solver", "n_groups", "highs_options", "formulation", "candidates",  # milp
              "strength", "symmetry",  # milp, formulation="literal"
              "restarts", "schedule", "iterations", "positions", "step", "jump"}  # sa
     for k in options:

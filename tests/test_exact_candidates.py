@@ -1,0 +1,159 @@
+"""Exact candidates (maximal cells of the interval arrangement) and continuous polishing (issue 8)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import markeropt as mo
+from markeropt.arrangement import exact_candidates, maximal_cells, polish_layout
+from markeropt.coverage import evaluate_coverage
+from markeropt.errors import SolverError
+
+from _factory import scenario
+
+
+def tiny(spacing=0.6, sep=None, **poses):
+    markers = {"slot_spacing_m": spacing}
+    if sep is not None:
+        markers["min_separation_m"] = sep
+    return scenario(poses={"grid_m": 1.0, "headings": 4, **poses}, markers=markers)
+
+
+def fine_offsets(sc, step=0.01):
+    """Every face sampled every ``step`` m over [m, W − m]: (face, offset) pairs."""
+    m = sc.markers.edge_margin_m
+    out = []
+    for f, W in enumerate(sc.faces.length):
+        out += [(f, o) for o in np.arange(m, W - m + 1e-12, step)]
+    return out
+
+
+def single_weights(sc, pairs):
+    return np.array([evaluate_coverage(sc, [p]) for p in pairs])
+
+
+def test_cells_are_maximal_and_their_points_agree():
+    sc = tiny()
+    face, start, end = maximal_cells(sc)
+    assert len(face) and np.all(start <= end)
+    iv = sc.visibility
+    for f, a, b in zip(face, start, end):
+        s = set(iv.contains(f, a))
+        assert s == set(iv.contains(f, b)) == set(iv.contains(f, (a + b) / 2))
+    # no kept set is contained in another kept set of the same face, nor in any sampled point's set
+    sets = [set(iv.contains(f, (a + b) / 2)) for f, a, b in zip(face, start, end)]
+    for i in range(len(face)):
+        for j in range(len(face)):
+            if i != j and face[i] == face[j]:
+                assert not sets[i] <= sets[j]
+    for f, o in fine_offsets(sc, 0.02):
+        s = set(iv.contains(f, o))
+        dominated = any(s <= sets[i] for i in np.flatnonzero(face == f))
+        assert dominated or not s
+
+
+def test_candidates_shape_runs_and_conflicts():
+    sc = tiny()
+    c = exact_candidates(sc)
+    assert c.kind == "exact" and len(c) == len(maximal_cells(sc)[0])
+    key = c.face * 100.0 + c.offset
+    assert np.all(np.diff(key) > 0)
+    A = c.matrix().toarray()
+    for j in range(len(c)):  # the runs are exactly the poses seeing each candidate
+        assert set(np.flatnonzero(A[:, j])) == set(sc.visibility.contains(int(c.face[j]), float(c.offset[j])))
+    sep = sc.markers.min_separation_m
+    close = {(a, b) for a in range(len(c)) for b in range(a + 1, len(c))
+             if c.face[a] == c.face[b] and abs(c.offset[a] - c.offset[b]) < sep - 1e-9}
+    assert close == set(map(tuple, c.conflicts.tolist()))
+
+
+def test_m1_exact_equals_brute_force_max():
+    sc = tiny()
+    c = exact_candidates(sc)
+    best_cand = single_weights(sc, [(int(f), float(o)) for f, o in zip(c.face, c.offset)]).max()
+    brute = single_weights(sc, fine_offsets(sc, 0.01)).max()
+    iv = sc.visibility  # every interval endpoint, clipped to the placeable range
+    m = sc.markers.edge_margin_m
+    W = sc.faces.length[iv.face]
+    ends = [(int(f), float(np.clip(o, m, w - m))) for f, o, w in
+            zip(np.r_[iv.face, iv.face], np.r_[iv.lo, iv.hi], np.r_[W, W])]
+    at_ends = single_weights(sc, ends).max()
+    res = mo.solve_placement(sc, 1, candidates="exact")
+    assert res.status == "optimal"
+    assert res.coverage == pytest.approx(best_cand) == pytest.approx(at_ends)
+    assert res.coverage >= brute - 1e-12
+    assert res.info["candidates"] == {"kind": "exact", "count": len(c), "conflicts": len(c.conflicts),
+                                      "continuous_exact": not len(c.conflicts)}
+    assert evaluate_coverage(sc, res.markers) == pytest.approx(res.coverage)
+
+
+@pytest.mark.parametrize("M", [1, 2, 3])
+def test_exact_at_least_every_slot_optimum(M):
+    # without a minimum separation every layout moves into maximal cells, so exact ≥ slots always
+    for spacing in (0.6, 0.3, 0.15):
+        sc = tiny(spacing, sep=0.0)
+        slots = mo.solve_placement(sc, M)
+        exact = mo.solve_placement(sc, M, candidates="exact")
+        assert exact.status == slots.status == "optimal"
+        assert exact.info["candidates"]["continuous_exact"]
+        assert exact.coverage >= slots.coverage - 1e-9
+        assert evaluate_coverage(sc, exact.markers) == pytest.approx(exact.coverage)
+
+
+def test_exact_m2_beats_brute_force_pairs():
+    sc = tiny(sep=0.0)
+    pts = fine_offsets(sc, 0.1)
+    res = mo.solve_placement(sc, 2, candidates="exact")
+    from markeropt.coverage import marker_views
+
+    seen = np.array([marker_views(sc, [p]) > 0 for p in pts])  # (P, K)
+    w = sc.poses.weight
+    best = max(float(w[seen[i] | seen[j]].sum()) for i in range(len(pts)) for j in range(i, len(pts))) / w.sum()
+    assert res.coverage >= best - 1e-12
+
+
+def test_bad_candidates_option():
+    with pytest.raises(SolverError, match="candidates"):
+        mo.solve_placement(tiny(), 1, candidates="cells")
+
+
+def test_polish_never_lowers_coverage():
+    sc = tiny(headings=6)
+    rng = np.random.default_rng(7)
+    pts = fine_offsets(sc, 0.05)
+    sep = sc.markers.min_separation_m
+    for _ in range(15):
+        k = int(rng.integers(1, 5))
+        layout = []
+        for i in rng.permutation(len(pts)):
+            f, o = pts[i]
+            if all(g != f or abs(o - p) >= sep for g, p in layout):
+                layout.append((f, o))
+            if len(layout) == k:
+                break
+        before = evaluate_coverage(sc, layout)
+        out = polish_layout(sc, layout)
+        assert len(out) == len(layout)
+        assert evaluate_coverage(sc, out) >= before - 1e-12
+        by_face = {}
+        for mk in out:  # the result respects the margin and the separation
+            f = sc.faces.index(mk.wall, mk.face)
+            assert sc.markers.edge_margin_m - 1e-9 <= mk.offset_m <= sc.faces.length[f] - sc.markers.edge_margin_m + 1e-9
+            by_face.setdefault(f, []).append(mk.offset_m)
+        for offs in by_face.values():
+            offs = np.sort(offs)
+            assert np.all(np.diff(offs) >= sep - 1e-9)
+
+
+def test_polish_improves_a_bad_layout_to_the_m1_optimum():
+    sc = tiny()
+    vals = single_weights(sc, fine_offsets(sc, 0.05))
+    worst = fine_offsets(sc, 0.05)[int(np.argmin(vals))]
+    out = polish_layout(sc, [worst])
+    best = mo.solve_placement(sc, 1, candidates="exact").coverage
+    assert evaluate_coverage(sc, [worst]) < best
+    # one marker alone on its face: its best point on that face, never worse than the start
+    f = worst[0]
+    on_face = single_weights(sc, [p for p in fine_offsets(sc, 0.01) if p[0] == f]).max()
+    assert evaluate_coverage(sc, out) >= on_face - 1e-12
+    assert evaluate_coverage(sc, out) > evaluate_coverage(sc, [worst])
