@@ -157,3 +157,38 @@ def test_polish_improves_a_bad_layout_to_the_m1_optimum():
     on_face = single_weights(sc, [p for p in fine_offsets(sc, 0.01) if p[0] == f]).max()
     assert evaluate_coverage(sc, out) >= on_face - 1e-12
     assert evaluate_coverage(sc, out) > evaluate_coverage(sc, [worst])
+
+
+def micro(K=6, seed=5):
+    """The triangular room of tests/test_literal_continuous.py; seed 5: the 0.5 m slots lose a pose."""
+    from markeropt.scenario_file import scenario_from_dict
+
+    return scenario_from_dict({
+        "name": "micro",
+        "camera": {"fov_deg": 94.0, "range_m": 3.0},
+        "markers": {"slot_spacing_m": 0.5},
+        "poses": {"random": K, "seed": seed, "clearance_m": 0.3},
+        "boundary": [{"points": [[0, 0], [4, 0], [3.2, 3]]}],
+    })
+
+
+@pytest.mark.parametrize("M, exact_w, slot_w", [(1, 5.0, 4.0), (2, 6.0, 5.0)])
+def test_exact_beats_slots_on_micro(M, exact_w, slot_w):
+    # M = 2 also covers a Benders cut with no x terms (tiny reduced model), which once crashed
+    sc = micro()
+    ex = mo.solve_placement(sc, M, candidates="exact")
+    sl = mo.solve_placement(sc, M)
+    assert ex.status == sl.status == "optimal" and ex.info["candidates"]["continuous_exact"]
+    assert (ex.covered_weight, sl.covered_weight) == (pytest.approx(exact_w), pytest.approx(slot_w))
+
+
+@pytest.mark.parametrize("M", [1, 2])
+def test_exact_equals_scip_continuous_optimum(M):
+    pytest.importorskip("pyscipopt")
+    from markeropt.solvers.literal import solve_literal_continuous
+
+    sc = micro()
+    cont = solve_literal_continuous(sc, M, time_limit=120, gamma_bound=20.0)  # γ bound as test_literal_continuous
+    ex = mo.solve_placement(sc, M, candidates="exact")
+    assert cont.status == ex.status == "optimal"
+    assert ex.covered_weight == pytest.approx(cont.covered_weight)

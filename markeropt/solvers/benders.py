@@ -84,7 +84,7 @@ class _Master:
         idx = np.empty(B.nnz + n, dtype=np.int32)
         val = np.empty(B.nnz + n)
         row_of = np.repeat(np.arange(n), np.diff(B.indptr))
-        pos = B.indices.size and (np.arange(B.nnz) + row_of)
+        pos = np.arange(B.nnz) + row_of  # empty when the cuts have no x terms
         idx[pos] = B.indices
         val[pos] = -B.data
         idx[starts + np.diff(B.indptr)] = self.C + groups
