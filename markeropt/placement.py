@@ -95,7 +95,7 @@ def _solve_milp(sc, M, *, time_limit, threads, progress, mip_rel_gap=1e-6, solve
             "tolerance": mip_rel_gap, "solver": solver,
             "candidates": {"kind": cand.kind, "count": len(cand), "conflicts": len(cand.conflicts),
                            # exact over continuous positions only when no two candidates conflict (docs/exact.md)
-                           "continuous_exact": cand.kind == "exact" and not len(cand.conflicts)}}
+                           "continuous_exact": cand.kind == "exact" and (M == 1 or not len(cand.conflicts))}}
     if time_limit is not None:  # the time already spent on visibility, reductions and the start counts
         time_limit = max(0.05, time_limit - (time.perf_counter() - t0))
     if solver == "branch-and-cut":

@@ -83,7 +83,7 @@ def test_m1_exact_equals_brute_force_max():
     assert res.coverage == pytest.approx(best_cand) == pytest.approx(at_ends)
     assert res.coverage >= brute - 1e-12
     assert res.info["candidates"] == {"kind": "exact", "count": len(c), "conflicts": len(c.conflicts),
-                                      "continuous_exact": not len(c.conflicts)}
+                                      "continuous_exact": True}
     assert evaluate_coverage(sc, res.markers) == pytest.approx(res.coverage)
 
 
