@@ -5,8 +5,9 @@
 
 For each model: the number of seen intervals, slots and exact candidates (maximal cells, one each)
 with their conflicting pairs, the time to build them; then for each M the MILP optimum over the
-slots and over the exact candidates (status, coverage, bound, seconds), and whether the exact
-result carries the continuous guarantee (no conflicts among the candidates, docs/exact.md).
+slots and over the exact candidates (status, coverage, bound, seconds), whether the result carries
+the continuous guarantee (M = 1 or no conflicts among the candidates, docs/exact.md), and the
+coverage of the slot optimum after ``polish_layout``.
 """
 from __future__ import annotations
 
@@ -16,8 +17,9 @@ import time
 from pathlib import Path
 
 import markeropt as mo
-from markeropt.arrangement import exact_candidates
+from markeropt.arrangement import exact_candidates, polish_layout
 from markeropt.atomic import write_atomic
+from markeropt.coverage import evaluate_coverage
 
 
 def main(argv=None) -> int:
@@ -48,6 +50,10 @@ def main(argv=None) -> int:
                 row[kind] = {"status": r.status, "coverage": r.coverage, "bound": r.bound,
                              "time_s": round(time.perf_counter() - t, 2),
                              "continuous_exact": r.info["candidates"].get("continuous_exact", False)}
+                if kind == "slots":  # the slot optimum, polished over continuous positions
+                    t = time.perf_counter()
+                    row["slots"]["polished"] = evaluate_coverage(sc, polish_layout(sc, r.markers))
+                    row["slots"]["polish_s"] = round(time.perf_counter() - t, 3)
             print(json.dumps({k: row[k] for k in ("model", "M", "slots", "exact")}), flush=True)
             rows.append(row)
     if args.json:
