@@ -4,8 +4,8 @@
     over      M marker positions on mountable wall faces (eqs. 2–3), at least the minimum
               separation apart on one face, with z_k = 1 when pose k sees a marker (eqs. 4–12).
 
-Methods: ``"milp"`` (exact over the slots, HiGHS proves the bound), ``"greedy"`` (greedy + swap
-local search, heuristic).
+Methods: ``"milp"`` (exact over the slots or the exact continuous candidates, with a proven bound),
+``"sa"`` (the paper's simulated annealing, heuristic), ``"greedy"`` (greedy + swap, heuristic).
 """
 from __future__ import annotations
 
@@ -158,11 +158,13 @@ def solve_placement(
         From :func:`markeropt.load_scenario`.
     M : int
         Number of markers, 1 ≤ M ≤ number of slots.
-    method : {"milp", "greedy"}
-        ``"milp"`` solves the covering MILP over the slots exactly, by branch-and-Benders-cut with
-        every node LP solved by HiGHS (``solver="branch-and-cut"``, default) or by HiGHS's MIP solver
-        on the whole reduced model (``solver="highs"``); the bound is proven either way;
-        ``"greedy"`` is greedy + swap local search (no bound).
+    method : {"milp", "sa", "greedy"}
+        ``"milp"`` solves the covering MILP over the slots (or, with ``candidates="exact"``, over the
+        maximal cells of the seen-interval arrangement) exactly, by branch-and-Benders-cut with every
+        node LP solved by HiGHS (``solver="branch-and-cut"``, default) or by HiGHS's MIP solver on the
+        whole reduced model (``solver="highs"``); the bound is proven either way. ``"sa"`` is the
+        paper's simulated annealing over continuous positions (best of ``restarts`` runs) and
+        ``"greedy"`` greedy + swap local search; both carry no bound.
     time_limit : float, optional
         Seconds; the best layout found so far is returned with its bound and status ``time_limit``.
     threads : int, optional
