@@ -22,3 +22,14 @@ def scenario(extra: dict | None = None, path=None, **tables):
         else:
             d[k] = v
     return scenario_from_dict(d, path)
+
+
+def micro(K: int = 6, seed: int = 1):
+    """A triangular room (3 walls) with K random poses: small enough for SCIP's continuous MINLP."""
+    return scenario_from_dict({
+        "name": "micro",
+        "camera": {"fov_deg": 94.0, "range_m": 3.0},
+        "markers": {"slot_spacing_m": 0.5},
+        "poses": {"random": K, "seed": seed, "clearance_m": 0.3},
+        "boundary": [{"points": [[0, 0], [4, 0], [3.2, 3]]}],
+    })

@@ -4,6 +4,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+import _factory
+
 import markeropt as mo
 from markeropt.arrangement import exact_candidates, maximal_cells, polish_layout
 from markeropt.coverage import evaluate_coverage
@@ -161,15 +163,7 @@ def test_polish_improves_a_bad_layout_to_the_m1_optimum():
 
 def micro(K=6, seed=5):
     """The triangular room of tests/test_literal_continuous.py; seed 5: the 0.5 m slots lose a pose."""
-    from markeropt.scenario_file import scenario_from_dict
-
-    return scenario_from_dict({
-        "name": "micro",
-        "camera": {"fov_deg": 94.0, "range_m": 3.0},
-        "markers": {"slot_spacing_m": 0.5},
-        "poses": {"random": K, "seed": seed, "clearance_m": 0.3},
-        "boundary": [{"points": [[0, 0], [4, 0], [3.2, 3]]}],
-    })
+    return _factory.micro(K, seed)
 
 
 @pytest.mark.parametrize("M, exact_w, slot_w", [(1, 5.0, 4.0), (2, 6.0, 5.0)])

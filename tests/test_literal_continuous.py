@@ -4,11 +4,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+import _factory
+
 import markeropt as mo
 from markeropt.coverage import evaluate_coverage, marker_views
 from markeropt.formulations.literal import literal_data
 from markeropt.formulations.literal_continuous import build_continuous, default_gamma_bound
-from markeropt.scenario_file import scenario_from_dict
 from markeropt.solvers.literal import solve_literal, solve_literal_continuous
 
 pytest.importorskip("pyscipopt")
@@ -16,15 +17,7 @@ pytest.importorskip("pyscipopt")
 GAMMA = 20.0  # bounds on γP, γW of eq. 8 (docs/formulation.md: SCIP needs them; larger is slower)
 
 
-def micro(K=6, seed=1):
-    """A triangular room (3 walls), K random poses: the size SCIP proves in 10–15 s (M = 1, 2)."""
-    return scenario_from_dict({
-        "name": "micro",
-        "camera": {"fov_deg": 94.0, "range_m": 3.0},
-        "markers": {"slot_spacing_m": 0.5},
-        "poses": {"random": K, "seed": seed, "clearance_m": 0.3},
-        "boundary": [{"points": [[0, 0], [4, 0], [3.2, 3]]}],
-    })
+micro = _factory.micro  # a triangular room (3 walls), K random poses: SCIP proves it in 10–15 s (M = 1, 2)
 
 
 def test_continuous_model_names_the_papers_components():

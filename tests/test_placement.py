@@ -206,3 +206,18 @@ def test_curve_tabulates_certified_coverage(tmp_path, capsys):
     assert [r["M"] for r in rows] == [1, 2, 3] and all(r["status"] == "optimal" for r in rows)
     assert cov == sorted(cov)  # more markers never cover less
     assert cov[2] * rows[2]["total_weight"] == pytest.approx(_brute_force(_tiny(), 3), abs=1e-9)
+
+
+def test_prefix_sum_model_has_the_same_optimum():
+    from markeropt.formulations.cover import build_highs
+
+    sc = _tiny(markers={"slot_spacing_m": 0.4, "min_separation_m": 0.9})
+    model = reduce_cover(slot_candidates(sc))
+    for M in (2, 3):
+        values = []
+        for prefix in (False, True):
+            h, _ = build_highs(model, M, prefix=prefix)
+            h.run()
+            values.append(h.getInfo().objective_function_value)
+        assert values[0] == pytest.approx(values[1], abs=1e-6)
+        assert values[0] == pytest.approx(_brute_force(sc, M), abs=1e-6)

@@ -228,14 +228,6 @@ def build_highs(model: CoverModel, M: int, *, prefix: bool = False):
     ub[y0:] = M
     cost = np.zeros(n)
     cost[z0 : z0 + R] = model.weight
-    rows_idx, rows_val, row_lo, row_hi, starts = [], [], [], [], [0]
-
-    def add(idx, val, lo, hi):
-        rows_idx.append(idx)
-        rows_val.append(val)
-        row_lo.append(lo)
-        row_hi.append(hi)
-
     # Cover rows (eq. 12): z_r − Σ_{c∈S_r} x_c ≤ 0, or z_r − Σ_runs (Y_b − Y_a) ≤ 0
     order = np.argsort(model.run_row, kind="stable")
     rr, ra, rb = model.run_row[order], model.run_first[order], model.run_stop[order]
@@ -265,45 +257,30 @@ def build_highs(model: CoverModel, M: int, *, prefix: bool = False):
         idx[mask] = x0 + A.indices
     cover_lo = np.full(R, -inf)
     cover_hi = np.zeros(R)
-    # Linking rows for prefix sums: Y_{c+1} − Y_c − x_c = 0; budget Y_C ≤ M (or Σx ≤ M)
-    extra_idx, extra_val, extra_lo, extra_hi = [], [], [], []
-    if prefix:
+    # Budget Σx ≤ M (or Y_C ≤ M), linking rows Y_{c+1} − Y_c − x_c = 0, conflicts x_a + x_b ≤ 1:
+    # appended to the cover rows as one CSR
+    all_ptr, all_idx, all_val, lo_parts, hi_parts = [ptr], [idx], [val], [cover_lo], [cover_hi]
+    base = ptr[-1]
+
+    def append(rows_idx, rows_val, lo, hi, per_row):
+        nonlocal base
+        n_rows = len(lo)
+        all_ptr.append(base + per_row * np.arange(1, n_rows + 1))
+        all_idx.append(np.asarray(rows_idx, dtype=np.int32).ravel())
+        all_val.append(np.asarray(rows_val, dtype=float).ravel())
+        lo_parts.append(lo)
+        hi_parts.append(hi)
+        base += per_row * n_rows
+
+    if prefix and C:
         ub[y0] = 0.0  # Y_0 = 0
         c = np.arange(C)
-        extra_idx.append(np.column_stack([y0 + c + 1, y0 + c, x0 + c]).astype(np.int32))
-        extra_val.append(np.tile([1.0, -1.0, -1.0], (C, 1)))
-        extra_lo.append(np.zeros(C))
-        extra_hi.append(np.zeros(C))
+        append(np.column_stack([y0 + c + 1, y0 + c, x0 + c]), np.tile([1.0, -1.0, -1.0], (C, 1)), np.zeros(C), np.zeros(C), 3)
     budget_idx = np.array([y0 + C], dtype=np.int32) if prefix else np.arange(C, dtype=np.int32)
-    # Conflicts (min separation): x_a + x_b ≤ 1
+    append(budget_idx, np.ones(len(budget_idx)), np.array([-inf]), np.array([float(M)]), len(budget_idx))
     cf = model.conflicts
-    # assemble the CSR of all rows
-    all_ptr = [ptr]
-    all_idx = [idx]
-    all_val = [val]
-    lo_parts = [cover_lo]
-    hi_parts = [cover_hi]
-    base = ptr[-1]
-    if prefix and C:
-        e_idx = extra_idx[0].ravel()
-        all_ptr.append(base + 3 * np.arange(1, C + 1))
-        all_idx.append(e_idx)
-        all_val.append(extra_val[0].ravel())
-        lo_parts.append(extra_lo[0])
-        hi_parts.append(extra_hi[0])
-        base += 3 * C
-    all_ptr.append(np.array([base + len(budget_idx)]))
-    all_idx.append(budget_idx)
-    all_val.append(np.ones(len(budget_idx)))
-    lo_parts.append(np.array([-inf]))
-    hi_parts.append(np.array([float(M)]))
-    base += len(budget_idx)
     if len(cf):
-        all_ptr.append(base + 2 * np.arange(1, len(cf) + 1))
-        all_idx.append((x0 + cf).astype(np.int32).ravel())
-        all_val.append(np.ones(2 * len(cf)))
-        lo_parts.append(np.full(len(cf), -inf))
-        hi_parts.append(np.ones(len(cf)))
+        append(x0 + cf, np.ones(2 * len(cf)), np.full(len(cf), -inf), np.ones(len(cf)), 2)
     start = np.concatenate(all_ptr)[:-1].astype(np.int32)
     index = np.concatenate(all_idx).astype(np.int32)
     value = np.concatenate(all_val)

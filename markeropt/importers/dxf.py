@@ -18,7 +18,6 @@ How the drawing becomes a plan (see docs/user_guide.md, "Importing a plan"):
 from __future__ import annotations
 
 import logging
-import math
 from collections import defaultdict
 from pathlib import Path
 
