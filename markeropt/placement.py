@@ -58,9 +58,19 @@ def _placement(sc, cand: Candidates, model: CoverModel, cols, M, **fields) -> Pl
     markers = tuple(cand.marker(sc, int(c)) for c in cand_idx)
     if len(markers) < M:
         # the reduced model dropped useless columns: top up from all candidates, away from conflicts
+        partners: dict[int, set] = {}
+        for a, b in cand.conflicts:
+            partners.setdefault(int(a), set()).add(int(b))
+            partners.setdefault(int(b), set()).add(int(a))
         used = set(map(int, cand_idx))
-        close = {int(b) for a, b in cand.conflicts if a in used} | {int(a) for a, b in cand.conflicts if b in used}
-        extra = [c for c in range(len(cand)) if c not in used and c not in close][: M - len(markers)]
+        blocked = used.union(*(partners.get(c, set()) for c in used))
+        extra = []
+        for c in range(len(cand)):
+            if len(markers) + len(extra) == M:
+                break
+            if c not in blocked:
+                extra.append(c)
+                blocked |= {c} | partners.get(c, set())
         markers += tuple(cand.marker(sc, c) for c in extra)
     ev = evaluate_coverage(sc, markers, detail=True)
     return Placement(
