@@ -35,7 +35,7 @@ def test_five_trajectories_per_room_fly_in_free_space(room):
 def test_sampled_truth_is_consistent():
     """Constant speed along the path, velocity = derivative of position, yaw rules as documented."""
     tr = Trajectory("L", ((0.0, 0.0), (4.0, 0.0), (4.0, 3.0)), speed_m_s=0.5, yaw="tangent")
-    g = sample_trajectory(tr, dt=0.1, corner_radius_m=1.0)
+    g = sample_trajectory(tr, dt=0.1, corner_radius_m=1.0, turn_window_s=0.0)
     speed = np.hypot(g.s[:, 2], g.s[:, 3])
     np.testing.assert_allclose(speed, 0.5, atol=1e-12)
     # position differences match the velocity (midpoint rule, smooth path)
@@ -46,6 +46,17 @@ def test_sampled_truth_is_consistent():
     np.testing.assert_allclose(g.yaw, np.arctan2(g.s[:, 3], g.s[:, 2]), atol=1e-12)  # tangent
     # the corner arc: path length 4 + 3 − 2 + π/2 (radius 1, a quarter circle replaces 2 m of legs)
     assert g.t[-1] == pytest.approx(math.floor((5 + math.pi / 2) / 0.5 / 0.1 + 1e-9) * 0.1)
+    # with the turn window (default 2 s) the camera yaw is the heading averaged over the window:
+    # the yaw rate ramps instead of jumping to v/r = 0.5 rad/s, ω is the derivative of yaw, and on
+    # the legs far from the corner the camera still looks along the flight
+    w = sample_trajectory(tr, dt=0.1, corner_radius_m=1.0, turn_window_s=2.0)
+    np.testing.assert_allclose(w.xy, g.xy)
+    # ω is piecewise linear in t: the trapezoid rule is exact except across a kink (≤ α·Δt/4)
+    np.testing.assert_allclose(np.diff(w.yaw) / 0.1, 0.5 * (w.s[1:, 5] + w.s[:-1, 5]), atol=0.25 * 0.1 / 4)
+    assert np.abs(np.diff(w.s[:, 5])).max() / 0.1 <= 0.5 / 2.0 + 1e-9  # angular acceleration ≤ (v/r) / window
+    assert np.abs(np.diff(g.s[:, 5])).max() / 0.1 == pytest.approx(5.0)  # the raw heading's jump: 0.5 rad/s in 0.1 s
+    far = np.hypot(*(g.xy - (4.0, 0.0)).T) > 2.5
+    np.testing.assert_allclose(w.yaw[far], g.yaw[far], atol=1e-9)
     rot = sample_trajectory(Trajectory("r", ((0, 0), (3, 0)), yaw="rotate", yaw_deg=30, yaw_rate_deg_s=-10), dt=1.0)
     np.testing.assert_allclose(np.degrees(rot.yaw), 30 - 10 * rot.t)
     np.testing.assert_allclose(np.degrees(rot.s[:, 5]), -10)

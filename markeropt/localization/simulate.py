@@ -35,8 +35,9 @@ class FilterSettings:
     R_px2 : variance of one marker's pixel measurement (paper: 1 px²).
     P0_diag : the paper's P0 = diag(0.04 m², 0.04 m², 0.02 (m/s)², 0.02 (m/s)², 1 deg², 0.25 (deg/s)²),
         in those units.
-    sigma_a : std of the white acceleration in Q, m/s² (see docs/localization.md for the choice).
-    sigma_alpha_deg : std of the white angular acceleration in Q, deg/s².
+    sigma_a : std of the white acceleration in Q, m/s²: the RMS per-axis acceleration of the ten
+        study flights (``trajectory.acceleration_rms``: 0.092), rounded; see docs/localization.md.
+    sigma_alpha_deg : std of the white angular acceleration in Q, deg/s², likewise (RMS 8.06).
     imu : predict with body-frame acceleration and gyro rate as inputs (beyond the paper).
     sigma_acc, sigma_gyro_deg : noise std of the step-averaged IMU readings, m/s² and deg/s.
     imu_sigma_a, imu_sigma_alpha_deg : the (small) Q kept in IMU mode for what the input model misses.
@@ -48,8 +49,8 @@ class FilterSettings:
     dt: float = 1.0
     R_px2: float = 1.0
     P0_diag: tuple[float, ...] = (0.04, 0.04, 0.02, 0.02, 1.0, 0.25)
-    sigma_a: float = 0.25
-    sigma_alpha_deg: float = 10.0
+    sigma_a: float = 0.1
+    sigma_alpha_deg: float = 8.0
     imu: bool = False
     sigma_acc: float = 0.05
     sigma_gyro_deg: float = 0.5

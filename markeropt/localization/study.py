@@ -28,7 +28,7 @@ from .trajectory import GroundTruth, sample_trajectory
 if TYPE_CHECKING:
     from ..scenario import Scenario
 
-__all__ = ["random_layout", "even_layout", "LayoutRuns", "Study", "run_study"]
+__all__ = ["random_layout", "even_layout", "LayoutRuns", "Study", "run_study", "consistency_bands"]
 
 
 def random_layout(sc: "Scenario", M: int, rng: np.random.Generator) -> list[Marker]:
@@ -116,32 +116,61 @@ class LayoutRuns:
         }
 
     def consistency(self, level: float = 0.95) -> tuple[float | None, float | None]:
-        """Share of steps whose run-averaged NEES / NIS lies inside its two-sided χ² band.
-
-        NEES (6 dof per run) counts the steps at which every run sees a marker; NIS (n dof per
-        run with n markers in view) the steps at which some run does. None when no step qualifies.
-        """
-        lo_q, hi_q = (1 - level) / 2, (1 + level) / 2
-        nees_in, nees_n, nis_in, nis_n = 0, 0, 0, 0
-        for nees, nis, n in zip(self.nees, self.nis, self.n_seen):
-            runs = nees.shape[0]
-            every = (n > 0).all(axis=0)
-            s = nees[:, every].sum(axis=0)
-            nees_in += int(((s >= stats.chi2.ppf(lo_q, 6 * runs)) & (s <= stats.chi2.ppf(hi_q, 6 * runs))).sum())
-            nees_n += int(every.sum())
-            dof = n.sum(axis=0)
-            some = dof > 0
-            s = np.nansum(nis, axis=0)[some]
-            d = dof[some]
-            nis_in += int(((s >= stats.chi2.ppf(lo_q, d)) & (s <= stats.chi2.ppf(hi_q, d))).sum())
-            nis_n += int(some.sum())
-        return (nees_in / nees_n if nees_n else None), (nis_in / nis_n if nis_n else None)
+        """Share of in-view steps whose run-averaged NEES / NIS lies inside its two-sided χ² band
+        (see :func:`consistency_bands`; None when no step qualifies)."""
+        c = consistency_bands(self.nees, self.nis, self.n_seen, level)
+        return c["nees_in"], c["nis_in"]
 
     def mean_curves(self):
         """Per step along the trajectories laid end to end: mean and std over runs of both errors."""
         pos = np.concatenate(self.position_error, axis=1)
         yaw = np.concatenate(self.yaw_error_deg, axis=1)
         return pos.mean(axis=0), pos.std(axis=0), yaw.mean(axis=0), yaw.std(axis=0)
+
+
+def consistency_bands(nees, nis, n_seen, level: float = 0.95) -> dict:
+    """NEES and NIS of N Monte-Carlo runs against their two-sided ``level`` χ² bands.
+
+    ``nees``, ``nis``, ``n_seen``: per flight, arrays (runs, steps). At each step the NEES summed
+    over the N runs is χ² with 6N dof if the filter is consistent; the NIS summed over the runs
+    is χ² with Σ n dof (n markers in view per run). Counted steps ("while markers are in view"):
+    for NEES the steps at which every run sees ≥ 1 marker (for a fixed layout the views depend on
+    the true pose only, so these are the steps at which the layout is in sight at all); for NIS
+    the steps at which some run does. Nothing else is left out: a run whose filter has lost track
+    counts like any other (a NaN NEES — a singular P — counts as above the band).
+
+    Returns the shares of counted steps inside (``nees_in``, ``nis_in``), above (``*_above``:
+    overconfident) and below (``*_below``: too cautious) the band, and the counts (``*_steps``).
+    """
+    lo_q, hi_q = (1 - level) / 2, (1 + level) / 2
+    acc = dict.fromkeys(("nees_in", "nees_above", "nees_below", "nees_steps", "nis_in", "nis_above", "nis_below", "nis_steps"), 0)
+    for ne, ni, n in zip(nees, nis, n_seen):
+        runs = ne.shape[0]
+        every = (n > 0).all(axis=0)
+        with np.errstate(invalid="ignore"):
+            s = ne[:, every].sum(axis=0)
+        lo, hi = stats.chi2.ppf(lo_q, 6 * runs), stats.chi2.ppf(hi_q, 6 * runs)
+        above = ~(s <= hi)  # NaN counts as above
+        below = s < lo
+        acc["nees_in"] += int((~above & ~below).sum())
+        acc["nees_above"] += int(above.sum())
+        acc["nees_below"] += int(below.sum())
+        acc["nees_steps"] += int(every.sum())
+        dof = n.sum(axis=0)
+        some = dof > 0
+        s, d = np.nansum(ni, axis=0)[some], dof[some]
+        lo, hi = stats.chi2.ppf(lo_q, d), stats.chi2.ppf(hi_q, d)
+        acc["nis_in"] += int(((s >= lo) & (s <= hi)).sum())
+        acc["nis_above"] += int((s > hi).sum())
+        acc["nis_below"] += int((s < lo).sum())
+        acc["nis_steps"] += int(some.sum())
+    out = {}
+    for q in ("nees", "nis"):
+        n = acc[f"{q}_steps"]
+        for k in ("in", "above", "below"):
+            out[f"{q}_{k}"] = acc[f"{q}_{k}"] / n if n else None
+        out[f"{q}_steps"] = n
+    return out
 
 
 def _median(v: np.ndarray) -> float | None:

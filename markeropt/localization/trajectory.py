@@ -20,7 +20,10 @@ import numpy as np
 if TYPE_CHECKING:
     from ..scenario import Trajectory
 
-__all__ = ["GroundTruth", "sample_trajectory", "flown_path"]
+__all__ = ["GroundTruth", "sample_trajectory", "flown_path", "acceleration_rms", "TURN_WINDOW_S"]
+
+#: Window over which a "tangent" camera averages the direction of flight, s (see sample_trajectory).
+TURN_WINDOW_S = 2.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -110,13 +113,33 @@ def _fly_path(pieces, sigma):
     return xy, np.column_stack([np.cos(head), np.sin(head)]), head, curv
 
 
-def sample_trajectory(tr: "Trajectory", dt: float = 1.0, corner_radius_m: float = 1.0) -> GroundTruth:
+def _smoothed_heading(pieces, v: float, T: float, t: np.ndarray, window: float, n: int = 401):
+    """Heading averaged over the sliding window [t − w/2, t + w/2] (clamped to the flight), and
+    its exact time derivative (h(t + w/2) − h(t − w/2))/w.
+
+    The heading is piecewise linear in time (constant on lines, linear on arcs), so the average,
+    taken by the trapezoid rule on ``n`` points, is exact up to O((w/n)²) at the arcs' ends.
+    """
+    tau = np.clip(t[:, None] + window * np.linspace(-0.5, 0.5, n)[None, :], 0.0, T)
+    h = _fly_path(pieces, v * tau.ravel())[2].reshape(tau.shape)
+    yaw = np.trapezoid(h, dx=1.0 / (n - 1), axis=1)
+    ends = _fly_path(pieces, v * np.clip(np.concatenate([t - window / 2, t + window / 2]), 0.0, T))[2]
+    return yaw, (ends[len(t):] - ends[: len(t)]) / window
+
+
+def sample_trajectory(tr: "Trajectory", dt: float = 1.0, corner_radius_m: float = 1.0,
+                      turn_window_s: float = TURN_WINDOW_S) -> GroundTruth:
     """Sample ``tr`` every ``dt`` seconds from its first waypoint to its last (inclusive when it
     falls on the grid): positions, velocities, yaw and yaw rate, and the IMU inputs between samples.
 
     The drone flies at constant speed along the waypoints' polyline with each corner rounded by
     an arc of radius ``corner_radius_m`` (less where the segments are short): a drone does not
     turn on the spot at speed, and the velocity then changes smoothly.
+
+    With ``yaw = "tangent"`` the camera looks along the direction of flight averaged over the
+    last and next ``turn_window_s``/2 seconds: its yaw rate ramps up and down over
+    ``turn_window_s`` instead of jumping to v/r where an arc begins (bounded angular
+    acceleration, at most the largest v/r over ``turn_window_s``). 0 gives the raw heading.
     """
     wp = np.asarray(tr.waypoints, dtype=float)
     pieces = _pieces(wp, corner_radius_m)
@@ -125,7 +148,9 @@ def sample_trajectory(tr: "Trajectory", dt: float = 1.0, corner_radius_m: float 
     t = dt * np.arange(int(math.floor(T / dt + 1e-9)) + 1)
     xy, direction, head, curv = _fly_path(pieces, v * t)
     vel = v * direction
-    if tr.yaw == "tangent":
+    if tr.yaw == "tangent" and turn_window_s > 0:
+        yaw, omega = _smoothed_heading(pieces, v, T, t, float(turn_window_s))
+    elif tr.yaw == "tangent":
         yaw, omega = head, v * curv
     elif tr.yaw == "fixed":
         yaw, omega = np.full(len(t), math.radians(tr.yaw_deg)), np.zeros(len(t))
@@ -146,3 +171,19 @@ def flown_path(tr: "Trajectory", corner_radius_m: float = 1.0, step: float = 0.0
     pieces = _pieces(np.asarray(tr.waypoints, dtype=float), corner_radius_m)
     total = sum(p[1] for p in pieces)
     return _fly_path(pieces, np.linspace(0.0, total, max(2, int(math.ceil(total / step)) + 1)))[0]
+
+
+def acceleration_rms(truths, dt: float | None = None) -> tuple[float, float]:
+    """(σ_a [m/s²], σ_α [rad/s²]): root mean square over every step of every flight of the
+    per-axis acceleration Δv/Δt and of the angular acceleration Δω/Δt between samples.
+
+    These are the accelerations the constant-velocity model's piecewise-constant white noise
+    stands for (``white_acceleration_Q``): Q with these σ matches the flights' second moments.
+    """
+    dv, dw = [], []
+    for g in truths:
+        step = float(g.t[1] - g.t[0]) if dt is None and len(g.t) > 1 else (dt or 1.0)
+        dv.append(np.diff(g.s[:, 2:4], axis=0).ravel() / step)
+        dw.append(np.diff(g.s[:, 5]) / step)
+    dv, dw = np.concatenate(dv), np.concatenate(dw)
+    return float(np.sqrt(np.mean(dv**2))), float(np.sqrt(np.mean(dw**2)))
