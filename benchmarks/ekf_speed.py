@@ -81,40 +81,48 @@ def casadi_model(meas):
     return hx, HJ
 
 
-def run_markeropt(process, meas, st, seqs, jit: bool):
-    out = []
-    ekf = ExtendedKalmanFilter(process, meas, np.zeros(6), st.P0, st.Q, st.R_px2, jit=jit)  # one filter, reset per flight
+def fly_markeropt(ekf, st, flight):
+    """One flight with markeropt's filter: (time [s], estimates)."""
+    x0, steps, _ = flight
+    est = np.empty((len(steps), 6))
     t0 = time.perf_counter()
-    for x0, steps, _ in seqs:
-        ekf.reset(x0, st.P0)
-        est = np.empty((len(steps), 6))
-        for k, (z, X) in enumerate(steps):
-            if k:
-                ekf.predict()
-            ekf.update(z, X)
-            est[k] = ekf.x
-        out.append(est)
-    return time.perf_counter() - t0, out
+    ekf.reset(x0, st.P0)
+    for k, (z, X) in enumerate(steps):
+        if k:
+            ekf.predict()
+        ekf.update(z, X)
+        est[k] = ekf.x
+    return time.perf_counter() - t0, est
 
 
-def run_filterpy(process, st, seqs, hx, HJ):
+def fly_filterpy(f, st, flight, hx, HJ, eye):
+    """The same flight with filterpy's ExtendedKalmanFilter (``f.F``, ``f.Q`` set)."""
+    x0, steps, _ = flight
+    est = np.empty((len(steps), 6))
+    t0 = time.perf_counter()
+    f.x, f.P = x0.copy(), st.P0.copy()
+    for k, (z, X) in enumerate(steps):
+        if k:
+            f.predict()
+        if len(z):
+            f.update(z, HJ, hx, R=eye[len(z)], args=(X,), hx_args=(X,))
+        est[k] = f.x
+    return time.perf_counter() - t0, est
+
+
+def make_cases(sc, st, process, meas):
+    """name -> callable(flight) -> (time, estimates); one filter per case, reset per flight."""
     F = np.array(process.F(np.zeros(6), []))
     eye = {n: st.R_px2 * np.eye(n) for n in range(64)}
-    out = []
-    f = FilterpyEKF(dim_x=6, dim_z=1)
-    f.F, f.Q = F, st.Q
-    t0 = time.perf_counter()
-    for x0, steps, _ in seqs:
-        f.x, f.P = x0.copy(), st.P0.copy()
-        est = np.empty((len(steps), 6))
-        for k, (z, X) in enumerate(steps):
-            if k:
-                f.predict()
-            if len(z):
-                f.update(z, HJ, hx, R=eye[len(z)], args=(X,), hx_args=(X,))
-            est[k] = f.x
-        out.append(est)
-    return time.perf_counter() - t0, out
+    cases = {}
+    for name, jit in (("markeropt (CasADi VM)", False), ("markeropt (CasADi JIT)", True)):
+        ekf = ExtendedKalmanFilter(process, meas, np.zeros(6), st.P0, st.Q, st.R_px2, jit=jit)
+        cases[name] = lambda fl, ekf=ekf: fly_markeropt(ekf, st, fl)
+    for name, (hx, HJ) in (("filterpy + numpy h, H", numpy_model(sc.camera.focal_px)), ("filterpy + CasADi h, H", casadi_model(meas))):
+        f = FilterpyEKF(dim_x=6, dim_z=1)
+        f.F, f.Q = F, st.Q
+        cases[name] = lambda fl, f=f, hx=hx, HJ=HJ: fly_filterpy(f, st, fl, hx, HJ, eye)
+    return cases
 
 
 def lockstep_difference(process, meas, st, seqs, hx, HJ) -> tuple[float, float]:
@@ -150,27 +158,27 @@ def lockstep_difference(process, meas, st, seqs, hx, HJ) -> tuple[float, float]:
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=5, help="Monte-Carlo runs (× 5 trajectories)")
-    ap.add_argument("--repeat", type=int, default=5, help="timing repetitions (the fastest is kept)")
+    ap.add_argument("--repeat", type=int, default=7, help="timing repetitions (the fastest of each flight is kept)")
     args = ap.parse_args(argv)
     sc, st, process, meas, seqs = make_sequences(args.runs)
     n_steps = sum(len(s) for _, s, _ in seqs)
     n_meas = sum(len(z) for _, s, _ in seqs for z, _ in s)
     print(f"{len(seqs)} flights, {n_steps} steps, {n_meas} marker measurements (room1, greedy M = 10)")
-    # warm up: build and cache the fused CasADi steps (one per measurement count), JIT included
-    run_markeropt(process, meas, st, seqs[:3], jit=False)
-    run_markeropt(process, meas, st, seqs, jit=True)
-    cases = {
-        "markeropt (CasADi VM)": lambda: run_markeropt(process, meas, st, seqs, jit=False),
-        "markeropt (CasADi JIT)": lambda: run_markeropt(process, meas, st, seqs, jit=True),
-        "filterpy + numpy h, H": lambda: run_filterpy(process, st, seqs, *numpy_model(sc.camera.focal_px)),
-        "filterpy + CasADi h, H": lambda: run_filterpy(process, st, seqs, *casadi_model(meas)),
-    }
-    # interleaved repetitions, the fastest of each kept: load on the machine hits every case alike
-    times, ests = {name: math.inf for name in cases}, {}
+    cases = make_cases(sc, st, process, meas)
+    for fl in seqs:  # warm up: build, bind (and JIT-compile) the CasADi steps of every measurement count
+        for name in ("markeropt (CasADi VM)", "markeropt (CasADi JIT)"):
+            cases[name](fl)
+    # each case flies all flights in a row (as a study does: its steps stay in the CPU caches),
+    # the cases take turns, and the fastest time of each flight over the repetitions is kept: load
+    # on the shared machine hits every case alike, and a preempted flight does not count
+    best = {name: np.full(len(seqs), math.inf) for name in cases}
+    ests = {name: [None] * len(seqs) for name in cases}
     for _ in range(args.repeat):
         for name, fn in cases.items():
-            t, ests[name] = fn()
-            times[name] = min(times[name], t / n_steps)
+            for i, fl in enumerate(seqs):
+                t, ests[name][i] = fn(fl)
+                best[name][i] = min(best[name][i], t)
+    times = {name: float(b.sum()) / n_steps for name, b in best.items()}
     ref = ests["filterpy + numpy h, H"]
     # flights on which the filters keep track (position error < 1 m throughout): there the
     # estimates must agree to rounding; on flights that diverge, rounding differences grow chaotically

@@ -248,3 +248,44 @@ def test_reset_filter_repeats_a_fresh_filter_exactly():
     run(used)
     used.reset(np.zeros(6), P0)
     np.testing.assert_array_equal(run(used), run(ExtendedKalmanFilter(proc, meas, np.zeros(6), P0, Q)))
+
+
+def test_fused_predict_update_is_invisible_to_the_user():
+    """The fast path evaluates predict() lazily, fused with the next update into one in-place
+    CasADi call: every way of reading or changing the filter in between gives the numpy
+    reference's numbers (prior read before the update, two predicts, Q changed after predict,
+    an update without markers, an update without predict, IMU inputs)."""
+    proc, meas = imu_driven(1.0), marker_pixel(F_PX)
+    Q, U = white_acceleration_Q(1.0, 0.1, 0.02), np.diag([0.01, 0.01, 1e-4])
+    x0 = np.array([0.0, 0.0, 0.2, 0.1, 0.3, 0.0])
+    fast = ExtendedKalmanFilter(proc, meas, x0, P0, Q, 1.0, U)
+    ref = ExtendedKalmanFilter(proc, meas, x0, P0, Q, 1.0, U, fast=False)
+    rng = np.random.default_rng(11)
+    z2 = lambda: rng.normal(scale=30, size=2)  # noqa: E731
+    script = [
+        ("predict",), ("read",), ("update", 2),          # prior read before the fused update could run
+        ("predict",), ("predict",), ("update", 1),        # two predicts: the first is evaluated on its own
+        ("predict",), ("Q", 2.0), ("update", 3),          # Q changed after predict: the predict used the old Q
+        ("predict",), ("update", 0), ("predict",), ("update", 2),
+        ("update", 1),                                    # an update without a predict
+        ("predict",), ("update", 2), ("prior",),
+    ]
+    for op in script:
+        u = rng.normal(scale=0.1, size=3)
+        data = (z2()[:1] if op[-1] == 1 else rng.normal(scale=30, size=op[1])) if op[0] == "update" else None
+        for f in (fast, ref):
+            if op[0] == "predict":
+                f.predict(u)
+            elif op[0] == "update":
+                f.update(data, RING[[0, 1, 11][: op[1]]])
+            elif op[0] == "Q":
+                f.Q = op[1] * Q
+        if op[0] in ("predict", "Q"):
+            continue  # reading now would evaluate the pending predict: compare after the update
+        np.testing.assert_allclose(fast.x, ref.x, atol=1e-9)
+        np.testing.assert_allclose(fast.P, ref.P, atol=1e-12)
+        np.testing.assert_allclose(fast.x_prior, ref.x_prior, atol=1e-9)
+        np.testing.assert_allclose(fast.P_prior, ref.P_prior, atol=1e-12)
+        np.testing.assert_allclose(fast.Q, ref.Q)
+    # fused for n = 1, 2; the n = 3 update came after Q was set, which evaluated the pending predict
+    assert sorted(fast._steps) == [1, 2] and 3 in fast._updates

@@ -32,14 +32,15 @@ class _Buffered:
     """A CasADi Function bound once to numpy arrays: ``run()`` evaluates it in place.
 
     ``args``/``res`` are flat arrays in CasADi's column-major layout; ``vin``/``vout`` are views of
-    them with the Function's shapes. ``share`` binds inputs to existing flat arrays instead.
+    them with the Function's shapes. ``share`` (``out``) binds inputs (outputs) to existing flat
+    arrays instead.
     """
 
-    def __init__(self, fn: ca.Function, share: dict | None = None):
-        share = share or {}
+    def __init__(self, fn: ca.Function, share: dict | None = None, out: dict | None = None):
+        share, out = share or {}, out or {}
         self.buf, self.run = fn.buffer()
         self.args = [share.get(i, np.zeros(fn.nnz_in(i))) for i in range(fn.n_in())]
-        self.res = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
+        self.res = [out.get(i, np.zeros(fn.nnz_out(i))) for i in range(fn.n_out())]
         for i, a in enumerate(self.args):
             self.buf.set_arg(i, memoryview(a))
         for i, r in enumerate(self.res):
@@ -99,15 +100,49 @@ def _update_function(meas: MeasurementModel, n: int, jit: bool = False) -> ca.Fu
     K = W[:, :DIM_X].T  # K = P Hᵀ S⁻¹ (eq. 20), S symmetric
     x_post = x + K @ y  # eq. 21
     # Joseph form (I − KH) P (I − KH)ᵀ + K R Kᵀ: stays positive semi-definite under rounding and is
-    # valid for any gain. Products with (I − KH) are taken as A − (A Hᵀ) Kᵀ (fewer operations),
-    # and only the upper triangle is computed, then mirrored (P stays exactly symmetric).
+    # valid for any gain. Taken as AP + (K R − AP Hᵀ) Kᵀ with AP = (I − KH) P and
+    # AP Hᵀ = PHᵀ − K (HPHᵀ) = PHᵀ − K (S − R), so that only AP's upper triangle is needed; only the
+    # upper triangle is computed, then mirrored (P stays exactly symmetric).
     AP = P - K @ PHT.T  # (I − KH) P
-    P_post = _symmetric(AP - (AP @ H.T) @ K.T + K @ R @ K.T)
+    APHT = PHT - K @ (S - R)  # (I − KH) P Hᵀ
+    P_post = _symmetric(AP + (K @ R - APHT) @ K.T)
     nis = y.T @ W[:, DIM_X]  # normalised innovation squared yᵀ S⁻¹ y
     return _compile(ca.Function(
         f"update{n}", [x, P_in, X, z, R], [ca.densify(e) for e in (x_post, P_post, y, S, K, H, nis)],
         ["x", "P", "X", "z", "R"], ["x_post", "P_post", "y", "S", "K", "H", "nis"],
     ), jit)
+
+
+@lru_cache(maxsize=None)
+def _step_function(process: ProcessModel, meas: MeasurementModel, n: int, jit: bool = False) -> ca.Function:
+    """predict then update with n markers, one Function: (x, P, u, Q, U, X, z, R) ->
+    (x_post, P_post, y, S, K, H, NIS, x_prior, P_prior).
+
+    The filter evaluates it *in place* — x_post, P_post written over the x, P they are computed
+    from — which is sound because the virtual machine reads each input entry before it writes any
+    output that depends on it, and every output entry depends on the input at its own place (or
+    that input entry is never read: the lower triangle of P). ``_in_place_safe`` checks this
+    structurally for the given models.
+    """
+    pf, uf = _predict_function(process), _update_function(meas, n)
+    ins = pf.sx_in() + uf.sx_in()[2:]
+    x_prior, P_prior = pf.call(ins[:5])
+    outs = uf.call([x_prior, P_prior] + ins[5:])
+    return _compile(ca.Function(
+        f"step{n}", ins, outs + [x_prior, P_prior], ["x", "P", "u", "Q", "U", "X", "z", "R"],
+        ["x_post", "P_post", "y", "S", "K", "H", "nis", "x_prior", "P_prior"],
+    ), jit)
+
+
+def _in_place_safe(fn: ca.Function) -> bool:
+    """Whether outputs 0, 1 of ``fn`` may overwrite inputs 0, 1: each output entry depends on the
+    input entry at its own place, or that input entry is unused (see ``_step_function``)."""
+    for k in (0, 1):
+        dep = np.array(ca.DM(fn.jac_sparsity(k, k), 1)).astype(bool)  # d out_k / d in_k
+        used = dep.any(axis=0)
+        if not all(dep[i, i] or not used[i] for i in range(dep.shape[0])):
+            return False
+    return True
 
 
 class ExtendedKalmanFilter:
@@ -157,26 +192,46 @@ class ExtendedKalmanFilter:
         self._pre = self._predict.res[0], self._predict.res[1]
         self._post = self._predict.args[0], self._predict.args[1]
         self._latest = self._post
+        self._pending = False  # a predict() not evaluated yet: the next update fuses it (fast path)
         self.x, self.P, self.Q = x, P, Q
         self.U = np.zeros((n_u, n_u)) if U is None else U
         self._pre[0][:], self._pre[1][:] = self._post
         self.R = float(R)
         self._updates: dict[int, _Buffered] = {}
-        self._R_in: dict[int, float] = {}
+        self._steps: dict[int, _Buffered] = {}
+        self._fuse = self.fast  # becomes False for models whose fused step cannot run in place
         self._last: _Buffered | None = None
 
     # -------------------------------------------------------------------------- the state
-    x = property(lambda self: self._latest[0], lambda self, v: self._latest[0].__setitem__(slice(None), np.reshape(v, DIM_X)),
+    def _state(self):
+        if self._pending:
+            self._flush()
+        return self._latest
+
+    def _set_Q(self, v):
+        if self._pending:
+            self._flush()
+        self._predict.vin[3][:] = v
+
+    def _set_U(self, v):
+        if self._pending:
+            self._flush()
+        self._predict.vin[4][:] = v
+
+    def _inputs(self, i):
+        if self._pending:  # a pending predict reads Q, U: flush before they can be changed in place
+            self._flush()
+        return self._predict.vin[i]
+
+    x = property(lambda self: self._state()[0], lambda self, v: self._state()[0].__setitem__(slice(None), np.reshape(v, DIM_X)),
                  doc="(6,) state estimate, the latest of prior and posterior (writable in place).")
-    P = property(lambda self: _mat(self._latest[1], DIM_X, DIM_X),
-                 lambda self, v: _mat(self._latest[1], DIM_X, DIM_X).__setitem__(slice(None), np.reshape(v, (DIM_X, DIM_X))),
+    P = property(lambda self: _mat(self._state()[1], DIM_X, DIM_X),
+                 lambda self, v: _mat(self._state()[1], DIM_X, DIM_X).__setitem__(slice(None), np.reshape(v, (DIM_X, DIM_X))),
                  doc="(6, 6) state covariance (writable in place).")
-    Q = property(lambda self: self._predict.vin[3], lambda self, v: self._predict.vin[3].__setitem__(slice(None), v),
-                 doc="(6, 6) process noise.")
-    U = property(lambda self: self._predict.vin[4], lambda self, v: self._predict.vin[4].__setitem__(slice(None), v),
-                 doc="(n_u, n_u) input (IMU) noise covariance.")
-    x_prior = property(lambda self: self._pre[0].copy())
-    P_prior = property(lambda self: _mat(self._pre[1], DIM_X, DIM_X).copy())
+    Q = property(lambda self: self._inputs(3), _set_Q, doc="(6, 6) process noise.")
+    U = property(lambda self: self._inputs(4), _set_U, doc="(n_u, n_u) input (IMU) noise covariance.")
+    x_prior = property(lambda self: (self._state(), self._pre[0].copy())[1])
+    P_prior = property(lambda self: (self._state(), _mat(self._pre[1], DIM_X, DIM_X).copy())[1])
     x_post = property(lambda self: self._post[0].copy())
     P_post = property(lambda self: _mat(self._post[1], DIM_X, DIM_X).copy())
     y = property(lambda self: None if self._last is None else self._last.vout[2][:, 0].copy(), doc="(n,) last innovation.")
@@ -189,28 +244,40 @@ class ExtendedKalmanFilter:
     def reset(self, x, P) -> None:
         """Start again from estimate ``x`` and covariance ``P`` (keeps the compiled, bound steps:
         binding a step to its buffers costs ~0.3 ms, a step a few µs)."""
+        self._pending = False
         self._latest = self._post
         self.x, self.P = x, P
         self._pre[0][:], self._pre[1][:] = self._post
         self._last = None
 
-    def _from(self, src, dst) -> None:
-        """Make ``dst`` the latest state, copying ``src`` into it when it is not already there."""
-        if self._latest is not dst:
-            dst[0][:], dst[1][:] = src
-            self._latest = dst
-
     # ------------------------------------------------------------------------------ predict
     def predict(self, u=None) -> None:
-        """x⁻ = f(x, u), P⁻ = F P Fᵀ + G U Gᵀ + Q (eqs. 18–19). ``u`` is the IMU input, if any."""
-        self._from(self._pre, self._post)
-        b = self._predict
+        """x⁻ = f(x, u), P⁻ = F P Fᵀ + G U Gᵀ + Q (eqs. 18–19). ``u`` is the IMU input, if any.
+
+        On the fast path the prediction is evaluated when it is first needed: by the next
+        ``update``, fused with it into one CasADi call, or by reading ``x``, ``P``, ``x_prior``,
+        ``P_prior``, ``Q`` or ``U`` — the result is the same, one call and some Python are saved.
+        """
+        if self._pending:  # predicting twice in a row
+            self._flush()
+        if self._latest is not self._post:  # the prior becomes the input
+            self._post[0][:], self._post[1][:] = self._pre
+            self._latest = self._post
         if u is not None:
-            b.args[2][:] = u
-        if self.fast:
-            b.run()
+            self._predict.args[2][:] = u
+        if self._fuse:
+            self._pending = True
+        elif self.fast:
+            self._predict.run()
+            self._latest = self._pre
         else:
-            self._predict_numpy(b)
+            self._predict_numpy(self._predict)
+            self._latest = self._pre
+
+    def _flush(self) -> None:
+        """Evaluate the pending prediction (posterior buffers → prior buffers)."""
+        self._pending = False
+        self._predict.run()
         self._latest = self._pre
 
     def _predict_numpy(self, b: _Buffered) -> None:
@@ -222,15 +289,30 @@ class ExtendedKalmanFilter:
 
     # ------------------------------------------------------------------------------- update
     def _bound_update(self, n: int) -> _Buffered:
-        b = self._updates.get(n)
-        if b is None:
-            fn = _update_function(self.measurement, n, self.jit)
-            b = self._updates[n] = _Buffered(fn, share={0: self._pre[0], 1: self._pre[1]})
-            # ... and its outputs x, P are the posterior buffers
-            b.buf.set_res(0, memoryview(self._post[0]))
-            b.buf.set_res(1, memoryview(self._post[1]))
-            b.res[0], b.res[1] = self._post
-            b.vout[0], b.vout[1] = _mat(self._post[0], DIM_X, 1), _mat(self._post[1], DIM_X, DIM_X)
+        fn = _update_function(self.measurement, n, self.jit)
+        b = self._updates[n] = _Buffered(fn, share={0: self._pre[0], 1: self._pre[1]})
+        # ... and its outputs x, P are the posterior buffers
+        b.buf.set_res(0, memoryview(self._post[0]))
+        b.buf.set_res(1, memoryview(self._post[1]))
+        b.res[0], b.res[1] = self._post
+        b.vout[0], b.vout[1] = _mat(self._post[0], DIM_X, 1), _mat(self._post[1], DIM_X, DIM_X)
+        b.z = b.args[3]
+        b.X_rows = b.args[2].reshape(n, 2)  # (n, 2) row-major is CasADi's 2 × n column-major
+        b.R_mat = b.vin[4]
+        b.R_in = None  # the per-marker variance R·I last written into the R buffer (None: a matrix)
+        return b
+
+    def _bound_step(self, n: int) -> _Buffered | None:
+        """The fused predict + update for n markers, reading and writing the posterior in place
+        (see ``_step_function``); None — and no more fusing — if the models do not allow it."""
+        fn = _step_function(self.process, self.measurement, n, self.jit)
+        if not _in_place_safe(fn):
+            self._fuse = False
+            return None
+        pa = self._predict.args
+        b = self._steps[n] = _Buffered(fn, share={0: self._post[0], 1: self._post[1], 2: pa[2], 3: pa[3], 4: pa[4]},
+                                       out={0: self._post[0], 1: self._post[1], 7: self._pre[0], 8: self._pre[1]})
+        b.z, b.X_rows, b.R_mat, b.R_in = b.args[6], b.args[5].reshape(n, 2), b.vin[7], None
         return b
 
     def update(self, z, markers, R=None) -> None:
@@ -241,23 +323,35 @@ class ExtendedKalmanFilter:
         """
         n = len(z)
         if n == 0:
-            self._from(self._pre, self._post)
+            if self._pending:
+                self._flush()
+            if self._latest is not self._post:
+                self._post[0][:], self._post[1][:] = self._pre
+                self._latest = self._post
             return
-        self._from(self._post, self._pre)
-        b = self._updates.get(n) or self._bound_update(n)
-        b.args[3][:] = z
-        b.args[2][:] = np.ravel(markers)  # (n, 2) row-major is CasADi's 2 × n column-major
+        b = None
+        if self._pending:  # predict + update in one call, the posterior overwritten in place
+            b = self._steps.get(n) or self._bound_step(n)
+            if b is None:
+                self._flush()
+        if b is None:
+            if self._latest is not self._pre:  # an update without a predict before it
+                self._pre[0][:], self._pre[1][:] = self._post
+            b = self._updates.get(n) or self._bound_update(n)
+        b.z[:] = z
+        b.X_rows[:] = markers
         if R is None:
-            if self._R_in.get(n) != self.R:
-                b.vin[4][:] = self.R * np.eye(n)
-                self._R_in[n] = self.R
+            if b.R_in != self.R:
+                b.R_mat[:] = self.R * np.eye(n)
+                b.R_in = self.R
         else:
-            b.vin[4][:] = R * np.eye(n) if np.ndim(R) == 0 else R
-            self._R_in[n] = None
+            b.R_mat[:] = R * np.eye(n) if np.ndim(R) == 0 else R
+            b.R_in = None
         if self.fast:
             b.run()
         else:
             self._update_numpy(b)
+        self._pending = False
         self._last = b
         self._latest = self._post
 
