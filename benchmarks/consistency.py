@@ -15,6 +15,8 @@ Rows change one thing at a time, to find out why the filter is inconsistent:
   the flights' RMS acceleration (``acceleration_rms``: σ_a = 0.1 m/s², σ_α = 8 °/s²);
 * ``P0 / 100`` — the default with a 10× smaller initial error (2 cm, 0.1°): the first fixes
   are then linear;
+* ``Q → 0`` — σ_a = 1e-4 m/s², σ_α = 1e-3 °/s²: exact on the spinning crossings (constant velocity
+  and yaw rate), far too small at the corners of the other flights;
 * ``bearing`` — the same marker measured as an angle instead of a pixel (R = (1 px / f)²);
 * ``120 markers`` — 120 markers evenly spaced instead of the layout (≈ 12 in view per step):
   observability;
@@ -43,6 +45,8 @@ def rows(sc):
         "raw turns, old Q": (replace(d, sigma_a=0.25, sigma_alpha_deg=10.0), 0.0, None),
         "default": (d, None, None),
         "P0 / 100": (replace(d, P0_diag=SMALL_P0), None, None),
+        "Q → 0": (replace(d, sigma_a=1e-4, sigma_alpha_deg=1e-3), None, None),
+        "Q → 0, P0 / 100": (replace(d, sigma_a=1e-4, sigma_alpha_deg=1e-3, P0_diag=SMALL_P0), None, None),
         "bearing": (replace(d, measurement="bearing", R_px2=(1.0 / f) ** 2), None, None),
         "120 markers": (d, None, 120),
         "120 markers, P0 / 100": (replace(d, P0_diag=SMALL_P0), None, 120),
@@ -69,7 +73,7 @@ def main(argv=None) -> None:
             lost = lr.summary()["lost_fraction"]
             print(f"{room:<6} {name:<22} {c['nees_in']:8.3f} {c['nees_above']:6.3f} {c['nees_below']:6.3f} "
                   f"{c['nis_in']:7.3f} {c['nis_above']:6.3f} {lost:6.3f}")
-            if args.per_flight and name in ("default", "120 markers, P0 / 100"):
+            if args.per_flight and name in ("default", "Q → 0, P0 / 100", "120 markers, P0 / 100"):
                 for j, g in enumerate(truths):
                     cj = consistency_bands(lr.nees[j:j + 1], lr.nis[j:j + 1], lr.n_seen[j:j + 1])
                     lj = float((lr.position_error[j].max(axis=1) > 1.0).mean())

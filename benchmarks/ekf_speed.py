@@ -125,19 +125,23 @@ def make_cases(sc, st, process, meas):
     return cases
 
 
-def lockstep_difference(process, meas, st, seqs, hx, HJ) -> tuple[float, float]:
-    """Largest difference of one step's posterior when both filters start the step from the same
-    state: the step functions compared without the chaos of flights that lose track.
+def lockstep(process, meas, st, seqs, hx, HJ, kept) -> dict:
+    """Both filters given the same prior (x, P) before every step of every flight — kept or lost —
+    and compared after it: the step functions themselves, without the chaotic growth of rounding
+    differences along a flight that has lost track.
 
-    Returns the largest relative difference of x and P over the steps at which the estimate is
-    within 1 m of the truth, and over all steps (where a lost filter's P reaches 1e6 m² and S is
-    ill-conditioned, so that filterpy's explicit inverse and CasADi's solve differ more)."""
+    Per step: the relative difference d = max(max_i |Δx_i| / max(1, |x_i|), max |ΔP| / max(1, max |P|))
+    and the condition number κ(S) of the innovation covariance. Two backward-stable evaluations
+    (filterpy inverts S, CasADi solves with it) can differ by about κ(S)·ε, so d / (κ(S)·ε) is
+    the difference in units of what rounding allows.
+    """
     F = np.array(process.F(np.zeros(6), []))
     ours = ExtendedKalmanFilter(process, meas, np.zeros(6), st.P0, st.Q, st.R_px2)
     f = FilterpyEKF(dim_x=6, dim_z=1)
     f.F, f.Q = F, st.Q
-    worst, worst_tracking = 0.0, 0.0
-    for x0, steps, xy in seqs:
+    eps = np.finfo(float).eps
+    d_all, kappa, on_kept = [], [], []
+    for i, (x0, steps, _) in enumerate(seqs):
         ours.reset(x0, st.P0)
         for k, (z, X) in enumerate(steps):
             f.x, f.P = ours.x.copy(), ours.P.copy()
@@ -147,12 +151,16 @@ def lockstep_difference(process, meas, st, seqs, hx, HJ) -> tuple[float, float]:
             ours.update(z, X)
             if len(z):
                 f.update(z, HJ, hx, R=st.R_px2 * np.eye(len(z)), args=(X,), hx_args=(X,))
-            scale = np.maximum(1.0, np.abs(f.x))
-            d = max(float((np.abs(ours.x - f.x) / scale).max()), float(np.abs(ours.P - f.P).max() / max(1.0, np.abs(f.P).max())))
-            worst = max(worst, d)
-            if np.hypot(*(f.x[:2] - xy[k])) < 1.0:
-                worst_tracking = max(worst_tracking, d)
-    return worst_tracking, worst
+            d = max(float((np.abs(ours.x - f.x) / np.maximum(1.0, np.abs(f.x))).max()),
+                    float(np.abs(ours.P - f.P).max() / max(1.0, np.abs(f.P).max())))
+            d_all.append(d)
+            kappa.append(float(np.linalg.cond(f.S)) if len(z) else 1.0)
+            on_kept.append(i in kept)
+    d, kappa, on_kept = np.array(d_all), np.array(kappa), np.array(on_kept)
+    return {"steps": len(d), "max": float(d.max()), "max_kept": float(d[on_kept].max()) if on_kept.any() else float("nan"),
+            "within_1e9": int((d <= 1e-9).sum()), "kappa_max": float(kappa.max()),
+            "max_over_kappa_eps": float((d / (kappa * eps)).max()),
+            "kappa_where_over": float(kappa[d > 1e-9].min()) if (d > 1e-9).any() else float("nan")}
 
 
 def main(argv=None) -> None:
@@ -184,14 +192,19 @@ def main(argv=None) -> None:
     # estimates must agree to rounding; on flights that diverge, rounding differences grow chaotically
     kept = [i for i, (_, _, xy) in enumerate(seqs) if np.hypot(*(ref[i][:, :2] - xy).T).max() < 1.0]
     print(f"{len(kept)} of {len(seqs)} flights keep track (position error < 1 m at every step)")
+    print("whole flights: the estimates of every filter against filterpy + numpy h, H, step by step along each flight")
     print(f"\n{'filter':<25} {'µs/step':>9} {'max |Δx|, kept flights':>23} {'all flights':>12}")
     for name in cases:
         d_kept = max((float(np.abs(ests[name][i] - ref[i]).max()) for i in kept), default=float("nan"))
         d_all = max(float(np.abs(a - b).max()) for a, b in zip(ests[name], ref))
         print(f"{name:<25} {1e6 * times[name]:9.2f} {d_kept:23.3e} {d_all:12.3e}")
-    lock_ok, lock_all = lockstep_difference(process, meas, st, seqs, *numpy_model(sc.camera.focal_px))
-    print(f"one step from the same state: max relative |Δx|, |ΔP| = {lock_ok:.3e} on steps within 1 m of the truth, "
-          f"{lock_all:.3e} on all steps")
+    L = lockstep(process, meas, st, seqs, *numpy_model(sc.camera.focal_px), set(kept))
+    print(f"\none step from the same prior, markeropt vs filterpy + numpy h, H, every step of every flight ({L['steps']} steps):")
+    print(f"  max relative |Δx|, |ΔP| = {L['max']:.3e} (flights that keep track: {L['max_kept']:.3e}); "
+          f"≤ 1e-9 on {L['within_1e9']} of {L['steps']} steps")
+    if L["within_1e9"] < L["steps"]:
+        print(f"  the other steps have cond(S) ≥ {L['kappa_where_over']:.2e} (largest {L['kappa_max']:.2e})")
+    print(f"  max of |Δ| / (cond(S)·ε) = {L['max_over_kappa_eps']:.3g}: the filters differ by at most that many units of rounding")
     base = times["filterpy + numpy h, H"]
     for name in ("markeropt (CasADi VM)", "markeropt (CasADi JIT)"):
         print(f"speed-up of {name} over filterpy + numpy h, H: {base / times[name]:.1f}×  "

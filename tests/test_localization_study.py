@@ -153,3 +153,54 @@ def test_cli_simulate_bad_inputs_exit_2(tmp_path, capsys):
     bare.write_text('[[boundary]]\npoints = [[0, 0], [4, 0], [4, 3], [0, 3]]\n')
     assert main(["simulate", str(bare), "--layout", str(ok)]) == 2
     assert "trajectory" in capsys.readouterr().err
+
+
+def test_consistency_on_a_study_flight_where_the_model_holds(room1):
+    """Run-averaged NEES / NIS against their two-sided 95 % χ² bands (30 runs × 6 dof, Σn dof) on
+    room 1's "spinning crossing" — the study flight whose motion is exactly the constant-velocity
+    model (constant velocity and yaw rate; its RMS acceleration is 0) — counted at every step
+    with a marker in view, no run left out (greedy M = 10 layout, seed 0).
+
+    * With Q matched to the flight (σ → 0) and a first fix inside the linear range (P0 / 100:
+      2 cm, 0.1°), the NIS is inside its band at ≥ 50 % of the steps (0.91 at seed 0, 0.59–0.91
+      over seeds 0–3) and the NEES above it (overconfident) at ≤ 65 % (0.36; 0.36–0.59).
+    * With the study's settings — the paper's P0 (20 cm, 1°) against a 1 px sensor — the NEES is
+      above its band at every step: the first fixes' linearisation error is far larger than the
+      noise, the filter becomes overconfident and does not recover (docs/localization.md).
+    """
+    from markeropt.localization.study import consistency_bands
+    from markeropt.localization.trajectory import acceleration_rms
+
+    truth = [sample_trajectory(room1.trajectories[3])]
+    assert truth[0].name == "spinning crossing" and acceleration_rms(truth) == (0.0, 0.0)
+    layout = mo.solve_placement(room1, 10, method="greedy")
+    small_p0 = tuple(v / 100 for v in FilterSettings().P0_diag)
+    matched = FilterSettings(sigma_a=1e-4, sigma_alpha_deg=1e-3, P0_diag=small_p0)
+
+    def bands(settings):
+        lr = run_study(room1, layout, runs=30, seed=0, settings=settings, truths=truth, layouts=("given",)).layouts["given"]
+        return consistency_bands(lr.nees, lr.nis, lr.n_seen)
+
+    good, study = bands(matched), bands(FilterSettings())
+    assert good["nees_steps"] == good["nis_steps"] == 22  # the steps at which the layout is in sight
+    assert good["nis_in"] >= 0.5 and good["nees_above"] <= 0.65, good
+    assert study["nees_above"] >= 0.9, study
+
+
+def test_consistency_bands_hold_95_percent_of_chi2_draws():
+    """Draws from the very distributions a consistent filter gives (NEES ~ χ²(6), NIS ~ χ²(n) per
+    run) fall inside the run-averaged bands at ≈ 95 % of the steps; steps without a marker in view
+    are not counted, and a NaN NEES counts as above its band."""
+    from markeropt.localization.study import consistency_bands
+
+    rng = np.random.default_rng(1)
+    runs, steps = 20, 2000
+    n = np.tile(rng.integers(0, 4, size=steps), (runs, 1))  # a fixed layout: every run sees the same
+    nees = rng.chisquare(6, size=(runs, steps))
+    nis = np.where(n > 0, rng.chisquare(np.maximum(n, 1)), np.nan)
+    c = consistency_bands([nees], [nis], [n])
+    assert c["nees_steps"] == c["nis_steps"] == int((n[0] > 0).sum())
+    assert 0.93 <= c["nees_in"] <= 0.97 and 0.93 <= c["nis_in"] <= 0.97, c
+    assert c["nees_above"] + c["nees_below"] == pytest.approx(1 - c["nees_in"])
+    nees[0, n[0] > 0] = np.nan
+    assert consistency_bands([nees], [nis], [n])["nees_above"] == 1.0

@@ -223,7 +223,12 @@ class ExtendedKalmanFilter:
             self._flush()
         return self._predict.vin[i]
 
-    x = property(lambda self: self._state()[0], lambda self, v: self._state()[0].__setitem__(slice(None), np.reshape(v, DIM_X)),
+    def _get_x(self):
+        if self._pending:
+            self._flush()
+        return self._latest[0]
+
+    x = property(_get_x, lambda self, v: self._state()[0].__setitem__(slice(None), np.reshape(v, DIM_X)),
                  doc="(6,) state estimate, the latest of prior and posterior (writable in place).")
     P = property(lambda self: _mat(self._state()[1], DIM_X, DIM_X),
                  lambda self, v: _mat(self._state()[1], DIM_X, DIM_X).__setitem__(slice(None), np.reshape(v, (DIM_X, DIM_X))),
