@@ -269,7 +269,7 @@ class ExtendedKalmanFilter:
             self._post[0][:], self._post[1][:] = self._pre
             self._latest = self._post
         if u is not None:
-            self._predict.args[2][:] = u
+            self._predict.args[2][...] = u
         if self._fuse:
             self._pending = True
         elif self.fast:
@@ -343,11 +343,11 @@ class ExtendedKalmanFilter:
             if self._latest is not self._pre:  # an update without a predict before it
                 self._pre[0][:], self._pre[1][:] = self._post
             b = self._updates.get(n) or self._bound_update(n)
-        b.z[:] = z
-        b.X_rows[:] = markers
+        b.z[...] = z  # [...] is the cheapest numpy copy into an existing buffer
+        b.X_rows[...] = markers
         if R is None:
             if b.R_in != self.R:
-                b.R_mat[:] = self.R * np.eye(n)
+                b.R_mat[...] = self.R * np.eye(n)
                 b.R_in = self.R
         else:
             b.R_mat[:] = R * np.eye(n) if np.ndim(R) == 0 else R
