@@ -20,6 +20,7 @@ Rows change one thing at a time, to find out why the filter is inconsistent:
 * ``bearing`` — the same marker measured as an angle instead of a pixel (R = (1 px / f)²);
 * ``120 markers`` — 120 markers evenly spaced instead of the layout (≈ 12 in view per step):
   observability;
+* ``120 markers, raw turns`` — the same without the turn window (yaw rate jumping to v/r);
 * ``120 markers, P0 / 100`` — both.
 """
 from __future__ import annotations
@@ -49,6 +50,7 @@ def rows(sc):
         "Q → 0, P0 / 100": (replace(d, sigma_a=1e-4, sigma_alpha_deg=1e-3, P0_diag=SMALL_P0), None, None),
         "bearing": (replace(d, measurement="bearing", R_px2=(1.0 / f) ** 2), None, None),
         "120 markers": (d, None, 120),
+        "120 markers, raw turns": (d, 0.0, 120),
         "120 markers, P0 / 100": (replace(d, P0_diag=SMALL_P0), None, 120),
     }
 
@@ -73,7 +75,8 @@ def main(argv=None) -> None:
             lost = lr.summary()["lost_fraction"]
             print(f"{room:<6} {name:<22} {c['nees_in']:8.3f} {c['nees_above']:6.3f} {c['nees_below']:6.3f} "
                   f"{c['nis_in']:7.3f} {c['nis_above']:6.3f} {lost:6.3f}")
-            if args.per_flight and name in ("default", "Q → 0, P0 / 100", "120 markers, P0 / 100"):
+            if args.per_flight and name in ("default", "Q → 0", "Q → 0, P0 / 100", "120 markers", "120 markers, raw turns",
+                                            "120 markers, P0 / 100"):
                 for j, g in enumerate(truths):
                     cj = consistency_bands(lr.nees[j:j + 1], lr.nis[j:j + 1], lr.n_seen[j:j + 1])
                     lj = float((lr.position_error[j].max(axis=1) > 1.0).mean())
