@@ -14,7 +14,9 @@ Update with the n markers in view (eqs. 20–22, n varies from step to step)::
     P = (I − K H) P⁻ (I − K H)ᵀ + K R Kᵀ  Joseph form of eq. 22
 
 Each step is one fused CasADi Function (one per measurement count n, built on first use and cached)
-evaluated through preallocated buffers: no per-call conversion of arguments.
+evaluated through preallocated buffers: no per-call conversion of arguments. On the fast path a
+``predict()`` is evaluated lazily, fused with the next ``update`` into one in-place call
+(``_step_function``); reading the state in between evaluates it first, so no user sees the difference.
 """
 from __future__ import annotations
 
