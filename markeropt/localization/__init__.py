@@ -10,8 +10,8 @@
 from .ekf import ExtendedKalmanFilter
 from .models import constant_velocity, imu_driven, marker_bearing, marker_pixel, white_acceleration_Q
 from .simulate import FilterSettings, Flight, fly, marker_set, visible_markers
-from .study import Study, even_layout, random_layout, run_study
-from .trajectory import GroundTruth, sample_trajectory
+from .study import Study, consistency_bands, even_layout, random_layout, run_study
+from .trajectory import GroundTruth, acceleration_rms, sample_trajectory
 
 __all__ = [
     "ExtendedKalmanFilter",
@@ -29,6 +29,8 @@ __all__ = [
     "run_study",
     "random_layout",
     "even_layout",
+    "consistency_bands",
     "GroundTruth",
     "sample_trajectory",
+    "acceleration_rms",
 ]
