@@ -10,7 +10,8 @@ import pytest
 
 import markeropt as mo
 from markeropt.cli import main
-from markeropt.localization import FilterSettings, even_layout, fly, marker_set, random_layout, run_study, sample_trajectory
+from markeropt.localization import (FilterSettings, even_layout, fly, marker_set, random_layout, run_study, sample_trajectory,
+                                    visible_markers)
 from markeropt.localization.trajectory import flown_path
 from markeropt.poses import Poses, free_space_mask
 from markeropt.scenario import Trajectory
@@ -182,7 +183,8 @@ def test_consistency_on_a_study_flight_where_the_model_holds(room1):
         return consistency_bands(lr.nees, lr.nis, lr.n_seen)
 
     good, study = bands(matched), bands(FilterSettings())
-    assert good["nees_steps"] == good["nis_steps"] == 22  # the steps at which the layout is in sight
+    in_sight = int(visible_markers(room1, marker_set(room1, layout.markers), truth[0].xy, truth[0].yaw).any(axis=1).sum())
+    assert good["nees_steps"] == good["nis_steps"] == in_sight > 0  # the steps at which the layout is in sight
     assert good["nis_in"] >= 0.5 and good["nees_above"] <= 0.65, good
     assert study["nees_above"] >= 0.9, study
 
