@@ -2,7 +2,8 @@
 
 Three sources: a grid of positions times evenly spaced headings, a seeded uniform sample of the
 free space, or a CSV file. Poses inside ``[[interest]]`` regions are weighted by the product of the
-regions' weights.
+regions' weights. Poses inside never-fly ``[[zone]]``s are removed (random poses are drawn
+outside them, so K is kept).
 """
 from __future__ import annotations
 
@@ -15,6 +16,7 @@ import numpy as np
 
 from .errors import ScenarioError
 from .geometry import TOL, point_segment_distance, points_in_polygon
+from .zones import never_fly_mask
 
 if TYPE_CHECKING:
     from .scenario import Scenario
@@ -93,7 +95,8 @@ def _random_poses(sc: "Scenario", k: int, seed: int, clearance: float):
         if need <= 0:
             break
         cand = rng.uniform(lo, hi, size=(max(2 * need, 64), 2))
-        out = np.vstack([out, cand[free_space_mask(sc, cand, clearance)][:need]])
+        ok = free_space_mask(sc, cand, clearance) & ~never_fly_mask(sc, cand)
+        out = np.vstack([out, cand[ok][:need]])
     if len(out) < k:
         raise ScenarioError("could not draw the random poses: the free space is too small", path=sc.source, key="poses.random")
     return out, rng.uniform(0.0, 2 * np.pi, size=k)
@@ -145,6 +148,15 @@ def make_poses(sc: "Scenario") -> Poses:
     if len(xy) == 0:
         raise ScenarioError("no pose is left after the clearance rule (lower poses.clearance_m or poses.grid_m)", path=sc.source, key="poses")
     weight = np.ones(len(xy)) if weight is None else weight
+    if any(z.kind == "never_fly" for z in sc.zones):
+        keep = ~never_fly_mask(sc, xy)  # the drone never flies there: those poses do not exist
+        if not keep.any():
+            raise ScenarioError("no pose is left outside the never-fly zones", path=sc.source, key="zone")
+        xy, yaw, weight = xy[keep], yaw[keep], weight[keep]
     for region in sc.interest:
         weight = np.where(points_in_polygon(xy, region.points), weight * region.weight, weight)
+    for i, z in enumerate(sc.zones):
+        if z.kind == "must_cover" and not points_in_polygon(xy, z.points).any():
+            raise ScenarioError("must-cover zone contains no pose (outside the free space or inside a never-fly zone)",
+                                path=sc.source, key=f"zone[{i}]")
     return Poses.from_arrays(xy, yaw, weight)

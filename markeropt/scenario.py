@@ -27,6 +27,8 @@ __all__ = [
     "ThinWall",
     "Interest",
     "Trajectory",
+    "Zone",
+    "ZONE_KINDS",
     "Scenario",
     "Walls",
     "Faces",
@@ -143,6 +145,25 @@ class Trajectory:
     yaw_rate_deg_s: float = 0.0
 
 
+#: What a ``[[zone]]`` does (docs/objectives.md).
+ZONE_KINDS = ("never_fly", "must_cover")
+
+
+@dataclass(frozen=True)
+class Zone:
+    """A polygon where the drone never flies (its poses are removed) or must be covered.
+
+    A ``"must_cover"`` zone asks that at least ``min_coverage`` of its pose weight see at least
+    ``min_views`` markers (a constraint of the MILP, not a weight in the objective).
+    """
+
+    points: tuple[Point, ...]
+    kind: str = "never_fly"
+    min_coverage: float = 1.0
+    min_views: int = 1
+    name: str = ""
+
+
 @dataclass(frozen=True, eq=False)
 class Walls:
     """All L wall segments, numbered as SPEC §2 (the paper's I and T, eq. 10's W_j).
@@ -223,6 +244,7 @@ class Scenario:
     thin_walls: tuple[ThinWall, ...] = ()
     interest: tuple[Interest, ...] = ()
     trajectories: tuple[Trajectory, ...] = ()
+    zones: tuple[Zone, ...] = ()
     #: The file this scenario was loaded from (error messages, relative paths); not part of equality.
     source: Path | None = field(default=None, compare=False, hash=False)
 

@@ -27,11 +27,13 @@ from .scenario import (
     SightSettings,
     ThinWall,
     Trajectory,
+    Zone,
+    ZONE_KINDS,
 )
 
 __all__ = ["load_scenario", "save_scenario", "scenario_from_dict", "scenario_to_dict"]
 
-_TOP_KEYS = {"name", "description", "camera", "markers", "los", "poses", "boundary", "obstacle", "wall", "interest", "trajectory"}
+_TOP_KEYS = {"name", "description", "camera", "markers", "los", "poses", "boundary", "obstacle", "wall", "interest", "trajectory", "zone"}
 
 
 class _Table:
@@ -125,8 +127,12 @@ def _array_of_tables(data, key, path) -> list[_Table]:
     return [_Table(item, path, f"{key}[{i}]") for i, item in enumerate(v)]
 
 
+#: Keys of the polygon tables that are regions of the floor (not walls).
+_POLYGON_KEYS = {"interest": {"points", "weight"}, "zone": {"points", "kind", "name", "min_coverage", "min_views"}}
+
+
 def _polygon(t: _Table, kind: str) -> Polygon:
-    t.check_keys({"points", "unmountable_edges", "mountable"} if kind != "interest" else {"points", "weight"})
+    t.check_keys(_POLYGON_KEYS.get(kind, {"points", "unmountable_edges", "mountable"}))
     pts = t.points("points", min_count=3)
     arr = np.array(pts)
     edge = np.hypot(*(np.roll(arr, -1, axis=0) - arr).T)
@@ -140,7 +146,7 @@ def _polygon(t: _Table, kind: str) -> Polygon:
         t.fail("points", "polygon is degenerate (zero area)" if degenerate and np.linalg.matrix_rank(arr - arr[0], tol=1e-9) < 2 else "polygon is self-intersecting")
     if degenerate:
         t.fail("points", "polygon is degenerate (zero area)")
-    if kind == "interest":
+    if kind in _POLYGON_KEYS:
         return Polygon(points=pts)
     bad = t.data.get("unmountable_edges", [])
     if not isinstance(bad, list) or not all(isinstance(i, int) and not isinstance(i, bool) for i in bad):
@@ -162,6 +168,23 @@ def _inside_boundary(boundary: Polygon, pts, t: _Table, what: str):
     if not np.all(inside | on_edge):
         i = int(np.flatnonzero(~(inside | on_edge))[0])
         t.fail("points" if what == "obstacle" else ("from" if i == 0 else "to"), f"{what} is outside the boundary (point {list(pts[i])})")
+
+
+def _zone(t: _Table, i: int) -> Zone:
+    """A ``[[zone]]``: ``kind`` (required), a polygon, and for must-cover zones how much of it."""
+    if "kind" not in t.data:
+        t.fail("kind", f"is required: one of {', '.join(map(repr, ZONE_KINDS))}")
+    kind = t.string("kind", None, ZONE_KINDS)
+    poly = _polygon(t, "zone")
+    if kind != "must_cover":
+        for k in ("min_coverage", "min_views"):
+            if k in t.data:
+                t.fail(k, "applies to kind = 'must_cover' zones only")
+    share = t.number("min_coverage", 1.0, positive=True)
+    if share > 1:
+        t.fail("min_coverage", f"is a share of the zone's pose weight, in (0, 1], not {share!r}")
+    return Zone(points=poly.points, kind=kind, min_coverage=share, name=t.string("name", f"zone {i + 1}"),
+                min_views=t.number("min_views", 1, positive=True, integer=True))
 
 
 def scenario_from_dict(data: dict, path=None) -> Scenario:
@@ -256,6 +279,8 @@ def scenario_from_dict(data: dict, path=None) -> Scenario:
         _inside_boundary(boundary, np.array(tr.waypoints), t, "trajectory")
         trajectories.append(tr)
 
+    zones = [_zone(t, i) for i, t in enumerate(_array_of_tables(data, "zone", path))]
+
     sc = Scenario(
         boundary=boundary,
         name=top.string("name", Path(path).stem if path else "scenario"),
@@ -268,6 +293,7 @@ def scenario_from_dict(data: dict, path=None) -> Scenario:
         thin_walls=tuple(thin),
         interest=tuple(interest),
         trajectories=tuple(trajectories),
+        zones=tuple(zones),
         source=Path(path) if path else None,
     )
     sc.poses  # noqa: B018 — generate now, so that "no pose left" or a bad pose file fails at load
@@ -334,6 +360,11 @@ def scenario_to_dict(sc: Scenario, relative_to: Path | None = None) -> dict:
         "obstacle": [poly(o) for o in sc.obstacles],
         "wall": [{"from": list(w.start), "to": list(w.end), "mountable": w.mountable} for w in sc.thin_walls],
         "interest": [{"points": [list(q) for q in r.points], "weight": r.weight} for r in sc.interest],
+        "zone": [
+            {"name": z.name, "kind": z.kind, "points": [list(q) for q in z.points]}
+            | ({"min_coverage": z.min_coverage, "min_views": z.min_views} if z.kind == "must_cover" else {})
+            for z in sc.zones
+        ],
         "trajectory": [
             {f.name: ([list(p) for p in getattr(tr, f.name)] if f.name == "waypoints" else getattr(tr, f.name)) for f in fields(Trajectory)}
             for tr in sc.trajectories
