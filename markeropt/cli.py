@@ -10,6 +10,7 @@ import argparse
 import importlib
 import json
 import logging
+import math
 import sys
 from pathlib import Path
 
@@ -47,6 +48,10 @@ def _progress_printer(args):
 
     def progress(d):
         tw = args._total_weight
+        if getattr(args, "target", None) is not None:  # fewest markers: incumbent and bound are counts
+            lower = math.ceil(d["bound"] - 1e-6) if math.isfinite(d["bound"]) else "—"
+            emit(f"  {d['time']:7.1f} s  markers {d['incumbent']:g}  proven ≥ {lower}  nodes {d['nodes']}")
+            return
         emit(
             f"  {d['time']:7.1f} s  incumbent {100 * d['incumbent'] / tw:7.3f} %  bound {100 * min(d['bound'] / tw, 1):7.3f} %"
             f"  gap {100 * d['gap']:7.3f} %  nodes {d['nodes']}"
@@ -107,21 +112,36 @@ def cmd_solve(args) -> int:
     json_path = _out_path(args.json, "--json")
     plot_path = _out_path(args.plot, "--plot")
     value_path = _out_path(args.plot_value, "--plot-value")
+    if (args.M is None) == (args.target is None):
+        raise MarkeroptError("give either -M N (maximise coverage) or --target SHARE (fewest markers)", key="-M")
+    if args.target is not None and not 0 < args.target <= 1:
+        raise MarkeroptError(f"must be a share of the pose weight in (0, 1], not {args.target:g}", key="--target")
+    if args.min_views < 1:
+        raise MarkeroptError(f"must be a whole number ≥ 1, not {args.min_views}", key="--min-views")
+    if args.objective != "coverage" and args.min_views < 2:
+        raise MarkeroptError(f"{args.objective} combines coverage with coverage by ≥ Q markers: give --min-views Q ≥ 2",
+                             key="--objective")
+    if not args.redundancy_weight > 0:
+        raise MarkeroptError(f"must be > 0, not {args.redundancy_weight:g}", key="--redundancy-weight")
     sc = load_scenario(args.scenario)
-    args._total_weight = sc.poses.total_weight
+    args._total_weight = sc.poses.total_weight * (1 + args.redundancy_weight if args.objective == "weighted" else 1)
     if not args.quiet:
-        print(f"markeropt: {args.method} on {sc.name}: {len(sc.poses)} poses, {len(sc.slots)} slots, M = {args.M}", file=sys.stderr)
+        what = f"M = {args.M}" if args.target is None else f"fewest markers for {100 * args.target:g} %"
+        print(f"markeropt: {args.method} on {sc.name}: {len(sc.poses)} poses, {len(sc.slots)} slots, {what}", file=sys.stderr)
     extra = {"solver": args.solver} if args.method == "milp" else {}
+    if args.objective == "weighted":
+        extra["redundancy_weight"] = args.redundancy_weight
     res = solve_placement(
         sc, args.M, method=args.method, time_limit=args.time_limit, threads=args.threads, seed=args.seed,
-        progress=_progress_printer(args) if args.method == "milp" else None, **extra,
+        progress=_progress_printer(args) if args.method == "milp" else None, min_views=args.min_views,
+        objective=args.objective, target_coverage=args.target, **extra,
     )
     if json_path:
         _write_json(json_path, res.to_json())
     if plot_path:
         from .plotting import plot_layout, save_figure
 
-        save_figure(plot_layout(sc, res.markers, title=f"{sc.name}, M = {args.M} ({res.method}, {res.status})"), plot_path)
+        save_figure(plot_layout(sc, res.markers, title=f"{sc.name}, M = {res.M} ({res.method}, {res.status})"), plot_path)
     if value_path:
         from .candidates import slot_candidates
         from .formulations.cover import reduce_cover
@@ -135,10 +155,21 @@ def cmd_solve(args) -> int:
         save_figure(plot_slot_values(sc, per_slot, res.markers, title=f"{sc.name}, M = {args.M}: LP value of each slot "
                                      f"(LP bound {100 * v.lp_bound / model.total_weight:.2f} %)"), value_path)
     print(res)
+    if res.objective != "coverage":
+        cov = ", ".join(f"≥{k}: {100 * v:.3f} %" for k, v in res.info.get("coverage_by_views", {}).items())
+        if cov:
+            print(f"  coverage by views {cov}")
+        if "minimal" in res.info:
+            print(f"  {res.info['minimal']}")
+    if res.status not in ("optimal", "heuristic"):
+        print(f"  note: {res.message}")
     for i, m in enumerate(res.markers):
         print(f"  marker {i:2d}: wall {m.wall:3d} {m.face:<5} offset {m.offset_m:6.3f} m  at ({m.x:.3f}, {m.y:.3f})  facing ({m.nx:+.2f}, {m.ny:+.2f})")
     if res.status == "interrupted":
         return EXIT_INTERRUPTED
+    if res.status == "infeasible":
+        print(f"markeropt: infeasible: {res.message}", file=sys.stderr)
+        return EXIT_ERROR
     return EXIT_OK
 
 
@@ -202,11 +233,23 @@ def cmd_evaluate(args) -> int:
     sc = load_scenario(args.scenario)
     markers = read_layout(args.layout)
     resolve_markers(sc, markers, where=args.layout)  # errors name the layout file
-    ev = evaluate_coverage(sc, markers, detail=True)
+    if args.min_views < 1:
+        raise MarkeroptError(f"must be a whole number ≥ 1, not {args.min_views}", key="--min-views")
+    ev = evaluate_coverage(sc, markers, min_views=args.min_views, detail=True)
     out = {"coverage": ev.coverage, "covered_weight": ev.covered_weight, "total_weight": ev.total_weight}
+    if args.min_views != 1 or sc.zones:
+        from .zones import zone_report
+
+        w = sc.poses.weight
+        out.update(min_views=args.min_views, zones=zone_report(sc, ev.views),
+                   coverage_by_views={k: float(w[ev.views >= k].sum()) / ev.total_weight for k in range(1, max(3, args.min_views) + 1)})
     if json_path:
         _write_json(json_path, out)
-    print(f"{sc.name}: {len(markers)} markers cover {100 * ev.coverage:.3f} % ({ev.covered_weight:g} of {ev.total_weight:g})")
+    views = "" if args.min_views == 1 else f" with ≥ {args.min_views} markers each"
+    print(f"{sc.name}: {len(markers)} markers cover {100 * ev.coverage:.3f} %{views} ({ev.covered_weight:g} of {ev.total_weight:g})")
+    for z in out.get("zones", []):
+        print(f"  must-cover {z['zone']} ({z['name']}): {100 * z['coverage']:.3f} % sees ≥ {z['min_views']}, "
+              f"required {100 * z['min_coverage']:g} %: {'met' if z['satisfied'] else 'NOT met'}")
     return EXIT_OK
 
 
@@ -226,7 +269,14 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("solve", help="place M markers", description="Place M markers; MILP results carry HiGHS's proven bound.",
                        epilog="example: markeropt solve models/room1.toml -M 10 --json layout.json --plot layout.png")
     s.add_argument("scenario")
-    s.add_argument("-M", type=int, required=True, help="number of markers")
+    s.add_argument("-M", type=int, default=None, help="number of markers (or --target)")
+    s.add_argument("--min-views", type=int, default=1, metavar="Q", help="maximise the weight of poses seeing at least Q markers (default 1)")
+    s.add_argument("--objective", default="coverage", choices=("coverage", "weighted", "lexicographic"),
+                   help="with --min-views Q ≥ 2: coverage≥Q alone (default), coverage + λ·coverage≥Q (weighted), "
+                        "or optimal coverage first, then coverage≥Q (lexicographic)")
+    s.add_argument("--redundancy-weight", type=float, default=1.0, metavar="λ", help="λ of --objective weighted (default 1)")
+    s.add_argument("--target", type=float, default=None, metavar="SHARE",
+                   help="instead of -M: the fewest markers whose coverage (≥ Q views) reaches SHARE, e.g. 0.8 (certified)")
     s.add_argument("--method", default="milp", help="milp (exact, default), greedy, sa")
     s.add_argument("--time-limit", type=float, default=None, metavar="S", help="stop after S seconds with the best layout and its bound")
     s.add_argument("--threads", type=int, default=None, help="solver threads (HiGHS MIP)")
@@ -255,6 +305,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("scenario")
     s.add_argument("layout")
     s.add_argument("--json", metavar="FILE", help='write {"coverage", "covered_weight", "total_weight"}')
+    s.add_argument("--min-views", type=int, default=1, metavar="Q", help="count the poses that see at least Q markers (default 1)")
     s.set_defaults(func=cmd_evaluate)
 
     for name in COMMAND_MODULES:
@@ -263,7 +314,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 #: Modules whose ``register(subparsers)`` adds further subcommands (each sets ``func`` to its handler).
-COMMAND_MODULES: tuple[str, ...] = ("markeropt.cli_import", "markeropt.cli_kit", "markeropt.cli_figure", "markeropt.localization.commands")
+COMMAND_MODULES: tuple[str, ...] = ("markeropt.cli_import", "markeropt.cli_kit", "markeropt.cli_figure", "markeropt.localization.commands",
+                                      "markeropt.cli_front")
 
 
 def main(argv=None) -> int:

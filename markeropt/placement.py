@@ -53,6 +53,22 @@ def _validate(sc: Scenario, M, method: str, time_limit, threads) -> int:
 
 def _placement(sc, cand: Candidates, model: CoverModel, cols, M, **fields) -> Placement:
     """Assemble a Placement, re-evaluating the layout independently of the model that chose it."""
+    markers = layout_markers(sc, cand, model, cols, M)
+    ev = evaluate_coverage(sc, markers, detail=True)
+    return Placement(
+        markers=markers,
+        coverage=ev.coverage,
+        covered_weight=ev.covered_weight,
+        total_weight=ev.total_weight,
+        scenario=sc.name,
+        M=M,
+        **fields,
+    )
+
+
+def layout_markers(sc, cand: Candidates, model: CoverModel, cols, M) -> tuple:
+    """The markers at the model columns ``cols``, topped up to M from the candidates the reduced model
+    dropped (useless ones), away from conflicts."""
     cols = np.asarray(cols, dtype=np.int64)
     cand_idx = model.columns[cols] if len(model.columns) else cols
     markers = tuple(cand.marker(sc, int(c)) for c in cand_idx)
@@ -72,16 +88,7 @@ def _placement(sc, cand: Candidates, model: CoverModel, cols, M, **fields) -> Pl
                 extra.append(c)
                 blocked |= {c} | partners.get(c, set())
         markers += tuple(cand.marker(sc, c) for c in extra)
-    ev = evaluate_coverage(sc, markers, detail=True)
-    return Placement(
-        markers=markers,
-        coverage=ev.coverage,
-        covered_weight=ev.covered_weight,
-        total_weight=ev.total_weight,
-        scenario=sc.name,
-        M=M,
-        **fields,
-    )
+    return markers
 
 
 def _solve_milp(sc, M, *, time_limit, threads, progress, mip_rel_gap=1e-6, solver="branch-and-cut", highs_options=None,
@@ -151,8 +158,11 @@ METHODS: dict[str, Callable[..., Placement]] = {"milp": _solve_milp, "greedy": _
 
 def solve_placement(
     scenario: Scenario,
-    M: int,
+    M: int | None = None,
     *,
+    min_views: int = 1,
+    objective: str = "coverage",
+    target_coverage: float | None = None,
     method: str = "milp",
     time_limit: float | None = None,
     threads: int | None = None,
@@ -167,7 +177,16 @@ def solve_placement(
     scenario : Scenario
         From :func:`markeropt.load_scenario`.
     M : int
-        Number of markers, 1 ≤ M ≤ number of slots.
+        Number of markers, 1 ≤ M ≤ number of slots. Omitted with ``target_coverage``.
+    min_views : int, default 1
+        Maximise the weight of the poses that see at least this many markers (docs/objectives.md).
+    objective : {"coverage", "weighted", "lexicographic"}
+        With ``min_views=q ≥ 2``: ``"weighted"`` maximises coverage + λ·coverage_q (λ =
+        ``redundancy_weight`` option, default 1); ``"lexicographic"`` first certifies the optimal
+        1-coverage C*, then maximises coverage_q among layouts with 1-coverage ≥ C*.
+    target_coverage : float, optional
+        No M: the fewest markers whose coverage (by ≥ ``min_views`` markers) reaches this share
+        (set-cover form); ``status`` "optimal" proves that one marker fewer cannot reach it.
     method : {"milp", "sa", "greedy"}
         ``"milp"`` solves the covering MILP over the slots (or, with ``candidates="exact"``, over the
         maximal cells of the seen-interval arrangement) exactly, by branch-and-Benders-cut with every
@@ -194,13 +213,19 @@ def solve_placement(
     -------
     Placement
         ``status`` is "optimal" (the bound is proven within ``mip_rel_gap``), "time_limit" or
-        "interrupted" (best layout found, bound proven), or "heuristic" (no bound).
+        "interrupted" (best layout found, bound proven), "heuristic" (no bound), or "infeasible"
+        (must-cover zones or the target cannot be met; ``message`` says which). ``objective`` says
+        what ``coverage`` and ``bound`` measure.
 
     Raises
     ------
     SolverError
         M out of range, unknown method, bad option value.
     """
+    if target_coverage is not None or min_views != 1 or objective != "coverage" or _must_cover(scenario):
+        return _solve_objective(scenario, M, method, min_views=min_views, objective=objective,
+                                target_coverage=target_coverage, time_limit=time_limit, threads=threads, seed=seed,
+                                progress=progress, **options)
     M = _validate(scenario, M, method, time_limit, threads)
     known = {"mip_rel_gap", "solver", "n_groups", "highs_options", "formulation", "candidates",  # milp
              "strength", "symmetry",  # milp, formulation="literal"
@@ -209,3 +234,26 @@ def solve_placement(
         if k not in known:
             warnings.warn(f"solve_placement: unknown option {k!r} ignored", stacklevel=2)
     return METHODS[method](scenario, M, time_limit=time_limit, threads=threads, seed=seed, progress=progress, **options)
+
+
+def _must_cover(sc) -> bool:
+    return any(z.kind == "must_cover" for z in getattr(sc, "zones", ()))
+
+
+def _solve_objective(sc, M, method, *, time_limit, threads, seed, **kw) -> Placement:
+    """Redundancy, weighted, lexicographic, fewest markers, must-cover zones: markeropt/objectives.py."""
+    from .objectives import solve_objective
+
+    if M is not None or kw.get("target_coverage") is None:
+        M = _validate(sc, M, method, time_limit, threads)
+    else:
+        _validate(sc, 1, method, time_limit, threads)
+    if method != "milp":
+        raise SolverError(f"min_views, objective, target_coverage and must-cover zones are solved by method='milp' only, "
+                          f"not {method!r}", key="method")
+    known = {"mip_rel_gap", "highs_options", "candidates", "solver", "redundancy_weight"}
+    for k in list(kw):
+        if k not in known | {"min_views", "objective", "target_coverage", "progress"}:
+            warnings.warn(f"solve_placement: unknown option {k!r} ignored", stacklevel=3)
+            kw.pop(k)
+    return solve_objective(sc, M, time_limit=time_limit, threads=threads, **kw)

@@ -39,6 +39,11 @@ class Placement:
     message : the solver's own words.
     nodes : branch-and-bound nodes, when the solver reports them.
     info : anything else the method reports (model size, reductions, restarts, ...).
+    objective : what was optimised (docs/objectives.md): "coverage" (eq. 13), "coverage>=q",
+        "weighted", "lexicographic" — ``coverage`` and ``bound`` are then that objective's value and
+        proven bound, normalised; ``info["coverage_by_views"]`` has the plain coverages — or
+        "min_markers" (the fewest markers reaching a target): ``M`` markers, ``coverage`` reached,
+        ``bound`` a proven lower bound on the number of markers.
     """
 
     markers: tuple[Marker, ...]
@@ -55,6 +60,7 @@ class Placement:
     message: str = ""
     nodes: int | None = None
     info: dict = field(default_factory=dict, compare=False)
+    objective: str = "coverage"
 
     @property
     def success(self) -> bool:
@@ -80,6 +86,7 @@ class Placement:
             "message": self.message,
             "markers": [m.to_dict() for m in self.markers],
             "info": self.info,
+            "objective": self.objective,
         }
 
     def to_json(self, indent: int | None = 2) -> str:
@@ -87,11 +94,18 @@ class Placement:
         return json.dumps(self.to_dict(), indent=indent, default=_jsonable)
 
     def __str__(self) -> str:
+        if self.objective == "min_markers":
+            b = "—" if self.bound is None else f"{self.bound:g}"
+            return (f"{self.method} on {self.scenario or 'scenario'}: {self.info.get('objective', 'fewest markers')}: "
+                    f"{self.status}\n  M = {self.M} markers (proven ≥ {b}), coverage {100 * self.coverage:.3f} %"
+                    f"  ({self.runtime_s:.2f} s)")
         b = "—" if self.bound is None else f"{100 * self.bound:.3f} %"
         g = "—" if self.gap is None else f"{100 * self.gap:.4f} %"
         return (
             f"{self.method} on {self.scenario or 'scenario'}, M = {self.M}: {self.status}\n"
-            f"  coverage {100 * self.coverage:.3f} %  bound {b}  gap {g}  ({self.runtime_s:.2f} s)"
+            f"  {'coverage' if self.objective == 'coverage' else self.objective} {100 * self.coverage:.3f} %"
+            f"  bound {b}  gap {g}  ({self.runtime_s:.2f} s)"
+            + (f"\n  objective: {self.info['objective']}" if self.objective != "coverage" and "objective" in self.info else "")
         )
 
 

@@ -15,7 +15,7 @@ import numpy as np
 
 from ..formulations.cover import CoverModel, build_highs
 
-__all__ = ["HighsOutcome", "solve_cover_highs", "map_status", "attach_progress"]
+__all__ = ["HighsOutcome", "solve_cover_highs", "map_status", "attach_progress", "configure_highs", "run_highs", "highs_solution"]
 
 
 @dataclass(frozen=True)
@@ -71,12 +71,27 @@ def solve_cover_highs(
         improves its solution or bound.
     options : further HiGHS options by name.
     """
-    import highspy
-
     t0 = time.perf_counter()
     h, layout = build_highs(model, M, prefix=False)
+    configure_highs(h, time_limit=time_limit, threads=threads, mip_rel_gap=mip_rel_gap, options=options)
+    x0, C = layout["x"], model.n_cols
+    if start is not None and len(start):
+        sol = np.zeros(layout["n_cols"])
+        sol[x0 + np.asarray(start)] = 1.0
+        views = model.matrix() @ sol[x0 : x0 + C]
+        sol[layout["z"] : layout["z"] + model.n_rows] = np.minimum(1.0, views)
+        if layout["Y"] is not None:
+            sol[layout["Y"] : layout["Y"] + C + 1] = np.concatenate([[0.0], np.cumsum(sol[x0 : x0 + C])])
+        h.setSolution(highs_solution(sol))
+    return run_highs(h, x0, C, mip_rel_gap=mip_rel_gap, progress=progress, t0=t0)
+
+
+def configure_highs(h, *, time_limit=None, threads=None, mip_rel_gap=1e-6, mip_abs_gap=1e-9, options=None) -> None:
+    """Gap tolerances, time limit, threads and further options of a HiGHS MIP solve."""
+    import highspy
+
     h.setOptionValue("mip_rel_gap", float(mip_rel_gap))
-    h.setOptionValue("mip_abs_gap", 1e-9)
+    h.setOptionValue("mip_abs_gap", float(mip_abs_gap))
     if time_limit is not None:
         h.setOptionValue("time_limit", float(time_limit))
     if threads is not None:
@@ -86,15 +101,11 @@ def solve_cover_highs(
         h.setOptionValue("threads", int(threads))
     for k, v in (options or {}).items():
         h.setOptionValue(k, v)
-    x0, C = layout["x"], model.n_cols
-    if start is not None and len(start):
-        sol = np.zeros(layout["n_cols"])
-        sol[x0 + np.asarray(start)] = 1.0
-        views = model.matrix() @ sol[x0 : x0 + C]
-        sol[layout["z"] : layout["z"] + model.n_rows] = np.minimum(1.0, views)
-        if layout["Y"] is not None:
-            sol[layout["Y"] : layout["Y"] + C + 1] = np.concatenate([[0.0], np.cumsum(sol[x0 : x0 + C])])
-        h.setSolution(_solution(sol))
+
+
+def run_highs(h, x0: int, C: int, *, mip_rel_gap: float, progress=None, t0: float | None = None) -> HighsOutcome:
+    """Solve the configured model ``h``; the chosen columns are those of x_{x0}..x_{x0+C−1}."""
+    t0 = time.perf_counter() if t0 is None else t0
     if progress is not None:
         attach_progress(h, progress, t0)
     h.HandleKeyboardInterrupt = True  # Ctrl-C stops HiGHS through its interrupt callback
@@ -138,7 +149,8 @@ def attach_progress(h, progress: Callable[[dict], None], t0: float) -> None:
     h.cbMipInterrupt.subscribe(report)
 
 
-def _solution(values):
+def highs_solution(values):
+    """A ``highspy.HighsSolution`` holding the column values ``values`` (a MIP start)."""
     import highspy
 
     s = highspy.HighsSolution()
