@@ -259,7 +259,7 @@ def _min_markers(sc, cand, model, q, target, t0, remaining, threads, progress, h
     if cols is None or not len(cols):
         return _no_layout(sc, None, out, t0, name, info)
     n = len(cols)
-    lower = float(out.bound) if len(out.columns) else float(np.ceil(out.bound - 1e-6))
+    lower = float(out.bound) if len(out.columns) else float(max(1, np.ceil(out.bound - 1e-6)) if np.isfinite(out.bound) else 1)
     status = out.status if len(out.columns) else ("time_limit" if out.status == "optimal" else out.status)
     markers = layout_markers(sc, cand, model, cols, n)
     ev, W, value, total = _evaluate(sc, markers, q, "coverage", 0.0)

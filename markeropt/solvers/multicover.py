@@ -48,6 +48,7 @@ def solve_multicover_highs(
     if not count or out.status in ("infeasible", "error") or not len(out.columns):
         return out
     n = len(out.columns)
-    proven = math.ceil(out.bound - 1e-6)
+    # zero markers cover nothing, so at least one is needed whatever HiGHS proved so far
+    proven = max(1, math.ceil(out.bound - 1e-6)) if math.isfinite(out.bound) else 1
     status = "optimal" if proven >= n else ("time_limit" if out.status == "optimal" else out.status)
     return HighsOutcome(out.columns, float(n), float(proven), (n - proven) / n, status, out.message, out.nodes, out.runtime_s)
