@@ -143,8 +143,7 @@ def solve_objective(sc, M, *, min_views=1, objective="coverage", redundancy_weig
     why = _unreachable(model, floors)
     if why:
         return _infeasible(sc, M, why, t0, name, info)
-    start = greedy_swap(model, M)
-    start = start if _meets(model, start, floors) else None
+    start = _start(model, M, q, {q: 1.0} if objective != "weighted" else {1: 1.0, q: lam}, floors)
     message, status_cap = "", None
     if objective == "lexicographic":
         stage1, s1_cols = _stage_one(sc, cand, model, M, floors, start, remaining, threads, progress, mip_rel_gap,
@@ -223,9 +222,22 @@ def _stage_one(sc, cand, model, M, floors, start, remaining, threads, progress, 
              "message": out.message}, out.columns)
 
 
-def _greedy_prefix(model, floors):
+def _start(model, M, q, weights, floors):
+    """The better of greedy + swap on 1-coverage and on q-coverage, for the objective Σ α_q W_q,
+    if it meets the floors (else None: HiGHS starts from scratch)."""
+    best, value = None, -1.0
+    for level in sorted({1, q}):
+        cols = greedy_swap(model, M, q=level)
+        views = views_per_row(model, cols)
+        v = sum(a * float(model.weight[views >= k].sum()) for k, a in weights.items())
+        if v > value and _meets(model, cols, floors):
+            best, value = cols, v
+    return best
+
+
+def _greedy_prefix(model, floors, q=1):
     """The shortest prefix of the greedy order that meets every floor (a start), or None."""
-    order = greedy(model, model.n_cols)
+    order = greedy(model, model.n_cols, q=q)
     if not _meets(model, order, floors):
         return None
     lo, hi = 0, len(order)  # floors are monotone in the prefix length: bisect
@@ -248,7 +260,7 @@ def _min_markers(sc, cand, model, q, target, t0, remaining, threads, progress, h
     why = _unreachable(model, floors)
     if why:
         return _infeasible(sc, None, why, t0, name, info)
-    start = _greedy_prefix(model, floors)
+    start = _greedy_prefix(model, floors, q)
     info["greedy_start"] = None if start is None else len(start)
     out = solve_multicover_highs(model, objective=None, M=None, floors=floors, start=start, time_limit=remaining(),
                                  threads=threads, progress=progress, options=highs_options)

@@ -251,6 +251,10 @@ def _solve_objective(sc, M, method, *, time_limit, threads, seed, **kw) -> Place
     if method != "milp":
         raise SolverError(f"min_views, objective, target_coverage and must-cover zones are solved by method='milp' only, "
                           f"not {method!r}", key="method")
+    if kw.get("formulation", "compact") != "compact":
+        raise SolverError("formulation='literal' models the paper's eq. 13 only; min_views, objective, target_coverage "
+                          "and must-cover zones use the compact model", key="formulation")
+    kw.pop("formulation", None)
     known = {"mip_rel_gap", "highs_options", "candidates", "solver", "redundancy_weight"}
     for k in list(kw):
         if k not in known | {"min_views", "objective", "target_coverage", "progress"}:

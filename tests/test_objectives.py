@@ -294,3 +294,24 @@ def test_time_limits_are_never_optimal(room1):
     sc_ = mo.solve_placement(room1, target_coverage=0.75, time_limit=1.0)
     assert sc_.status == "time_limit" and sc_.bound < sc_.M
     assert mo.evaluate_coverage(room1, sc_.markers) >= 0.75
+
+
+@pytest.mark.parametrize("q", [1, 2, 3])
+def test_swap_search_ends_at_a_one_swap_optimum_of_q_coverage(sc, q):
+    from markeropt.formulations.multicover import multicover_model, views_per_row
+    from markeropt.solvers.greedy import greedy_swap
+
+    model = multicover_model(mo.candidates.slot_candidates(sc), {q})
+    cols = greedy_swap(model, 4, q=q)
+    conflicts = {tuple(sorted(p)) for p in model.conflicts.tolist()}
+
+    def W(S):
+        return model.weight[views_per_row(model, S) >= q].sum()
+
+    here = W(cols)
+    for o in range(len(cols)):
+        for i in set(range(model.n_cols)) - set(cols.tolist()):
+            S = [c for c in cols if c != cols[o]] + [i]
+            if any(tuple(sorted((i, c))) in conflicts for c in S[:-1]):
+                continue
+            assert W(S) <= here + 1e-9  # no single swap improves: the Δ formula counts every case

@@ -4,6 +4,10 @@ Greedy adds, M times, the candidate that covers the most uncovered weight; on a 
 objective it is within (1 − 1/e) of the optimum (Nemhauser, Wolsey & Fisher 1978). Swap local
 search then exchanges one chosen candidate for one unchosen while that covers more. Both run on
 the sparse incidence: one sparse product per step, no loop over poses.
+
+With ``q`` ≥ 2 (poses that see at least q markers, docs/objectives.md) greedy maximises the
+submodular surrogate Σ w·min(views, q) — a pose counts a share of each of its first q markers —
+and swap search the true objective Σ w·[views ≥ q]: a start for the MILP, no guarantee.
 """
 from __future__ import annotations
 
@@ -22,7 +26,7 @@ def _conflict_matrix(model: CoverModel) -> sp.csr_matrix:
     return B.tocsr()
 
 
-def greedy(model: CoverModel, M: int, *, A: sp.csr_matrix | None = None, start=()) -> np.ndarray:
+def greedy(model: CoverModel, M: int, *, A: sp.csr_matrix | None = None, start=(), q: int = 1) -> np.ndarray:
     """Column indices of the greedy layout (ties to the lowest index), extending ``start``."""
     A = model.matrix() if A is None else A
     At = A.T.tocsr()
@@ -34,7 +38,7 @@ def greedy(model: CoverModel, M: int, *, A: sp.csr_matrix | None = None, start=(
         blocked[c] = True
         blocked[B.indices[B.indptr[c] : B.indptr[c + 1]]] = True
     while len(chosen) < min(M, model.n_cols):
-        gain = At @ (model.weight * (views == 0))
+        gain = At @ (model.weight * (views < q))
         gain[blocked] = -1.0
         c = int(np.argmax(gain))
         if gain[c] < 0:
@@ -46,10 +50,13 @@ def greedy(model: CoverModel, M: int, *, A: sp.csr_matrix | None = None, start=(
     return np.array(chosen, dtype=np.int64)
 
 
-def swap_search(model: CoverModel, chosen, *, A: sp.csr_matrix | None = None, max_rounds: int = 10_000) -> np.ndarray:
-    """Best-improvement 1-swap local search from ``chosen``; stops at a 1-swap local optimum.
+def swap_search(model: CoverModel, chosen, *, A: sp.csr_matrix | None = None, max_rounds: int = 10_000,
+                q: int = 1) -> np.ndarray:
+    """Best-improvement 1-swap local search from ``chosen`` on Σ w·[views ≥ q]; stops at a 1-swap
+    local optimum.
 
-    For chosen o and unchosen i: Δ(o, i) = gain(i) − loss(o) + Σ_{rows seen by both, views = 1} w,
+    For chosen o and unchosen i: Δ(o, i) = gain(i) − loss(o) + Σ_{rows seen by both, views = q} w
+    − Σ_{rows seen by both, views = q − 1} w (gain(i) counts rows at q − 1 views, loss(o) rows at q),
     all M × C values from one sparse product per round.
     """
     A = model.matrix() if A is None else A
@@ -61,10 +68,12 @@ def swap_search(model: CoverModel, chosen, *, A: sp.csr_matrix | None = None, ma
         if len(chosen) == 0:
             break
         views = np.asarray(A[:, chosen].sum(axis=1)).ravel()
-        gain = At @ (w * (views == 0))  # (C,)
-        single = w * (views == 1)
+        gain = At @ (w * (views == q - 1))  # (C,)
+        single = w * (views == q)
         loss = At[chosen] @ single  # (M,)
         overlap = (At[chosen].multiply(single[None, :]) @ A).toarray()  # (M, C)
+        if q > 1:  # a row at q − 1 views that o also sees drops to q − 2 when o goes: i no longer lifts it
+            overlap -= (At[chosen].multiply((w * (views == q - 1))[None, :]) @ A).toarray()
         delta = gain[None, :] - loss[:, None] + overlap
         delta[:, chosen] = -np.inf
         if len(model.conflicts):
@@ -82,7 +91,7 @@ def swap_search(model: CoverModel, chosen, *, A: sp.csr_matrix | None = None, ma
     return np.sort(chosen)
 
 
-def greedy_swap(model: CoverModel, M: int) -> np.ndarray:
+def greedy_swap(model: CoverModel, M: int, q: int = 1) -> np.ndarray:
     """Greedy, then swap local search: a strong start for the MILP and the ``greedy`` method."""
     A = model.matrix()
-    return swap_search(model, greedy(model, M, A=A), A=A)
+    return swap_search(model, greedy(model, M, A=A, q=q), A=A, q=q)
