@@ -74,7 +74,7 @@ def cmd_front(args) -> int:
             ax.plot([p.M], [100 * p.target], "*", ms=12, color="C3" if p.certified else "C7")
             ax.axhline(100 * p.target, color="C3", lw=0.5, alpha=0.4)
         if pts:
-            ax.plot([], [], "*", color="C3", ms=12, label="fewest markers for a target (certified)")
+            ax.plot([], [], "*", color="C3", ms=12, label="fewest markers for a target (red: certified, grey: not)")
         ax.set_xlabel("number of markers M")
         ax.set_ylabel(f"poses seeing ≥ {q} marker{'s' * (q > 1)} [%]")
         ax.set_title(f"{sc.name}: coverage vs number of markers (Pareto front)")

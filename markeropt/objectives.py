@@ -58,10 +58,11 @@ def _check(min_views, objective, redundancy_weight, target_coverage, M):
             raise SolverError(f"target_coverage finds the fewest markers; objective={objective!r} does not apply", key="objective")
 
 
-def _infeasible(sc, M, message, t0, objective, info) -> Placement:
+def _infeasible(sc, M, message, t0, objective, info, status="infeasible", bound=None) -> Placement:
+    """A result without a layout: none exists (``infeasible``), or a limit came before the first one."""
     total = float(sc.poses.weight.sum())
-    return Placement(markers=(), coverage=0.0, covered_weight=0.0, total_weight=total, bound=None, gap=None,
-                     status="infeasible", method="milp", runtime_s=time.perf_counter() - t0, scenario=sc.name, M=M or 0,
+    return Placement(markers=(), coverage=0.0, covered_weight=0.0, total_weight=total, bound=bound, gap=None,
+                     status=status, method="milp", runtime_s=time.perf_counter() - t0, scenario=sc.name, M=M or 0,
                      message=message, info=info, objective=objective)
 
 
@@ -166,12 +167,12 @@ def solve_objective(sc, M, *, min_views=1, objective="coverage", redundancy_weig
     if out.status == "infeasible":
         return _infeasible(sc, M, f"no layout of {M} markers meets the constraints ({'; '.join(f.label for f in floors)}): "
                                   f"{out.message}", t0, name, info)
+    norm = model.total_weight * (1.0 + lam if objective == "weighted" else 1.0)
     cols = out.columns if len(out.columns) else (start if start is not None else np.zeros(0, dtype=np.int64))
     if not len(cols):
-        return _no_layout(sc, M, out, t0, name, info)
+        return _no_layout(sc, M, out, t0, name, info, min(1.0, out.bound / norm))
     markers = layout_markers(sc, cand, model, cols, M)
     ev, W, value, total = _evaluate(sc, markers, q, objective, lam)
-    norm = total * (1.0 + lam if objective == "weighted" else 1.0)
     if value < (out.objective if len(out.columns) else 0.0) - 1e-6 * max(1.0, total):
         raise RuntimeError(f"internal error: the model counts {out.objective}, the evaluation {value}")
     coverage = value / norm
@@ -185,13 +186,10 @@ def solve_objective(sc, M, *, min_views=1, objective="coverage", redundancy_weig
                      nodes=out.nodes, info=info, objective=name)
 
 
-def _no_layout(sc, M, out, t0, name, info) -> Placement:
-    """A limit stopped HiGHS before any layout meeting the constraints was found: bound only."""
-    total = float(sc.poses.weight.sum())
-    return Placement(markers=(), coverage=0.0, covered_weight=0.0, total_weight=total, bound=None, gap=None,
-                     status=out.status, method="milp", runtime_s=time.perf_counter() - t0, scenario=sc.name, M=M or 0,
-                     message=f"no layout meeting the constraints found before the limit ({out.message})", info=info,
-                     objective=name)
+def _no_layout(sc, M, out, t0, name, info, bound) -> Placement:
+    """A limit stopped HiGHS before any layout meeting the constraints was found: its bound only."""
+    return _infeasible(sc, M, f"no layout meeting the constraints found before the limit ({out.message})", t0, name,
+                       info, status=out.status, bound=bound)
 
 
 def _check_zones(sc, ev, status):
@@ -268,10 +266,10 @@ def _min_markers(sc, cand, model, q, target, t0, remaining, threads, progress, h
         return _infeasible(sc, None, f"no layout reaches {100 * target:g} % (≥ {q} views) with the constraints, even with "
                                      f"every candidate allowed by the min separation: {out.message}", t0, name, info)
     cols = out.columns if len(out.columns) else start
-    if cols is None or not len(cols):
-        return _no_layout(sc, None, out, t0, name, info)
-    n = len(cols)
     lower = float(out.bound) if len(out.columns) else float(max(1, np.ceil(out.bound - 1e-6)) if np.isfinite(out.bound) else 1)
+    if cols is None or not len(cols):
+        return _no_layout(sc, None, out, t0, name, info, lower)
+    n = len(cols)
     status = out.status if len(out.columns) else ("time_limit" if out.status == "optimal" else out.status)
     markers = layout_markers(sc, cand, model, cols, n)
     ev, W, value, total = _evaluate(sc, markers, q, "coverage", 0.0)

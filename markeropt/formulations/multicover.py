@@ -34,7 +34,7 @@ import scipy.sparse as sp
 from ..candidates import Candidates
 from .cover import CoverModel, new_highs, reduce_cover
 
-__all__ = ["Floor", "multicover_model", "floor_weights", "build_multicover_highs", "views_per_row"]
+__all__ = ["Floor", "multicover_model", "floor_weights", "build_multicover_highs", "views_per_row", "start_values"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -76,7 +76,7 @@ def build_multicover_highs(model: CoverModel, *, objective: dict[int, float] | N
     import highspy
 
     A = model.matrix().tocsr()
-    C, R = model.n_cols, model.n_rows
+    C = model.n_cols
     size = np.diff(A.indptr)
     levels = sorted(set(objective or {}) | {f.q for f in floors})
     ys, n = {}, C
