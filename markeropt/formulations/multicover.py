@@ -5,6 +5,14 @@ indicator family y^q per view level q in use:
 
     y^1_r ≤ Σ_{c ∈ S_r} x_c,       y^1_r ∈ [0, 1]      (eq. 12; continuous is exact, see below)
     q·y^q_r ≤ Σ_{c ∈ S_r} x_c,     y^q_r ∈ {0, 1}      (q ≥ 2: row r sees at least q markers)
+
+With several levels l_1 < l_2 < ... in use, their cover rows are chained into one per row,
+
+    Σ_i (l_i − l_{i−1})·y^{l_i}_r ≤ Σ_{c ∈ S_r} x_c,    y^{l_i}_r ≤ y^{l_{i−1}}_r    (l_0 = 0),
+
+exact at integral x (the y's of a row are then 1 up to the largest l_i ≤ Σ x, and the binary
+y^{l_i} = 1 forces every lower one to 1, so Σ x ≥ l_i), half the non-zeros of separate rows, and
+tighter: with one marker in view, y^1 + y^2 ≤ 1 where separate rows allow y^1 = 1, y^2 = ½.
     Σ_r v_r y^q_r ≥ b               for every floor (q, v, b)   (target coverage, must-cover zones)
     Σ_c x_c ≤ M                     (when M is given)
     x_a + x_b ≤ 1                   for conflicting a, b (min separation)
@@ -95,12 +103,38 @@ def build_multicover_highs(model: CoverModel, *, objective: dict[int, float] | N
             cost[y0 : y0 + len(rows)] = objective.get(q, 0.0) * model.weight[rows]
         integer[y0 : y0 + len(rows)] = q >= 2
     blocks, lo, hi = [], [], []
-    for q, (y0, rows) in ys.items():  # q·y^q_r − Σ_{S_r} x ≤ 0
-        k = len(rows)
-        blocks.append(sp.hstack([-A[rows], sp.csr_matrix((k, y0 - C)), q * sp.eye(k, format="csr"),
-                                 sp.csr_matrix((k, n - y0 - k))], format="csr"))
-        lo.append(np.full(k, -inf))
-        hi.append(np.zeros(k))
+    if levels:
+        # one cover row per row r: Σ_i (l_i − l_{i−1})·y^{l_i}_r − Σ_{S_r} x ≤ 0, and y^{l_i} ≤ y^{l_{i−1}}
+        base = ys[levels[0]][1]
+        at = np.full(model.n_rows, -1)
+        at[base] = np.arange(len(base))
+        r_idx, c_idx, val = [], [], []
+        chain_r, chain_c, chain_v, n_chain = [], [], [], 0
+        prev = 0
+        for i, q in enumerate(levels):
+            y0, rows = ys[q]
+            r_idx.append(at[rows])
+            c_idx.append(y0 + np.arange(len(rows)))
+            val.append(np.full(len(rows), float(q - prev)))
+            if i:
+                p0, prows = ys[levels[i - 1]]
+                where = np.full(model.n_rows, -1)
+                where[prows] = np.arange(len(prows))
+                k = np.arange(len(rows))
+                chain_r += [n_chain + k, n_chain + k]
+                chain_c += [y0 + k, p0 + where[rows]]
+                chain_v += [np.ones(len(rows)), -np.ones(len(rows))]
+                n_chain += len(rows)
+            prev = q
+        Y = sp.csr_matrix((np.concatenate(val), (np.concatenate(r_idx), np.concatenate(c_idx))), shape=(len(base), n))
+        blocks.append(Y - sp.hstack([A[base], sp.csr_matrix((len(base), n - C))], format="csr"))
+        lo.append(np.full(len(base), -inf))
+        hi.append(np.zeros(len(base)))
+        if n_chain:
+            blocks.append(sp.csr_matrix((np.concatenate(chain_v), (np.concatenate(chain_r), np.concatenate(chain_c))),
+                                        shape=(n_chain, n)))
+            lo.append(np.full(n_chain, -inf))
+            hi.append(np.zeros(n_chain))
     if M is not None:
         blocks.append(sp.csr_matrix((np.ones(C), (np.zeros(C, int), np.arange(C))), shape=(1, n)))
         lo.append([-inf])

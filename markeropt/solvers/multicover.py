@@ -40,8 +40,10 @@ def solve_multicover_highs(
     t0 = time.perf_counter()
     h, layout = build_multicover_highs(model, objective=objective, M=M, floors=floors)
     count = objective is None
+    # HiGHS's interior point for the MIP's LPs: on room 1 its dual simplex had not solved the root LP
+    # of the weighted model (17,490 rows) after 40 s; the IPM solved it in 18 s (docs/objectives.md)
     configure_highs(h, time_limit=time_limit, threads=threads, mip_rel_gap=0.0 if count else mip_rel_gap,
-                    mip_abs_gap=1.0 - 1e-6 if count else 1e-9, options=options)
+                    mip_abs_gap=1.0 - 1e-6 if count else 1e-9, options={"mip_lp_solver": "ipm", **(options or {})})
     if start is not None and len(start):
         h.setSolution(highs_solution(start_values(model, layout, start)))
     out = run_highs(h, layout["x"], model.n_cols, mip_rel_gap=mip_rel_gap, progress=progress, t0=t0)
