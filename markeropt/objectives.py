@@ -78,11 +78,12 @@ def _floors(sc, model, target=None, q=1):
     return tuple(floors)
 
 
-def _unreachable(model, floors) -> str | None:
-    """A floor that no layout can meet even with every candidate (rows seeing < q columns never count)."""
+def _unreachable(model, floors, M=None) -> str | None:
+    """A floor that no layout can meet even with every candidate (rows seeing < q columns never count,
+    and none does with M < q markers)."""
     size = np.diff(model.matrix().tocsr().indptr)
     for f in floors:
-        best = float(f.weight[size >= f.q].sum())
+        best = float(f.weight[size >= f.q].sum()) if M is None or f.q <= M else 0.0
         if best < f.required:
             return f"{f.label} is out of reach: with a marker at every candidate it would be {best:g} < {f.required:g}"
     return None
@@ -141,7 +142,7 @@ def solve_objective(sc, M, *, min_views=1, objective="coverage", redundancy_weig
     info = {"objective": describe, "min_views": q, "model": dict(model.stats), "tolerance": mip_rel_gap,
             "candidates": {"kind": cand.kind, "count": len(cand), "conflicts": len(cand.conflicts)}}
     floors = _floors(sc, model)
-    why = _unreachable(model, floors)
+    why = _unreachable(model, floors, M)
     if why:
         return _infeasible(sc, M, why, t0, name, info)
     start = _start(model, M, q, {q: 1.0} if objective != "weighted" else {1: 1.0, q: lam}, floors)

@@ -315,3 +315,11 @@ def test_swap_search_ends_at_a_one_swap_optimum_of_q_coverage(sc, q):
             if any(tuple(sorted((i, c))) in conflicts for c in S[:-1]):
                 continue
             assert W(S) <= here + 1e-9  # no single swap improves: the Δ formula counts every case
+
+
+def test_fewer_markers_than_views_is_proven_zero_at_once(sc):
+    res = mo.solve_placement(sc, 2, min_views=3)
+    assert res.status == "optimal" and res.coverage == 0.0 and res.bound == 0.0
+    zoned = _room(zone=[{"kind": "must_cover", "points": CORNER, "min_coverage": 0.5, "min_views": 3}])
+    res = mo.solve_placement(zoned, 2)
+    assert res.status == "infeasible" and "out of reach" in res.message

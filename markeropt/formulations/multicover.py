@@ -27,9 +27,9 @@ than q markers: y^q must be declared binary.
 
 Exact reductions (:func:`multicover_model`): identical rows merge (their indicators are equal at
 every x; floor weights add up like the objective's); rows seeing fewer than q columns get no y^q
-(they can never see q markers); columns seen by nobody go. Column dominance (drop c when another
-conflict-free column d sees a superset of its rows) is kept only when every level in use is q = 1:
-replacing c by d can then only add covered rows. For q ≥ 2 it is not valid — an optimum may need
+(they can never see q markers), and with M < q no row does; columns seen by nobody go. Column
+dominance (drop c when another conflict-free column d sees a superset of its rows) is kept only when
+every level in use is q = 1: replacing c by d can then only add covered rows. For q ≥ 2 it is not valid — an optimum may need
 both c and d on the same rows (two views), and d cannot stand in for c when d is already chosen.
 """
 from __future__ import annotations
@@ -89,7 +89,8 @@ def build_multicover_highs(model: CoverModel, *, objective: dict[int, float] | N
     levels = sorted(set(objective or {}) | {f.q for f in floors})
     ys, n = {}, C
     for q in levels:
-        rows = np.flatnonzero(size >= q)
+        # a row seeing fewer than q candidates, or any row when fewer than q markers are allowed, never counts
+        rows = np.flatnonzero(size >= q) if M is None or q <= M else np.zeros(0, dtype=np.int64)
         ys[q] = (n, rows)
         n += len(rows)
     inf = highspy.kHighsInf
