@@ -149,10 +149,10 @@ def cmd_solve(args) -> int:
         from .plotting import plot_slot_values, save_figure
 
         model = reduce_cover(slot_candidates(sc))
-        v = slot_values(model, args.M)
+        v = slot_values(model, max(1, res.M))
         per_slot = np.full(len(sc.slots), np.nan)
         per_slot[model.columns] = v.value
-        save_figure(plot_slot_values(sc, per_slot, res.markers, title=f"{sc.name}, M = {args.M}: LP value of each slot "
+        save_figure(plot_slot_values(sc, per_slot, res.markers, title=f"{sc.name}, M = {res.M}: LP value of each slot "
                                      f"(LP bound {100 * v.lp_bound / model.total_weight:.2f} %)"), value_path)
     print(res)
     if res.objective != "coverage":

@@ -74,8 +74,8 @@ def pareto_front(sc, Ms=(), targets=(), *, min_views: int = 1, time_limit=None, 
     points = []
     for M, r in curve.items():
         below = curve.get(M - 1)
-        if M == 1:
-            on = r.coverage > 0
+        if M == 1:  # against no marker at all, which covers nothing
+            on = True if r.coverage > 0 else (False if r.bound is not None and r.bound <= 1e-12 else None)
         elif below is not None and below.bound is not None and below.bound < r.coverage - 1e-12:
             on = True  # M − 1 markers provably cannot reach this coverage
         elif below is not None and r.bound is not None and r.bound <= below.coverage + 1e-12:

@@ -243,7 +243,9 @@ def test_cli_min_views_and_evaluate(room_file, tmp_path, capsys, brute, sc):
 
 
 def test_cli_target_and_front(room_file, tmp_path, capsys):
-    assert main(["-q", "solve", str(room_file), "--target", "0.8"]) == 0
+    png = tmp_path / "layout.png"
+    assert main(["-q", "solve", str(room_file), "--target", "0.8", "--plot", str(png)]) == 0
+    assert png.stat().st_size > 0
     text = capsys.readouterr().out
     assert "M = 3 markers (proven ≥ 3)" in text and "no layout of 2 markers reaches the target" in text
     js = tmp_path / "front.json"
