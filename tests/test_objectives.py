@@ -325,3 +325,21 @@ def test_fewer_markers_than_views_is_proven_zero_at_once(sc):
     zoned = _room(zone=[{"kind": "must_cover", "points": CORNER, "min_coverage": 0.5, "min_views": 3}])
     res = mo.solve_placement(zoned, 2)
     assert res.status == "infeasible" and "out of reach" in res.message
+
+
+def test_pose_file_rows_in_never_fly_zones_are_dropped_and_evaluate_reports_zones(tmp_path, capsys):
+    (tmp_path / "poses.csv").write_text("x,y,yaw_deg,weight\n1,1,0,1\n5,1,90,2\n5,3,180,1\n")
+    d = {**ROOM, "boundary": [{"points": [[0, 0], [6, 0], [6, 4], [0, 4]]}], "poses": {"file": "poses.csv"},
+         "zone": [{"kind": "never_fly", "points": [[0, 0], [2, 0], [2, 2], [0, 2]]},
+                  {"kind": "must_cover", "points": [[4, 0], [6, 0], [6, 4], [4, 4]], "min_coverage": 0.6}]}
+    path = tmp_path / "room.toml"
+    save_scenario(scenario_from_dict(d, tmp_path / "x.toml"), path)
+    sc = mo.load_scenario(path)
+    assert sc.poses.xy.tolist() == [[5.0, 1.0], [5.0, 3.0]] and sc.poses.weight.tolist() == [2.0, 1.0]
+    res = mo.solve_placement(sc, 1)
+    assert res.status == "optimal" and res.info["zones"][0]["satisfied"]
+    lay = tmp_path / "lay.json"
+    lay.write_text(res.to_json())
+    capsys.readouterr()
+    assert main(["-q", "evaluate", str(path), str(lay)]) == 0
+    assert "must-cover zone[1] (zone 2)" in capsys.readouterr().out
