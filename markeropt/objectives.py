@@ -126,11 +126,16 @@ def solve_objective(sc, M, *, min_views=1, objective="coverage", redundancy_weig
     deadline = None if time_limit is None else t0 + time_limit
     q, lam = int(min_views), float(redundancy_weight)
 
-    def remaining():
-        return None if deadline is None else max(0.05, deadline - time.perf_counter())
+    def remaining(share=1.0):
+        return None if deadline is None else max(0.05, share * (deadline - time.perf_counter()))
 
-    cand = slot_candidates(sc) if candidates == "slots" else exact_candidates(sc)
     levels = {q} | ({1} if objective != "coverage" else set()) | {r.min_views for r in must_cover_requirements(sc)}
+    if candidates == "exact" and max(levels) > 1:
+        # the arrangement keeps one point per maximal cell, by domination (docs/exact.md): a pose that
+        # needs two markers may need two in one cell, or a dominated one beside a maximal one
+        raise SolverError("candidates='exact' is exact for coverage by one marker only; with min_views ≥ 2 "
+                          "(or a must-cover zone's min_views ≥ 2) use the slots", key="candidates")
+    cand = slot_candidates(sc) if candidates == "slots" else exact_candidates(sc)
     model = multicover_model(cand, levels)
     if target_coverage is not None:
         return _min_markers(sc, cand, model, q, float(target_coverage), t0, remaining, threads, progress, highs_options)
@@ -206,11 +211,11 @@ def _stage_one(sc, cand, model, M, floors, start, remaining, threads, progress, 
     branch-and-Benders-cut of the base problem does it; with floors, HiGHS on this model."""
     total = model.total_weight
     if not floors and solver == "branch-and-cut":
-        r = _solve_milp(sc, M, time_limit=remaining(), threads=threads, progress=progress, mip_rel_gap=mip_rel_gap,
+        r = _solve_milp(sc, M, time_limit=remaining(0.5), threads=threads, progress=progress, mip_rel_gap=mip_rel_gap,
                         candidates=candidates)
         return ({"coverage": r.coverage, "covered_weight": r.covered_weight, "bound": r.bound, "status": r.status,
                  "message": r.message}, _columns_of(sc, cand, model, r.markers))
-    out = solve_multicover_highs(model, objective={1: 1.0}, M=M, floors=floors, start=start, time_limit=remaining(),
+    out = solve_multicover_highs(model, objective={1: 1.0}, M=M, floors=floors, start=start, time_limit=remaining(0.5),
                                  threads=threads, mip_rel_gap=mip_rel_gap, progress=progress, options=highs_options)
     if out.status == "infeasible" or not len(out.columns):
         status = "infeasible" if out.status == "infeasible" else out.status

@@ -343,3 +343,10 @@ def test_pose_file_rows_in_never_fly_zones_are_dropped_and_evaluate_reports_zone
     capsys.readouterr()
     assert main(["-q", "evaluate", str(path), str(lay)]) == 0
     assert "must-cover zone[1] (zone 2)" in capsys.readouterr().out
+
+
+def test_exact_candidates_are_refused_for_two_views(sc):
+    with pytest.raises(mo.SolverError, match="candidates='exact' is exact for coverage by one marker only"):
+        mo.solve_placement(sc, 3, min_views=2, candidates="exact")
+    res = mo.solve_placement(sc, target_coverage=0.8, candidates="exact")  # q = 1: the arrangement is exact
+    assert res.status == "optimal" and res.info["candidates"]["kind"] == "exact" and res.M <= 3
