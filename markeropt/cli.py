@@ -107,13 +107,16 @@ def cmd_solve(args) -> int:
     json_path = _out_path(args.json, "--json")
     plot_path = _out_path(args.plot, "--plot")
     value_path = _out_path(args.plot_value, "--plot-value")
+    if args.M is None and args.budget is None:
+        raise MarkeroptError("give the number of markers -M N, or a budget --budget B", key="-M")
     sc = load_scenario(args.scenario)
     args._total_weight = sc.poses.total_weight
+    ask = f"M = {args.M}" if args.budget is None else f"budget {args.budget:g}" + (f", at most {args.M} markers" if args.M else "")
     if not args.quiet:
-        print(f"markeropt: {args.method} on {sc.name}: {len(sc.poses)} poses, {len(sc.slots)} slots, M = {args.M}", file=sys.stderr)
-    extra = {"solver": args.solver} if args.method == "milp" else {}
+        print(f"markeropt: {args.method} on {sc.name}: {len(sc.poses)} poses, {len(sc.slots)} slots, {ask}", file=sys.stderr)
+    extra = {"solver": args.solver} if args.method == "milp" and args.budget is None else {}
     res = solve_placement(
-        sc, args.M, method=args.method, time_limit=args.time_limit, threads=args.threads, seed=args.seed,
+        sc, args.M, budget=args.budget, method=args.method, time_limit=args.time_limit, threads=args.threads, seed=args.seed,
         progress=_progress_printer(args) if args.method == "milp" else None, **extra,
     )
     if json_path:
@@ -121,7 +124,9 @@ def cmd_solve(args) -> int:
     if plot_path:
         from .plotting import plot_layout, save_figure
 
-        save_figure(plot_layout(sc, res.markers, title=f"{sc.name}, M = {args.M} ({res.method}, {res.status})"), plot_path)
+        save_figure(plot_layout(sc, res.markers, title=f"{sc.name}, {ask} ({res.method}, {res.status})"), plot_path)
+    if value_path and args.budget is not None:
+        raise MarkeroptError("the LP slot values are for a fixed M, not a budget", key="--plot-value")
     if value_path:
         from .candidates import slot_candidates
         from .formulations.cover import reduce_cover
@@ -135,8 +140,11 @@ def cmd_solve(args) -> int:
         save_figure(plot_slot_values(sc, per_slot, res.markers, title=f"{sc.name}, M = {args.M}: LP value of each slot "
                                      f"(LP bound {100 * v.lp_bound / model.total_weight:.2f} %)"), value_path)
     print(res)
+    if args.budget is not None:
+        print(f"  spent {res.info['cost']:g} of the budget {args.budget:g}: " + ", ".join(f"{k} × {v}" for k, v in res.info["types"].items()))
     for i, m in enumerate(res.markers):
-        print(f"  marker {i:2d}: wall {m.wall:3d} {m.face:<5} offset {m.offset_m:6.3f} m  at ({m.x:.3f}, {m.y:.3f})  facing ({m.nx:+.2f}, {m.ny:+.2f})")
+        kind = f"  {m.type}" if m.type is not None else ""
+        print(f"  marker {i:2d}: wall {m.wall:3d} {m.face:<5} offset {m.offset_m:6.3f} m  at ({m.x:.3f}, {m.y:.3f})  facing ({m.nx:+.2f}, {m.ny:+.2f}){kind}")
     if res.status == "interrupted":
         return EXIT_INTERRUPTED
     return EXIT_OK
@@ -195,18 +203,32 @@ def cmd_curve(args) -> int:
 # -------------------------------------------------------------------------------------- evaluate
 def cmd_evaluate(args) -> int:
     from .coverage import evaluate_coverage
-    from .layout import read_layout, resolve_markers
+    from .layout import read_layout, resolve_markers, resolve_types
     from .scenario_file import load_scenario
 
     json_path = _out_path(args.json, "--json")
     sc = load_scenario(args.scenario)
     markers = read_layout(args.layout)
     resolve_markers(sc, markers, where=args.layout)  # errors name the layout file
+    resolve_types(sc, markers, where=args.layout)
+    if args.fine is not None and args.fine < 1:
+        raise MarkeroptError(f"must be a number of poses ≥ 1, not {args.fine}", key="--fine")
+    if not 0 < args.confidence < 1:
+        raise MarkeroptError(f"must be in (0, 1), not {args.confidence}", key="--confidence")
     ev = evaluate_coverage(sc, markers, detail=True)
     out = {"coverage": ev.coverage, "covered_weight": ev.covered_weight, "total_weight": ev.total_weight}
+    fine = None
+    if args.fine is not None:
+        from .fine_coverage import fine_coverage
+
+        fine = fine_coverage(sc, markers, args.fine, seed=args.seed, confidence=args.confidence)
+        out["fine"] = fine.to_dict()
     if json_path:
         _write_json(json_path, out)
     print(f"{sc.name}: {len(markers)} markers cover {100 * ev.coverage:.3f} % ({ev.covered_weight:g} of {ev.total_weight:g})")
+    if fine is not None:
+        print(f"  on {fine.n} random poses (seed {fine.seed}): {100 * fine.coverage:.3f} %, {100 * fine.confidence:g} % CI "
+              f"[{100 * fine.low:.3f}, {100 * fine.high:.3f}] %; grid − fine = {100 * (ev.coverage - fine.coverage):+.3f} points")
     return EXIT_OK
 
 
@@ -226,7 +248,9 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("solve", help="place M markers", description="Place M markers; MILP results carry HiGHS's proven bound.",
                        epilog="example: markeropt solve models/room1.toml -M 10 --json layout.json --plot layout.png")
     s.add_argument("scenario")
-    s.add_argument("-M", type=int, required=True, help="number of markers")
+    s.add_argument("-M", type=int, default=None, help="number of markers (with --budget: an optional cap)")
+    s.add_argument("--budget", type=float, default=None, metavar="B",
+                   help="choose marker types ([[marker_type]]) and positions with total cost ≤ B instead of a fixed M")
     s.add_argument("--method", default="milp", help="milp (exact, default), greedy, sa")
     s.add_argument("--time-limit", type=float, default=None, metavar="S", help="stop after S seconds with the best layout and its bound")
     s.add_argument("--threads", type=int, default=None, help="solver threads (HiGHS MIP)")
@@ -251,10 +275,14 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=cmd_curve)
 
     s = sub.add_parser("evaluate", help="coverage of a saved layout", description="Coverage of the markers in a layout JSON file.",
-                       epilog="example: markeropt evaluate models/room1.toml layout.json --json out.json")
+                       epilog="example: markeropt evaluate models/room1.toml layout.json --fine 100000 --json out.json")
     s.add_argument("scenario")
     s.add_argument("layout")
-    s.add_argument("--json", metavar="FILE", help='write {"coverage", "covered_weight", "total_weight"}')
+    s.add_argument("--json", metavar="FILE", help='write {"coverage", "covered_weight", "total_weight"[, "fine"]}')
+    s.add_argument("--fine", type=int, default=None, metavar="N",
+                   help="also evaluate on N fresh random poses and report that coverage with a confidence interval")
+    s.add_argument("--seed", type=int, default=0, help="seed of the --fine sample (default 0)")
+    s.add_argument("--confidence", type=float, default=0.95, help="level of the --fine interval (default 0.95)")
     s.set_defaults(func=cmd_evaluate)
 
     for name in COMMAND_MODULES:

@@ -12,7 +12,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .geometry import TOL
-from .layout import resolve_markers
+from .layout import resolve_markers, resolve_types
 
 if TYPE_CHECKING:
     from .scenario import Scenario
@@ -75,16 +75,20 @@ class CoverageResult:
 
 
 def marker_views(sc: "Scenario", markers: Iterable) -> np.ndarray:
-    """(K,) number of markers in ``markers`` that each pose sees."""
+    """(K,) number of markers in ``markers`` that each pose sees; a marker with a ``type`` is seen
+    with its type's range (:attr:`Scenario.type_scenarios`)."""
+    markers = list(markers)
     face, offset = resolve_markers(sc, markers)
-    iv = sc.visibility
-    views = np.zeros(iv.n_poses, dtype=np.int64)
-    order = np.argsort(iv.face, kind="stable")
-    bounds = np.searchsorted(iv.face[order], np.arange(iv.n_faces + 1))
-    for f, o in zip(face, offset):
-        idx = order[bounds[f] : bounds[f + 1]]
-        hit = (iv.lo[idx] <= o + TOL) & (iv.hi[idx] >= o - TOL)
-        views[np.unique(iv.pose[idx[hit]])] += 1
+    kind = resolve_types(sc, markers)
+    views = np.zeros(len(sc.poses), dtype=np.int64)
+    for t in np.unique(kind):
+        iv = sc.visibility if t < 0 else sc.type_scenarios[sc.marker_types[t].name].visibility
+        order = np.argsort(iv.face, kind="stable")
+        bounds = np.searchsorted(iv.face[order], np.arange(iv.n_faces + 1))
+        for f, o in zip(face[kind == t], offset[kind == t]):
+            idx = order[bounds[f] : bounds[f + 1]]
+            hit = (iv.lo[idx] <= o + TOL) & (iv.hi[idx] >= o - TOL)
+            views[np.unique(iv.pose[idx[hit]])] += 1
     return views
 
 

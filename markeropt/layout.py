@@ -13,7 +13,7 @@ from .errors import LayoutError
 if TYPE_CHECKING:
     from .scenario import Scenario
 
-__all__ = ["Marker", "marker_on_face", "resolve_markers", "read_layout"]
+__all__ = ["Marker", "marker_on_face", "resolve_markers", "resolve_types", "read_layout"]
 
 #: How far (metres) a marker given by x, y may sit from its wall, and how parallel its normal must be.
 SNAP_M = 1e-6
@@ -23,7 +23,8 @@ SNAP_M = 1e-6
 class Marker:
     """One marker: on wall ``wall`` (SPEC §2 numbering), face ``face``, ``offset_m`` from I_j.
 
-    ``x, y`` is its position X_i (eq. 3) and ``nx, ny`` the unit normal it faces.
+    ``x, y`` is its position X_i (eq. 3) and ``nx, ny`` the unit normal it faces. ``type`` names
+    its ``[[marker_type]]`` (its detection range), None for the camera's own range.
     """
 
     wall: int
@@ -33,17 +34,21 @@ class Marker:
     y: float
     nx: float
     ny: float
+    type: str | None = None
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        d = asdict(self)
+        if d["type"] is None:  # untyped layouts keep the keys of SPEC §5
+            del d["type"]
+        return d
 
 
-def marker_on_face(sc: "Scenario", f: int, offset: float) -> Marker:
-    """The marker at ``offset`` metres along face ``f`` of the scenario."""
+def marker_on_face(sc: "Scenario", f: int, offset: float, type: str | None = None) -> Marker:
+    """The marker at ``offset`` metres along face ``f`` of the scenario (of marker type ``type``)."""
     faces = sc.faces
     x, y = faces.point(f, offset)
     nx, ny = faces.normal[f]
-    return Marker(int(faces.wall[f]), faces.side[f], float(offset), float(x), float(y), float(nx), float(ny))
+    return Marker(int(faces.wall[f]), faces.side[f], float(offset), float(x), float(y), float(nx), float(ny), type)
 
 
 def _face_of(sc: "Scenario", m, i: int, where: str) -> tuple[int, float]:
@@ -98,6 +103,22 @@ def resolve_markers(sc: "Scenario", markers: Iterable, where: str | None = None)
         face.append(f)
         offset.append(off)
     return np.array(face, dtype=np.int64), np.array(offset, dtype=float)
+
+
+def resolve_types(sc: "Scenario", markers: Iterable, where: str | None = None) -> np.ndarray:
+    """(n,) index into ``sc.marker_types`` of each marker's ``type``; −1 for a marker without one
+    (seen with the camera's own range). An unknown type name raises :class:`LayoutError`."""
+    names = [t.name for t in sc.marker_types]
+    out = np.full(len(markers := list(markers)), -1, dtype=np.int64)
+    for i, m in enumerate(markers):
+        name = m.get("type") if isinstance(m, dict) else getattr(m, "type", None)
+        if name is None:
+            continue
+        if name not in names:
+            known = f"the scenario declares {', '.join(map(repr, names))}" if names else "the scenario declares no [[marker_type]]"
+            raise LayoutError(f"unknown marker type {name!r} ({known})", path=where, key=f"markers[{i}].type")
+        out[i] = names.index(name)
+    return out
 
 
 def read_layout(path) -> list[dict]:

@@ -151,8 +151,9 @@ METHODS: dict[str, Callable[..., Placement]] = {"milp": _solve_milp, "greedy": _
 
 def solve_placement(
     scenario: Scenario,
-    M: int,
+    M: int | None = None,
     *,
+    budget: float | None = None,
     method: str = "milp",
     time_limit: float | None = None,
     threads: int | None = None,
@@ -167,7 +168,11 @@ def solve_placement(
     scenario : Scenario
         From :func:`markeropt.load_scenario`.
     M : int
-        Number of markers, 1 ≤ M ≤ number of slots.
+        Number of markers, 1 ≤ M ≤ number of slots; with ``budget``, an optional cap on their count.
+    budget : float, optional
+        Choose marker types (the scenario's ``[[marker_type]]``, each with a range and a cost) and
+        positions together so that the costs add up to at most ``budget`` (docs/marker_types.md;
+        methods "milp" and "greedy"). Each marker of the result records its ``type``.
     method : {"milp", "sa", "greedy"}
         ``"milp"`` solves the covering MILP over the slots (or, with ``candidates="exact"``, over the
         maximal cells of the seen-interval arrangement) exactly, by branch-and-Benders-cut with every
@@ -201,6 +206,11 @@ def solve_placement(
     SolverError
         M out of range, unknown method, bad option value.
     """
+    if budget is not None:
+        from .budget import solve_budget  # typed markers under a budget
+
+        return solve_budget(scenario, budget, M=M, method=method, time_limit=time_limit, threads=threads, seed=seed,
+                            progress=progress, **options)
     M = _validate(scenario, M, method, time_limit, threads)
     known = {"mip_rel_gap", "solver", "n_groups", "highs_options", "formulation", "candidates",  # milp
              "strength", "symmetry",  # milp, formulation="literal"

@@ -20,6 +20,7 @@ from .geometry import TOL, signed_area
 
 __all__ = [
     "Camera",
+    "MarkerType",
     "MarkerSettings",
     "SightSettings",
     "PoseSettings",
@@ -62,6 +63,19 @@ class Camera:
     def focal_px(self) -> float:
         """Focal length in pixels, f = (width/2)/tan(FOV/2) (the paper's K·D, eq. 25)."""
         return (self.image_width_px / 2.0) / self.half_fov_tan
+
+
+@dataclass(frozen=True)
+class MarkerType:
+    """A kind of marker with its own detection range and price (``[[marker_type]]``, docs/marker_types.md).
+
+    The camera's range model (triangle or disc) stays; only its range becomes ``range_m`` for markers
+    of this type. ``cost`` is what one marker of the type spends of a ``budget``.
+    """
+
+    name: str
+    range_m: float
+    cost: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -223,6 +237,7 @@ class Scenario:
     thin_walls: tuple[ThinWall, ...] = ()
     interest: tuple[Interest, ...] = ()
     trajectories: tuple[Trajectory, ...] = ()
+    marker_types: tuple[MarkerType, ...] = ()
     #: The file this scenario was loaded from (error messages, relative paths); not part of equality.
     source: Path | None = field(default=None, compare=False, hash=False)
 
@@ -308,3 +323,20 @@ class Scenario:
         from .visibility import seen_intervals
 
         return seen_intervals(self)
+
+    @cached_property
+    def type_scenarios(self) -> dict[str, "Scenario"]:
+        """Per marker type name, this scenario seen through the type's range: the camera's ``range_m``
+        replaced, the same walls, faces, poses and slots (shared, not recomputed)."""
+        from dataclasses import replace
+
+        out = {}
+        for t in self.marker_types:
+            if t.range_m == self.camera.range_m:
+                out[t.name] = self
+                continue
+            sub = replace(self, camera=replace(self.camera, range_m=t.range_m), marker_types=())
+            for k in ("walls", "faces", "poses", "slots"):
+                vars(sub)[k] = getattr(self, k)  # what the range does not change is shared
+            out[t.name] = sub
+        return out

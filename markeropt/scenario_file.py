@@ -21,6 +21,7 @@ from .scenario import (
     Camera,
     Interest,
     MarkerSettings,
+    MarkerType,
     PoseSettings,
     Polygon,
     Scenario,
@@ -31,7 +32,10 @@ from .scenario import (
 
 __all__ = ["load_scenario", "save_scenario", "scenario_from_dict", "scenario_to_dict"]
 
-_TOP_KEYS = {"name", "description", "camera", "markers", "los", "poses", "boundary", "obstacle", "wall", "interest", "trajectory"}
+_TOP_KEYS = {"name", "description", "camera", "markers", "los", "poses", "boundary", "obstacle", "wall", "interest", "trajectory", "marker_type"}
+
+#: Ranges of the paper's marker kinds (ref. [6]); a ``[[marker_type]]`` with one of these names may omit range_m.
+BUILTIN_RANGES_M = {"aruco": 4.4, "whycon": 13.181}
 
 
 class _Table:
@@ -256,6 +260,8 @@ def scenario_from_dict(data: dict, path=None) -> Scenario:
         _inside_boundary(boundary, np.array(tr.waypoints), t, "trajectory")
         trajectories.append(tr)
 
+    marker_types = _marker_types(data, path)
+
     sc = Scenario(
         boundary=boundary,
         name=top.string("name", Path(path).stem if path else "scenario"),
@@ -268,10 +274,31 @@ def scenario_from_dict(data: dict, path=None) -> Scenario:
         thin_walls=tuple(thin),
         interest=tuple(interest),
         trajectories=tuple(trajectories),
+        marker_types=marker_types,
         source=Path(path) if path else None,
     )
     sc.poses  # noqa: B018 — generate now, so that "no pose left" or a bad pose file fails at load
     return sc
+
+
+def _marker_types(data, path) -> tuple[MarkerType, ...]:
+    """The ``[[marker_type]]`` tables: unique names, ranges > 0 (or "inf"), costs > 0."""
+    out, seen = [], {}
+    for t in _array_of_tables(data, "marker_type", path):
+        t.check_keys({"name", "range_m", "cost"})
+        if "name" not in t.data:
+            t.fail("name", "is required")
+        name = t.string("name", None).strip()
+        if not name:
+            t.fail("name", "must not be empty")
+        if name.lower() in seen:
+            t.fail("name", f"duplicate marker type {name!r} (also {seen[name.lower()]})")
+        seen[name.lower()] = t.prefix
+        if "range_m" not in t.data and name.lower() not in BUILTIN_RANGES_M:
+            t.fail("range_m", f"is required (only {', '.join(sorted(BUILTIN_RANGES_M))} have a default range)")
+        rng = t.number("range_m", BUILTIN_RANGES_M.get(name.lower()), positive=True, allow_inf=True)
+        out.append(MarkerType(name=name, range_m=rng, cost=t.number("cost", 1.0, positive=True)))
+    return tuple(out)
 
 
 def load_scenario(path) -> Scenario:
@@ -338,6 +365,8 @@ def scenario_to_dict(sc: Scenario, relative_to: Path | None = None) -> dict:
             {f.name: ([list(p) for p in getattr(tr, f.name)] if f.name == "waypoints" else getattr(tr, f.name)) for f in fields(Trajectory)}
             for tr in sc.trajectories
         ],
+        "marker_type": [{"name": t.name, "range_m": "inf" if math.isinf(t.range_m) else t.range_m, "cost": t.cost}
+                        for t in sc.marker_types],
     }
     return {k: v for k, v in out.items() if v != []}
 

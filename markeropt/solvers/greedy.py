@@ -12,7 +12,7 @@ import scipy.sparse as sp
 
 from ..formulations.cover import CoverModel
 
-__all__ = ["greedy", "swap_search", "greedy_swap"]
+__all__ = ["greedy", "swap_search", "greedy_swap", "budget_greedy"]
 
 
 def _conflict_matrix(model: CoverModel) -> sp.csr_matrix:
@@ -86,3 +86,34 @@ def greedy_swap(model: CoverModel, M: int) -> np.ndarray:
     """Greedy, then swap local search: a strong start for the MILP and the ``greedy`` method."""
     A = model.matrix()
     return swap_search(model, greedy(model, M, A=A), A=A)
+
+
+def budget_greedy(model: CoverModel, cost: np.ndarray, budget: float, M: int | None = None) -> np.ndarray:
+    """Cost-effective greedy under a budget: add the affordable, conflict-free column of largest
+    uncovered weight per unit cost until none gains; return it or the best single column, whichever
+    covers more (Khuller, Moss & Naor 1999: within (1 − 1/e)/2 of the optimum)."""
+    A = model.matrix()
+    At = A.T.tocsr()
+    B = _conflict_matrix(model)
+    cost = np.asarray(cost, dtype=float)
+    cap = model.n_cols if M is None else M
+    chosen, left = [], float(budget)
+    views = np.zeros(model.n_rows)
+    blocked = cost > left
+    while len(chosen) < cap:
+        gain = At @ (model.weight * (views == 0))
+        ratio = np.where(blocked | (cost > left) | (gain <= 0), -1.0, gain / cost)
+        c = int(np.argmax(ratio))
+        if ratio[c] < 0:
+            break
+        chosen.append(c)
+        left -= cost[c]
+        blocked[c] = True
+        blocked[B.indices[B.indptr[c] : B.indptr[c + 1]]] = True
+        views += A[:, c].toarray().ravel()
+    if model.n_cols:
+        single = np.where(cost <= budget, At @ model.weight, -1.0)
+        best = int(np.argmax(single))
+        if single[best] > (model.covered_weight(chosen) if chosen else 0.0):
+            return np.array([best], dtype=np.int64)
+    return np.array(sorted(chosen), dtype=np.int64)

@@ -58,6 +58,7 @@ def solve_cover_highs(
     mip_rel_gap: float = 1e-6,
     progress: Callable[[dict], None] | None = None,
     options: dict | None = None,
+    knapsack: tuple[np.ndarray, float] | None = None,
 ) -> HighsOutcome:
     """Solve max Σ w z s.t. the covering rows, with HiGHS; returns the incumbent and the proven bound.
 
@@ -70,11 +71,17 @@ def solve_cover_highs(
     progress : called with {"incumbent", "bound", "gap", "nodes", "time"} (covered weight) as HiGHS
         improves its solution or bound.
     options : further HiGHS options by name.
+    knapsack : (cost per model column, budget): adds the row Σ cost_c x_c ≤ budget
+        (:mod:`markeropt.formulations.budget`).
     """
     import highspy
 
     t0 = time.perf_counter()
     h, layout = build_highs(model, M, prefix=False)
+    if knapsack is not None:
+        cost, budget = knapsack
+        h.addRow(-highspy.kHighsInf, float(budget), model.n_cols, np.arange(layout["x"], layout["x"] + model.n_cols, dtype=np.int32),
+                 np.asarray(cost, dtype=float))
     h.setOptionValue("mip_rel_gap", float(mip_rel_gap))
     h.setOptionValue("mip_abs_gap", 1e-9)
     if time_limit is not None:

@@ -1,0 +1,101 @@
+"""Marker types under a budget: choose each marker's type and position together (docs/marker_types.md).
+
+    maximise  coverage = Σ_k w_k z_k / Σ_k w_k           (paper eq. 13)
+    over      markers on (slot, type) pairs, at most one per slot, the minimum separation apart on a
+              face whatever their types, Σ cost ≤ budget (and optionally at most M markers),
+              z_k = 1 when pose k sees a marker within that marker's type range (eqs. 4–12).
+
+Solved by HiGHS's MIP on the reduced model of :mod:`markeropt.formulations.budget`, started from the
+cost-effective greedy; the result carries HiGHS's proven bound like every other MILP solve.
+"""
+from __future__ import annotations
+
+import math
+import time
+import warnings
+
+import numpy as np
+
+from .coverage import evaluate_coverage
+from .errors import SolverError
+from .formulations.budget import reduce_budget
+from .marker_types import typed_candidates
+from .result import Placement
+from .scenario import Scenario
+from .solvers.greedy import budget_greedy
+from .solvers.highs import solve_cover_highs
+
+__all__ = ["solve_budget"]
+
+
+def _validate(sc, budget, M, method):
+    if not isinstance(sc, Scenario):
+        raise SolverError(f"`scenario` must be a Scenario (from load_scenario), not {type(sc).__name__}")
+    if isinstance(budget, bool) or not isinstance(budget, (int, float, np.integer, np.floating)) or not math.isfinite(budget) or budget <= 0:
+        raise SolverError(f"`budget` must be a finite number > 0, not {budget!r}", key="budget")
+    if not sc.marker_types:
+        raise SolverError("a budget needs marker types with costs: the scenario declares no [[marker_type]]",
+                          path=sc.source, key="budget")
+    if M is not None and (isinstance(M, bool) or not isinstance(M, (int, np.integer)) or M < 1):
+        raise SolverError(f"`M` (the cap on the number of markers) must be a whole number ≥ 1 or None, not {M!r}", key="M")
+    cheapest = min(sc.marker_types, key=lambda t: t.cost)
+    if budget < cheapest.cost:
+        raise SolverError(f"budget {budget:g} buys no marker: the cheapest type, {cheapest.name!r}, costs {cheapest.cost:g}",
+                          path=sc.source, key="budget")
+    if method not in ("milp", "greedy"):
+        raise SolverError(f"with a budget, `method` must be 'milp' or 'greedy', not {method!r}", key="method")
+
+
+def solve_budget(sc: Scenario, budget: float, *, M: int | None = None, method: str = "milp", time_limit=None,
+                 threads=None, progress=None, mip_rel_gap: float = 1e-6, highs_options: dict | None = None,
+                 **ignored) -> Placement:
+    """Best layout of typed markers costing at most ``budget`` (and at most ``M`` markers, if given).
+
+    Called by :func:`markeropt.solve_placement` with ``budget=...``. ``method="milp"`` proves its
+    bound (status "optimal" within ``mip_rel_gap``, or "time_limit"/"interrupted" with the bound);
+    ``"greedy"`` is the cost-effective greedy, status "heuristic". Each marker records its ``type``;
+    ``info`` holds ``budget``, ``cost`` (spent), ``max_markers`` and the count of each ``types``.
+    """
+    _validate(sc, budget, M, method)
+    for k in ignored:
+        if k not in ("seed",):
+            warnings.warn(f"solve_placement: option {k!r} is ignored with a budget", stacklevel=3)
+    t0 = time.perf_counter()
+    budget = float(budget)
+    cand = typed_candidates(sc)
+    model, cost = reduce_budget(cand, cand.cost, budget)
+    start = budget_greedy(model, cost, budget, M)
+    info = {"budget": budget, "max_markers": M, "model": dict(model.stats), "tolerance": mip_rel_gap,
+            "candidates": {"kind": cand.kind, "count": len(cand), "conflicts": len(cand.conflicts)},
+            "greedy_start": float(model.covered_weight(start) / model.total_weight) if len(start) else 0.0}
+    if method == "greedy":
+        cols, objective, bound, status, nodes, message = start, model.covered_weight(start), None, "heuristic", None, \
+            "cost-effective greedy under the budget"
+    elif model.n_cols == 0:  # no affordable marker is seen by any pose: nothing to decide
+        cols, objective, bound, status, nodes, message = start, 0.0, 0.0, "optimal", 0, "no affordable candidate is seen by any pose"
+    else:
+        if time_limit is not None:  # the time spent on visibility and reductions counts
+            time_limit = max(0.05, time_limit - (time.perf_counter() - t0))
+        out = solve_cover_highs(model, model.n_cols if M is None else int(M), start=start, time_limit=time_limit,
+                                threads=threads, mip_rel_gap=mip_rel_gap, progress=progress, options=highs_options,
+                                knapsack=(cost, budget))
+        cols, objective, bound, status, nodes, message = out.columns, out.objective, out.bound, out.status, out.nodes, out.message
+        if not len(cols):
+            cols, objective = start, model.covered_weight(start)
+    cols = np.asarray(cols, dtype=np.int64)
+    spent = float(cost[cols].sum())
+    if spent > budget * (1 + 1e-9) or (M is not None and len(cols) > M):
+        raise RuntimeError(f"internal error: the layout costs {spent} of {budget} with {len(cols)} markers (cap {M})")
+    markers = tuple(cand.marker(sc, int(c)) for c in model.columns[cols])
+    ev = evaluate_coverage(sc, markers, detail=True)
+    # The model and the independent, per-type evaluation must agree on the layout.
+    if abs(ev.covered_weight - objective) > 1e-6 * max(1.0, ev.total_weight):
+        raise RuntimeError(f"internal error: the model counts {objective} covered weight, evaluation {ev.covered_weight}")
+    info.update(cost=spent, types={t.name: sum(m.type == t.name for m in markers) for t in sc.marker_types})
+    return Placement(
+        markers=markers, coverage=ev.coverage, covered_weight=ev.covered_weight, total_weight=ev.total_weight,
+        bound=None if bound is None else min(1.0, bound / model.total_weight),
+        gap=None if bound is None else max(0.0, (bound - objective) / max(objective, 1e-12)),
+        status=status, method=method, runtime_s=time.perf_counter() - t0, scenario=sc.name, M=len(markers),
+        message=message, nodes=nodes, info=info,
+    )
