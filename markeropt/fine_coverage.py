@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING, Iterable
 import numpy as np
 
 from .coverage import evaluate_coverage
+from .errors import MarkeroptError
 from .geometry import points_in_polygon
 from .layout import resolve_markers, resolve_types
 from .poses import Poses, _random_poses
@@ -100,12 +101,8 @@ def fine_coverage(sc: "Scenario", markers: Iterable, n: int = 100_000, *, seed: 
     type's range). Memory is bounded by chunking the poses; cost O(n · markers · walls).
     """
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
-        from .errors import MarkeroptError
-
         raise MarkeroptError(f"the number of fine poses must be a whole number ≥ 1, not {n!r}", key="n")
     if not 0 < confidence < 1:
-        from .errors import MarkeroptError
-
         raise MarkeroptError(f"the confidence level must be in (0, 1), not {confidence!r}", key="confidence")
     markers = list(markers)
     face, offset = resolve_markers(sc, markers)

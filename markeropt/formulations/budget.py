@@ -66,20 +66,27 @@ def reduce_budget(cand: Candidates, cost: np.ndarray, budget: float, *, dominanc
 
     1. rows as :func:`~markeropt.formulations.cover.reduce_cover` makes them (poses that see nothing
        dropped, identical rows merged), without its cost-blind column dominance;
-    2. columns whose cost exceeds the budget, and dominated columns (:func:`budget_dominated`), go;
-       rows are merged again, and rows left with no column dropped.
+    2. columns whose cost exceeds the budget go, then dominated columns (:func:`budget_dominated`),
+       repeated until none is (each round is exact for what the previous one left); rows are merged
+       again, and rows left with no column dropped.
     """
     cost = np.asarray(cost, dtype=float)
     base = reduce_cover(cand, dominance=False)
     A = base.matrix()
-    drop = cost > budget
-    if dominance:
-        drop |= budget_dominated(A, cost, base.conflicts)
-    columns = np.flatnonzero(~drop)
-    remap = np.full(A.shape[1], -1, dtype=np.int64)
-    remap[columns] = np.arange(len(columns))
-    conflicts = remap[base.conflicts]
-    conflicts = conflicts[(conflicts >= 0).all(axis=1)].reshape(-1, 2)
+    columns = np.flatnonzero(cost <= budget)
+    conflicts = base.conflicts
+    while True:  # dropping columns frees their neighbours, which may let more columns be dominated
+        remap = np.full(A.shape[1], -1, dtype=np.int64)
+        remap[columns] = np.arange(len(columns))
+        sub = remap[conflicts]
+        sub = sub[(sub >= 0).all(axis=1)].reshape(-1, 2)
+        if not dominance:
+            break
+        gone = budget_dominated(A[:, columns], cost[columns], sub)
+        if not gone.any():
+            break
+        columns = columns[~gone]
+    conflicts = sub
     A = A[:, columns]
     nz = A.getnnz(axis=1) > 0  # rows seeing only dropped columns: too dear to ever count
     A2, w2, group2 = _aggregate_rows(A[nz], base.weight[nz])
