@@ -5,8 +5,10 @@
               face whatever their types, Σ cost ≤ budget (and optionally at most M markers),
               z_k = 1 when pose k sees a marker within that marker's type range (eqs. 4–12).
 
-Solved by HiGHS's MIP on the reduced model of :mod:`markeropt.formulations.budget`, started from the
-cost-effective greedy; the result carries HiGHS's proven bound like every other MILP solve.
+Solved exactly on the reduced model of :mod:`markeropt.formulations.budget`, started from the
+cost-effective greedy, by the branch-and-Benders-cut of :mod:`markeropt.solvers.benders` with the budget
+row in its master (default) or by HiGHS's MIP (``solver="highs"``); the result carries the proven
+bound like every other MILP solve.
 """
 from __future__ import annotations
 
@@ -22,7 +24,8 @@ from .formulations.budget import reduce_budget
 from .marker_types import typed_candidates
 from .result import Placement
 from .scenario import Scenario
-from .solvers.greedy import budget_greedy
+from .solvers.benders import branch_and_cut
+from .solvers.greedy import budget_greedy, budget_rounding
 from .solvers.highs import solve_cover_highs
 
 __all__ = ["solve_budget"]
@@ -47,16 +50,19 @@ def _validate(sc, budget, M, method):
 
 
 def solve_budget(sc: Scenario, budget: float, *, M: int | None = None, method: str = "milp", time_limit=None,
-                 threads=None, progress=None, mip_rel_gap: float = 1e-6, highs_options: dict | None = None,
-                 **ignored) -> Placement:
+                 threads=None, progress=None, mip_rel_gap: float = 1e-6, solver: str = "branch-and-cut",
+                 highs_options: dict | None = None, n_groups: int = 512, **ignored) -> Placement:
     """Best layout of typed markers costing at most ``budget`` (and at most ``M`` markers, if given).
 
     Called by :func:`markeropt.solve_placement` with ``budget=...``. ``method="milp"`` proves its
     bound (status "optimal" within ``mip_rel_gap``, or "time_limit"/"interrupted" with the bound);
-    ``"greedy"`` is the cost-effective greedy, status "heuristic". Each marker records its ``type``;
+    ``"greedy"`` is the cost-effective greedy, status "heuristic". ``solver``: "branch-and-cut"
+    (default) or "highs", as for a fixed M. Each marker records its ``type``;
     ``info`` holds ``budget``, ``cost`` (spent), ``max_markers`` and the count of each ``types``.
     """
     _validate(sc, budget, M, method)
+    if solver not in ("branch-and-cut", "highs"):
+        raise SolverError(f"`solver` must be 'branch-and-cut' or 'highs', not {solver!r}", key="solver")
     for k in ignored:
         if k not in ("seed",):
             warnings.warn(f"solve_placement: option {k!r} is ignored with a budget", stacklevel=3)
@@ -65,7 +71,7 @@ def solve_budget(sc: Scenario, budget: float, *, M: int | None = None, method: s
     cand = typed_candidates(sc)
     model, cost = reduce_budget(cand, cand.cost, budget)
     start = budget_greedy(model, cost, budget, M)
-    info = {"budget": budget, "max_markers": M, "model": dict(model.stats), "tolerance": mip_rel_gap,
+    info = {"budget": budget, "max_markers": M, "model": dict(model.stats), "tolerance": mip_rel_gap, "solver": solver,
             "candidates": {"kind": cand.kind, "count": len(cand), "conflicts": len(cand.conflicts)},
             "greedy_start": float(model.covered_weight(start) / model.total_weight) if len(start) else 0.0}
     if method == "greedy":
@@ -76,12 +82,20 @@ def solve_budget(sc: Scenario, budget: float, *, M: int | None = None, method: s
     else:
         if time_limit is not None:  # the time spent on visibility and reductions counts
             time_limit = max(0.05, time_limit - (time.perf_counter() - t0))
-        out = solve_cover_highs(model, model.n_cols if M is None else int(M), start=start, time_limit=time_limit,
-                                threads=threads, mip_rel_gap=mip_rel_gap, progress=progress, options=highs_options,
-                                knapsack=(cost, budget))
-        cols, objective, bound, status, nodes, message = out.columns, out.objective, out.bound, out.status, out.nodes, out.message
-        if not len(cols):
-            cols, objective = start, model.covered_weight(start)
+        cap = model.n_cols if M is None else int(M)
+        if solver == "branch-and-cut":
+            bc = branch_and_cut(model, cap, start=start, time_limit=time_limit, mip_rel_gap=mip_rel_gap, progress=progress,
+                                n_groups=n_groups, knapsack=(cost, budget),
+                                heuristic=lambda x: budget_rounding(model, cost, budget, M, x))
+            cols, objective, bound, status, nodes = bc.columns, bc.objective, bc.bound, bc.status, bc.nodes
+            message = f"branch-and-Benders-cut: {bc.nodes} nodes, {bc.cuts} cuts, {bc.lp_solves} HiGHS LP solves"
+            info.update(cuts=bc.cuts, lp_solves=bc.lp_solves, root_bound=bc.root_bound / model.total_weight)
+        else:
+            out = solve_cover_highs(model, cap, start=start, time_limit=time_limit, threads=threads, mip_rel_gap=mip_rel_gap,
+                                    progress=progress, options=highs_options, knapsack=(cost, budget))
+            cols, objective, bound, status, nodes, message = out.columns, out.objective, out.bound, out.status, out.nodes, out.message
+            if not len(cols):
+                cols, objective = start, model.covered_weight(start)
     cols = np.asarray(cols, dtype=np.int64)
     spent = float(cost[cols].sum())
     if spent > budget * (1 + 1e-9) or (M is not None and len(cols) > M):

@@ -114,7 +114,7 @@ def cmd_solve(args) -> int:
     ask = f"M = {args.M}" if args.budget is None else f"budget {args.budget:g}" + (f", at most {args.M} markers" if args.M else "")
     if not args.quiet:
         print(f"markeropt: {args.method} on {sc.name}: {len(sc.poses)} poses, {len(sc.slots)} slots, {ask}", file=sys.stderr)
-    extra = {"solver": args.solver} if args.method == "milp" and args.budget is None else {}
+    extra = {"solver": args.solver} if args.method == "milp" else {}
     res = solve_placement(
         sc, args.M, budget=args.budget, method=args.method, time_limit=args.time_limit, threads=args.threads, seed=args.seed,
         progress=_progress_printer(args) if args.method == "milp" else None, **extra,

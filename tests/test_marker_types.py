@@ -74,11 +74,13 @@ def _brute_force(sc, budget, M=None):
     return best(0, float(budget), 0, 0, frozenset())
 
 
+@pytest.mark.parametrize("solver", ["branch-and-cut", "highs"])
 @pytest.mark.parametrize("budget, M", [(2.0, None), (3.5, None), (5.0, None), (5.0, 2)])
-def test_budget_optimum_equals_brute_force(budget, M):
+def test_budget_optimum_equals_brute_force(budget, M, solver):
     sc = _tiny()
     assert 8 <= len(sc.slots) <= 16
-    res = mo.solve_placement(sc, M, budget=budget)
+    res = mo.solve_placement(sc, M, budget=budget, solver=solver)
+    assert res.info["solver"] == solver
     assert res.status == "optimal" and res.bound >= res.coverage - 1e-12
     assert res.bound - res.coverage <= 1e-6 * res.coverage + 1e-12
     assert res.covered_weight == pytest.approx(_brute_force(sc, budget, M), abs=1e-9)
@@ -173,9 +175,10 @@ def test_greedy_budget_is_a_heuristic_within_the_budget():
 def test_time_limit_is_never_optimal():
     sc = mo.load_scenario(__import__("pathlib").Path(__file__).parent.parent / "models" / "room1.toml")
     sc = replace(sc, marker_types=(MarkerType("aruco", 4.4, 1.0), MarkerType("whycon", 13.181, 3.0)))
-    res = mo.solve_placement(sc, budget=8, time_limit=1.0)
-    assert res.status == "time_limit" and not res.success
-    assert res.bound >= res.coverage and res.info["cost"] <= 8
+    for solver in ("branch-and-cut", "highs"):
+        res = mo.solve_placement(sc, budget=8, time_limit=1.0, solver=solver)
+        assert res.status == "time_limit" and not res.success
+        assert res.bound >= res.coverage and res.info["cost"] <= 8
 
 
 def test_marker_type_file_validation():

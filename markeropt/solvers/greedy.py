@@ -12,7 +12,7 @@ import scipy.sparse as sp
 
 from ..formulations.cover import CoverModel
 
-__all__ = ["greedy", "swap_search", "greedy_swap", "budget_greedy"]
+__all__ = ["greedy", "swap_search", "greedy_swap", "budget_greedy", "budget_rounding"]
 
 
 def _conflict_matrix(model: CoverModel) -> sp.csr_matrix:
@@ -88,32 +88,55 @@ def greedy_swap(model: CoverModel, M: int) -> np.ndarray:
     return swap_search(model, greedy(model, M, A=A), A=A)
 
 
-def budget_greedy(model: CoverModel, cost: np.ndarray, budget: float, M: int | None = None) -> np.ndarray:
+def budget_greedy(model: CoverModel, cost: np.ndarray, budget: float, M: int | None = None, *, start=()) -> np.ndarray:
     """Cost-effective greedy under a budget: add the affordable, conflict-free column of largest
     uncovered weight per unit cost until none gains; return it or the best single column, whichever
-    covers more (Khuller, Moss & Naor 1999: within (1 − 1/e)/2 of the optimum)."""
+    covers more (Khuller, Moss & Naor 1999: within (1 − 1/e)/2 of the optimum). With ``start`` (a
+    feasible layout) the greedy only extends it."""
     A = model.matrix()
     At = A.T.tocsr()
     B = _conflict_matrix(model)
     cost = np.asarray(cost, dtype=float)
     cap = model.n_cols if M is None else M
-    chosen, left = [], float(budget)
-    views = np.zeros(model.n_rows)
-    blocked = cost > left
+    chosen = [int(c) for c in start]
+    left = float(budget) - float(cost[chosen].sum())
+    views = np.asarray(A[:, chosen].sum(axis=1)).ravel() if chosen else np.zeros(model.n_rows)
+    blocked = np.zeros(model.n_cols, dtype=bool)
+    for c in chosen:
+        blocked[c] = True
+        blocked[B.indices[B.indptr[c] : B.indptr[c + 1]]] = True
     while len(chosen) < cap:
         gain = At @ (model.weight * (views == 0))
         ratio = np.where(blocked | (cost > left) | (gain <= 0), -1.0, gain / cost)
-        c = int(np.argmax(ratio))
-        if ratio[c] < 0:
+        c = int(np.argmax(ratio)) if len(ratio) else 0
+        if not len(ratio) or ratio[c] < 0:
             break
         chosen.append(c)
         left -= cost[c]
         blocked[c] = True
         blocked[B.indices[B.indptr[c] : B.indptr[c + 1]]] = True
         views += A[:, c].toarray().ravel()
-    if model.n_cols:
+    if model.n_cols and not len(start):
         single = np.where(cost <= budget, At @ model.weight, -1.0)
         best = int(np.argmax(single))
         if single[best] > (model.covered_weight(chosen) if chosen else 0.0):
             return np.array([best], dtype=np.int64)
     return np.array(sorted(chosen), dtype=np.int64)
+
+
+def budget_rounding(model: CoverModel, cost: np.ndarray, budget: float, M: int | None, x: np.ndarray) -> np.ndarray:
+    """A layout from a fractional x̄: columns by decreasing x̄ while affordable and conflict-free,
+    then extended by :func:`budget_greedy` (the branch-and-cut's primal heuristic under a budget)."""
+    B = _conflict_matrix(model)
+    cap = model.n_cols if M is None else M
+    chosen, left = [], float(budget)
+    blocked = np.zeros(model.n_cols, dtype=bool)
+    for c in np.argsort(-x, kind="stable"):
+        if x[c] <= 1e-6 or len(chosen) == cap:
+            break
+        if not blocked[c] and cost[c] <= left:
+            chosen.append(int(c))
+            left -= cost[c]
+            blocked[c] = True
+            blocked[B.indices[B.indptr[c] : B.indptr[c + 1]]] = True
+    return budget_greedy(model, cost, budget, M, start=chosen)
