@@ -20,7 +20,7 @@ import numpy as np
 
 from .coverage import evaluate_coverage
 from .errors import SolverError
-from .formulations.budget import reduce_budget
+from .formulations.budget import budget_rows, reduce_budget
 from .marker_types import typed_candidates
 from .result import Placement
 from .scenario import Scenario
@@ -82,17 +82,21 @@ def solve_budget(sc: Scenario, budget: float, *, M: int | None = None, method: s
     else:
         if time_limit is not None:  # the time spent on visibility and reductions counts
             time_limit = max(0.05, time_limit - (time.perf_counter() - t0))
-        cap = model.n_cols if M is None else int(M)
+        cheapest = min(t.cost for t in sc.marker_types)
+        cap = min(model.n_cols if M is None else int(M), int(math.floor(budget / cheapest + 1e-9)))
+        type_of = cand.type_index[model.columns]
+        rows = budget_rows(type_of, np.array([t.cost for t in sc.marker_types]), budget, M)
+        info["budget_rows"] = len(rows[1])
         if solver == "branch-and-cut":
             bc = branch_and_cut(model, cap, start=start, time_limit=time_limit, mip_rel_gap=mip_rel_gap, progress=progress,
-                                n_groups=n_groups, knapsack=(cost, budget),
+                                n_groups=n_groups, side_rows=rows,
                                 heuristic=lambda x: budget_rounding(model, cost, budget, M, x))
             cols, objective, bound, status, nodes = bc.columns, bc.objective, bc.bound, bc.status, bc.nodes
             message = f"branch-and-Benders-cut: {bc.nodes} nodes, {bc.cuts} cuts, {bc.lp_solves} HiGHS LP solves"
             info.update(cuts=bc.cuts, lp_solves=bc.lp_solves, root_bound=bc.root_bound / model.total_weight)
         else:
             out = solve_cover_highs(model, cap, start=start, time_limit=time_limit, threads=threads, mip_rel_gap=mip_rel_gap,
-                                    progress=progress, options=highs_options, knapsack=(cost, budget))
+                                    progress=progress, options=highs_options, side_rows=rows)
             cols, objective, bound, status, nodes, message = out.columns, out.objective, out.bound, out.status, out.nodes, out.message
             if not len(cols):
                 cols, objective = start, model.covered_weight(start)

@@ -254,3 +254,35 @@ def test_cli_solve_budget_and_evaluate_typed_layout(tmp_path, capsys):
     assert "budget: a budget needs marker types" in capsys.readouterr().err
     assert main(["-q", "solve", str(path)]) == 2
     assert "-M: give the number of markers" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("costs, budget, M", [((1.0, 1.5), 2.0, None), ((1.0, 1.5), 7.0, 5), ((1.0, 2.5, 4.0), 9.5, None), ((3.0,), 10.0, None)])
+def test_budget_rows_keep_every_layout_and_cut_the_fractional_remainder(costs, budget, M):
+    from markeropt.formulations.budget import budget_rows
+
+    T = len(costs)
+    type_of = np.repeat(np.arange(T), 3)  # three columns per type
+    G, h = budget_rows(type_of, np.array(costs), budget, M)
+    cap = 3 * T if M is None else M
+    for x in itertools.product((0, 1), repeat=3 * T):  # every 0/1 layout within budget and cap is kept
+        x = np.array(x, dtype=float)
+        if x @ np.array(costs)[type_of] <= budget and x.sum() <= cap:
+            assert np.all(G @ x <= h + 1e-9), (x, G @ x, h)
+    # the LP point spending the whole budget on the dearest type is cut when the budget is not a multiple of it
+    t = T - 1
+    x = np.zeros(3 * T)
+    x[type_of == t] = min(1.0, budget / costs[t] / 3)
+    frac = budget / costs[t] - np.floor(budget / costs[t])
+    if frac > 1e-9 and M is None and budget / costs[t] < 3:
+        assert np.any(G @ x > h + 1e-6)
+
+
+def test_budget_solve_closes_a_room_where_the_plain_budget_row_leaves_a_gap():
+    sc = mo.load_scenario(__import__("pathlib").Path(__file__).parent.parent / "models" / "room1.toml")
+    sc = replace(sc, marker_types=(MarkerType("aruco", 4.4, 1.0), MarkerType("whycon", 13.181, 1.5)))
+    res = mo.solve_placement(sc, budget=2, time_limit=60)
+    assert res.status == "optimal" and res.info["budget_rows"] == 2
+    # 2 ArUco (the fixed-M optimum) or 1 WhyCon: the better of the two, certified
+    two_aruco = mo.solve_placement(replace(sc, marker_types=()), 2)
+    one_whycon = mo.solve_placement(replace(sc, camera=replace(sc.camera, range_m=13.181), marker_types=()), 1)
+    assert res.covered_weight == pytest.approx(max(two_aruco.covered_weight, one_whycon.covered_weight), abs=1e-9)

@@ -9,6 +9,9 @@
 
 :func:`reduce_budget` applies exact reductions: columns dearer than the budget go, identical rows are
 merged, and a column is dropped when another one dominates it *under costs and conflicts*.
+:func:`budget_rows` replaces the budget row by the facets of the integer hull of the type counts —
+valid for every layout, and much tighter in the LP than Σ cost x ≤ B (which lets the LP spend the
+budget's fractional remainder).
 """
 from __future__ import annotations
 
@@ -20,7 +23,10 @@ import scipy.sparse as sp
 from ..candidates import Candidates
 from .cover import CoverModel, _aggregate_rows, _csr_to_runs, reduce_cover
 
-__all__ = ["reduce_budget", "budget_dominated"]
+__all__ = ["reduce_budget", "budget_dominated", "budget_rows"]
+
+#: Largest number of integer type-count vectors enumerated for :func:`budget_rows`' hull.
+HULL_POINTS = 200_000
 
 
 def _conflict_graph(conflicts: np.ndarray, n: int) -> sp.csr_matrix:
@@ -99,3 +105,42 @@ def reduce_budget(cand: Candidates, cost: np.ndarray, budget: float, *, dominanc
     model = replace(base, weight=w2, run_row=run_row, run_first=run_first, run_stop=run_stop, columns=columns,
                     conflicts=conflicts, row_of_pose=row_of_pose, stats=stats)
     return model, cost[columns]
+
+
+def budget_rows(type_of: np.ndarray, type_cost: np.ndarray, budget: float, M: int | None) -> tuple[np.ndarray, np.ndarray]:
+    """Rows G x ≤ h over the columns: the budget, and the facets of the integer hull of type counts.
+
+    A layout uses n_t = Σ_{c of type t} x_c markers of type t, an integer vector in
+    N = {n ∈ ℤ^T, n ≥ 0 : Σ_t cost_t n_t ≤ B, Σ_t n_t ≤ M}. Every facet a·n ≤ b of conv(N) is therefore
+    valid for every layout; as rows over x it reads Σ_c a_{type(c)} x_c ≤ b. N is enumerated (types
+    that cannot afford one marker have no column left), each facet's right-hand side is recomputed as
+    the exact maximum of a·n over N (so rounding in the hull cannot cut a layout off), and facets
+    implied by x ≥ 0 are left out. The plain budget row is always included.
+    """
+    type_of = np.asarray(type_of, dtype=np.int64)
+    type_cost = np.asarray(type_cost, dtype=float)
+    G = [type_cost[type_of]]
+    h = [float(budget)]
+    used = np.unique(type_of)
+    top = np.floor(budget / type_cost[used] + 1e-9).astype(np.int64)
+    if M is not None:
+        top = np.minimum(top, M)
+    if len(used) and np.prod(top + 1.0) <= HULL_POINTS:
+        grid = np.stack(np.meshgrid(*[np.arange(t + 1) for t in top], indexing="ij"), axis=-1).reshape(-1, len(used))
+        ok = grid @ type_cost[used] <= budget * (1 + 1e-12)
+        if M is not None:
+            ok &= grid.sum(axis=1) <= M
+        pts = grid[ok].astype(float)
+        if len(used) == 1:
+            facets = np.array([[1.0]])
+        else:
+            from scipy.spatial import ConvexHull  # N holds 0 and every unit vector: full-dimensional
+
+            facets = ConvexHull(pts).equations[:, :-1]
+            facets = facets[(facets > 1e-9).any(axis=1)]
+        for a in np.unique(np.round(facets / np.abs(facets).max(axis=1, keepdims=True), 12), axis=0):
+            coef = np.zeros(len(type_cost))
+            coef[used] = a
+            G.append(coef[type_of])
+            h.append(float((pts @ a).max()) + 1e-9)
+    return np.array(G), np.array(h)

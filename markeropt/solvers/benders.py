@@ -50,7 +50,7 @@ class _Master:
     the columns its rows see, and separating per group converges in far fewer rounds than one θ.
     """
 
-    def __init__(self, model: CoverModel, M: int, group_weight: np.ndarray, knapsack=None):
+    def __init__(self, model: CoverModel, M: int, group_weight: np.ndarray, side_rows=None):
         import highspy
 
         self.hp = highspy
@@ -63,8 +63,8 @@ class _Master:
                   0, np.array([], np.int32), np.array([], np.int32), np.array([]))
         h.changeObjectiveSense(highspy.ObjSense.kMaximize)
         h.addRow(-inf, float(M), C, np.arange(C, dtype=np.int32), np.ones(C))
-        if knapsack is not None:  # Σ cost_c x_c ≤ budget (markeropt.formulations.budget)
-            h.addRow(-inf, float(knapsack[1]), C, np.arange(C, dtype=np.int32), np.asarray(knapsack[0], dtype=float))
+        for g, hi in zip(*(side_rows or ((), ()))):  # the budget rows (markeropt.formulations.budget)
+            h.addRow(-inf, float(hi), C, np.arange(C, dtype=np.int32), np.asarray(g, dtype=float))
         for a, b in model.conflicts:
             h.addRow(-inf, 1.0, 2, np.array([a, b], np.int32), np.ones(2))
         self.n_fixed_rows = h.getNumRow()
@@ -157,7 +157,7 @@ def branch_and_cut(
     n_groups: int = 512,
     purge_age: int = 5,
     rc_fixing: bool = True,
-    knapsack: tuple[np.ndarray, float] | None = None,
+    side_rows: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> BranchAndCutResult:
     """Maximise covered weight over layouts of at most M columns; returns the incumbent and proof.
 
@@ -168,7 +168,7 @@ def branch_and_cut(
     n_groups : number of θ's (row groups) of the multi-cut master.
     purge_age : cuts slack for this many LP solves are dropped (checked every 10 nodes).
     rc_fixing : fix columns by their LP reduced costs in the subtree of each node.
-    knapsack : (cost per column, budget): the master gets the row Σ cost_c x_c ≤ budget as well.
+    side_rows : (G, h), dense G of shape (n, C): the master gets the rows G x ≤ h as well (a budget).
     """
     import scipy.sparse as sp
 
@@ -182,7 +182,7 @@ def branch_and_cut(
     group = _row_groups(model, max(1, min(n_groups, model.n_rows)))
     G = int(group.max()) + 1 if len(group) else 1
     S = sp.csr_matrix((np.ones(len(group)), (group, np.arange(len(group)))), shape=(G, len(group)))  # G × R
-    master = _Master(model, M, np.bincount(group, weights=w, minlength=G), knapsack)
+    master = _Master(model, M, np.bincount(group, weights=w, minlength=G), side_rows)
 
     def value(cols) -> float:
         x = np.zeros(C)
@@ -295,7 +295,7 @@ def branch_and_cut(
             for val in (1.0, 0.0):
                 l2, h2 = lo.copy(), hi.copy()
                 l2[c] = h2[c] = val
-                if val == 1.0 and (l2.sum() > M or (knapsack is not None and knapsack[0] @ l2 > knapsack[1])):
+                if val == 1.0 and (l2.sum() > M or (side_rows is not None and np.any(side_rows[0] @ l2 > side_rows[1]))):
                     continue
                 heapq.heappush(heap, (-bound, neg_depth - 1, counter := counter + 1, l2, h2))
             if progress is not None and (nodes == 1 or nodes % 25 == 0):

@@ -58,7 +58,7 @@ def solve_cover_highs(
     mip_rel_gap: float = 1e-6,
     progress: Callable[[dict], None] | None = None,
     options: dict | None = None,
-    knapsack: tuple[np.ndarray, float] | None = None,
+    side_rows: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> HighsOutcome:
     """Solve max Σ w z s.t. the covering rows, with HiGHS; returns the incumbent and the proven bound.
 
@@ -71,17 +71,17 @@ def solve_cover_highs(
     progress : called with {"incumbent", "bound", "gap", "nodes", "time"} (covered weight) as HiGHS
         improves its solution or bound.
     options : further HiGHS options by name.
-    knapsack : (cost per model column, budget): adds the row Σ cost_c x_c ≤ budget
-        (:mod:`markeropt.formulations.budget`).
+    side_rows : (G, h), dense G of shape (n, C): adds the rows G x ≤ h — the budget and its hull
+        facets (:func:`markeropt.formulations.budget.budget_rows`).
     """
     import highspy
 
     t0 = time.perf_counter()
     h, layout = build_highs(model, M, prefix=False)
-    if knapsack is not None:
-        cost, budget = knapsack
-        h.addRow(-highspy.kHighsInf, float(budget), model.n_cols, np.arange(layout["x"], layout["x"] + model.n_cols, dtype=np.int32),
-                 np.asarray(cost, dtype=float))
+    if side_rows is not None:
+        cols = np.arange(layout["x"], layout["x"] + model.n_cols, dtype=np.int32)
+        for g, hi in zip(*side_rows):
+            h.addRow(-highspy.kHighsInf, float(hi), model.n_cols, cols, np.asarray(g, dtype=float))
     h.setOptionValue("mip_rel_gap", float(mip_rel_gap))
     h.setOptionValue("mip_abs_gap", 1e-9)
     if time_limit is not None:
