@@ -1,11 +1,12 @@
 """Marker types under a budget on the paper's rooms: what the exact solve proves, and the mix it picks.
 
     python -m benchmarks.marker_types [--budgets 2,3,4,6] [--whycon-cost 1.5] [--time-limit 60]
-                                      [--json benchmarks/marker_types.json]
+                                      [--solver branch-and-cut|highs] [--no-hull] [--json benchmarks/marker_types.json]
 
 Types: ArUco (range 4.4 m, cost 1) and WhyCon (range 13.181 m, cost ``--whycon-cost``), both with the
 rooms' triangle range model. For each room and budget: status, coverage, proven bound, seconds, the
-markers of each type, and the model size after the reductions (docs/marker_types.md). Prints Markdown.
+markers of each type, and the model size after the reductions (docs/marker_types.md). ``--no-hull``
+solves with the plain budget row only. Prints Markdown.
 """
 from __future__ import annotations
 
@@ -27,6 +28,8 @@ def main(argv=None) -> int:
     ap.add_argument("--budgets", default="2,3,4,6")
     ap.add_argument("--whycon-cost", type=float, default=1.5)
     ap.add_argument("--time-limit", type=float, default=60.0)
+    ap.add_argument("--solver", default="branch-and-cut", choices=("branch-and-cut", "highs"))
+    ap.add_argument("--no-hull", action="store_true", help="only the plain budget row (no integer-hull facets)")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args(argv)
     types = (MarkerType("aruco", 4.4, 1.0), MarkerType("whycon", 13.181, args.whycon_cost))
@@ -34,7 +37,7 @@ def main(argv=None) -> int:
     for name in args.models.split(","):
         sc = replace(mo.load_scenario(ROOT / "models" / f"{name}.toml"), marker_types=types)
         for B in (float(b) for b in args.budgets.split(",")):
-            r = mo.solve_placement(sc, budget=B, time_limit=args.time_limit)
+            r = mo.solve_placement(sc, budget=B, time_limit=args.time_limit, solver=args.solver, hull=not args.no_hull)
             rows.append({"scenario": name, "budget": B, "status": r.status, "coverage": r.coverage, "bound": r.bound,
                          "gap": r.gap, "seconds": r.runtime_s, "cost": r.info["cost"], "types": r.info["types"],
                          "columns": r.info["model"]["columns_after_dominance"], "candidates": r.info["candidates"]["count"],
@@ -49,7 +52,8 @@ def main(argv=None) -> int:
               f"{r['seconds']:.1f} | {r['types']['aruco']} | {r['types']['whycon']} | {r['cost']:g} | "
               f"{r['columns']} / {r['candidates']} |")
     if args.json:
-        write_atomic(args.json, json.dumps({"whycon_cost": args.whycon_cost, "time_limit": args.time_limit, "rows": rows},
+        write_atomic(args.json, json.dumps({"whycon_cost": args.whycon_cost, "time_limit": args.time_limit,
+                                            "solver": args.solver, "hull": not args.no_hull, "rows": rows},
                                            indent=2) + "\n")
     return 0
 

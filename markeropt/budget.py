@@ -51,13 +51,14 @@ def _validate(sc, budget, M, method):
 
 def solve_budget(sc: Scenario, budget: float, *, M: int | None = None, method: str = "milp", time_limit=None,
                  threads=None, progress=None, mip_rel_gap: float = 1e-6, solver: str = "branch-and-cut",
-                 highs_options: dict | None = None, n_groups: int = 512, **ignored) -> Placement:
+                 highs_options: dict | None = None, n_groups: int = 512, hull: bool = True, **ignored) -> Placement:
     """Best layout of typed markers costing at most ``budget`` (and at most ``M`` markers, if given).
 
     Called by :func:`markeropt.solve_placement` with ``budget=...``. ``method="milp"`` proves its
     bound (status "optimal" within ``mip_rel_gap``, or "time_limit"/"interrupted" with the bound);
     ``"greedy"`` is the cost-effective greedy, status "heuristic". ``solver``: "branch-and-cut"
-    (default) or "highs", as for a fixed M. Each marker records its ``type``;
+    (default) or "highs", as for a fixed M. ``hull=False`` keeps only the plain row Σ cost·x ≤ B
+    (no integer-hull facets; for benchmarks). Each marker records its ``type``;
     ``info`` holds ``budget``, ``cost`` (spent), ``max_markers`` and the count of each ``types``.
     """
     _validate(sc, budget, M, method)
@@ -82,10 +83,12 @@ def solve_budget(sc: Scenario, budget: float, *, M: int | None = None, method: s
     else:
         if time_limit is not None:  # the time spent on visibility and reductions counts
             time_limit = max(0.05, time_limit - (time.perf_counter() - t0))
-        cheapest = min(t.cost for t in sc.marker_types)
-        cap = min(model.n_cols if M is None else int(M), int(math.floor(budget / cheapest + 1e-9)))
-        type_of = cand.type_index[model.columns]
-        rows = budget_rows(type_of, np.array([t.cost for t in sc.marker_types]), budget, M)
+        cap = model.n_cols if M is None else int(M)
+        if hull:  # the budget's integer-hull facets and the count cap it implies (formulations/budget.py)
+            cap = min(cap, int(math.floor(budget / min(t.cost for t in sc.marker_types) + 1e-9)))
+            rows = budget_rows(cand.type_index[model.columns], np.array([t.cost for t in sc.marker_types]), budget, M)
+        else:  # the plain budget row only (for comparison)
+            rows = (cost[None, :], np.array([budget]))
         info["budget_rows"] = len(rows[1])
         if solver == "branch-and-cut":
             bc = branch_and_cut(model, cap, start=start, time_limit=time_limit, mip_rel_gap=mip_rel_gap, progress=progress,

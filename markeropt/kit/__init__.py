@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Iterable
 
 from ..atomic import write_atomic
 from ..errors import MarkeroptError
-from ..layout import marker_on_face, resolve_markers
+from ..layout import marker_on_face, resolve_markers, resolve_types
 from .aruco import DICTIONARY_NAMES, Dictionary, get_dictionary
 from .maps import KitMarker, apriltag_tags_yaml, fiducial_map_txt, installation_csv, installation_markdown, kit_json
 from .pdf import markers_pdf, page_size_mm
@@ -132,7 +132,8 @@ def make_kit(sc: "Scenario", markers: Iterable, folder, *, dictionary: str = "4X
     from ..plotting import plot_layout, save_figure
 
     face, offset = resolve_markers(sc, markers, where=where)
-    layout = [marker_on_face(sc, int(f), float(o)) for f, o in zip(face, offset)]
+    kinds = resolve_types(sc, markers, where=where)  # typed markers are evaluated with their own range
+    layout = [marker_on_face(sc, int(f), float(o), None if k < 0 else sc.marker_types[k].name) for f, o, k in zip(face, offset, kinds)]
     cov = float(evaluate_coverage(sc, layout))
     put("json", "markers.json", json.dumps(
         kit_json(kms, scenario=sc.name, dictionary=d.name, size_m=size_m, quiet_m=quiet_zone_m, coverage=cov), indent=2) + "\n")
