@@ -80,12 +80,17 @@ def cmd_info(args) -> int:
         "slots": len(s),
         "camera": {"fov_deg": sc.camera.fov_deg, "range_m": sc.camera.range_m, "range_model": sc.camera.range_model},
     }
+    if sc.marker_types:  # only then: the summary of a scenario without types stays as it was
+        info["marker_types"] = [{"name": t.name, "range_m": "inf" if t.range_m == float("inf") else t.range_m, "cost": t.cost}
+                                for t in sc.marker_types]
     if args.json:
         _write_json(_out_path(args.json, "--json"), info)
     print(f"{sc.name}: {sc.description}".rstrip(": "))
     print(f"  walls {len(w)} ({int(w.mountable.sum())} mountable), faces {len(f)}, slots {len(s)}")
     print(f"  poses {len(p)} at {len(p.positions)} positions, total weight {p.total_weight:g}")
     print(f"  camera: FOV {sc.camera.fov_deg:g}°, range {sc.camera.range_m:g} m ({sc.camera.range_model})")
+    if sc.marker_types:
+        print("  marker types: " + ", ".join(f"{t.name} (range {t.range_m:g} m, cost {t.cost:g})" for t in sc.marker_types))
     if args.walls:
         for j in range(len(w)):
             faces = [f.side[i] for i in range(len(f)) if f.wall[i] == j]

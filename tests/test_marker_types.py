@@ -246,6 +246,11 @@ def test_cli_solve_budget_and_evaluate_typed_layout(tmp_path, capsys):
     ev = tmp_path / "ev.json"
     assert main(["-q", "evaluate", str(path), str(out), "--json", str(ev)]) == 0
     assert json.loads(ev.read_text())["coverage"] == pytest.approx(ref.coverage, abs=1e-12)
+    info = tmp_path / "info.json"
+    assert main(["-q", "info", str(path), "--json", str(info)]) == 0
+    assert json.loads(info.read_text())["marker_types"] == [{"name": "short", "range_m": 1.2, "cost": 1.0},
+                                                            {"name": "long", "range_m": 6.0, "cost": 1.5}]
+    assert "marker types: short (range 1.2 m, cost 1), long (range 6 m, cost 1.5)" in capsys.readouterr().out
     # bad requests: one line naming the key, exit status 2
     plain = tmp_path / "plain.toml"
     save_scenario(scenario_from_dict(BOX), plain)
