@@ -88,6 +88,12 @@ def greedy_swap(model: CoverModel, M: int) -> np.ndarray:
     return swap_search(model, greedy(model, M, A=A), A=A)
 
 
+def _block(blocked: np.ndarray, B: sp.csr_matrix, c: int) -> None:
+    """Mark column c and every column in conflict with it as taken."""
+    blocked[c] = True
+    blocked[B.indices[B.indptr[c] : B.indptr[c + 1]]] = True
+
+
 def budget_greedy(model: CoverModel, cost: np.ndarray, budget: float, M: int | None = None, *, start=()) -> np.ndarray:
     """Cost-effective greedy under a budget: add the affordable, conflict-free column of largest
     uncovered weight per unit cost until none gains; return it or the best single column, whichever
@@ -103,8 +109,7 @@ def budget_greedy(model: CoverModel, cost: np.ndarray, budget: float, M: int | N
     views = np.asarray(A[:, chosen].sum(axis=1)).ravel() if chosen else np.zeros(model.n_rows)
     blocked = np.zeros(model.n_cols, dtype=bool)
     for c in chosen:
-        blocked[c] = True
-        blocked[B.indices[B.indptr[c] : B.indptr[c + 1]]] = True
+        _block(blocked, B, c)
     while len(chosen) < cap:
         gain = At @ (model.weight * (views == 0))
         ratio = np.where(blocked | (cost > left) | (gain <= 0), -1.0, gain / cost)
@@ -113,8 +118,7 @@ def budget_greedy(model: CoverModel, cost: np.ndarray, budget: float, M: int | N
             break
         chosen.append(c)
         left -= cost[c]
-        blocked[c] = True
-        blocked[B.indices[B.indptr[c] : B.indptr[c + 1]]] = True
+        _block(blocked, B, c)
         views += A[:, c].toarray().ravel()
     if model.n_cols and not len(start):
         single = np.where(cost <= budget, At @ model.weight, -1.0)
@@ -137,6 +141,5 @@ def budget_rounding(model: CoverModel, cost: np.ndarray, budget: float, M: int |
         if not blocked[c] and cost[c] <= left:
             chosen.append(int(c))
             left -= cost[c]
-            blocked[c] = True
-            blocked[B.indices[B.indptr[c] : B.indptr[c + 1]]] = True
+            _block(blocked, B, c)
     return budget_greedy(model, cost, budget, M, start=chosen)
