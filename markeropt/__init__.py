@@ -7,6 +7,7 @@
 """
 from .coverage import coverage_matrix, evaluate_coverage
 from .errors import LayoutError, MarkeroptError, ScenarioError, SolverError
+from .fine_coverage import fine_coverage
 from .layout import Marker
 from .placement import solve_placement
 from .result import Placement
@@ -24,6 +25,7 @@ __all__ = [
     "solve_placement",
     "Placement",
     "evaluate_coverage",
+    "fine_coverage",
     "coverage_matrix",
     "seen_intervals",
     "sees",

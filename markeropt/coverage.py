@@ -96,7 +96,8 @@ def evaluate_coverage(sc: "Scenario", markers: Iterable, *, min_views: int = 1, 
     """Coverage of a layout: Σ weights of poses that see at least ``min_views`` markers / Σ weights.
 
     ``markers`` may be :class:`~markeropt.layout.Marker` objects, dicts with ``wall, face, offset_m``
-    or ``x, y, nx, ny`` (SPEC §5), or (face index, offset) pairs. Independent of how they were found:
+    or ``x, y, nx, ny`` (SPEC §5), or (face index, offset) pairs; a marker with a ``type`` (one of the
+    scenario's ``[[marker_type]]``) is seen with that type's range. Independent of how they were found:
     markers may sit anywhere on a mountable face within the edge margin. With ``detail=True`` returns
     a :class:`CoverageResult` instead of the float.
     """
