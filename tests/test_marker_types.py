@@ -291,3 +291,12 @@ def test_budget_solve_closes_a_room_where_the_plain_budget_row_leaves_a_gap():
     two_aruco = mo.solve_placement(replace(sc, marker_types=()), 2)
     one_whycon = mo.solve_placement(replace(sc, camera=replace(sc.camera, range_m=13.181), marker_types=()), 1)
     assert res.covered_weight == pytest.approx(max(two_aruco.covered_weight, one_whycon.covered_weight), abs=1e-9)
+
+
+def test_decimal_costs_that_add_up_to_the_budget_are_affordable():
+    # 0.1 + 0.1 + 0.1 = 0.30000000000000004 > 0.3 in floating point: three markers must still fit
+    sc = _tiny(types=[{"name": "dime", "range_m": 2.5, "cost": 0.1}])
+    res = mo.solve_placement(sc, budget=0.3)
+    fixed = mo.solve_placement(replace(sc, marker_types=()), 3)
+    assert res.status == "optimal" and len(res.markers) == 3
+    assert res.covered_weight == pytest.approx(fixed.covered_weight, abs=1e-9)
