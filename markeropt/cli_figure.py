@@ -47,12 +47,15 @@ def _save(fig, targets) -> None:
 
 def _layout_markers(args, sc, data):
     """The markers of ``--layout FILE``, or of a fresh solve with ``-M N``; and a figure title."""
-    from .layout import marker_on_face, read_layout, resolve_markers
+    from .layout import marker_on_face, read_layout, resolve_markers, resolve_types
     from .progress import step, stdout_to_stderr
 
     if args.layout is not None:
-        face, off = resolve_markers(sc, read_layout(args.layout), where=args.layout)
-        return [marker_on_face(sc, int(f), float(o)) for f, o in zip(face, off)], None
+        layout = read_layout(args.layout)
+        face, off = resolve_markers(sc, layout, where=args.layout)
+        kind = resolve_types(sc, layout, where=args.layout)  # typed markers keep their range
+        return [marker_on_face(sc, int(f), float(o), None if k < 0 else sc.marker_types[k].name)
+                for f, o, k in zip(face, off, kind)], None
     if args.M is not None and ":" not in args.M and "," not in args.M:
         from .placement import solve_placement
 
