@@ -85,12 +85,17 @@ def cmd_info(args) -> int:
         "slots": len(s),
         "camera": {"fov_deg": sc.camera.fov_deg, "range_m": sc.camera.range_m, "range_model": sc.camera.range_model},
     }
+    if sc.marker_types:  # only then: the summary of a scenario without types stays as it was
+        info["marker_types"] = [{"name": t.name, "range_m": "inf" if t.range_m == float("inf") else t.range_m, "cost": t.cost}
+                                for t in sc.marker_types]
     if args.json:
         _write_json(_out_path(args.json, "--json"), info)
     print(f"{sc.name}: {sc.description}".rstrip(": "))
     print(f"  walls {len(w)} ({int(w.mountable.sum())} mountable), faces {len(f)}, slots {len(s)}")
     print(f"  poses {len(p)} at {len(p.positions)} positions, total weight {p.total_weight:g}")
     print(f"  camera: FOV {sc.camera.fov_deg:g}°, range {sc.camera.range_m:g} m ({sc.camera.range_model})")
+    if sc.marker_types:
+        print("  marker types: " + ", ".join(f"{t.name} (range {t.range_m:g} m, cost {t.cost:g})" for t in sc.marker_types))
     if args.walls:
         for j in range(len(w)):
             faces = [f.side[i] for i in range(len(f)) if f.wall[i] == j]
@@ -112,7 +117,11 @@ def cmd_solve(args) -> int:
     json_path = _out_path(args.json, "--json")
     plot_path = _out_path(args.plot, "--plot")
     value_path = _out_path(args.plot_value, "--plot-value")
-    if (args.M is None) == (args.target is None):
+    if args.budget is not None and args.target is not None:
+        raise MarkeroptError("a budget maximises coverage; --target asks for the fewest markers: give one", key="--budget")
+    if args.M is None and args.target is None and args.budget is None:
+        raise MarkeroptError("give either -M N (maximise coverage), --target SHARE (fewest markers) or --budget B (marker types)", key="-M")
+    if args.M is not None and args.target is not None:
         raise MarkeroptError("give either -M N (maximise coverage) or --target SHARE (fewest markers)", key="-M")
     if args.target is not None and not 0 < args.target <= 1:
         raise MarkeroptError(f"must be a share of the pose weight in (0, 1], not {args.target:g}", key="--target")
@@ -121,18 +130,23 @@ def cmd_solve(args) -> int:
     if args.objective != "coverage" and args.min_views < 2:
         raise MarkeroptError(f"{args.objective} combines coverage with coverage by ≥ Q markers: give --min-views Q ≥ 2",
                              key="--objective")
+    if args.budget is not None and (args.min_views != 1 or args.objective != "coverage"):
+        raise MarkeroptError("a budget maximises plain coverage: not combined with --min-views or --objective", key="--budget")
     if not args.redundancy_weight > 0:
         raise MarkeroptError(f"must be > 0, not {args.redundancy_weight:g}", key="--redundancy-weight")
     sc = load_scenario(args.scenario)
     args._total_weight = sc.poses.total_weight * (1 + args.redundancy_weight if args.objective == "weighted" else 1)
+    if args.budget is not None:
+        ask = f"budget {args.budget:g}" + (f", at most {args.M} markers" if args.M else "")
+    else:
+        ask = f"M = {args.M}" if args.target is None else f"fewest markers for {100 * args.target:g} %"
     if not args.quiet:
-        what = f"M = {args.M}" if args.target is None else f"fewest markers for {100 * args.target:g} %"
-        print(f"markeropt: {args.method} on {sc.name}: {len(sc.poses)} poses, {len(sc.slots)} slots, {what}", file=sys.stderr)
+        print(f"markeropt: {args.method} on {sc.name}: {len(sc.poses)} poses, {len(sc.slots)} slots, {ask}", file=sys.stderr)
     extra = {"solver": args.solver} if args.method == "milp" else {}
     if args.objective == "weighted":
         extra["redundancy_weight"] = args.redundancy_weight
     res = solve_placement(
-        sc, args.M, method=args.method, time_limit=args.time_limit, threads=args.threads, seed=args.seed,
+        sc, args.M, budget=args.budget, method=args.method, time_limit=args.time_limit, threads=args.threads, seed=args.seed,
         progress=_progress_printer(args) if args.method == "milp" else None, min_views=args.min_views,
         objective=args.objective, target_coverage=args.target, **extra,
     )
@@ -141,7 +155,10 @@ def cmd_solve(args) -> int:
     if plot_path:
         from .plotting import plot_layout, save_figure
 
-        save_figure(plot_layout(sc, res.markers, title=f"{sc.name}, M = {res.M} ({res.method}, {res.status})"), plot_path)
+        what = ask if args.target is None else f"M = {res.M}"
+        save_figure(plot_layout(sc, res.markers, title=f"{sc.name}, {what} ({res.method}, {res.status})"), plot_path)
+    if value_path and args.budget is not None:
+        raise MarkeroptError("the LP slot values are for a fixed M, not a budget", key="--plot-value")
     if value_path:
         from .candidates import slot_candidates
         from .formulations.cover import reduce_cover
@@ -163,8 +180,11 @@ def cmd_solve(args) -> int:
             print(f"  {res.info['minimal']}")
     if res.status not in ("optimal", "heuristic"):
         print(f"  note: {res.message}")
+    if args.budget is not None:
+        print(f"  spent {res.info['cost']:g} of the budget {args.budget:g}: " + ", ".join(f"{k} × {v}" for k, v in res.info["types"].items()))
     for i, m in enumerate(res.markers):
-        print(f"  marker {i:2d}: wall {m.wall:3d} {m.face:<5} offset {m.offset_m:6.3f} m  at ({m.x:.3f}, {m.y:.3f})  facing ({m.nx:+.2f}, {m.ny:+.2f})")
+        kind = f"  {m.type}" if m.type is not None else ""
+        print(f"  marker {i:2d}: wall {m.wall:3d} {m.face:<5} offset {m.offset_m:6.3f} m  at ({m.x:.3f}, {m.y:.3f})  facing ({m.nx:+.2f}, {m.ny:+.2f}){kind}")
     if res.status == "interrupted":
         return EXIT_INTERRUPTED
     if res.status == "infeasible":
@@ -226,15 +246,20 @@ def cmd_curve(args) -> int:
 # -------------------------------------------------------------------------------------- evaluate
 def cmd_evaluate(args) -> int:
     from .coverage import evaluate_coverage
-    from .layout import read_layout, resolve_markers
+    from .layout import read_layout, resolve_markers, resolve_types
     from .scenario_file import load_scenario
 
     json_path = _out_path(args.json, "--json")
     sc = load_scenario(args.scenario)
     markers = read_layout(args.layout)
     resolve_markers(sc, markers, where=args.layout)  # errors name the layout file
+    resolve_types(sc, markers, where=args.layout)
     if args.min_views < 1:
         raise MarkeroptError(f"must be a whole number ≥ 1, not {args.min_views}", key="--min-views")
+    if args.fine is not None and args.fine < 1:
+        raise MarkeroptError(f"must be a number of poses ≥ 1, not {args.fine}", key="--fine")
+    if not 0 < args.confidence < 1:
+        raise MarkeroptError(f"must be in (0, 1), not {args.confidence}", key="--confidence")
     ev = evaluate_coverage(sc, markers, min_views=args.min_views, detail=True)
     out = {"coverage": ev.coverage, "covered_weight": ev.covered_weight, "total_weight": ev.total_weight}
     if args.min_views != 1 or sc.zones:
@@ -243,6 +268,12 @@ def cmd_evaluate(args) -> int:
         w = sc.poses.weight
         out.update(min_views=args.min_views, zones=zone_report(sc, ev.views),
                    coverage_by_views={k: float(w[ev.views >= k].sum()) / ev.total_weight for k in range(1, max(3, args.min_views) + 1)})
+    fine = None
+    if args.fine is not None:
+        from .fine_coverage import fine_coverage
+
+        fine = fine_coverage(sc, markers, args.fine, seed=args.seed, min_views=args.min_views, confidence=args.confidence)
+        out["fine"] = fine.to_dict()
     if json_path:
         _write_json(json_path, out)
     views = "" if args.min_views == 1 else f" with ≥ {args.min_views} markers each"
@@ -250,6 +281,9 @@ def cmd_evaluate(args) -> int:
     for z in out.get("zones", []):
         print(f"  must-cover {z['zone']} ({z['name']}): {100 * z['coverage']:.3f} % sees ≥ {z['min_views']}, "
               f"required {100 * z['min_coverage']:g} %: {'met' if z['satisfied'] else 'NOT met'}")
+    if fine is not None:
+        print(f"  on {fine.n} random poses (seed {fine.seed}): {100 * fine.coverage:.3f} %, {100 * fine.confidence:g} % CI "
+              f"[{100 * fine.low:.3f}, {100 * fine.high:.3f}] %; grid − fine = {100 * (ev.coverage - fine.coverage):+.3f} points")
     return EXIT_OK
 
 
@@ -269,7 +303,7 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("solve", help="place M markers", description="Place M markers; MILP results carry HiGHS's proven bound.",
                        epilog="example: markeropt solve models/room1.toml -M 10 --json layout.json --plot layout.png")
     s.add_argument("scenario")
-    s.add_argument("-M", type=int, default=None, help="number of markers (or --target)")
+    s.add_argument("-M", type=int, default=None, help="number of markers (or --target; with --budget: an optional cap)")
     s.add_argument("--min-views", type=int, default=1, metavar="Q", help="maximise the weight of poses seeing at least Q markers (default 1)")
     s.add_argument("--objective", default="coverage", choices=("coverage", "weighted", "lexicographic"),
                    help="with --min-views Q ≥ 2: coverage≥Q alone (default), coverage + λ·coverage≥Q (weighted), "
@@ -277,6 +311,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--redundancy-weight", type=float, default=1.0, metavar="λ", help="λ of --objective weighted (default 1)")
     s.add_argument("--target", type=float, default=None, metavar="SHARE",
                    help="instead of -M: the fewest markers whose coverage (≥ Q views) reaches SHARE, e.g. 0.8 (certified)")
+    s.add_argument("--budget", type=float, default=None, metavar="B",
+                   help="choose marker types ([[marker_type]]) and positions with total cost ≤ B instead of a fixed M")
     s.add_argument("--method", default="milp", help="milp (exact, default), greedy, sa")
     s.add_argument("--time-limit", type=float, default=None, metavar="S", help="stop after S seconds with the best layout and its bound")
     s.add_argument("--threads", type=int, default=None, help="solver threads (HiGHS MIP)")
@@ -301,11 +337,15 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=cmd_curve)
 
     s = sub.add_parser("evaluate", help="coverage of a saved layout", description="Coverage of the markers in a layout JSON file.",
-                       epilog="example: markeropt evaluate models/room1.toml layout.json --json out.json")
+                       epilog="example: markeropt evaluate models/room1.toml layout.json --fine 100000 --json out.json")
     s.add_argument("scenario")
     s.add_argument("layout")
-    s.add_argument("--json", metavar="FILE", help='write {"coverage", "covered_weight", "total_weight"}')
+    s.add_argument("--json", metavar="FILE", help='write {"coverage", "covered_weight", "total_weight"[, "fine"]}')
     s.add_argument("--min-views", type=int, default=1, metavar="Q", help="count the poses that see at least Q markers (default 1)")
+    s.add_argument("--fine", type=int, default=None, metavar="N",
+                   help="also evaluate on N fresh random poses and report that coverage with a confidence interval")
+    s.add_argument("--seed", type=int, default=0, help="seed of the --fine sample (default 0)")
+    s.add_argument("--confidence", type=float, default=0.95, help="level of the --fine interval (default 0.95)")
     s.set_defaults(func=cmd_evaluate)
 
     for name in COMMAND_MODULES:

@@ -12,7 +12,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .geometry import TOL
-from .layout import resolve_markers
+from .layout import resolve_markers, resolve_types
 
 if TYPE_CHECKING:
     from .scenario import Scenario
@@ -75,16 +75,20 @@ class CoverageResult:
 
 
 def marker_views(sc: "Scenario", markers: Iterable) -> np.ndarray:
-    """(K,) number of markers in ``markers`` that each pose sees."""
+    """(K,) number of markers in ``markers`` that each pose sees; a marker with a ``type`` is seen
+    with its type's range (:attr:`Scenario.type_scenarios`)."""
+    markers = list(markers)
     face, offset = resolve_markers(sc, markers)
-    iv = sc.visibility
-    views = np.zeros(iv.n_poses, dtype=np.int64)
-    order = np.argsort(iv.face, kind="stable")
-    bounds = np.searchsorted(iv.face[order], np.arange(iv.n_faces + 1))
-    for f, o in zip(face, offset):
-        idx = order[bounds[f] : bounds[f + 1]]
-        hit = (iv.lo[idx] <= o + TOL) & (iv.hi[idx] >= o - TOL)
-        views[np.unique(iv.pose[idx[hit]])] += 1
+    kind = resolve_types(sc, markers)
+    views = np.zeros(len(sc.poses), dtype=np.int64)
+    for t in np.unique(kind):
+        iv = sc.visibility if t < 0 else sc.type_scenarios[sc.marker_types[t].name].visibility
+        order = np.argsort(iv.face, kind="stable")
+        bounds = np.searchsorted(iv.face[order], np.arange(iv.n_faces + 1))
+        for f, o in zip(face[kind == t], offset[kind == t]):
+            idx = order[bounds[f] : bounds[f + 1]]
+            hit = (iv.lo[idx] <= o + TOL) & (iv.hi[idx] >= o - TOL)
+            views[np.unique(iv.pose[idx[hit]])] += 1
     return views
 
 
@@ -92,7 +96,8 @@ def evaluate_coverage(sc: "Scenario", markers: Iterable, *, min_views: int = 1, 
     """Coverage of a layout: Σ weights of poses that see at least ``min_views`` markers / Σ weights.
 
     ``markers`` may be :class:`~markeropt.layout.Marker` objects, dicts with ``wall, face, offset_m``
-    or ``x, y, nx, ny`` (SPEC §5), or (face index, offset) pairs. Independent of how they were found:
+    or ``x, y, nx, ny`` (SPEC §5), or (face index, offset) pairs; a marker with a ``type`` (one of the
+    scenario's ``[[marker_type]]``) is seen with that type's range. Independent of how they were found:
     markers may sit anywhere on a mountable face within the edge margin. With ``detail=True`` returns
     a :class:`CoverageResult` instead of the float.
     """

@@ -163,6 +163,7 @@ def solve_placement(
     min_views: int = 1,
     objective: str = "coverage",
     target_coverage: float | None = None,
+    budget: float | None = None,
     method: str = "milp",
     time_limit: float | None = None,
     threads: int | None = None,
@@ -177,7 +178,8 @@ def solve_placement(
     scenario : Scenario
         From :func:`markeropt.load_scenario`.
     M : int
-        Number of markers, 1 ≤ M ≤ number of slots. Omitted with ``target_coverage``.
+        Number of markers, 1 ≤ M ≤ number of slots. Omitted with ``target_coverage``; with ``budget``, an
+        optional cap on their count.
     min_views : int, default 1
         Maximise the weight of the poses that see at least this many markers (docs/objectives.md).
     objective : {"coverage", "weighted", "lexicographic"}
@@ -187,6 +189,11 @@ def solve_placement(
     target_coverage : float, optional
         No M: the fewest markers whose coverage (by ≥ ``min_views`` markers) reaches this share
         (set-cover form); ``status`` "optimal" proves that one marker fewer cannot reach it.
+    budget : float, optional
+        Choose marker types (the scenario's ``[[marker_type]]``, each with a range and a cost) and
+        positions together so that the costs add up to at most ``budget`` (docs/marker_types.md;
+        methods "milp" and "greedy"). Each marker of the result records its ``type``. Not combined
+        with ``min_views``, ``objective`` or ``target_coverage``.
     method : {"milp", "sa", "greedy"}
         ``"milp"`` solves the covering MILP over the slots (or, with ``candidates="exact"``, over the
         maximal cells of the seen-interval arrangement) exactly, by branch-and-Benders-cut with every
@@ -222,6 +229,14 @@ def solve_placement(
     SolverError
         M out of range, unknown method, bad option value.
     """
+    if budget is not None:
+        if target_coverage is not None or min_views != 1 or objective != "coverage":
+            raise SolverError("`budget` maximises plain coverage: it is not combined with `min_views`, `objective` "
+                              "or `target_coverage`", key="budget")
+        from .budget import solve_budget  # typed markers under a budget
+
+        return solve_budget(scenario, budget, M=M, method=method, time_limit=time_limit, threads=threads, seed=seed,
+                            progress=progress, **options)
     if target_coverage is not None or min_views != 1 or objective != "coverage" or _must_cover(scenario):
         return _solve_objective(scenario, M, method, min_views=min_views, objective=objective,
                                 target_coverage=target_coverage, time_limit=time_limit, threads=threads, seed=seed,

@@ -58,6 +58,7 @@ def solve_cover_highs(
     mip_rel_gap: float = 1e-6,
     progress: Callable[[dict], None] | None = None,
     options: dict | None = None,
+    side_rows: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> HighsOutcome:
     """Solve max Σ w z s.t. the covering rows, with HiGHS; returns the incumbent and the proven bound.
 
@@ -70,9 +71,17 @@ def solve_cover_highs(
     progress : called with {"incumbent", "bound", "gap", "nodes", "time"} (covered weight) as HiGHS
         improves its solution or bound.
     options : further HiGHS options by name.
+    side_rows : (G, h), dense G of shape (n, C): adds the rows G x ≤ h — the budget and its hull
+        facets (:func:`markeropt.formulations.budget.budget_rows`).
     """
     t0 = time.perf_counter()
     h, layout = build_highs(model, M, prefix=False)
+    if side_rows is not None:
+        from highspy import kHighsInf
+
+        cols = np.arange(layout["x"], layout["x"] + model.n_cols, dtype=np.int32)
+        for g, hi in zip(*side_rows):
+            h.addRow(-kHighsInf, float(hi), model.n_cols, cols, np.asarray(g, dtype=float))
     configure_highs(h, time_limit=time_limit, threads=threads, mip_rel_gap=mip_rel_gap, options=options)
     x0, C = layout["x"], model.n_cols
     if start is not None and len(start):
