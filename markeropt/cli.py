@@ -88,6 +88,9 @@ def cmd_info(args) -> int:
     if sc.marker_types:  # only then: the summary of a scenario without types stays as it was
         info["marker_types"] = [{"name": t.name, "range_m": "inf" if t.range_m == float("inf") else t.range_m, "cost": t.cost}
                                 for t in sc.marker_types]
+    if sc.zones:
+        info["zones"] = [{"name": z.name, "kind": z.kind} | ({"min_coverage": z.min_coverage, "min_views": z.min_views}
+                                                            if z.kind == "must_cover" else {}) for z in sc.zones]
     if args.json:
         _write_json(_out_path(args.json, "--json"), info)
     print(f"{sc.name}: {sc.description}".rstrip(": "))
@@ -96,6 +99,9 @@ def cmd_info(args) -> int:
     print(f"  camera: FOV {sc.camera.fov_deg:g}°, range {sc.camera.range_m:g} m ({sc.camera.range_model})")
     if sc.marker_types:
         print("  marker types: " + ", ".join(f"{t.name} (range {t.range_m:g} m, cost {t.cost:g})" for t in sc.marker_types))
+    for i, z in enumerate(sc.zones):
+        need = f": ≥ {100 * z.min_coverage:g} % of its pose weight sees ≥ {z.min_views}" if z.kind == "must_cover" else ""
+        print(f"  zone[{i}] {z.name}: {z.kind.replace('_', '-')}{need}")
     if args.walls:
         for j in range(len(w)):
             faces = [f.side[i] for i in range(len(f)) if f.wall[i] == j]

@@ -31,6 +31,7 @@ from .scenario import (
     Zone,
     ZONE_KINDS,
 )
+from .zones import path_enters_polygon
 
 __all__ = ["load_scenario", "save_scenario", "scenario_from_dict", "scenario_to_dict"]
 
@@ -285,6 +286,7 @@ def scenario_from_dict(data: dict, path=None) -> Scenario:
         trajectories.append(tr)
 
     zones = [_zone(t, i) for i, t in enumerate(_array_of_tables(data, "zone", path))]
+    _trajectories_avoid(trajectories, zones, path)
     marker_types = _marker_types(data, path)
 
     sc = Scenario(
@@ -305,6 +307,18 @@ def scenario_from_dict(data: dict, path=None) -> Scenario:
     )
     sc.poses  # noqa: B018 — generate now, so that "no pose left" or a bad pose file fails at load
     return sc
+
+
+def _trajectories_avoid(trajectories, zones, path) -> None:
+    """A trajectory must not fly into a never-fly zone: no waypoint inside, no straight leg through it."""
+    for i, tr in enumerate(trajectories):
+        for j, z in enumerate(zones):
+            if z.kind != "never_fly" or (hit := path_enters_polygon(tr.waypoints, z.points)) is None:
+                continue
+            k, what = hit
+            pt = lambda n: "({:g}, {:g})".format(*tr.waypoints[n])  # noqa: E731
+            where = f"waypoint {k} {pt(k)}" if what == "waypoint" else f"the leg from waypoint {k} {pt(k)} to {k + 1} {pt(k + 1)}"
+            raise ScenarioError(f"{where} is inside never-fly zone[{j}] ({z.name})", path=path, key=f"trajectory[{i}].waypoints")
 
 
 def _marker_types(data, path) -> tuple[MarkerType, ...]:

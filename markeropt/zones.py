@@ -13,12 +13,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .geometry import points_in_polygon
+from .geometry import TOL, point_segment_distance, points_in_polygon, polygon_edges
 
 if TYPE_CHECKING:
     from .scenario import Scenario, Zone
 
-__all__ = ["never_fly_mask", "Requirement", "must_cover_requirements", "zone_report"]
+__all__ = ["never_fly_mask", "path_enters_polygon", "Requirement", "must_cover_requirements", "zone_report"]
 
 
 def never_fly_mask(sc: "Scenario", xy) -> np.ndarray:
@@ -29,6 +29,37 @@ def never_fly_mask(sc: "Scenario", xy) -> np.ndarray:
         if z.kind == "never_fly":
             out |= points_in_polygon(xy, z.points)
     return out
+
+
+def path_enters_polygon(waypoints, polygon) -> tuple[int, str] | None:
+    """Where the polyline through ``waypoints`` enters the interior of ``polygon``: ``(i, "waypoint")``
+    when waypoint i is inside, ``(i, "leg")`` when the straight leg from waypoint i to i + 1 passes
+    through it; None when it stays outside (touching the polygon's edge is allowed).
+
+    Exact: each leg is cut where it crosses the polygon's edge lines, and the midpoint of every piece
+    is tested, so a leg that crosses a corner of the zone between two outside waypoints is found.
+    """
+    a, b = polygon_edges(polygon)
+
+    def strictly_inside(xy):  # on the zone's edge is outside (the even-odd test leaves it unspecified)
+        on_edge = np.any([point_segment_distance(xy, p, q) <= TOL for p, q in zip(a, b)], axis=0)
+        return points_in_polygon(xy, polygon) & ~on_edge
+
+    wp = np.asarray(waypoints, dtype=float)
+    inside = strictly_inside(wp)
+    if inside.any():
+        return int(np.flatnonzero(inside)[0]), "waypoint"
+    e = b - a
+    for i, (p, q) in enumerate(zip(wp[:-1], wp[1:])):
+        d = q - p
+        den = d[0] * e[:, 1] - d[1] * e[:, 0]  # cross(d, e) per edge
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = ((a[:, 0] - p[0]) * e[:, 1] - (a[:, 1] - p[1]) * e[:, 0]) / den
+        t = np.unique(np.concatenate([[0.0, 1.0], t[np.isfinite(t) & (t > 0) & (t < 1)]]))
+        mid = p + ((t[:-1] + t[1:]) / 2)[:, None] * d
+        if len(mid) and strictly_inside(mid).any():
+            return i, "leg"
+    return None
 
 
 @dataclass(frozen=True, eq=False)

@@ -17,11 +17,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Iterable
 
+import numpy as np
+
 from ..atomic import write_atomic
 from ..errors import MarkeroptError
 from ..layout import marker_on_face, resolve_markers, resolve_types
 from .aruco import DICTIONARY_NAMES, Dictionary, get_dictionary
-from .maps import KitMarker, apriltag_tags_yaml, fiducial_map_txt, installation_csv, installation_markdown, kit_json
+from .maps import WHYCON_INNER_RATIO, KitMarker, apriltag_tags_yaml, fiducial_map_txt, installation_csv, installation_markdown, kit_json
 from .pdf import markers_pdf, page_size_mm
 
 if TYPE_CHECKING:
@@ -49,17 +51,30 @@ class Kit:
 
 def kit_markers(sc: "Scenario", markers: Iterable, *, first_id: int = 0, where=None) -> tuple[KitMarker, ...]:
     """The layout's markers with ids, their walls and 3-D centres (height from ``[markers] height_m``)."""
-    face, offset = resolve_markers(sc, list(markers), where=where)
+    markers = list(markers)
+    face, offset = resolve_markers(sc, markers, where=where)
+    kinds = resolve_types(sc, markers, where=where)
     w = sc.walls
     out = []
-    for i, (f, o) in enumerate(zip(face, offset)):
-        m = marker_on_face(sc, int(f), float(o))
+    for i, (f, o, k) in enumerate(zip(face, offset, kinds)):
+        m = marker_on_face(sc, int(f), float(o), None if k < 0 else sc.marker_types[k].name)
         out.append(KitMarker(
             id=first_id + i, wall=m.wall, wall_label=w.label[m.wall], face=m.face, offset_m=m.offset_m,
             wall_length_m=float(w.length[m.wall]), wall_start=tuple(map(float, w.start[m.wall])),
-            wall_end=tuple(map(float, w.end[m.wall])), x=m.x, y=m.y, z=float(sc.markers.height_m), nx=m.nx, ny=m.ny,
+            wall_end=tuple(map(float, w.end[m.wall])), x=m.x, y=m.y, z=float(sc.markers.height_m), nx=m.nx, ny=m.ny, type=m.type,
         ))
     return tuple(out)
+
+
+def whycon_image(side_px: int, quiet_px: float = 0.0) -> np.ndarray:
+    """A WhyCon ring as a grey image: black between the inner and outer circle, white elsewhere;
+    ``side_px`` is the outer diameter and ``quiet_px`` the white margin around it."""
+    pad = int(round(quiet_px))
+    n = side_px + 2 * pad
+    c = (n - 1) / 2
+    r = np.hypot(*np.mgrid[:n, :n] - c)
+    R = side_px / 2
+    return np.where((r <= R) & (r >= R * WHYCON_INNER_RATIO), 0, 255).astype(np.uint8)
 
 
 def make_kit(sc: "Scenario", markers: Iterable, folder, *, dictionary: str = "4X4_50", size_m: float = 0.15,
@@ -118,7 +133,8 @@ def make_kit(sc: "Scenario", markers: Iterable, folder, *, dictionary: str = "4X
     cell_m = size_m / d.cells
     for m in kms:
         buf = io.BytesIO()
-        img = d.image(m.id, png_px_per_cell, quiet_cells=quiet_zone_m / cell_m)
+        img = (whycon_image(d.cells * png_px_per_cell, quiet_zone_m / cell_m * png_px_per_cell) if m.whycon
+               else d.image(m.id, png_px_per_cell, quiet_cells=quiet_zone_m / cell_m))
         dpi = png_px_per_cell / (cell_m / 0.0254)  # pixels per inch at true scale
         Image.fromarray(img).save(buf, format="PNG", dpi=(dpi, dpi))
         write_atomic(folder / "png" / f"marker_{m.id}.png", buf.getvalue())
@@ -131,9 +147,7 @@ def make_kit(sc: "Scenario", markers: Iterable, folder, *, dictionary: str = "4X
     from ..coverage import evaluate_coverage
     from ..plotting import plot_layout, save_figure
 
-    face, offset = resolve_markers(sc, markers, where=where)
-    kinds = resolve_types(sc, markers, where=where)  # typed markers are evaluated with their own range
-    layout = [marker_on_face(sc, int(f), float(o), None if k < 0 else sc.marker_types[k].name) for f, o, k in zip(face, offset, kinds)]
+    layout = [marker_on_face(sc, sc.faces.index(m.wall, m.face), m.offset_m, m.type) for m in kms]  # typed: own range
     cov = float(evaluate_coverage(sc, layout))
     put("json", "markers.json", json.dumps(
         kit_json(kms, scenario=sc.name, dictionary=d.name, size_m=size_m, quiet_m=quiet_zone_m, coverage=cov), indent=2) + "\n")

@@ -20,8 +20,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["KitMarker", "marker_rotation", "rotation_to_rpy", "rotation_to_quaternion", "facing_name",
+__all__ = ["KitMarker", "WHYCON_INNER_RATIO", "marker_rotation", "rotation_to_rpy", "rotation_to_quaternion", "facing_name",
            "fiducial_map_txt", "apriltag_tags_yaml", "installation_csv", "installation_markdown", "kit_json"]
+
+#: Inner / outer diameter of a printed WhyCon ring: WhyCon's default 50 mm / 122 mm (Krajník et al. 2014).
+WHYCON_INNER_RATIO = 50.0 / 122.0
 
 _COMPASS = ("east", "north-east", "north", "north-west", "west", "south-west", "south", "south-east")
 
@@ -43,6 +46,17 @@ class KitMarker:
     z: float
     nx: float
     ny: float
+    #: its ``[[marker_type]]`` name, None for an untyped layout (printed as ArUco either way, except WhyCon)
+    type: str | None = None
+
+    @property
+    def whycon(self) -> bool:
+        """Printed as a WhyCon ring: markers of a type named "whycon" (any case)."""
+        return self.type is not None and self.type.lower() == "whycon"
+
+    @property
+    def printed_as(self) -> str:
+        return "WhyCon" if self.whycon else "ArUco"
 
     @property
     def facing_deg(self) -> float:
@@ -125,13 +139,13 @@ def apriltag_tags_yaml(markers, size_m: float, bundle: str, family: str | None) 
     return "\n".join(out) + "\n"
 
 
-_COLUMNS = ("id", "wall", "wall_label", "face", "offset_m", "from_end_m", "wall_start_x", "wall_start_y",
+_COLUMNS = ("id", "type", "printed_as", "wall", "wall_label", "face", "offset_m", "from_end_m", "wall_start_x", "wall_start_y",
             "wall_end_x", "wall_end_y", "x", "y", "height_m", "facing_deg", "facing")
 
 
 def _row(m: KitMarker) -> dict:
     return {
-        "id": m.id, "wall": m.wall, "wall_label": m.wall_label, "face": m.face,
+        "id": m.id, "type": m.type or "", "printed_as": m.printed_as, "wall": m.wall, "wall_label": m.wall_label, "face": m.face,
         "offset_m": round(m.offset_m, 4), "from_end_m": round(m.wall_length_m - m.offset_m, 4),
         "wall_start_x": round(m.wall_start[0], 4), "wall_start_y": round(m.wall_start[1], 4),
         "wall_end_x": round(m.wall_end[0], 4), "wall_end_y": round(m.wall_end[1], 4),
@@ -162,13 +176,18 @@ def installation_markdown(markers, *, scenario: str, dictionary: str, size_m: fl
         "and mount the marker's centre there at the given **height** above the floor, printed side facing the "
         "direction given, \"TOP\" up. Check: the distance from the wall's end is the **from end** column.",
         "",
-        "| id | wall | from (x, y) | to (x, y) | face | offset m | from end m | centre (x, y) m | height m | facing |",
-        "|---:|:-----|:------------|:----------|:-----|---------:|-----------:|:----------------|---------:|:-------|",
+        "| id | type | wall | from (x, y) | to (x, y) | face | offset m | from end m | centre (x, y) m | height m | facing |",
+        "|---:|:-----|:-----|:------------|:----------|:-----|---------:|-----------:|:----------------|---------:|:-------|",
     ]
+    if any(m.whycon for m in markers):
+        lines[3:3] = ["", f"Markers of type WhyCon are printed as WhyCon rings of outer diameter {1000 * size_m:g} mm "
+                      f"(inner {1000 * size_m * WHYCON_INNER_RATIO:.1f} mm) with the same quiet zone; their id is on the page, "
+                      "not in the marker."]
     for m in markers:
         r = _row(m)
+        kind = m.printed_as if m.type is None else (m.type if m.type == m.printed_as else f"{m.type} ({m.printed_as})")
         lines.append(
-            f"| {m.id} | {m.wall} ({m.wall_label}) | ({r['wall_start_x']:g}, {r['wall_start_y']:g}) | "
+            f"| {m.id} | {kind} | {m.wall} ({m.wall_label}) | ({r['wall_start_x']:g}, {r['wall_start_y']:g}) | "
             f"({r['wall_end_x']:g}, {r['wall_end_y']:g}) | {m.face} | {r['offset_m']:.3f} | {r['from_end_m']:.3f} | "
             f"({r['x']:.3f}, {r['y']:.3f}) | {r['height_m']:.2f} | {r['facing']} ({r['facing_deg']:g}°) |"
         )

@@ -3,7 +3,8 @@
 Each marker is drawn as vector cells (one filled path, so no seams between cells), ``size_m`` from
 black edge to black edge, inside a white quiet zone of ``quiet_m`` and a thin grey cut line. Under
 it: the id, the dictionary, the wall, the offset from the wall's start, the height and which way it
-faces. Print at 100 % ("actual size"), never "fit to page"; the page carries a 100 mm scale bar to
+faces. A marker of type WhyCon is drawn as WhyCon's black ring instead (outer diameter ``size_m``,
+inner diameter ``WHYCON_INNER_RATIO`` of it, white centre), one vector annulus. Print at 100 % ("actual size"), never "fit to page"; the page carries a 100 mm scale bar to
 check the print with a ruler.
 """
 from __future__ import annotations
@@ -11,7 +12,7 @@ from __future__ import annotations
 import io
 
 from ..errors import MarkeroptError
-from .maps import facing_name
+from .maps import WHYCON_INNER_RATIO, facing_name
 
 __all__ = ["PAGE_SIZES_MM", "page_size_mm", "markers_pdf"]
 
@@ -78,15 +79,24 @@ def _page(plt, dictionary, m, *, size_m, quiet_m, page_mm, scenario):
     y_out = H - _MARGIN_MM - outer
     # cut line just outside the quiet zone
     ax.add_patch(Rectangle((x_out, y_out), outer, outer, fill=False, ec="0.6", lw=0.4, ls=(0, (4, 3))))
-    cells = dictionary.cells_of(m.id)
-    cell = side / dictionary.cells
-    ax.add_patch(PathPatch(_cells_path(cells, x_out + q, y_out + q, cell), fc="black", ec="none", lw=0))
+    if m.whycon:  # one annulus path (outer circle, inner circle reversed): white centre, no seams
+        from matplotlib.patches import Wedge
+
+        r = side / 2
+        ax.add_patch(Wedge((x_out + q + r, y_out + q + r), r, 0, 360, width=r * (1 - WHYCON_INNER_RATIO), fc="black", ec="none", lw=0))
+        what = (f"WhyCon ring  ·  outer diameter {side:g} mm, inner {side * WHYCON_INNER_RATIO:.1f} mm  ·  quiet zone {q:g} mm")
+    else:
+        cells = dictionary.cells_of(m.id)
+        cell = side / dictionary.cells
+        ax.add_patch(PathPatch(_cells_path(cells, x_out + q, y_out + q, cell), fc="black", ec="none", lw=0))
+        kind = "" if m.type is None or m.type.lower() == "aruco" else f"type {m.type}, printed as ArUco  ·  "
+        what = f"{kind}{dictionary.name}  ·  {side:g} mm black edge to black edge  ·  quiet zone {q:g} mm"
     ax.text(W / 2, y_out + outer + 1.5, "TOP", ha="center", va="bottom", fontsize=7, color="0.4")
     y = y_out - 8
     facing = f"{facing_name(m.facing_deg)} ({m.facing_deg:.0f}° from +x), normal ({m.nx + 0.0:+.3f}, {m.ny + 0.0:+.3f})".replace("-0.000", "+0.000")
     lines = [
         (f"id {m.id}", 16, "bold"),
-        (f"{dictionary.name}  ·  {side:g} mm black edge to black edge  ·  quiet zone {q:g} mm", 8, "normal"),
+        (what, 8, "normal"),
         (f"wall {m.wall} ({m.wall_label}), face {m.face}: from ({m.wall_start[0]:g}, {m.wall_start[1]:g}) "
          f"to ({m.wall_end[0]:g}, {m.wall_end[1]:g})", 8, "normal"),
         (f"centre {m.offset_m:.3f} m from the wall's start ({m.wall_length_m - m.offset_m:.3f} m from its end), "

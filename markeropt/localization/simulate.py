@@ -91,6 +91,8 @@ class MarkerSet:
     xy: np.ndarray
     normal: np.ndarray
     wall: np.ndarray
+    #: (n,) index into ``sc.marker_types`` of each marker's type, −1 for the camera's own range; None: all −1
+    kind: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.xy)
@@ -98,18 +100,27 @@ class MarkerSet:
 
 def marker_set(sc: "Scenario", markers) -> MarkerSet:
     """Markers given as :class:`~markeropt.layout.Marker` objects, layout dicts or (face, offset) pairs."""
-    from ..layout import resolve_markers
+    from ..layout import resolve_markers, resolve_types
 
+    markers = list(markers)
     face, offset = resolve_markers(sc, markers)
     faces = sc.faces
-    return MarkerSet(faces.point(face, offset).reshape(-1, 2), faces.normal[face].reshape(-1, 2), faces.wall[face])
+    return MarkerSet(faces.point(face, offset).reshape(-1, 2), faces.normal[face].reshape(-1, 2), faces.wall[face],
+                     resolve_types(sc, markers))
 
 
 def visible_markers(sc: "Scenario", ms: MarkerSet, xy, yaw) -> np.ndarray:
     """(N, n) bool: which markers each pose (xy[k], yaw[k]) sees, by the rules of SPEC §3 (``sees``)."""
     if len(ms) == 0:
         return np.zeros((len(yaw), 0), dtype=bool)
-    return sees(sc, ms.xy, ms.normal, ms.wall, poses=Poses.from_arrays(xy, yaw))
+    poses = Poses.from_arrays(xy, yaw)
+    kind = np.full(len(ms), -1) if ms.kind is None else ms.kind
+    out = np.zeros((len(yaw), len(ms)), dtype=bool)
+    for t in np.unique(kind):  # a typed marker is seen within its type's range (docs/marker_types.md)
+        view = sc if t < 0 else sc.type_scenarios[sc.marker_types[t].name]
+        k = kind == t
+        out[:, k] = sees(view, ms.xy[k], ms.normal[k], ms.wall[k], poses=poses)
+    return out
 
 
 @dataclass(frozen=True, eq=False)
