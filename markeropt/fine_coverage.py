@@ -29,7 +29,7 @@ from .errors import MarkeroptError
 from .geometry import points_in_polygon
 from .layout import resolve_markers, resolve_types
 from .poses import Poses, _random_poses
-from .visibility import sees
+from .visibility import sees_typed
 
 if TYPE_CHECKING:
     from .scenario import Scenario
@@ -115,11 +115,7 @@ def fine_coverage(sc: "Scenario", markers: Iterable, n: int = 100_000, *, seed: 
     for a in range(0, n, step):
         b = min(n, a + step)
         part = Poses(poses.xy[a:b], poses.yaw[a:b], poses.weight[a:b], poses.xy[a:b], np.arange(b - a))
-        views = np.zeros(b - a, dtype=np.int64)
-        for t in np.unique(kind):
-            view = sc if t < 0 else sc.type_scenarios[sc.marker_types[t].name]
-            k = kind == t
-            views += sees(view, xy[k], normal[k], wall[k], poses=part).sum(axis=1)
+        views = sees_typed(sc, xy, normal, wall, kind, poses=part).sum(axis=1)
         y = views >= min_views
         w = part.weight
         sw, swy, sw2, sw2y = sw + w.sum(), swy + w[y].sum(), sw2 + (w * w).sum(), sw2y + (w[y] ** 2).sum()

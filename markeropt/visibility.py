@@ -35,7 +35,7 @@ if TYPE_CHECKING:
     from .poses import Poses
     from .scenario import Scenario
 
-__all__ = ["SeenIntervals", "seen_intervals", "sees"]
+__all__ = ["SeenIntervals", "seen_intervals", "sees", "sees_typed"]
 
 #: How far (m) in front of another wall's line a marker still counts as sitting in that wall.
 JUNCTION_M = 1e-7
@@ -146,6 +146,20 @@ def sees(sc: "Scenario", xy, normal, own_wall, poses: "Poses | None" = None) -> 
 # ---------------------------------------------------------------------------------------------
 # The interval kernel.
 # ---------------------------------------------------------------------------------------------
+
+
+def sees_typed(sc: "Scenario", xy, normal, own_wall, kind, poses: "Poses | None" = None) -> np.ndarray:
+    """:func:`sees` for markers of several types: marker i is seen within the range of
+    ``sc.marker_types[kind[i]]`` (:attr:`Scenario.type_scenarios`), or the camera's own when ``kind[i]`` is −1."""
+    xy = np.atleast_2d(np.asarray(xy, dtype=float))
+    normal = np.atleast_2d(np.asarray(normal, dtype=float))
+    own_wall, kind = np.atleast_1d(np.asarray(own_wall)), np.atleast_1d(np.asarray(kind))
+    out = np.zeros((len(sc.poses if poses is None else poses), len(xy)), dtype=bool)
+    for t in np.unique(kind):
+        view = sc if t < 0 else sc.type_scenarios[sc.marker_types[t].name]
+        k = kind == t
+        out[:, k] = sees(view, xy[k], normal[k], own_wall[k], poses=poses)
+    return out
 
 
 def _halfline_interval(alpha, beta, lo, hi, strict: bool):

@@ -127,7 +127,10 @@ def apriltag_tags_yaml(markers, size_m: float, bundle: str, family: str | None) 
     head = [f"# apriltag_ros tags for {bundle}, written by markeropt",
             f"# tag family: {family}" if family else
             "# NOTE: the printed markers are ArUco, not AprilTag: apriltag_ros detects AprilTag families only",
-            "# tag frame: z out of the printed face, y up, x to the right; bundle frame = the scenario's frame", ""]
+            "# tag frame: z out of the printed face, y up, x to the right; bundle frame = the scenario's frame"]
+    if whycon := [str(m.id) for m in markers if m.whycon]:
+        head.append(f"# NOTE: marker(s) {', '.join(whycon)} are printed as WhyCon rings, which apriltag_ros does not detect")
+    head.append("")
     out = head + ["standalone_tags:", "  ["]
     out += [f"    {{id: {m.id}, size: {size_m:.6f}, name: \"marker_{m.id}\"}}," for m in markers]
     out += ["  ]", "tag_bundles:", "  [", "    {", f"      name: \"{bundle}\",", "      layout:", "        ["]

@@ -1,8 +1,8 @@
 """Monte-Carlo flights: the EKF run along a ground-truth trajectory with simulated marker measurements.
 
 Per step k (paper §4.2, SPEC §6): the markers the true pose sees — by exactly the rules of SPEC §3,
-:func:`markeropt.visibility.sees` — each give one measurement z = h(s_k; X) + v, v ~ N(0, R) (R = 1 px²
-by default, eq. 25); the filter predicts (eqs. 18–19) and fuses them (eqs. 20–22). When no marker is
+:func:`markeropt.visibility.sees`, a typed marker within its type's range — each give one
+measurement z = h(s_k; X) + v, v ~ N(0, R) (R = 1 px² by default, eq. 25); the filter predicts (eqs. 18–19) and fuses them (eqs. 20–22). When no marker is
 in view it only predicts. The initial estimate is the true state plus an error drawn from P0.
 """
 from __future__ import annotations
@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..poses import Poses
-from ..visibility import sees
+from ..visibility import sees_typed
 from .ekf import ExtendedKalmanFilter
 from .models import constant_velocity, imu_driven, marker_bearing, marker_pixel, white_acceleration_Q, wrap_angle
 from .trajectory import GroundTruth
@@ -113,14 +113,8 @@ def visible_markers(sc: "Scenario", ms: MarkerSet, xy, yaw) -> np.ndarray:
     """(N, n) bool: which markers each pose (xy[k], yaw[k]) sees, by the rules of SPEC §3 (``sees``)."""
     if len(ms) == 0:
         return np.zeros((len(yaw), 0), dtype=bool)
-    poses = Poses.from_arrays(xy, yaw)
-    kind = np.full(len(ms), -1) if ms.kind is None else ms.kind
-    out = np.zeros((len(yaw), len(ms)), dtype=bool)
-    for t in np.unique(kind):  # a typed marker is seen within its type's range (docs/marker_types.md)
-        view = sc if t < 0 else sc.type_scenarios[sc.marker_types[t].name]
-        k = kind == t
-        out[:, k] = sees(view, ms.xy[k], ms.normal[k], ms.wall[k], poses=poses)
-    return out
+    kind = np.full(len(ms), -1) if ms.kind is None else ms.kind  # a typed marker: its type's range
+    return sees_typed(sc, ms.xy, ms.normal, ms.wall, kind, poses=Poses.from_arrays(xy, yaw))
 
 
 @dataclass(frozen=True, eq=False)
