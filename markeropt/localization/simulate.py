@@ -3,7 +3,8 @@
 Per step k (paper §4.2, SPEC §6): the markers the true pose sees — by exactly the rules of SPEC §3,
 :func:`markeropt.visibility.sees`, a typed marker within its type's range — each give one
 measurement z = h(s_k; X) + v, v ~ N(0, R) (R = 1 px² by default, eq. 25); the filter predicts
-(eqs. 18–19) and fuses them (eqs. 20–22). When no marker is in view it only predicts. The initial estimate is the true state plus an error drawn from P0.
+(eqs. 18–19) and fuses them (eqs. 20–22). When no marker is in view it only predicts. The initial
+estimate is the true state plus an error drawn from P0.
 """
 from __future__ import annotations
 
