@@ -138,6 +138,8 @@ def cmd_solve(args) -> int:
                              key="--objective")
     if args.budget is not None and (args.min_views != 1 or args.objective != "coverage"):
         raise MarkeroptError("a budget maximises plain coverage: not combined with --min-views or --objective", key="--budget")
+    if value_path and args.budget is not None:  # before the solve, not after it
+        raise MarkeroptError("the LP slot values are for a fixed M, not a budget", key="--plot-value")
     if not args.redundancy_weight > 0:
         raise MarkeroptError(f"must be > 0, not {args.redundancy_weight:g}", key="--redundancy-weight")
     sc = load_scenario(args.scenario)
@@ -163,8 +165,6 @@ def cmd_solve(args) -> int:
 
         what = ask if args.target is None else f"M = {res.M}"
         save_figure(plot_layout(sc, res.markers, title=f"{sc.name}, {what} ({res.method}, {res.status})"), plot_path)
-    if value_path and args.budget is not None:
-        raise MarkeroptError("the LP slot values are for a fixed M, not a budget", key="--plot-value")
     if value_path:
         from .candidates import slot_candidates
         from .formulations.cover import reduce_cover

@@ -48,8 +48,11 @@ def cmd_front(args) -> int:
     front = pareto_front(sc, Ms, targets, min_views=q, time_limit=args.time_limit, threads=args.threads, progress=show)
     on = [p.M for p in front.points if p.kind == "max_coverage" and p.on_front]
     unknown = [p.M for p in front.points if p.kind == "max_coverage" and p.on_front is None]
-    off = [p.M for p in front.points if p.kind == "max_coverage" and p.on_front is False]
+    off = [p.M for p in front.points if p.kind == "max_coverage" and p.on_front is False and p.status != "infeasible"]
+    none = [p.M for p in front.points if p.kind == "max_coverage" and p.status == "infeasible"]
     print(f"on the front (proven: M − 1 cannot reach the coverage of M): M = {', '.join(map(str, on)) or '—'}")
+    if none:
+        print(f"infeasible (no layout meets the must-cover zones): M = {', '.join(map(str, none))}")
     if off:
         print(f"proven dominated (M markers do no better than M − 1): M = {', '.join(map(str, off))}")
     if unknown:
@@ -65,7 +68,7 @@ def cmd_front(args) -> int:
 
         plt = _mpl()
         fig, ax = plt.subplots(figsize=(7, 4.5))
-        cur = [p for p in front.points if p.kind == "max_coverage"]
+        cur = [p for p in front.points if p.kind == "max_coverage" and p.status != "infeasible"]
         ax.plot([p.M for p in cur], [100 * p.coverage for p in cur], "o-", label="best layout (coverage)")
         if all(p.bound is not None for p in cur) and cur:
             ax.plot([p.M for p in cur], [100 * p.bound for p in cur], "v--", ms=4, label="proven bound")
@@ -82,7 +85,7 @@ def cmd_front(args) -> int:
         ax.legend()
         save_figure(fig, plot_path)
     if any(p.status == "infeasible" for p in front.points):
-        print("markeropt: some targets cannot be reached (status infeasible)", file=sys.stderr)
+        print("markeropt: some points are infeasible (the must-cover zones or the target cannot be met)", file=sys.stderr)
     return 0
 
 

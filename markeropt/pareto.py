@@ -9,7 +9,9 @@ Two kinds of points (docs/objectives.md):
 
 A max-coverage point M is *on the front* (no layout with fewer markers reaches its coverage) when
 the bound of M − 1 is below its coverage — proven only with M − 1 among the points; ``on_front`` is
-None when unknown. The two kinds are cross-checked: a certified M*(t) with certified C*(M*(t) − 1) ≥ t
+None when unknown. With must-cover zones the front is over the layouts that meet them: an
+``infeasible`` M is no point of it (``on_front`` False), and the first feasible M after an
+infeasible M − 1 is on it. The two kinds are cross-checked: a certified M*(t) with certified C*(M*(t) − 1) ≥ t
 would contradict one of the proofs, and raises.
 """
 from __future__ import annotations
@@ -74,7 +76,11 @@ def pareto_front(sc, Ms=(), targets=(), *, min_views: int = 1, time_limit=None, 
     points = []
     for M, r in curve.items():
         below = curve.get(M - 1)
-        if M == 1:  # against no marker at all, which covers nothing
+        if r.status == "infeasible":  # no layout of M markers meets the must-cover zones: no point of the front
+            on = False
+        elif below is not None and below.status == "infeasible":
+            on = True  # M − 1 markers provably cannot even meet the zones
+        elif M == 1:  # against no marker at all, which covers nothing
             on = True if r.coverage > 0 else (False if r.bound is not None and r.bound <= 1e-12 else None)
         elif below is not None and below.bound is not None and below.bound < r.coverage - 1e-12:
             on = True  # M − 1 markers provably cannot reach this coverage
@@ -104,8 +110,8 @@ def implied_minimum(front: ParetoFront, target: float) -> tuple[int | None, bool
     (the point reaches the target and the bound of one marker fewer is below it)."""
     pts = {p.M: p for p in front.points if p.kind == "max_coverage"}
     for M in sorted(pts):
-        if pts[M].coverage >= target - 1e-12:
+        if pts[M].status != "infeasible" and pts[M].coverage >= target - 1e-12:
             prev = pts.get(M - 1)
-            proven = M == 1 or (prev is not None and prev.bound is not None and prev.bound < target)
+            proven = M == 1 or (prev is not None and (prev.status == "infeasible" or (prev.bound is not None and prev.bound < target)))
             return M, proven
     return None, False

@@ -192,3 +192,32 @@ def test_kit_prints_whycon_rings_and_types(tmp_path):
     n = a.shape[0]
     assert a[n // 2, n // 2] == 255 and a[n // 2, int(n / 2 + 0.35 * n * 120 / 160)] == 0  # white centre, black ring
     assert json.loads(kit.files["json"].read_text())["markers"][0]["type"] == "whycon"
+
+
+def test_front_with_must_cover_zones_starts_at_the_first_feasible_M(capsys, tmp_path):
+    from markeropt.pareto import implied_minimum, pareto_front
+
+    sc = scenario_from_dict(_dict())  # must-cover: half of the east strip sees ≥ 2 markers
+    front = pareto_front(sc, range(1, 6), [0.3])
+    pts = {p.M: p for p in front.points if p.kind == "max_coverage"}
+    first = min(M for M, p in pts.items() if p.status != "infeasible")
+    assert first > 1 and pts[first].status == "optimal"
+    assert all(pts[M].status == "infeasible" and pts[M].on_front is False for M in range(1, first))
+    assert pts[first].on_front is True  # M − 1 markers cannot even meet the zone: proven
+    fewest = next(p for p in front.points if p.kind == "min_markers")
+    M, proven = implied_minimum(front, 0.3)
+    assert fewest.status == "optimal" and M == fewest.M and proven
+    path = tmp_path / "s.toml"
+    save_scenario(sc, path)
+    assert main(["front", str(path), "--M", f"1:{first}"]) == 0
+    cap = capsys.readouterr()
+    assert f"on the front (proven: M − 1 cannot reach the coverage of M): M = {first}" in cap.out
+    assert "infeasible (no layout meets the must-cover zones): M = 1" in cap.out and "some points are infeasible" in cap.err
+
+
+def test_budget_with_plot_value_is_refused_before_solving(tmp_path, capsys):
+    path = tmp_path / "s.toml"
+    save_scenario(scenario_from_dict(_dict(must_cover=False)), path)
+    out = tmp_path / "lay.json"
+    assert main(["solve", str(path), "--budget", "4", "--json", str(out), "--plot-value", str(tmp_path / "v.png")]) == 2
+    assert "--plot-value: the LP slot values are for a fixed M" in capsys.readouterr().err and not out.exists()
