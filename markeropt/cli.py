@@ -237,9 +237,10 @@ def cmd_curve(args) -> int:
 
         plt = _mpl()
         fig, ax = plt.subplots(figsize=(7, 4.5))
-        ax.plot(Ms, [100 * r["coverage"] for r in rows], "o-", label=f"{args.method} layout")
-        if all(r["bound"] is not None for r in rows):
-            ax.plot(Ms, [100 * r["bound"] for r in rows], "v--", ms=4, label="proven bound")
+        ok = [r for r in rows if r["status"] != "infeasible"]  # no layout meets the must-cover zones: no point
+        ax.plot([r["M"] for r in ok], [100 * r["coverage"] for r in ok], "o-", label=f"{args.method} layout")
+        if ok and all(r["bound"] is not None for r in ok):
+            ax.plot([r["M"] for r in ok], [100 * r["bound"] for r in ok], "v--", ms=4, label="proven bound")
         ax.set_xlabel("number of markers M")
         ax.set_ylabel("coverage of poses [%]")
         ax.set_title(f"{sc.name}: coverage vs number of markers")

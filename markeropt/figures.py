@@ -126,10 +126,13 @@ def figure_curve(name: str, results, *, title: str | None = None, target: float 
     """Figs. 8–9: coverage vs M (top) and the coverage each added marker gains (bottom).
 
     ``results``: Placements or dicts with ``M``, ``coverage``, ``bound`` (None for heuristics) and
-    ``status``. A point is filled when its status is ``optimal`` (proven), hollow otherwise.
+    ``status``. A point is filled when its status is ``optimal`` (proven), hollow otherwise; an
+    ``infeasible`` M (no layout meets the must-cover zones) is a cross on the axis, outside the curve.
     """
     plt = _mpl()
     rows = curve_rows(results)
+    none = [r["M"] for r in rows if r["status"] == "infeasible"]
+    rows = [r for r in rows if r["status"] != "infeasible"]
     M = np.array([r["M"] for r in rows])
     cov = np.array([100 * r["coverage"] for r in rows])
     fig, (ax, ax2) = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True, gridspec_kw={"height_ratios": [2.2, 1]})
@@ -144,6 +147,9 @@ def figure_curve(name: str, results, *, title: str | None = None, target: float 
     if has_bound.any() and not np.all(proven[has_bound]):
         ax.plot(M[has_bound], [100 * r["bound"] for r, h in zip(rows, has_bound) if h], "v--", ms=4, color="tab:orange",
                 label="proven upper bound")
+    if none:
+        ax.plot(none, np.zeros(len(none)), "x", color="tab:red", clip_on=False, zorder=3,
+                label="no layout meets the must-cover zones (infeasible)")
     if target is not None:
         ax.axhline(100 * target, color="0.5", ls=":", lw=1, label=f"target {100 * target:g} %")
     ax.set_ylabel("coverage of poses [%]")
@@ -153,13 +159,14 @@ def figure_curve(name: str, results, *, title: str | None = None, target: float 
     ax.set_title(title or f"{name}: coverage vs number of markers")
     # coverage gained per added marker since the previous M (0 markers cover nothing)
     gain = np.diff(np.r_[0.0, cov]) / np.diff(np.r_[0, M]) if len(M) else np.empty(0)
-    consecutive = len(M) > 0 and M[0] == 1 and np.all(np.diff(M) == 1)
+    consecutive = len(M) > 0 and M[0] == 1 and np.all(np.diff(M) == 1)  # never after an infeasible M
     ax2.bar(M, gain, color="tab:green", width=0.7,
             label="gain of the M-th marker" if consecutive else "gain per added marker since the previous M")
     ax2.set_xlabel("number of markers M")
     ax2.set_ylabel("gain [% points per marker]")
     ax2.grid(alpha=0.3, axis="y")
     ax2.legend(loc="upper right", fontsize=8)
-    ax2.set_xticks(M if len(M) <= 25 else M[:: max(1, len(M) // 20)])
+    ticks = np.union1d(M, none).astype(int)
+    ax2.set_xticks(ticks if len(ticks) <= 25 else ticks[:: max(1, len(ticks) // 20)])
     fig.tight_layout()
     return fig

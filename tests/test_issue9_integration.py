@@ -221,3 +221,19 @@ def test_budget_with_plot_value_is_refused_before_solving(tmp_path, capsys):
     out = tmp_path / "lay.json"
     assert main(["solve", str(path), "--budget", "4", "--json", str(out), "--plot-value", str(tmp_path / "v.png")]) == 2
     assert "--plot-value: the LP slot values are for a fixed M" in capsys.readouterr().err and not out.exists()
+
+
+def test_curve_figure_keeps_infeasible_M_off_the_curve():
+    from markeropt.figures import figure_curve
+
+    rows = [{"M": M, "coverage": 0.0, "bound": None, "status": "infeasible", "method": "milp"} for M in (1, 2)]
+    rows += [{"M": 3, "coverage": 0.3, "bound": 0.3, "status": "optimal", "method": "milp"},
+             {"M": 4, "coverage": 0.5, "bound": 0.5, "status": "optimal", "method": "milp"}]
+    fig = figure_curve("combo", rows)
+    ax, ax2 = fig.axes
+    curve = ax.lines[0]
+    assert list(curve.get_xdata()) == [3, 4] and list(curve.get_ydata()) == pytest.approx([30.0, 50.0])
+    crosses = [ln for ln in ax.lines if ln.get_marker() == "x"]
+    assert len(crosses) == 1 and list(crosses[0].get_xdata()) == [1, 2]
+    assert [round(p.get_height(), 6) for p in ax2.patches] == pytest.approx([10.0, 20.0])  # 30 % over 3 markers, then +20
+    assert list(ax2.get_xticks()) == [1, 2, 3, 4]
