@@ -237,3 +237,23 @@ def test_curve_figure_keeps_infeasible_M_off_the_curve():
     assert len(crosses) == 1 and list(crosses[0].get_xdata()) == [1, 2]
     assert [round(p.get_height(), 6) for p in ax2.patches] == pytest.approx([10.0, 20.0])  # 30 % over 3 markers, then +20
     assert list(ax2.get_xticks()) == [1, 2, 3, 4]
+
+
+def test_flight_study_keeps_the_layout_types_for_every_baseline():
+    from markeropt.localization.study import even_layout, random_layout, run_study
+
+    sc = scenario_from_dict(_dict(must_cover=False))
+    f = sc.faces.index(2, "left")
+    types = ["WhyCon", None, "special"]
+    layout = [mo.layout.marker_on_face(sc, f, o, t).to_dict() for o, t in zip((1.0, 3.0, 5.0), types)]
+    assert [m.type for m in random_layout(sc, 3, np.random.default_rng(0), types)] == types
+    assert [m.type for m in even_layout(sc, 3, types)] == types
+    study = run_study(sc, layout, runs=1, layouts=("given",))
+    given = study.layouts["given"]
+    assert [m.type for m in given.markers] == types
+    # the steps with a marker in view are those the typed visibility says, not the camera's range
+    truth = study.truths[0]
+    seen = visible_markers(sc, marker_set(sc, layout), truth.xy, truth.yaw).sum(axis=1)
+    assert np.asarray(given.n_seen[0])[0].tolist() == seen.tolist()
+    untyped = visible_markers(sc, marker_set(sc, [{k: v for k, v in m.items() if k != "type"} for m in layout]), truth.xy, truth.yaw)
+    assert seen.sum() > untyped.sum(axis=1).sum()  # the WhyCon marker is seen from farther

@@ -7,6 +7,9 @@ For every trajectory of the scenario and every Monte-Carlo run, the EKF flies wi
 * ``even`` — M markers evenly spaced along the total length of the mountable faces (what a person
   would do by hand),
 
+each with the given layout's marker types when it has them (a WhyCon marker is seen to 13 m, an
+ArUco one to 4.4 m: the baselines get the same types, so only the placement differs),
+
 with the same noise draws for every layout in a run (common random numbers: differences between
 layouts are not noise). The numbers: mean position and yaw error with 95 % confidence intervals over
 runs, their variance, the fraction of steps with no marker in view, the fraction of flights that
@@ -21,7 +24,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy import stats
 
-from ..layout import Marker, marker_on_face, resolve_markers
+from ..layout import Marker, marker_on_face, resolve_markers, resolve_types
 from .simulate import FilterSettings, fly, make_filter, marker_set, visible_markers
 from .trajectory import GroundTruth, sample_trajectory
 
@@ -31,15 +34,18 @@ if TYPE_CHECKING:
 __all__ = ["random_layout", "even_layout", "LayoutRuns", "Study", "run_study", "consistency_bands"]
 
 
-def random_layout(sc: "Scenario", M: int, rng: np.random.Generator) -> list[Marker]:
-    """M distinct slots drawn uniformly at random (slots are ≥ slot spacing apart on a face)."""
+def random_layout(sc: "Scenario", M: int, rng: np.random.Generator, types=None) -> list[Marker]:
+    """M distinct slots drawn uniformly at random (slots are ≥ slot spacing apart on a face); marker
+    i of type ``types[i]`` when given (a typed layout's types, so only the placement differs)."""
     slots = sc.slots
     pick = np.sort(rng.choice(len(slots), size=M, replace=False))
-    return [marker_on_face(sc, int(slots.face[i]), float(slots.offset[i])) for i in pick]
+    types = [None] * M if types is None else types
+    return [marker_on_face(sc, int(slots.face[i]), float(slots.offset[i]), t) for i, t in zip(pick, types)]
 
 
-def even_layout(sc: "Scenario", M: int) -> list[Marker]:
-    """M markers evenly spaced along the total usable length of the mountable faces.
+def even_layout(sc: "Scenario", M: int, types=None) -> list[Marker]:
+    """M markers evenly spaced along the total usable length of the mountable faces (marker i of type
+    ``types[i]`` when given).
 
     The faces' usable stretches [m, W − m] are laid end to end in face order; marker i sits at
     (i + ½)·total/M along that line.
@@ -50,7 +56,8 @@ def even_layout(sc: "Scenario", M: int) -> list[Marker]:
     at = (np.arange(M) + 0.5) * ends[-1] / M
     f = np.searchsorted(ends, at, side="right").clip(0, len(faces) - 1)
     offset = m + at - (ends[f] - usable[f])
-    return [marker_on_face(sc, int(fi), float(o)) for fi, o in zip(f, offset)]
+    types = [None] * M if types is None else types
+    return [marker_on_face(sc, int(fi), float(o), t) for fi, o, t in zip(f, offset, types)]
 
 
 @dataclass(frozen=True, eq=False)
@@ -247,10 +254,13 @@ def run_study(sc: "Scenario", markers, *, runs: int = 50, seed: int = 0, setting
             raise MarkeroptError("the scenario has no [[trajectory]] table to fly", path=sc.source, key="trajectory")
         truths = [sample_trajectory(tr, settings.dt) for tr in sc.trajectories]
     markers = getattr(markers, "markers", markers)  # a Placement, or its markers
-    face, offset = resolve_markers(sc, list(markers))  # Marker objects, layout dicts or (face, offset)
-    given = [marker_on_face(sc, int(f), float(o)) for f, o in zip(face, offset)]
+    markers = list(markers)
+    face, offset = resolve_markers(sc, markers)  # Marker objects, layout dicts or (face, offset)
+    # a typed layout keeps its types (each seen within its range); random and even get the same ones
+    types = [None if k < 0 else sc.marker_types[k].name for k in resolve_types(sc, markers)]
+    given = [marker_on_face(sc, int(f), float(o), t) for f, o, t in zip(face, offset, types)]
     M = len(given)
-    fixed = {"given": given, "even": even_layout(sc, M) if M else []}
+    fixed = {"given": given, "even": even_layout(sc, M, types) if M else []}
     out = {}
     ekf = make_filter(sc, settings)  # one filter, reset per flight: its compiled steps stay bound
     for name in layouts:
@@ -258,7 +268,7 @@ def run_study(sc: "Scenario", markers, *, runs: int = 50, seed: int = 0, setting
         first = None
         vis_fixed = None
         for r in range(runs):
-            lay = random_layout(sc, M, np.random.default_rng([seed, r, 2**31 - 1])) if name == "random" else fixed[name]
+            lay = random_layout(sc, M, np.random.default_rng([seed, r, 2**31 - 1]), types) if name == "random" else fixed[name]
             ms = marker_set(sc, lay)
             if first is None:
                 first = tuple(lay)
