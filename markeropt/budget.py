@@ -49,7 +49,9 @@ def _validate(sc, budget, M, method):
         raise SolverError(f"with a budget, `method` must be 'milp' or 'greedy', not {method!r}", key="method")
     if any(getattr(z, "kind", None) == "must_cover" for z in getattr(sc, "zones", ())):
         # must-cover floors are constraints of the fixed-M objectives; this model does not carry them
-        raise SolverError("a budget cannot be combined with must-cover zones yet", path=sc.source, key="budget")
+        raise SolverError("a budget cannot be combined with must-cover zones yet (the budget model carries no "
+                          "coverage floors): drop the must-cover [[zone]]s, or solve a fixed M with them",
+                          path=sc.source, key="budget")
 
 
 def solve_budget(sc: Scenario, budget: float, *, M: int | None = None, method: str = "milp", time_limit=None,
