@@ -52,13 +52,20 @@ def rows(sc):
         "120 markers": (d, None, 120),
         "120 markers, raw turns": (d, 0.0, 120),
         "120 markers, P0 / 100": (replace(d, P0_diag=SMALL_P0), None, 120),
+        "IEKF 3": (replace(d, iterations=3), None, None),
+        "IEKF 10": (replace(d, iterations=10), None, None),
+        "IEKF 10, Q → 0": (replace(d, iterations=10, sigma_a=1e-4, sigma_alpha_deg=1e-3), None, None),
+        "IEKF 10, 120 markers": (replace(d, iterations=10), None, 120),
+        "imu": (replace(d, imu=True), None, None),
+        "imu, IEKF 10": (replace(d, imu=True, iterations=10), None, None),
     }
 
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=50)
-    ap.add_argument("--per-flight", action="store_true", help="also print the default row per flight")
+    ap.add_argument("--per-flight", action="store_true", help="also print some rows per flight")
+    ap.add_argument("--only", nargs="+", metavar="ROW", help="run only these rows (names as printed)")
     args = ap.parse_args(argv)
     print(f"{args.runs} runs per flight; shares of in-view steps: NEES in / above / below its band, NIS in / above; lost = "
           f"position error > 1 m at some step")
@@ -67,6 +74,8 @@ def main(argv=None) -> None:
         sc = mo.load_scenario(ROOT / "models" / f"{room}.toml")
         layout = read_layout(ROOT / "docs" / "img" / f"layout_{room}.json")
         for name, (st, window, dense) in rows(sc).items():
+            if args.only and name not in args.only:
+                continue
             kw = {} if window is None else {"turn_window_s": window}
             truths = [sample_trajectory(t, st.dt, **kw) for t in sc.trajectories]
             markers = even_layout(sc, dense) if dense else layout
@@ -76,7 +85,7 @@ def main(argv=None) -> None:
             print(f"{room:<6} {name:<22} {c['nees_in']:8.3f} {c['nees_above']:6.3f} {c['nees_below']:6.3f} "
                   f"{c['nis_in']:7.3f} {c['nis_above']:6.3f} {lost:6.3f}")
             if args.per_flight and name in ("default", "Q → 0", "Q → 0, P0 / 100", "120 markers", "120 markers, raw turns",
-                                            "120 markers, P0 / 100"):
+                                            "120 markers, P0 / 100", "IEKF 10", "IEKF 10, Q → 0", "imu", "imu, IEKF 10"):
                 for j, g in enumerate(truths):
                     cj = consistency_bands(lr.nees[j:j + 1], lr.nis[j:j + 1], lr.n_seen[j:j + 1])
                     lj = float((lr.position_error[j].max(axis=1) > 1.0).mean())

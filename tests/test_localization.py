@@ -167,13 +167,14 @@ def test_without_markers_the_filter_only_predicts_and_P_grows():
     assert np.all(np.diff([np.linalg.eigvalsh(P).min()]) >= 0)
 
 
-def _ring_flight(rng, steps, Q, R=1.0):
+def _ring_flight(rng, steps, Q, R=1.0, iterations=1):
     """Truth from the constant-velocity model itself (process noise Q), markers on a ring of
     radius 4 m around the origin; every marker in front of the camera's 94° FOV is measured."""
     proc, meas = constant_velocity(1.0), marker_pixel(F_PX)
     L = np.linalg.cholesky(Q + 1e-18 * np.eye(6))
     s = np.array([0.0, 0.0, 0.0, 0.0, 0.0, math.radians(20)])
-    ekf = ExtendedKalmanFilter(proc, meas, s + np.linalg.cholesky(P0) @ rng.standard_normal(6), P0, Q, R)
+    ekf = ExtendedKalmanFilter(proc, meas, s + np.linalg.cholesky(P0) @ rng.standard_normal(6), P0, Q, R,
+                               iterations=iterations)
     nees, nis, dof, err = [], [], [], []
     for k in range(steps):
         if k:
@@ -288,4 +289,126 @@ def test_fused_predict_update_is_invisible_to_the_user():
         np.testing.assert_allclose(fast.P_prior, ref.P_prior, atol=1e-12)
         np.testing.assert_allclose(fast.Q, ref.Q)
     # fused for n = 1, 2; the n = 3 update came after Q was set, which evaluated the pending predict
-    assert sorted(fast._steps) == [1, 2] and 3 in fast._updates
+    assert sorted(fast._steps) == [(1, 1), (2, 1)] and (3, 1) in fast._updates  # by (n, iterations)
+
+
+# ------------------------------------------------------------------ the iterated EKF (IEKF)
+def _pixel_flight_inputs(rng, steps):
+    """Marker subsets of varying size (0–3) from the ring and pixel readings around them."""
+    sets = [RING[[0, 1, 11]], RING[[0]], RING[:0], RING[[0, 11]], RING[[1, 2]]]
+    return [(sets[k % len(sets)], rng.normal(scale=40.0, size=len(sets[k % len(sets)]))) for k in range(steps)]
+
+
+@pytest.mark.parametrize("fast", [True, False], ids=["fast", "numpy"])
+def test_iterated_update_with_one_iteration_is_the_ekf(fast):
+    """iterations=1 is one linearisation at the prior: the very EKF update (≤ 1e-12), whether set on
+    the filter or per call, fused with the predict or not."""
+    proc, meas = imu_driven(1.0), marker_pixel(F_PX)
+    Q, U = white_acceleration_Q(1.0, 0.1, 0.02), np.diag([0.01, 0.01, 1e-4])
+    x0 = np.array([0.2, -0.1, 0.1, 0.0, 0.3, 0.01])
+    ekf = ExtendedKalmanFilter(proc, meas, x0, P0, Q, 1.0, U, fast=fast)
+    one = ExtendedKalmanFilter(proc, meas, x0, P0, Q, 1.0, U, fast=fast, iterations=1)
+    per_call = ExtendedKalmanFilter(proc, meas, x0, P0, Q, 1.0, U, fast=fast, iterations=4)
+    rng = np.random.default_rng(11)
+    for X, z in _pixel_flight_inputs(rng, 12):
+        u = rng.normal(scale=0.1, size=3)
+        for f in (ekf, one, per_call):
+            f.predict(u)
+        ekf.update(z, X)
+        one.update(z, X)
+        per_call.update(z, X, iterations=1)
+        for f in (one, per_call):
+            np.testing.assert_allclose(f.x, ekf.x, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(f.P, ekf.P, rtol=0, atol=1e-12)
+            if len(z):
+                assert f.nis == ekf.nis
+
+
+def test_iterated_update_on_a_linear_model_is_the_kalman_filter():
+    """With a linear measurement the Gauss–Newton iterations stop at the first: the IEKF with 5
+    iterations is the Kalman filter (the textbook recursion)."""
+    proc, meas = constant_velocity(1.0), _linear_measurement()
+    Q = white_acceleration_Q(1.0, 0.3, 0.1)
+    F = np.array(proc.F(np.zeros(6), []))
+    rng = np.random.default_rng(12)
+    x, P = rng.normal(size=6), P0.copy()
+    iekf = ExtendedKalmanFilter(proc, meas, x, P, Q, R=0.5, iterations=5)
+    for k in range(20):
+        iekf.predict()
+        x, P = F @ x, F @ P @ F.T + Q
+        n = k % 4
+        X, z = rng.normal(size=(n, 2)), rng.normal(size=n)
+        iekf.update(z, X)
+        if n:
+            H = np.column_stack([X, np.zeros((n, 4))])
+            R = 0.5 * np.eye(n)
+            K = P @ H.T @ np.linalg.inv(H @ P @ H.T + R)
+            x = x + K @ (z - H @ x)
+            P = (np.eye(6) - K @ H) @ P @ (np.eye(6) - K @ H).T + K @ R @ K.T
+        np.testing.assert_allclose(iekf.x, x, atol=1e-9)
+        np.testing.assert_allclose(iekf.P, P, atol=1e-9)
+
+
+def test_iterated_update_is_gauss_newton_on_the_map_cost():
+    """One pixel update from a far-off prior (P0's 0.2 m against 1 px): the IEKF's estimate is the
+    minimiser of the MAP cost ½‖x − x⁻‖²_{P⁻⁻¹} + ½‖z − h(x)‖²_{R⁻¹} (its gradient vanishes, scipy's
+    minimiser agrees), where the EKF's single step is not; fast path and numpy reference agree."""
+    from scipy.optimize import minimize
+
+    proc, meas = constant_velocity(1.0), marker_pixel(F_PX)
+    X = RING[[0, 1, 11]]
+    truth = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    x_prior = truth + np.array([0.35, -0.3, 0.1, 0.0, math.radians(2.0), 0.0])
+    z = np.array([float(meas.h(truth, m)) for m in X]) + np.array([0.5, -1.0, 0.3])
+    Pi = np.linalg.inv(P0)
+
+    def cost(x):
+        r = z - np.array([float(meas.h(x, m)) for m in X])
+        return 0.5 * (x - x_prior) @ Pi @ (x - x_prior) + 0.5 * r @ r
+
+    def grad(x):
+        r = z - np.array([float(meas.h(x, m)) for m in X])
+        H = np.vstack([np.array(meas.H(x, m)).reshape(1, 6) for m in X])
+        return Pi @ (x - x_prior) - H.T @ r
+
+    best = minimize(cost, x_prior, jac=grad, method="BFGS", options={"gtol": 1e-10}).x
+    out = {}
+    for it in (1, 8):
+        for fast in (True, False):
+            f = ExtendedKalmanFilter(proc, meas, x_prior, P0, np.zeros((6, 6)), 1.0, fast=fast, iterations=it)
+            f.update(z, X)
+            out[it, fast] = f.x.copy(), f.P.copy()
+        np.testing.assert_allclose(out[it, True][0], out[it, False][0], atol=1e-10)
+        np.testing.assert_allclose(out[it, True][1], out[it, False][1], atol=1e-14)
+    g_iekf, g_ekf = np.linalg.norm(grad(out[8, True][0])), np.linalg.norm(grad(out[1, True][0]))
+    assert g_iekf < 1e-6 * g_ekf, (g_iekf, g_ekf)
+    np.testing.assert_allclose(out[8, True][0], best, atol=1e-6)
+    assert cost(out[8, True][0]) < cost(out[1, True][0])
+
+
+def test_iterations_must_be_a_whole_number_of_at_least_one():
+    with pytest.raises(ValueError, match="iterations"):
+        ExtendedKalmanFilter(constant_velocity(1.0), marker_pixel(F_PX), np.zeros(6), P0, np.eye(6), iterations=0)
+
+
+def test_iterated_ekf_is_consistent_from_the_first_fix_on_a_model_matched_simulation():
+    """The model-matched ring flight of the EKF consistency test, judged from step 0: the EKF's
+    first fixes are overconfident (run-averaged NEES above its band at each of the first 5 steps —
+    measured ≈ 32, 37, 12, 8, 7 per run against 6), the IEKF's (3 iterations) are not — its NEES is
+    inside the band at each of them and at ≥ 85 % of all 25 steps (measured 92 %, the EKF 72 %),
+    its NIS at ≥ 90 % (96 %)."""
+    Q = white_acceleration_Q(1.0, 0.01, math.radians(0.5))
+    runs, steps = 50, 25
+    lo, hi = stats.chi2.ppf([0.025, 0.975], 6 * runs)
+    inside = {}
+    for it in (1, 3):
+        out = [_ring_flight(np.random.default_rng([7, r]), steps, Q, iterations=it) for r in range(runs)]
+        nees = np.array([o[0] for o in out]).sum(axis=0)
+        nis = np.array([o[1] for o in out]).sum(axis=0)
+        dof = np.array([o[2] for o in out]).sum(axis=0)
+        inside[it] = ((nees >= lo) & (nees <= hi), nees > hi,
+                      (nis >= stats.chi2.ppf(0.025, dof)) & (nis <= stats.chi2.ppf(0.975, dof)))
+    assert inside[1][1][:5].all()  # the EKF: overconfident first fixes
+    assert inside[3][0][:5].all()
+    assert inside[3][0].mean() >= 0.85, inside[3][0].mean()
+    assert inside[3][2].mean() >= 0.9, inside[3][2].mean()

@@ -13,6 +13,9 @@ Update with the n markers in view (eqs. 20–22, n varies from step to step)::
     x = x⁻ + K y                         (eq. 21)
     P = (I − K H) P⁻ (I − K H)ᵀ + K R Kᵀ  Joseph form of eq. 22
 
+``iterations=k`` (k > 1) makes it the iterated EKF: the update re-linearised k − 1 more times at
+its own estimate, Gauss–Newton on the MAP cost (Bell & Cathey 1993; ``_update_function``).
+
 Each step is one fused CasADi Function (one per measurement count n, built on first use and cached)
 evaluated through preallocated buffers: no per-call conversion of arguments. On the fast path a
 ``predict()`` is evaluated lazily, fused with the next ``update`` into one in-place call
@@ -86,21 +89,40 @@ def _predict_function(process: ProcessModel, jit: bool = False) -> ca.Function:
 
 
 @lru_cache(maxsize=None)
-def _update_function(meas: MeasurementModel, n: int, jit: bool = False) -> ca.Function:
-    """(x⁻, P⁻, X, z, R) -> (x, P, y, S, K, H, NIS) of eqs. 20–22 for n markers, one Function per n."""
+def _update_function(meas: MeasurementModel, n: int, jit: bool = False, iterations: int = 1) -> ca.Function:
+    """(x⁻, P⁻, X, z, R) -> (x, P, y, S, K, H, NIS) of eqs. 20–22 for n markers, one Function per
+    (n, iterations).
+
+    ``iterations`` = k linearisations: k = 1 is the EKF; k > 1 the iterated EKF (Bell & Cathey
+    1993), Gauss–Newton on the MAP cost ½‖x − x⁻‖²_{P⁻⁻¹} + ½‖z − h(x)‖²_{R⁻¹} with the prior term,
+    unrolled: η₀ = x⁻, and for i = 0 … k−1, H_i = H(η_i), K_i = P⁻H_iᵀ(H_iP⁻H_iᵀ + R)⁻¹,
+
+        η_{i+1} = x⁻ + K_i (z − h(η_i) − H_i (x⁻ − η_i)).
+
+    The estimate is η_k; P comes from the last linearisation (K_{k−1}, H_{k−1}, Joseph form), so
+    k = 1 is exactly the EKF. ``y``, ``S`` and the NIS are those of the prior (at η₀ = x⁻: the
+    innovation whose distribution the NIS test knows); ``K``, ``H`` those of the last linearisation.
+    """
     x, P_in = ca.SX.sym("x", DIM_X), ca.SX.sym("P", DIM_X, DIM_X)
     X, z, R = ca.SX.sym("X", 2, n), ca.SX.sym("z", n), ca.SX.sym("R", n, n)
     P = _symmetric(P_in)
-    hx = ca.vertcat(*[meas.h(x, X[:, i]) for i in range(n)])
-    H = ca.vertcat(*[meas.H(x, X[:, i]) for i in range(n)])
-    y = z - hx  # innovation
-    if meas.angular:
-        y = ca.atan2(ca.sin(y), ca.cos(y))  # an angle's residual lies in (−π, π]
-    PHT = P @ H.T
-    S = H @ PHT + R  # S = H P Hᵀ + R
-    W = ca.solve(S, ca.horzcat(PHT.T, y))  # one factorisation of S for the gain and the NIS
-    K = W[:, :DIM_X].T  # K = P Hᵀ S⁻¹ (eq. 20), S symmetric
-    x_post = x + K @ y  # eq. 21
+    eta = x
+    for i in range(int(iterations)):
+        hx = ca.vertcat(*[meas.h(eta, X[:, j]) for j in range(n)])
+        H = ca.vertcat(*[meas.H(eta, X[:, j]) for j in range(n)])
+        r = z - hx  # residual at the linearisation point
+        if meas.angular:
+            r = ca.atan2(ca.sin(r), ca.cos(r))  # an angle's residual lies in (−π, π]
+        PHT = P @ H.T
+        S = H @ PHT + R  # S = H P Hᵀ + R
+        if i:  # the linearised residual z − h(η) − H (x⁻ − η); the same as r at η = x⁻
+            r = r - H @ (x - eta)
+        W = ca.solve(S, ca.horzcat(PHT.T, r))  # one factorisation of S for the gain and the NIS
+        K = W[:, :DIM_X].T  # K = P Hᵀ S⁻¹ (eq. 20), S symmetric
+        if i == 0:
+            y, S0, nis = r, S, r.T @ W[:, DIM_X]  # normalised innovation squared yᵀ S⁻¹ y
+        eta = x + K @ r  # eq. 21 (i = 0), a Gauss–Newton step (i > 0)
+    x_post = eta
     # Joseph form (I − KH) P (I − KH)ᵀ + K R Kᵀ: stays positive semi-definite under rounding and is
     # valid for any gain. Taken as AP + (K R − AP Hᵀ) Kᵀ with AP = (I − KH) P and
     # AP Hᵀ = PHᵀ − K (HPHᵀ) = PHᵀ − K (S − R), so that only AP's upper triangle is needed; only the
@@ -108,15 +130,16 @@ def _update_function(meas: MeasurementModel, n: int, jit: bool = False) -> ca.Fu
     AP = P - K @ PHT.T  # (I − KH) P
     APHT = PHT - K @ (S - R)  # (I − KH) P Hᵀ
     P_post = _symmetric(AP + (K @ R - APHT) @ K.T)
-    nis = y.T @ W[:, DIM_X]  # normalised innovation squared yᵀ S⁻¹ y
+    name = f"update{n}" if iterations == 1 else f"update{n}_it{iterations}"
     return _compile(ca.Function(
-        f"update{n}", [x, P_in, X, z, R], [ca.densify(e) for e in (x_post, P_post, y, S, K, H, nis)],
+        name, [x, P_in, X, z, R], [ca.densify(e) for e in (x_post, P_post, y, S0, K, H, nis)],
         ["x", "P", "X", "z", "R"], ["x_post", "P_post", "y", "S", "K", "H", "nis"],
     ), jit)
 
 
 @lru_cache(maxsize=None)
-def _step_function(process: ProcessModel, meas: MeasurementModel, n: int, jit: bool = False) -> ca.Function:
+def _step_function(process: ProcessModel, meas: MeasurementModel, n: int, jit: bool = False,
+                   iterations: int = 1) -> ca.Function:
     """predict then update with n markers, one Function: (x, P, u, Q, U, X, z, R) ->
     (x_post, P_post, y, S, K, H, NIS, x_prior, P_prior).
 
@@ -126,12 +149,12 @@ def _step_function(process: ProcessModel, meas: MeasurementModel, n: int, jit: b
     that input entry is never read: the lower triangle of P). ``_in_place_safe`` checks this
     structurally for the given models.
     """
-    pf, uf = _predict_function(process), _update_function(meas, n)
+    pf, uf = _predict_function(process), _update_function(meas, n, iterations=iterations)
     ins = pf.sx_in() + uf.sx_in()[2:]
     x_prior, P_prior = pf.call(ins[:5])
     outs = uf.call([x_prior, P_prior] + ins[5:])
     return _compile(ca.Function(
-        f"step{n}", ins, outs + [x_prior, P_prior], ["x", "P", "u", "Q", "U", "X", "z", "R"],
+        uf.name().replace("update", "step"), ins, outs + [x_prior, P_prior], ["x", "P", "u", "Q", "U", "X", "z", "R"],
         ["x_post", "P_post", "y", "S", "K", "H", "nis", "x_prior", "P_prior"],
     ), jit)
 
@@ -165,6 +188,8 @@ class ExtendedKalmanFilter:
         same algebra in numpy around ordinary CasADi calls (the reference the tests compare against).
     jit : compile the fused steps to machine code (CasADi JIT, needs a C compiler; about 1 s per
         measurement count on first use), instead of CasADi's virtual machine.
+    iterations : linearisations per update: 1 (default) is the EKF, k > 1 the iterated EKF — k
+        Gauss–Newton steps on the MAP cost of the update, prior term included (Bell & Cathey 1993).
 
     Attributes
     ----------
@@ -182,12 +207,14 @@ class ExtendedKalmanFilter:
     References
     ----------
     R. Labbe, *Kalman and Bayesian Filters in Python* (filterpy), ch. 11. Y. Bar-Shalom, X. R. Li,
-    T. Kirubarajan, *Estimation with Applications to Tracking and Navigation*, Wiley 2001, §5.2.
+    T. Kirubarajan, *Estimation with Applications to Tracking and Navigation*, Wiley 2001, §5.2; B. M. Bell, F. W. Cathey, "The iterated Kalman filter update as a Gauss–Newton method",
+    IEEE Trans. Automatic Control 38(2), 1993.
     """
 
     def __init__(self, process: ProcessModel, measurement: MeasurementModel, x, P, Q, R: float = 1.0, U=None, *,
-                 fast: bool = True, jit: bool = False):
+                 fast: bool = True, jit: bool = False, iterations: int = 1):
         self.process, self.measurement, self.fast, self.jit = process, measurement, bool(fast), bool(jit)
+        self.iterations = _check_iterations(iterations)
         n_u = process.n_u
         self._predict = _Buffered(_predict_function(process, self.jit))
         # prior (written by predict, read by update) and posterior (the reverse): flat, column-major
@@ -199,8 +226,8 @@ class ExtendedKalmanFilter:
         self.U = np.zeros((n_u, n_u)) if U is None else U
         self._pre[0][:], self._pre[1][:] = self._post
         self.R = float(R)
-        self._updates: dict[int, _Buffered] = {}
-        self._steps: dict[int, _Buffered] = {}
+        self._updates: dict[tuple[int, int], _Buffered] = {}  # by (n, iterations)
+        self._steps: dict[tuple[int, int], _Buffered] = {}
         self._fuse = self.fast  # becomes False for models whose fused step cannot run in place
         self._last: _Buffered | None = None
 
@@ -295,9 +322,9 @@ class ExtendedKalmanFilter:
         b.vout[1][:] = F @ P @ F.T + G @ U @ G.T + Q
 
     # ------------------------------------------------------------------------------- update
-    def _bound_update(self, n: int) -> _Buffered:
-        fn = _update_function(self.measurement, n, self.jit)
-        b = self._updates[n] = _Buffered(fn, share={0: self._pre[0], 1: self._pre[1]})
+    def _bound_update(self, n: int, it: int) -> _Buffered:
+        fn = _update_function(self.measurement, n, self.jit, it)
+        b = self._updates[n, it] = _Buffered(fn, share={0: self._pre[0], 1: self._pre[1]})
         # ... and its outputs x, P are the posterior buffers
         b.buf.set_res(0, memoryview(self._post[0]))
         b.buf.set_res(1, memoryview(self._post[1]))
@@ -309,26 +336,29 @@ class ExtendedKalmanFilter:
         b.R_in = None  # the per-marker variance R·I last written into the R buffer (None: a matrix)
         return b
 
-    def _bound_step(self, n: int) -> _Buffered | None:
+    def _bound_step(self, n: int, it: int) -> _Buffered | None:
         """The fused predict + update for n markers, reading and writing the posterior in place
         (see ``_step_function``); None — and no more fusing — if the models do not allow it."""
-        fn = _step_function(self.process, self.measurement, n, self.jit)
+        fn = _step_function(self.process, self.measurement, n, self.jit, it)
         if not _in_place_safe(fn):
             self._fuse = False
             return None
         pa = self._predict.args
-        b = self._steps[n] = _Buffered(fn, share={0: self._post[0], 1: self._post[1], 2: pa[2], 3: pa[3], 4: pa[4]},
+        b = self._steps[n, it] = _Buffered(fn, share={0: self._post[0], 1: self._post[1], 2: pa[2], 3: pa[3], 4: pa[4]},
                                        out={0: self._post[0], 1: self._post[1], 7: self._pre[0], 8: self._pre[1]})
         b.z, b.X_rows, b.R_mat, b.R_in = b.args[6], b.args[5].reshape(n, 2), b.vin[7], None
         return b
 
-    def update(self, z, markers, R=None) -> None:
+    def update(self, z, markers, R=None, iterations: int | None = None) -> None:
         """Fuse the measurements ``z`` (n,) of the markers at world points ``markers`` (n, 2).
 
         With n = 0 (no marker in view) the filter keeps its prediction. ``R`` overrides the
-        per-marker variance: a float, or an (n, n) matrix.
+        per-marker variance: a float, or an (n, n) matrix. ``iterations`` (default: the filter's
+        ``iterations``) is the number of linearisations: 1 is the EKF, k > 1 the iterated EKF
+        (Gauss–Newton on the MAP cost, see ``_update_function``).
         """
         n = len(z)
+        it = self.iterations if iterations is None else _check_iterations(iterations)
         if n == 0:
             if self._pending:
                 self._flush()
@@ -338,13 +368,13 @@ class ExtendedKalmanFilter:
             return
         b = None
         if self._pending:  # predict + update in one call, the posterior overwritten in place
-            b = self._steps.get(n) or self._bound_step(n)
+            b = self._steps.get((n, it)) or self._bound_step(n, it)
             if b is None:
                 self._flush()
         if b is None:
             if self._latest is not self._pre:  # an update without a predict before it
                 self._pre[0][:], self._pre[1][:] = self._post
-            b = self._updates.get(n) or self._bound_update(n)
+            b = self._updates.get((n, it)) or self._bound_update(n, it)
         b.z[...] = z  # [...] is the cheapest numpy copy into an existing buffer
         b.X_rows[...] = markers
         if R is None:
@@ -357,24 +387,36 @@ class ExtendedKalmanFilter:
         if self.fast:
             b.run()
         else:
-            self._update_numpy(b)
+            self._update_numpy(b, it)
         self._pending = False
         self._last = b
         self._latest = self._post
 
-    def _update_numpy(self, b: _Buffered) -> None:
+    def _update_numpy(self, b: _Buffered, iterations: int = 1) -> None:
         meas = self.measurement
         x, P, X, z, Rm = b.vin[0][:, 0], b.vin[1], b.vin[2], b.vin[3][:, 0], b.vin[4]
-        hx = np.array([float(meas.h(x, m)) for m in X.T])
-        H = np.vstack([np.array(meas.H(x, m)).reshape(1, DIM_X) for m in X.T])
-        y = z - hx  # y = z − h(x⁻)
-        if meas.angular:
-            y = np.arctan2(np.sin(y), np.cos(y))
-        PHT = P @ H.T
-        S = H @ PHT + Rm  # S = H P Hᵀ + R
-        K = np.linalg.solve(S, PHT.T).T  # K = P Hᵀ S⁻¹
+        eta = x.copy()
+        for i in range(iterations):  # Gauss–Newton from η₀ = x⁻ (one pass: the EKF)
+            hx = np.array([float(meas.h(eta, m)) for m in X.T])
+            H = np.vstack([np.array(meas.H(eta, m)).reshape(1, DIM_X) for m in X.T])
+            r = z - hx  # y = z − h(x⁻) at i = 0
+            if meas.angular:
+                r = np.arctan2(np.sin(r), np.cos(r))
+            r = r - H @ (x - eta)
+            PHT = P @ H.T
+            S = H @ PHT + Rm  # S = H P Hᵀ + R
+            K = np.linalg.solve(S, PHT.T).T  # K = P Hᵀ S⁻¹
+            if i == 0:
+                y, S0 = r, S
+            eta = x + K @ r
         IKH = np.eye(DIM_X) - K @ H
-        b.vout[0][:, 0] = x + K @ y
+        b.vout[0][:, 0] = eta
         b.vout[1][:] = IKH @ P @ IKH.T + K @ Rm @ K.T  # Joseph form
-        b.vout[2][:, 0], b.vout[3][:], b.vout[4][:], b.vout[5][:] = y, S, K, H
-        b.res[6][0] = y @ np.linalg.solve(S, y)
+        b.vout[2][:, 0], b.vout[3][:], b.vout[4][:], b.vout[5][:] = y, S0, K, H
+        b.res[6][0] = y @ np.linalg.solve(S0, y)
+
+
+def _check_iterations(k) -> int:
+    if int(k) != k or k < 1:
+        raise ValueError(f"iterations must be a whole number ≥ 1 (1: the EKF), got {k!r}")
+    return int(k)

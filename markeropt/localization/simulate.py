@@ -44,6 +44,8 @@ class FilterSettings:
     measurement : "pixel" (eq. 25) or "bearing" (the same marker as an angle; R then in rad²).
     lost_m : a flight has lost track once its position error exceeds this, m.
     jit : compile the filter's steps to machine code (needs a C compiler).
+    iterations : linearisations per update, 1 = the paper's EKF, k > 1 the iterated EKF
+        (``ExtendedKalmanFilter``; docs/localization.md, Consistency).
     """
 
     dt: float = 1.0
@@ -59,6 +61,7 @@ class FilterSettings:
     measurement: str = "pixel"
     lost_m: float = 1.0
     jit: bool = False
+    iterations: int = 1
 
     @property
     def P0(self) -> np.ndarray:
@@ -169,7 +172,8 @@ class Flight:
 def make_filter(sc: "Scenario", settings: FilterSettings) -> ExtendedKalmanFilter:
     """The EKF the settings describe, at x = 0, P = P0 (``fly`` resets it per flight)."""
     process, meas = settings.models(sc)
-    return ExtendedKalmanFilter(process, meas, np.zeros(6), settings.P0, settings.Q, settings.R_px2, settings.U, jit=settings.jit)
+    return ExtendedKalmanFilter(process, meas, np.zeros(6), settings.P0, settings.Q, settings.R_px2, settings.U, jit=settings.jit,
+                                iterations=settings.iterations)
 
 
 def fly(sc: "Scenario", ms: MarkerSet, truth: GroundTruth, settings: FilterSettings, rng: np.random.Generator,
