@@ -56,8 +56,11 @@ def rows(sc):
         "IEKF 10": (replace(d, iterations=10), None, None),
         "IEKF 10, Q → 0": (replace(d, iterations=10, sigma_a=1e-4, sigma_alpha_deg=1e-3), None, None),
         "IEKF 10, 120 markers": (replace(d, iterations=10), None, 120),
+        "batch 10, IEKF 10": (replace(d, iterations=10, first_fix_steps=10), None, None),
+        "batch 10, IEKF, Q → 0": (replace(d, iterations=10, first_fix_steps=10, sigma_a=1e-4, sigma_alpha_deg=1e-3), None, None),
         "imu": (replace(d, imu=True), None, None),
         "imu, IEKF 10": (replace(d, imu=True, iterations=10), None, None),
+        "imu, batch 10, IEKF 10": (replace(d, imu=True, iterations=10, first_fix_steps=10), None, None),
     }
 
 
@@ -85,7 +88,8 @@ def main(argv=None) -> None:
             print(f"{room:<6} {name:<22} {c['nees_in']:8.3f} {c['nees_above']:6.3f} {c['nees_below']:6.3f} "
                   f"{c['nis_in']:7.3f} {c['nis_above']:6.3f} {lost:6.3f}")
             if args.per_flight and name in ("default", "Q → 0", "Q → 0, P0 / 100", "120 markers", "120 markers, raw turns",
-                                            "120 markers, P0 / 100", "IEKF 10", "IEKF 10, Q → 0", "imu", "imu, IEKF 10"):
+                                            "120 markers, P0 / 100", "IEKF 10", "IEKF 10, Q → 0", "batch 10, IEKF 10",
+                                            "batch 10, IEKF, Q → 0", "imu", "imu, IEKF 10", "imu, batch 10, IEKF 10"):
                 for j, g in enumerate(truths):
                     cj = consistency_bands(lr.nees[j:j + 1], lr.nis[j:j + 1], lr.n_seen[j:j + 1])
                     lj = float((lr.position_error[j].max(axis=1) > 1.0).mean())

@@ -412,3 +412,44 @@ def test_iterated_ekf_is_consistent_from_the_first_fix_on_a_model_matched_simula
     assert inside[3][0][:5].all()
     assert inside[3][0].mean() >= 0.85, inside[3][0].mean()
     assert inside[3][2].mean() >= 0.9, inside[3][2].mean()
+
+
+# ------------------------------------------------------------------ the batch first fix
+def test_batch_first_fix_on_a_linear_model_is_the_kalman_filter():
+    """With a linear measurement the MAP of steps 0 … k is Gaussian: its last state and covariance
+    are the Kalman filter's at step k (≤ 1e-12), with 0–3 measurements per step and process noise."""
+    from markeropt.localization.first_fix import batch_fix
+
+    proc, meas = constant_velocity(1.0), _linear_measurement()
+    Q = white_acceleration_Q(1.0, 0.3, 0.1)
+    rng = np.random.default_rng(3)
+    x0 = rng.normal(size=6)
+    kf = ExtendedKalmanFilter(proc, meas, x0, P0, Q, R=0.5)
+    us, zs, Xs, theta = [], [], [], None
+    for k in range(8):
+        if k:
+            kf.predict()
+            us.append(np.zeros(0))
+        n = k % 4
+        Xs.append(rng.normal(size=(n, 2)))
+        zs.append(rng.normal(size=n))
+        kf.update(zs[-1], Xs[-1])
+        states, P_k, theta = batch_fix(proc, meas, x0, P0, Q, None, 0.5, us, zs, Xs, guess=theta)
+        assert states.shape == (k + 1, 6)
+        np.testing.assert_allclose(states[-1], kf.x, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(P_k, kf.P, rtol=0, atol=1e-12)
+
+
+def test_batch_first_fix_of_one_step_is_the_converged_iterated_update():
+    """A window of one step is the MAP of one update: the IEKF's, iterated to convergence."""
+    from markeropt.localization.first_fix import batch_fix
+
+    proc, meas = constant_velocity(1.0), marker_pixel(F_PX)
+    X = RING[[0, 1]]
+    x_prior = np.array([0.3, -0.25, 0.1, 0.0, math.radians(1.5), 0.0])
+    z = np.array([float(meas.h(np.zeros(6), m)) for m in X]) + np.array([0.4, -0.8])
+    iekf = ExtendedKalmanFilter(proc, meas, x_prior, P0, np.zeros((6, 6)), 1.0, iterations=30)
+    iekf.update(z, X)
+    states, P_k, _ = batch_fix(proc, meas, x_prior, P0, np.zeros((6, 6)), None, 1.0, [], [z], [X])
+    np.testing.assert_allclose(states[0], iekf.x, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(P_k, iekf.P, rtol=1e-6, atol=1e-14)

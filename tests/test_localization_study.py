@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -206,3 +207,24 @@ def test_consistency_bands_hold_95_percent_of_chi2_draws():
     assert c["nees_above"] + c["nees_below"] == pytest.approx(1 - c["nees_in"])
     nees[0, n[0] > 0] = np.nan
     assert consistency_bands([nees], [nis], [n])["nees_above"] == 1.0
+
+
+def test_batch_first_fix_makes_the_spinning_crossing_consistent_with_the_papers_p0(room1):
+    """The flight and layout of the test above with Q matched (σ → 0) and the paper's P0 (20 cm,
+    1°), 30 runs, seed 0: the EKF's NEES is above its band at every in-view step and its NIS inside
+    at 9 %; with the first 10 steps estimated by the batch Gauss–Newton first fix (then the IEKF,
+    5 iterations) the NIS is inside its band at ≥ 90 % of the in-view steps (measured 95.5 %) and the
+    NEES above it at ≤ 60 % (45 %; 27–55 % over seeds 0–2) — what the EKF reached only with P0 / 100."""
+    from markeropt.localization.study import consistency_bands
+
+    truth = [sample_trajectory(room1.trajectories[3])]
+    layout = mo.solve_placement(room1, 10, method="greedy")
+    matched = FilterSettings(sigma_a=1e-4, sigma_alpha_deg=1e-3)
+
+    def bands(settings):
+        lr = run_study(room1, layout, runs=30, seed=0, settings=settings, truths=truth, layouts=("given",)).layouts["given"]
+        return consistency_bands(lr.nees, lr.nis, lr.n_seen)
+
+    ekf, batch = bands(matched), bands(replace(matched, iterations=5, first_fix_steps=10))
+    assert ekf["nees_above"] == 1.0 and ekf["nis_in"] <= 0.2, ekf
+    assert batch["nis_in"] >= 0.9 and batch["nees_above"] <= 0.6, batch

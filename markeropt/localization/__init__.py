@@ -2,7 +2,9 @@
 
 * :mod:`.models` — the constant-velocity and IMU process models and the pixel/bearing measurement
   of one marker, as CasADi functions with CasADi Jacobians;
-* :mod:`.ekf` — :class:`ExtendedKalmanFilter` (filterpy's names, Joseph form, variable-size updates);
+* :mod:`.ekf` — :class:`ExtendedKalmanFilter` (filterpy's names, Joseph form, variable-size updates,
+  the iterated update as an option);
+* :mod:`.first_fix` — the first steps estimated by a batch Gauss–Newton (an option of the flights);
 * :mod:`.trajectory` — ground truth sampled from a scenario's ``[[trajectory]]`` tables;
 * :mod:`.simulate` — one Monte-Carlo flight with simulated measurements (SPEC §3 visibility);
 * :mod:`.study` — the paper's comparison of a given layout with random and evenly spaced ones.

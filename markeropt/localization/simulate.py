@@ -16,6 +16,7 @@ import numpy as np
 from ..poses import Poses
 from ..visibility import sees
 from .ekf import ExtendedKalmanFilter
+from .first_fix import batch_fix
 from .models import constant_velocity, imu_driven, marker_bearing, marker_pixel, white_acceleration_Q, wrap_angle
 from .trajectory import GroundTruth
 
@@ -46,6 +47,9 @@ class FilterSettings:
     jit : compile the filter's steps to machine code (needs a C compiler).
     iterations : linearisations per update, 1 = the paper's EKF, k > 1 the iterated EKF
         (``ExtendedKalmanFilter``; docs/localization.md, Consistency).
+    first_fix_steps : W > 0 estimates the first W steps by a batch Gauss–Newton on all their
+        measurements (:func:`~markeropt.localization.first_fix.batch_fix`), then hands over to the
+        filter; 0 (default): the filter from step 0, as in the paper.
     """
 
     dt: float = 1.0
@@ -62,6 +66,7 @@ class FilterSettings:
     lost_m: float = 1.0
     jit: bool = False
     iterations: int = 1
+    first_fix_steps: int = 0
 
     @property
     def P0(self) -> np.ndarray:
@@ -203,14 +208,24 @@ def fly(sc: "Scenario", ms: MarkerSet, truth: GroundTruth, settings: FilterSetti
     U_chol = np.linalg.cholesky(settings.U) if settings.imu else None
     xs, Ps = np.empty((N, 6)), np.empty((N, 6, 6))
     n_seen, nis = np.diff(ptr), np.full(N, np.nan)
+    W = min(settings.first_fix_steps, N)
+    window = {"u": [], "z": [], "X": [], "theta": None}  # the batch first fix's data so far
     for k in range(N):
         if k > 0:
             u = truth.imu[k - 1] + U_chol @ rng.standard_normal(3) if U_chol is not None else None
             ekf.predict(u)
+            window["u"].append(np.zeros(0) if u is None else u)
         a, b = ptr[k], ptr[k + 1]
         z = h[a:b] + math.sqrt(R) * rng.standard_normal(b - a)
         if b > a:
             ekf.update(z, ms.xy[m_idx[a:b]])
-            nis[k] = ekf.nis
+            nis[k] = ekf.nis  # in the window: the innovation against the batch estimate of step k − 1
+        if k < W:  # the batch estimate of step k from all measurements of steps 0 … k replaces the filter's
+            window["z"].append(z)
+            window["X"].append(ms.xy[m_idx[a:b]])
+            states, P_k, window["theta"] = batch_fix(ekf.process, ekf.measurement, x0, P0, settings.Q,
+                                                     settings.U, R, window["u"], window["z"], window["X"],
+                                                     guess=window["theta"])
+            ekf.reset(states[-1], P_k)
         xs[k], Ps[k] = ekf.x, ekf.P
     return Flight(truth, xs, Ps, n_seen, nis)
