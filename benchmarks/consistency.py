@@ -1,6 +1,6 @@
 """NEES/NIS consistency of the EKF on the study's own flights, and what makes it fail.
 
-    /work/venv/bin/python benchmarks/consistency.py [--runs 50]
+    /work/venv/bin/python benchmarks/consistency.py [--runs 50] [--per-flight] [--only ROW ...]
 
 For each room: the five [[trajectory]] flights of models/ROOM.toml with the layout the study flew
 (docs/img/layout_ROOM.json), N Monte-Carlo runs, the run-averaged NEES (6N dof) and NIS (Σn dof)
@@ -21,12 +21,17 @@ Rows change one thing at a time, to find out why the filter is inconsistent:
 * ``120 markers`` — 120 markers evenly spaced instead of the layout (≈ 12 in view per step):
   observability;
 * ``120 markers, raw turns`` — the same without the turn window (yaw rate jumping to v/r);
-* ``120 markers, P0 / 100`` — both.
+* ``120 markers, P0 / 100`` — both;
+* ``IEKF k`` — the iterated update, k Gauss–Newton linearisations per update (``iterations``);
+* ``batch 10, …`` — the first 10 steps estimated by the batch Gauss–Newton MAP over all their
+  measurements (``first_fix_steps``, ``localization.first_fix``), then the IEKF;
+* ``imu, …`` — the IMU-driven prediction (``--imu`` of the study), with the EKF, the IEKF, the batch.
+
+``--only ROW …`` runs some rows (names as printed); docs/localization.md has the table.
 """
 from __future__ import annotations
 
 import argparse
-import math
 from dataclasses import replace
 from pathlib import Path
 

@@ -47,12 +47,11 @@ def batch_fix(process: ProcessModel, meas: MeasurementModel, x0, P0, Q, U, R: fl
     x0, P0, Q = np.asarray(x0, float), np.asarray(P0, float), np.asarray(Q, float)
     k = len(zs) - 1
     Lp = np.linalg.cholesky(P0)
-    # the noise factors L_j are taken at the prior's linearisation (G depends on ψ in IMU mode):
-    # fixed over the iterations so that the cost they define does not move
-    r_noise = []
-    theta = np.concatenate([x0, np.zeros(0)]) if guess is None else np.asarray(guess, float).copy()
-    s = x0.copy() if guess is None else theta[:DIM_X].copy()
-    Ls = []
+    # the noise factors L_j are taken along the noise-free path from the starting s₀ (G depends on
+    # ψ in IMU mode) and held over the iterations, so that the cost they define does not move
+    theta = x0.copy() if guess is None else np.asarray(guess, float).copy()
+    s = theta[:DIM_X].copy()
+    Ls, r_noise = [], []
     for j in range(k):
         u = np.asarray(inputs[j], float)
         G = np.array(process.G(s, u)).reshape(DIM_X, process.n_u)
@@ -64,19 +63,21 @@ def batch_fix(process: ProcessModel, meas: MeasurementModel, x0, P0, Q, U, R: fl
         theta = np.concatenate([theta, np.zeros(dim - len(theta))])
     cols = np.cumsum([DIM_X] + r_noise)  # θ's slice of w_j starts at cols[j − 1]
     sigma = np.sqrt(R)
-    args = (process, meas) , (x0, Lp, Ls, cols, inputs, zs, markers, sigma)
-    states, D_k, res, J = _residuals(*args[0], theta, *args[1])
+    data = (x0, Lp, Ls, cols, inputs, zs, markers, sigma)
+    states, D_k, res, J = _residuals(process, meas, theta, *data)
     for _ in range(max_iter):
         step = np.linalg.lstsq(J, -res, rcond=None)[0]  # the Gauss–Newton step, J δ ≈ −r
         cost = res @ res
-        for _ in range(30):  # backtracking: a full step can overshoot (a bearing is far from linear)
-            trial = _residuals(*args[0], theta + step, *args[1])
-            if trial[2] @ trial[2] <= cost or np.linalg.norm(step) <= tol * (1.0 + np.linalg.norm(theta)):
+        for _ in range(20):  # backtracking: a full step can overshoot (a bearing is far from linear)
+            trial = _residuals(process, meas, theta + step, *data)
+            if trial[2] @ trial[2] <= cost:
                 break
             step = 0.5 * step
+        else:  # no decrease along the Gauss–Newton direction: at the minimum, to rounding
+            break
         theta = theta + step
         states, D_k, res, J = trial
-        if np.linalg.norm(step) <= tol * (1.0 + np.linalg.norm(theta)):
+        if np.linalg.norm(step) <= tol * (1.0 + np.linalg.norm(theta)) or cost - res @ res <= 1e-14 * cost:
             break
     JtJ_inv = np.linalg.inv(J.T @ J)
     P_k = D_k @ JtJ_inv @ D_k.T
