@@ -453,3 +453,25 @@ def test_batch_first_fix_of_one_step_is_the_converged_iterated_update():
     states, P_k, _ = batch_fix(proc, meas, x_prior, P0, np.zeros((6, 6)), None, 1.0, [], [z], [X])
     np.testing.assert_allclose(states[0], iekf.x, rtol=0, atol=1e-10)
     np.testing.assert_allclose(P_k, iekf.P, rtol=1e-6, atol=1e-14)
+
+
+def test_iterated_update_fused_with_the_predict_equals_the_numpy_reference():
+    """The IEKF's k iterations unrolled into the fused, in-place predict + update Function give the
+    numpy reference's numbers (IMU model, 0–3 markers per step, 4 iterations)."""
+    proc, meas = imu_driven(1.0), marker_pixel(F_PX)
+    Q, U = white_acceleration_Q(1.0, 0.1, 0.02), np.diag([0.01, 0.01, 1e-4])
+    x0 = np.array([0.1, 0.0, 0.2, 0.1, 0.3, 0.0])
+    fast = ExtendedKalmanFilter(proc, meas, x0, P0, Q, 1.0, U, iterations=4)
+    ref = ExtendedKalmanFilter(proc, meas, x0, P0, Q, 1.0, U, fast=False, iterations=4)
+    rng = np.random.default_rng(13)
+    for X, z in _pixel_flight_inputs(rng, 15):
+        u = rng.normal(scale=0.1, size=3)
+        for f in (fast, ref):
+            f.predict(u)
+            f.update(z, X)
+        np.testing.assert_allclose(fast.x, ref.x, atol=1e-9)
+        np.testing.assert_allclose(fast.P, ref.P, atol=1e-12)
+        if len(z):
+            assert fast.nis == pytest.approx(ref.nis, rel=1e-7, abs=1e-9)
+            np.testing.assert_allclose(fast.K, ref.K, atol=1e-9)
+    assert any(k[1] == 4 for k in fast._steps)  # the fused path was taken
