@@ -151,6 +151,8 @@ def test_cli_simulate_bad_inputs_exit_2(tmp_path, capsys):
     ok.write_text(json.dumps({"markers": [{"wall": 0, "face": "left", "offset_m": 1.0}]}))
     assert main(["simulate", scen, "--layout", str(ok), "--runs", "0"]) == 2
     assert "--runs" in capsys.readouterr().err
+    assert main(["simulate", scen, "--layout", str(ok), "--iterations", "0"]) == 2
+    assert "--iterations" in capsys.readouterr().err
     bare = tmp_path / "bare.toml"
     bare.write_text('[[boundary]]\npoints = [[0, 0], [4, 0], [4, 3], [0, 3]]\n')
     assert main(["simulate", str(bare), "--layout", str(ok)]) == 2
@@ -228,3 +230,21 @@ def test_batch_first_fix_makes_the_spinning_crossing_consistent_with_the_papers_
     ekf, batch = bands(matched), bands(replace(matched, iterations=5, first_fix_steps=10))
     assert ekf["nees_above"] == 1.0 and ekf["nis_in"] <= 0.2, ekf
     assert batch["nis_in"] >= 0.9 and batch["nees_above"] <= 0.6, batch
+
+
+def test_cli_simulate_iterations_flies_the_iterated_ekf(tmp_path):
+    """``--iterations K`` flies the study with the IEKF: recorded in the JSON settings, and the
+    numbers are those of ``run_study`` with ``FilterSettings(iterations=K)``."""
+    layout = tmp_path / "layout.json"
+    layout.write_text(json.dumps({"markers": [{"wall": 0, "face": "left", "offset_m": 1.0},
+                                              {"wall": 2, "face": "left", "offset_m": 1.5}]}))
+    out = tmp_path / "flights.json"
+    assert main(["-q", "simulate", str(MODELS / "room1.toml"), "--layout", str(layout), "--runs", "1",
+                 "--iterations", "3", "--json", str(out)]) == 0
+    doc = json.loads(out.read_text())
+    assert doc["settings"]["iterations"] == 3
+    from markeropt.layout import read_layout
+
+    sc = mo.load_scenario(MODELS / "room1.toml")
+    ref = run_study(sc, read_layout(layout), runs=1, settings=FilterSettings(iterations=3)).to_dict()
+    assert doc["layouts"]["given"] == json.loads(json.dumps(ref["layouts"]["given"]))
