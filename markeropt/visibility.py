@@ -24,6 +24,7 @@ another implementation only for configurations that sit on a boundary (SPEC §3)
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -33,9 +34,9 @@ from .geometry import TOL, cross2
 
 if TYPE_CHECKING:
     from .poses import Poses
-    from .scenario import Scenario
+    from .scenario import Camera, Faces, MarkerSettings, Scenario, SightSettings, Walls
 
-__all__ = ["SeenIntervals", "seen_intervals", "sees"]
+__all__ = ["SeenIntervals", "seen_intervals", "sees", "wall_cells", "camera_reach"]
 
 #: How far (m) in front of another wall's line a marker still counts as sitting in that wall.
 JUNCTION_M = 1e-7
@@ -288,10 +289,184 @@ def _fov_intervals(sc: "Scenario", P, yaw, face, lo, hi):
     return lo, hi
 
 
-def seen_intervals(sc: "Scenario", poses: "Poses | None" = None) -> SeenIntervals:
+# ---------------------------------------------------------------------------------------------
+# Streaming over positions, culling far walls, and the driver.
+# ---------------------------------------------------------------------------------------------
+
+#: Slack (m) added to the camera's reach when culling walls: far larger than every tolerance above.
+CULL_MARGIN_M = 1e-3
+
+#: Side of a culling cell as a share of the camera's reach: smaller cells cull more walls, cost more cells.
+CELL_FRACTION = 0.5
+
+
+@dataclass(frozen=True, eq=False)
+class _Site:
+    """What the kernel reads of a scenario — walls, faces, camera and rules — as plain arrays.
+
+    This, not the Scenario (whose cached poses and visibility can be large), is what a task is sent.
+    """
+
+    walls: "Walls"
+    faces: "Faces"
+    camera: "Camera"
+    markers: "MarkerSettings"
+    los: "SightSettings"
+
+    @classmethod
+    def of(cls, sc: "Scenario") -> "_Site":
+        return cls(sc.walls, sc.faces, sc.camera, sc.markers, sc.los)
+
+    def restricted(self, wall_idx: np.ndarray) -> tuple["_Site", np.ndarray]:
+        """The site with walls ``wall_idx`` (sorted) only, and the indices of the faces it keeps.
+
+        Every computation on a wall or face is elementwise, so results on the kept faces are bit for
+        bit those of the whole site as long as the dropped walls cast no shadow on them.
+        """
+        from .scenario import Faces, Walls
+
+        w, f = self.walls, self.faces
+        face_idx = np.flatnonzero(np.isin(f.wall, wall_idx))
+        remap = np.full(len(w), -1, dtype=np.int64)
+        remap[wall_idx] = np.arange(len(wall_idx))
+        walls = Walls(w.start[wall_idx], w.end[wall_idx], w.mountable[wall_idx], tuple(w.label[j] for j in wall_idx))
+        faces = Faces(remap[f.wall[face_idx]], tuple(f.side[i] for i in face_idx), f.start[face_idx],
+                      f.direction[face_idx], f.normal[face_idx], f.length[face_idx])
+        return _Site(walls, faces, self.camera, self.markers, self.los), face_idx
+
+
+def camera_reach(sc) -> float:
+    """How far (m) from its position a camera can see a marker, whatever the heading (inf: unlimited)."""
+    cam = sc.camera
+    if not np.isfinite(cam.range_m):
+        return math.inf
+    return cam.range_m if cam.range_model == "disc" else cam.range_m * math.hypot(1.0, cam.half_fov_tan)
+
+
+def wall_cells(positions: np.ndarray, walls_start: np.ndarray, walls_end: np.ndarray, radius: float):
+    """Spatial index: bucket positions into a uniform grid and list the walls that may matter to each.
+
+    A wall is listed for a cell when its bounding box, grown by ``radius``, meets the cell: every wall
+    within ``radius`` of a position of the cell is listed (perhaps a few more). Returns a list of
+    (position indices, wall indices), one per occupied cell, both sorted; one cell with every wall
+    when ``radius`` is infinite (culling is then a no-op).
+    """
+    n, L = len(positions), len(walls_start)
+    if not np.isfinite(radius) or n == 0 or L == 0:
+        return [(np.arange(n), np.arange(L))]
+    size = CELL_FRACTION * radius
+    origin = positions.min(axis=0)
+    cxy = np.floor((positions - origin) / size).astype(np.int64)
+    nx, ny = int(cxy[:, 0].max()) + 1, int(cxy[:, 1].max()) + 1
+    key = cxy[:, 0] * ny + cxy[:, 1]
+    by_cell = np.argsort(key, kind="stable")
+    cells, first = np.unique(key[by_cell], return_index=True)
+    bounds = np.append(first, n)
+    # the cells each wall's grown box covers, clipped to the grid
+    lo = np.floor((np.minimum(walls_start, walls_end) - radius - origin) / size).astype(np.int64)
+    hi = np.floor((np.maximum(walls_start, walls_end) + radius - origin) / size).astype(np.int64)
+    lo, hi = np.maximum(lo, 0), np.minimum(hi, [nx - 1, ny - 1])
+    span = np.maximum(hi - lo + 1, 0)
+    count = span[:, 0] * span[:, 1]
+    wall = np.repeat(np.arange(L), count)
+    within = np.arange(len(wall)) - np.repeat(np.cumsum(count) - count, count)
+    h = np.maximum(span[wall, 1], 1)
+    wkey = (lo[wall, 0] + within // h) * ny + lo[wall, 1] + within % h
+    occupied = np.isin(wkey, cells)
+    wall, wkey = wall[occupied], wkey[occupied]
+    order = np.lexsort((wall, wkey))
+    wall, wkey = wall[order], wkey[order]
+    wb = np.searchsorted(wkey, np.append(cells, np.iinfo(np.int64).max))
+    return [(np.sort(by_cell[bounds[i] : bounds[i + 1]]), wall[wb[i] : wb[i + 1]]) for i in range(len(cells))]
+
+
+def _block(site: _Site, P, ptr, k, xy, yaw):
+    """Seen intervals of the poses at positions ``P``: pose ``k[j]`` (at ``xy[j]``, heading ``yaw[j]``)
+    stands at position ``i`` for ``ptr[i] ≤ j < ptr[i+1]``. Returns (pose, face, lo, hi) of ``site``."""
+    pos, face, b_lo, b_hi = _base_intervals(site, P)
+    if len(pos) == 0:
+        return np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64), np.empty(0), np.empty(0)
+    sh_lo, sh_hi = _shadows(site, P[pos], face, b_lo, b_hi)
+    pid, s_lo, s_hi = _subtract(b_lo, b_hi, sh_lo, sh_hi)
+    # join every seen interval of (position, face) with every pose at that position
+    p_of = pos[pid]
+    count = ptr[p_of + 1] - ptr[p_of]
+    rep = np.repeat(np.arange(len(pid)), count)
+    j = np.repeat(ptr[p_of], count) + np.arange(len(rep)) - np.repeat(np.cumsum(count) - count, count)
+    f = face[pid][rep]
+    lo, hi = _fov_intervals(site, xy[j], yaw[j], f, s_lo[rep], s_hi[rep])
+    keep = lo <= hi
+    return k[j][keep], f[keep], lo[keep], hi[keep]
+
+
+def _run_blocks(site: _Site, blocks) -> tuple[np.ndarray, ...]:
+    """One task: the blocks ``(wall indices or None, P, ptr, k, xy, yaw)`` in order, results concatenated."""
+    parts = []
+    for wall_idx, *arrays in blocks:
+        sub, face_idx = (site, None) if wall_idx is None else site.restricted(wall_idx)
+        pose, face, lo, hi = _block(sub, *arrays)
+        parts.append((pose, face if face_idx is None else face_idx[face], lo, hi))
+    return _concat(parts)
+
+
+def _concat(parts) -> tuple[np.ndarray, ...]:
+    if not parts:
+        return np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64), np.empty(0), np.empty(0)
+    return tuple(np.concatenate([p[i] for p in parts]) for i in range(4))
+
+
+def _tasks(sc: "Scenario", poses: "Poses", cull: bool, n_workers: int) -> list:
+    """Cut the positions into blocks of about ``CHUNK_ELEMENTS`` pair × wall elements, per culling cell,
+    and the blocks into tasks (enough for ``n_workers``; grouping never changes a result)."""
+    faces, walls = sc.faces, sc.walls
+    n_pos = len(poses.positions)
+    by_pos = np.argsort(poses.position, kind="stable")
+    pos_ptr = np.searchsorted(poses.position[by_pos], np.arange(n_pos + 1))
+    radius = camera_reach(sc) + sc.los.corner_clearance_m + CULL_MARGIN_M if cull else math.inf
+    per_wall = np.bincount(faces.wall, minlength=len(walls))
+    blocks, sizes = [], []
+    for ids, wall_idx in wall_cells(poses.positions, walls.start, walls.end, radius):
+        F = int(per_wall[wall_idx].sum())
+        if F == 0 or len(ids) == 0:
+            continue
+        step = max(1, CHUNK_ELEMENTS // max(1, F * len(wall_idx)))
+        whole = len(wall_idx) == len(walls)
+        for c0 in range(0, len(ids), step):
+            sel = ids[c0 : c0 + step]
+            count = pos_ptr[sel + 1] - pos_ptr[sel]
+            j = np.repeat(pos_ptr[sel], count) + np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count)
+            k = by_pos[j]
+            ptr = np.concatenate([[0], np.cumsum(count)])
+            blocks.append((None if whole else wall_idx, poses.positions[sel], ptr, k, poses.xy[k], poses.yaw[k]))
+            sizes.append(len(sel) * F * len(wall_idx))
+    # tasks of at least CHUNK_ELEMENTS, about four per worker (load balance)
+    target = max(CHUNK_ELEMENTS, sum(sizes) // (4 * n_workers) + 1)
+    tasks, cur, acc = [], [], 0
+    for b, s in zip(blocks, sizes):
+        cur.append(b)
+        acc += s
+        if acc >= target:
+            tasks.append(cur)
+            cur, acc = [], 0
+    if cur:
+        tasks.append(cur)
+    return tasks
+
+
+def seen_intervals(sc: "Scenario", poses: "Poses | None" = None, *, executor=None, cull: bool = True) -> SeenIntervals:
     """The exact sets of offsets seen from every pose on every mountable face (SPEC §3).
 
-    Vectorised over positions in chunks of about ``CHUNK_ELEMENTS`` pair × wall elements.
+    Streams positions in blocks of about ``CHUNK_ELEMENTS`` pair × wall elements. With a finite
+    range, positions are bucketed into a uniform grid (:func:`wall_cells`) and each block only
+    considers the walls within the camera's reach of its cell — a wall farther away can neither be
+    seen nor cast a shadow on what is seen, so the result is the same bit for bit; ``cull=False``
+    considers every wall everywhere (the reference, and the benchmark's baseline).
+
+    Parameters
+    ----------
+    executor : concurrent.futures.Executor, optional
+        Runs the blocks as tasks (e.g. ``distributed.Client(...).get_executor()``); each task is sent
+        its positions, poses and the walls and faces only — never the scenario. Same result as serial.
 
     Returns
     -------
@@ -301,41 +476,18 @@ def seen_intervals(sc: "Scenario", poses: "Poses | None" = None) -> SeenInterval
     Notes
     -----
     Cost O(N·F·L) for N positions, F faces, L walls (line of sight, shared by headings) plus
-    O(K·F) for the field of view of K poses; memory O(chunk + number of intervals).
+    O(K·F) for the field of view of K poses, with F and L those within reach when culling; memory
+    O(block + number of intervals).
     """
+    from .parallel import check_executor, executor_workers, map_ordered
+
+    executor = check_executor(executor)
     poses = sc.poses if poses is None else poses
     faces = sc.faces
-    n_pos = len(poses.positions)
-    out_pose, out_face, out_lo, out_hi = [], [], [], []
     if len(faces) == 0 or len(poses) == 0:
         return SeenIntervals(*(np.empty(0, dtype=dt) for dt in (np.int64, np.int64, float, float)), len(poses), len(faces))
-    # poses grouped by position, for the join with per-position results
-    by_pos = np.argsort(poses.position, kind="stable")
-    pos_ptr = np.searchsorted(poses.position[by_pos], np.arange(n_pos + 1))
-    step = max(1, CHUNK_ELEMENTS // max(1, len(faces) * len(sc.walls)))
-    for c0 in range(0, n_pos, step):
-        c1 = min(n_pos, c0 + step)
-        pos, face, b_lo, b_hi = _base_intervals(sc, poses.positions[c0:c1])
-        pos += c0
-        if len(pos) == 0:
-            continue
-        sh_lo, sh_hi = _shadows(sc, poses.positions[pos], face, b_lo, b_hi)
-        pid, s_lo, s_hi = _subtract(b_lo, b_hi, sh_lo, sh_hi)
-        # join every seen interval of (position, face) with every pose at that position
-        p_of = pos[pid]
-        count = pos_ptr[p_of + 1] - pos_ptr[p_of]
-        rep = np.repeat(np.arange(len(pid)), count)
-        first = np.repeat(pos_ptr[p_of], count)
-        within = np.arange(len(rep)) - np.repeat(np.cumsum(count) - count, count)
-        k = by_pos[first + within]
-        f = face[pid][rep]
-        lo, hi = _fov_intervals(sc, poses.xy[k], poses.yaw[k], f, s_lo[rep], s_hi[rep])
-        keep = lo <= hi
-        out_pose.append(k[keep])
-        out_face.append(f[keep])
-        out_lo.append(lo[keep])
-        out_hi.append(hi[keep])
-    cat = lambda parts, dt: np.concatenate(parts) if parts else np.empty(0, dtype=dt)  # noqa: E731
-    pose, face, lo, hi = cat(out_pose, np.int64), cat(out_face, np.int64), cat(out_lo, float), cat(out_hi, float)
+    site = _Site.of(sc)
+    tasks = _tasks(sc, poses, cull, executor_workers(executor))
+    pose, face, lo, hi = _concat(map_ordered(_run_blocks, [(site, t) for t in tasks], executor))
     order = np.lexsort((lo, face, pose))
     return SeenIntervals(pose[order], face[order], lo[order], hi[order], len(poses), len(faces))

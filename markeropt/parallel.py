@@ -1,0 +1,97 @@
+"""Running independent pieces of work on an executor: the one place that knows about them.
+
+Every function that splits cleanly — the visibility kernel over pose chunks, the M sweep of a
+coverage curve, the restarts of simulated annealing, the flights of a Monte-Carlo study — takes an
+``executor=`` argument: ``None`` (run here, in order) or any :class:`concurrent.futures.Executor`,
+including Dask's ``distributed.Client(...).get_executor()``. Tasks are pure functions of what they
+are sent, and results are collected in submission order, so a run on an executor returns exactly
+what the serial run returns.
+
+What is sent must pickle cheaply: a :class:`~markeropt.scenario.Scenario` carries cached derived
+arrays (poses, visibility), so tasks get :func:`lean` copies — the file's content only — or plain
+arrays.
+"""
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+from concurrent.futures import Executor
+from typing import Callable, Iterable, Iterator, Sequence
+
+from .errors import MarkeroptError
+
+__all__ = ["map_ordered", "check_executor", "lean", "executor_workers", "dask_executor"]
+
+
+def check_executor(executor) -> Executor | None:
+    """``executor`` itself when it is None or a :class:`concurrent.futures.Executor`; else a clear error."""
+    if executor is not None and not isinstance(executor, Executor):
+        raise MarkeroptError(
+            f"`executor` must be a concurrent.futures.Executor (e.g. distributed.Client(...).get_executor()), "
+            f"not {type(executor).__name__}",
+            key="executor",
+        )
+    return executor
+
+
+def map_ordered(fn: Callable, tasks: Iterable[Sequence], executor: Executor | None = None) -> list:
+    """``[fn(*t) for t in tasks]``, on ``executor`` when given; results in task order either way.
+
+    All tasks are submitted before the first result is awaited, so workers stay busy; an exception in
+    a task is raised here, as in the serial run.
+    """
+    tasks = list(tasks)
+    if check_executor(executor) is None or len(tasks) <= 1:
+        return [fn(*t) for t in tasks]
+    futures = [executor.submit(fn, *t) for t in tasks]
+    try:
+        return [f.result() for f in futures]
+    except BaseException:
+        for f in futures:
+            f.cancel()
+        raise
+
+
+def lean(sc):
+    """A copy of scenario ``sc`` without its cached derived arrays: what a task should be sent.
+
+    Equal to ``sc``; a worker recomputes only the derived arrays it touches.
+    """
+    return dataclasses.replace(sc)
+
+
+def executor_workers(executor: Executor | None) -> int:
+    """How many tasks ``executor`` runs at once (1 for None); used to size chunks, never results."""
+    if executor is None:
+        return 1
+    client = getattr(executor, "_client", None)  # distributed's ClientExecutor
+    if client is not None:
+        try:
+            return max(1, sum(w.get("nthreads", 1) for w in client.scheduler_info()["workers"].values()))
+        except Exception:  # noqa: BLE001 - a scheduler that cannot say: assume one
+            return 1
+    return max(1, int(getattr(executor, "_max_workers", 1) or 1))
+
+
+@contextlib.contextmanager
+def dask_executor(address: str | None) -> Iterator[Executor | None]:
+    """Connect to the Dask scheduler at ``address`` and yield its executor (None when no address).
+
+    The client is closed on exit. A missing ``distributed`` package or an unreachable scheduler is one
+    clear :class:`~markeropt.errors.MarkeroptError` naming ``--dask``.
+    """
+    if not address:
+        yield None
+        return
+    try:
+        from distributed import Client
+    except ImportError:
+        raise MarkeroptError("needs the `distributed` package (pip install 'dask[distributed]')", key="--dask") from None
+    try:
+        client = Client(address, timeout=10)
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise MarkeroptError(f"cannot connect to the Dask scheduler at {address!r} ({exc})", key="--dask") from None
+    try:
+        yield client.get_executor()
+    finally:
+        client.close()
