@@ -196,8 +196,35 @@ def _base_intervals(sc: "Scenario", positions: np.ndarray):
     return pos, face, lo[pos, face], hi[pos, face]
 
 
-def _shadows(sc: "Scenario", P, face, b_lo, b_hi):
-    """Open intervals of offsets hidden by each wall, for pairs (position P, face) — (n_pairs, L) lo, hi.
+def _candidate_walls(sc: "Scenario", P, face, b_lo, b_hi, cull: bool = True):
+    """(pair, wall) elements that may cast a shadow: the wall's box, grown by ε and ``CULL_MARGIN_M``,
+    meets the box of the triangle (P, X(lo), X(hi)) through which the pair's markers are seen.
+
+    A wall outside it cannot cut a sight line P→X(o), o ∈ [lo, hi], so dropping it changes nothing.
+    Returns the pair and wall indices, sorted by pair, then wall; every other wall when not ``cull``.
+    """
+    walls, faces = sc.walls, sc.faces
+    if not cull:
+        meet = np.ones((len(P), len(walls)), dtype=bool)
+        meet[np.arange(len(P)), faces.wall[face]] = False
+        return np.nonzero(meet)
+    X0 = faces.start[face] + b_lo[:, None] * faces.direction[face]
+    X1 = faces.start[face] + b_hi[:, None] * faces.direction[face]
+    t_lo = np.minimum(np.minimum(X0, X1), P)
+    t_hi = np.maximum(np.maximum(X0, X1), P)
+    grow = sc.los.corner_clearance_m + CULL_MARGIN_M
+    w_lo = np.minimum(walls.start, walls.end) - grow
+    w_hi = np.maximum(walls.start, walls.end) + grow
+    meet = (
+        (w_lo[None, :, 0] <= t_hi[:, None, 0]) & (w_hi[None, :, 0] >= t_lo[:, None, 0])
+        & (w_lo[None, :, 1] <= t_hi[:, None, 1]) & (w_hi[None, :, 1] >= t_lo[:, None, 1])
+    )
+    meet[np.arange(len(P)), faces.wall[face]] = False  # a marker's own wall never blocks (γP = 1)
+    return np.nonzero(meet)
+
+
+def _shadows(sc: "Scenario", P, face, b_lo, b_hi, pi, wj):
+    """Open intervals of offsets hidden by wall ``wj[i]`` for pair ``pi[i]`` (position P, face) — lo, hi.
 
     Eq. 8–9 as linear conditions on o, for X(o) = I_f + o·d_f:
     * X beyond the wall's line from P (0 < γP < 1): cross(d_j, X − Q1) has the sign opposite to P's;
@@ -206,47 +233,41 @@ def _shadows(sc: "Scenario", P, face, b_lo, b_hi):
     """
     walls, faces = sc.walls, sc.faces
     eps = sc.los.corner_clearance_m
-    dj = walls.direction  # (L, 2)
-    E1 = walls.start - eps * dj
-    E2 = walls.end + eps * dj
-    I = faces.start[face][:, None, :]  # (n, 1, 2)
-    d = faces.direction[face][:, None, :]
-    Pn = P[:, None, :]
-    shape = (len(P), len(walls))
-    lo = np.broadcast_to(b_lo[:, None], shape)
-    hi = np.broadcast_to(b_hi[:, None], shape)
+    dj = walls.direction[wj]
+    Q1 = walls.start[wj]
+    E1 = Q1 - eps * dj
+    E2 = walls.end[wj] + eps * dj
+    fi = face[pi]
+    I, d, Pn = faces.start[fi], faces.direction[fi], P[pi]
+    lo, hi = b_lo[pi], b_hi[pi]
     # side of the wall's line: sP for the pose, α0 + β0·o for the marker point (signed distances)
-    sP = cross2(dj[None], Pn - walls.start[None])
+    sP = cross2(dj, Pn - Q1)
     sign = np.where(sP > TOL, 1.0, np.where(sP < -TOL, -1.0, 0.0))  # P on the line: γP = 0, no block
     # X beyond the line, or on it (γP = 1): a marker sitting on another wall — at a T-junction — is
     # embedded in that wall and hidden from both sides (docs/visibility.md)
     # (the shadow reaches JUNCTION_M in front of the line: shadows are open sets, their ends stay seen)
-    lo, hi = _halfline_interval(
-        -sign * cross2(dj[None], I - walls.start[None]) + JUNCTION_M, -sign * cross2(dj[None], d), lo, hi, strict=False
-    )
+    lo, hi = _halfline_interval(-sign * cross2(dj, I - Q1) + JUNCTION_M, -sign * cross2(dj, d), lo, hi, strict=False)
     lo = np.where(sign == 0.0, np.inf, lo)
     # cone: cross(E1 − P, X − P) and cross(X − P, E2 − P) share the sign of cross(E1 − P, E2 − P)
-    a1, a2 = E1[None] - Pn, E2[None] - Pn
+    a1, a2 = E1 - Pn, E2 - Pn
     kappa = np.sign(cross2(a1, a2))
     n1 = np.hypot(a1[..., 0], a1[..., 1])
     n2 = np.hypot(a2[..., 0], a2[..., 1])
     rel = I - Pn
     lo, hi = _halfline_interval(kappa * cross2(a1, rel) / n1, kappa * cross2(a1, d) / n1, lo, hi, strict=True)
     lo, hi = _halfline_interval(kappa * cross2(rel, a2) / n2, kappa * cross2(d, a2) / n2, lo, hi, strict=True)
-    hi = hi.copy()
-    hi[np.arange(len(P)), faces.wall[face]] = -np.inf  # a marker's own wall never blocks (γP = 1)
     return lo, hi
 
 
-def _subtract(pair_lo, pair_hi, sh_lo, sh_hi):
-    """[lo, hi] minus the union of open shadow intervals, for every pair at once (event sweep).
+def _subtract(pair_lo, pair_hi, rows, sh_lo, sh_hi):
+    """[lo, hi] minus the union of open shadow intervals (pair ``rows[i]``: (sh_lo[i], sh_hi[i])), for
+    every pair at once (event sweep).
 
     Returns (pair index, lo, hi) of the remaining closed intervals, sorted by pair then lo.
     """
-    n, L = sh_lo.shape
+    n = len(pair_lo)
     live = sh_lo < sh_hi
-    rows, _ = np.nonzero(live)
-    s_lo, s_hi = sh_lo[live], sh_hi[live]
+    rows, s_lo, s_hi = rows[live], sh_lo[live], sh_hi[live]
     # events: +1 at a shadow's start, −1 at its end; the pair's own ends bound the sweep
     ev_pair = np.concatenate([rows, rows, np.arange(n), np.arange(n)])
     ev_pos = np.concatenate([s_lo, s_hi, pair_lo, pair_hi])
@@ -380,14 +401,16 @@ def wall_cells(positions: np.ndarray, walls_start: np.ndarray, walls_end: np.nda
     return [(np.sort(by_cell[bounds[i] : bounds[i + 1]]), wall[wb[i] : wb[i + 1]]) for i in range(len(cells))]
 
 
-def _block(site: _Site, P, ptr, k, xy, yaw):
+def _block(site: _Site, cull: bool, P, ptr, k, xy, yaw):
     """Seen intervals of the poses at positions ``P``: pose ``k[j]`` (at ``xy[j]``, heading ``yaw[j]``)
     stands at position ``i`` for ``ptr[i] ≤ j < ptr[i+1]``. Returns (pose, face, lo, hi) of ``site``."""
     pos, face, b_lo, b_hi = _base_intervals(site, P)
     if len(pos) == 0:
         return np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64), np.empty(0), np.empty(0)
-    sh_lo, sh_hi = _shadows(site, P[pos], face, b_lo, b_hi)
-    pid, s_lo, s_hi = _subtract(b_lo, b_hi, sh_lo, sh_hi)
+    Pp = P[pos]
+    pi, wj = _candidate_walls(site, Pp, face, b_lo, b_hi, cull)
+    sh_lo, sh_hi = _shadows(site, Pp, face, b_lo, b_hi, pi, wj)
+    pid, s_lo, s_hi = _subtract(b_lo, b_hi, pi, sh_lo, sh_hi)
     # join every seen interval of (position, face) with every pose at that position
     p_of = pos[pid]
     count = ptr[p_of + 1] - ptr[p_of]
@@ -399,12 +422,12 @@ def _block(site: _Site, P, ptr, k, xy, yaw):
     return k[j][keep], f[keep], lo[keep], hi[keep]
 
 
-def _run_blocks(site: _Site, blocks) -> tuple[np.ndarray, ...]:
+def _run_blocks(site: _Site, blocks, cull: bool = True) -> tuple[np.ndarray, ...]:
     """One task: the blocks ``(wall indices or None, P, ptr, k, xy, yaw)`` in order, results concatenated."""
     parts = []
     for wall_idx, *arrays in blocks:
         sub, face_idx = (site, None) if wall_idx is None else site.restricted(wall_idx)
-        pose, face, lo, hi = _block(sub, *arrays)
+        pose, face, lo, hi = _block(sub, cull, *arrays)
         parts.append((pose, face if face_idx is None else face_idx[face], lo, hi))
     return _concat(parts)
 
@@ -459,8 +482,10 @@ def seen_intervals(sc: "Scenario", poses: "Poses | None" = None, *, executor=Non
     Streams positions in blocks of about ``CHUNK_ELEMENTS`` pair × wall elements. With a finite
     range, positions are bucketed into a uniform grid (:func:`wall_cells`) and each block only
     considers the walls within the camera's reach of its cell — a wall farther away can neither be
-    seen nor cast a shadow on what is seen, so the result is the same bit for bit; ``cull=False``
-    considers every wall everywhere (the reference, and the benchmark's baseline).
+    seen nor cast a shadow on what is seen; then each (position, face) pair only the walls whose box
+    meets the box of its sight triangle (:func:`_candidate_walls`). Every value is computed by the
+    same elementwise arithmetic, so the result is the same bit for bit; ``cull=False`` considers
+    every wall for every pair (the reference, and the benchmark's baseline).
 
     Parameters
     ----------
@@ -488,6 +513,6 @@ def seen_intervals(sc: "Scenario", poses: "Poses | None" = None, *, executor=Non
         return SeenIntervals(*(np.empty(0, dtype=dt) for dt in (np.int64, np.int64, float, float)), len(poses), len(faces))
     site = _Site.of(sc)
     tasks = _tasks(sc, poses, cull, executor_workers(executor))
-    pose, face, lo, hi = _concat(map_ordered(_run_blocks, [(site, t) for t in tasks], executor))
+    pose, face, lo, hi = _concat(map_ordered(_run_blocks, [(site, t, cull) for t in tasks], executor))
     order = np.lexsort((lo, face, pose))
     return SeenIntervals(pose[order], face[order], lo[order], hi[order], len(poses), len(faces))
