@@ -55,10 +55,15 @@ def coverage_matrix(sc: "Scenario", runs: SlotRuns | None = None) -> sp.csr_matr
     """The K × S 0/1 matrix A with A[k, s] = 1 when pose k sees slot s (CSR, int8)."""
     runs = slot_runs(sc) if runs is None else runs
     length = runs.stop - runs.first
-    rows = np.repeat(runs.pose, length)
     start = np.repeat(runs.first - (np.cumsum(length) - length), length)
-    cols = start + np.arange(len(rows))
-    A = sp.csr_matrix((np.ones(len(rows), dtype=np.int8), (rows, cols)), shape=(runs.n_poses, runs.n_slots))
+    cols = start + np.arange(len(start))
+    shape = (runs.n_poses, runs.n_slots)
+    if np.all(runs.pose[1:] >= runs.pose[:-1]):
+        # runs sorted by pose (the kernel's order): the CSR arrays directly, without a row per entry
+        indptr = np.concatenate([[0], np.cumsum(np.bincount(runs.pose, weights=length, minlength=runs.n_poses))]).astype(np.int64)
+        A = sp.csr_matrix((np.ones(len(cols), dtype=np.int8), cols, indptr), shape=shape)
+    else:
+        A = sp.csr_matrix((np.ones(len(cols), dtype=np.int8), (np.repeat(runs.pose, length), cols)), shape=shape)
     A.sum_duplicates()
     A.data[:] = 1  # touching intervals of one pose can share a slot at their common end
     return A

@@ -20,7 +20,11 @@ from typing import Callable, Iterable, Iterator, Sequence
 
 from .errors import MarkeroptError
 
-__all__ = ["map_ordered", "check_executor", "lean", "executor_workers", "dask_executor"]
+__all__ = ["map_ordered", "imap_ordered", "check_executor", "lean", "ship", "resident", "executor_workers", "dask_executor"]
+
+#: Scenarios this process has computed derived arrays for, by content (see :func:`resident`).
+_RESIDENT: dict = {}
+_RESIDENT_MAX = 2
 
 
 def check_executor(executor) -> Executor | None:
@@ -34,22 +38,29 @@ def check_executor(executor) -> Executor | None:
     return executor
 
 
-def map_ordered(fn: Callable, tasks: Iterable[Sequence], executor: Executor | None = None) -> list:
-    """``[fn(*t) for t in tasks]``, on ``executor`` when given; results in task order either way.
+def imap_ordered(fn: Callable, tasks: Iterable[Sequence], executor: Executor | None = None) -> Iterator:
+    """``fn(*t)`` for each task, yielded in task order, on ``executor`` when given.
 
     All tasks are submitted before the first result is awaited, so workers stay busy; an exception in
-    a task is raised here, as in the serial run.
+    a task is raised here, as in the serial run, and the tasks not yet started are cancelled.
     """
     tasks = list(tasks)
     if check_executor(executor) is None or len(tasks) <= 1:
-        return [fn(*t) for t in tasks]
+        for t in tasks:
+            yield fn(*t)
+        return
     futures = [executor.submit(fn, *t) for t in tasks]
     try:
-        return [f.result() for f in futures]
-    except BaseException:
+        for f in futures:
+            yield f.result()
+    finally:
         for f in futures:
             f.cancel()
-        raise
+
+
+def map_ordered(fn: Callable, tasks: Iterable[Sequence], executor: Executor | None = None) -> list:
+    """``[fn(*t) for t in tasks]``, on ``executor`` when given (see :func:`imap_ordered`)."""
+    return list(imap_ordered(fn, tasks, executor))
 
 
 def lean(sc):
@@ -58,6 +69,26 @@ def lean(sc):
     Equal to ``sc``; a worker recomputes only the derived arrays it touches.
     """
     return dataclasses.replace(sc)
+
+
+def ship(sc, executor: Executor | None):
+    """What to put in a task for scenario ``sc``: ``sc`` itself when running here, else :func:`lean`."""
+    return sc if executor is None else lean(sc)
+
+
+def resident(sc):
+    """The scenario equal to ``sc`` that this process already holds (with its cached arrays), or ``sc``.
+
+    A worker sent lean copies of one scenario by several tasks computes its poses and visibility once.
+    Keyed by content and source file (relative pose files resolve against it); keeps the last two.
+    """
+    key = (sc, None if sc.source is None else str(sc.source))
+    held = _RESIDENT.get(key)
+    if held is None:
+        while len(_RESIDENT) >= _RESIDENT_MAX:
+            _RESIDENT.pop(next(iter(_RESIDENT)))
+        _RESIDENT[key] = held = sc
+    return held
 
 
 def executor_workers(executor: Executor | None) -> int:

@@ -187,8 +187,9 @@ def solve_placement(
         Method options: ``mip_rel_gap`` (default 1e-6), ``solver``, ``n_groups`` (θ's of the
         multi-cut master, default 512), ``highs_options`` (dict of HiGHS options, with
         ``solver="highs"``), ``formulation`` ("compact" or "literal"), ``candidates`` ("slots", default,
-        or "exact": the maximal cells of the interval arrangement, docs/exact.md).
-        Unknown options warn.
+        or "exact": the maximal cells of the interval arrangement, docs/exact.md),
+        ``executor`` (a :class:`concurrent.futures.Executor`, e.g. Dask's: the visibility kernel's
+        blocks and SA's restarts run as tasks, same result; docs/scaling.md). Unknown options warn.
 
     Returns
     -------
@@ -202,6 +203,13 @@ def solve_placement(
         M out of range, unknown method, bad option value.
     """
     M = _validate(scenario, M, method, time_limit, threads)
+    executor = options.pop("executor", None)
+    if executor is not None:  # the kernel's blocks as tasks (cached on the scenario), SA's restarts too
+        from .visibility import ensure_visibility
+
+        ensure_visibility(scenario, executor)
+        if method == "sa":
+            options["executor"] = executor
     known = {"mip_rel_gap", "solver", "n_groups", "highs_options", "formulation", "candidates",  # milp
              "strength", "symmetry",  # milp, formulation="literal"
              "restarts", "schedule", "iterations", "positions", "step", "jump"}  # sa

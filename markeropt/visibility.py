@@ -36,7 +36,7 @@ if TYPE_CHECKING:
     from .poses import Poses
     from .scenario import Camera, Faces, MarkerSettings, Scenario, SightSettings, Walls
 
-__all__ = ["SeenIntervals", "seen_intervals", "sees", "wall_cells", "camera_reach"]
+__all__ = ["SeenIntervals", "seen_intervals", "ensure_visibility", "sees", "wall_cells", "camera_reach"]
 
 #: How far (m) in front of another wall's line a marker still counts as sitting in that wall.
 JUNCTION_M = 1e-7
@@ -516,3 +516,11 @@ def seen_intervals(sc: "Scenario", poses: "Poses | None" = None, *, executor=Non
     pose, face, lo, hi = _concat(map_ordered(_run_blocks, [(site, t, cull) for t in tasks], executor))
     order = np.lexsort((lo, face, pose))
     return SeenIntervals(pose[order], face[order], lo[order], hi[order], len(poses), len(faces))
+
+
+def ensure_visibility(sc: "Scenario", executor=None) -> SeenIntervals:
+    """``sc.visibility``, computed on ``executor`` (see :func:`seen_intervals`) when not yet cached."""
+    if "visibility" not in sc.__dict__:
+        # the cached_property's own slot: a frozen dataclass refuses setattr, not its instance dict
+        sc.__dict__["visibility"] = seen_intervals(sc, executor=executor)
+    return sc.visibility

@@ -200,17 +200,49 @@ def _finite(d):
     return None if isinstance(d, float) and not math.isfinite(d) else d
 
 
+def _fly_runs(sc: "Scenario", name: str, runs, M: int, fixed, seed: int, settings: FilterSettings, truths) -> dict:
+    """Monte-Carlo runs ``runs`` of layout ``name`` over every trajectory: per trajectory, per run, the
+    errors, views, NEES and NIS. A pure function of its arguments (one task of :func:`run_study`)."""
+    from ..parallel import resident
+
+    sc = resident(sc)
+    acc = {k: [[] for _ in truths] for k in ("pos", "yaw", "n", "nees", "nis")}
+    first = None
+    vis_fixed = None
+    ekf = make_filter(sc, settings)  # one filter, reset per flight: its compiled steps stay bound
+    for r in runs:
+        lay = random_layout(sc, M, np.random.default_rng([seed, r, 2**31 - 1])) if name == "random" else fixed
+        ms = marker_set(sc, lay)
+        if first is None:
+            first = tuple(lay)
+        if name == "random" or vis_fixed is None:  # a fixed layout's views do not change between runs
+            vis_fixed = [visible_markers(sc, ms, t.xy, t.yaw) for t in truths]
+        for j, truth in enumerate(truths):
+            f = fly(sc, ms, truth, settings, np.random.default_rng([seed, r, j]), visible=vis_fixed[j], ekf=ekf)
+            acc["pos"][j].append(f.position_error)
+            acc["yaw"][j].append(f.yaw_error_deg)
+            acc["n"][j].append(f.n_seen)
+            with np.errstate(all="ignore"):
+                acc["nees"][j].append(f.nees)
+            acc["nis"][j].append(f.nis)
+    acc["first"] = first
+    return acc
+
+
 def run_study(sc: "Scenario", markers, *, runs: int = 50, seed: int = 0, settings: FilterSettings | None = None,
-              truths: list[GroundTruth] | None = None, layouts=("given", "random", "even")) -> Study:
+              truths: list[GroundTruth] | None = None, layouts=("given", "random", "even"), executor=None) -> Study:
     """Fly every trajectory ``runs`` times with the given, random and even layouts of M = len(markers).
 
     ``markers``: a :class:`~markeropt.result.Placement`, :class:`~markeropt.layout.Marker` objects,
     layout dicts (SPEC §5) or (face, offset) pairs.
 
     Seeds: run r draws its noise from ``default_rng([seed, r, trajectory])`` for every layout; the
-    random layout of run r from ``default_rng([seed, r, 2**31 - 1])``.
+    random layout of run r from ``default_rng([seed, r, 2**31 - 1])``. Every flight depends on its
+    seeds only, so with ``executor`` (any :class:`concurrent.futures.Executor`, e.g. Dask's) the runs
+    of each layout are split into tasks and the study is the same as the serial one.
     """
     from ..errors import MarkeroptError
+    from ..parallel import executor_workers, map_ordered, ship
 
     settings = settings or FilterSettings()
     if truths is None:
@@ -222,29 +254,18 @@ def run_study(sc: "Scenario", markers, *, runs: int = 50, seed: int = 0, setting
     given = [marker_on_face(sc, int(f), float(o)) for f, o in zip(face, offset)]
     M = len(given)
     fixed = {"given": given, "even": even_layout(sc, M) if M else []}
+    # serially one task per layout; on an executor about four per worker over all layouts
+    pieces = 1 if executor is None else max(1, min(runs, -(-4 * executor_workers(executor) // max(1, len(layouts)))))
+    bounds = np.linspace(0, runs, pieces + 1).round().astype(int)
+    spans = [range(a, b) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
+    tasks = [(ship(sc, executor), name, rs, M, fixed.get(name), seed, settings, truths) for name in layouts for rs in spans]
+    parts = map_ordered(_fly_runs, tasks, executor)
     out = {}
-    ekf = make_filter(sc, settings)  # one filter, reset per flight: its compiled steps stay bound
-    for name in layouts:
-        acc = {k: [[] for _ in truths] for k in ("pos", "yaw", "n", "nees", "nis")}
-        first = None
-        vis_fixed = None
-        for r in range(runs):
-            lay = random_layout(sc, M, np.random.default_rng([seed, r, 2**31 - 1])) if name == "random" else fixed[name]
-            ms = marker_set(sc, lay)
-            if first is None:
-                first = tuple(lay)
-            if name == "random" or vis_fixed is None:  # a fixed layout's views do not change between runs
-                vis_fixed = [visible_markers(sc, ms, t.xy, t.yaw) for t in truths]
-            for j, truth in enumerate(truths):
-                vis = vis_fixed[j]
-                f = fly(sc, ms, truth, settings, np.random.default_rng([seed, r, j]), visible=vis, ekf=ekf)
-                acc["pos"][j].append(f.position_error)
-                acc["yaw"][j].append(f.yaw_error_deg)
-                acc["n"][j].append(f.n_seen)
-                with np.errstate(all="ignore"):
-                    acc["nees"][j].append(f.nees)
-                acc["nis"][j].append(f.nis)
-        stack = {k: [np.array(v) for v in lists] for k, lists in acc.items()}
+    for i, name in enumerate(layouts):
+        mine = parts[i * len(spans) : (i + 1) * len(spans)]
+        stack = {k: [np.array([a for p in mine for a in p[k][j]]) for j in range(len(truths))]
+                 for k in ("pos", "yaw", "n", "nees", "nis")}
+        first = mine[0]["first"] if mine else None
         out[name] = LayoutRuns(name, first if first is not None else (), stack["pos"], stack["yaw"], stack["n"],
                                stack["nees"], stack["nis"], settings.lost_m)
     return Study(sc.name, M, tuple(truths), out, settings, seed)

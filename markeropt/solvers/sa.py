@@ -35,6 +35,7 @@ from ..coverage import evaluate_coverage
 from ..errors import SolverError
 from ..geometry import TOL
 from ..layout import marker_on_face
+from ..parallel import check_executor, map_ordered, resident, ship
 from ..result import Placement
 
 if TYPE_CHECKING:
@@ -280,6 +281,7 @@ def simulated_annealing(
     seed: int | None = None,
     time_limit: float | None = None,
     progress: Callable[[dict], None] | None = None,
+    executor=None,
 ) -> tuple[AnnealRun, list[AnnealRun]]:
     """``restarts`` independent annealing runs; returns the best run and all runs.
 
@@ -295,6 +297,9 @@ def simulated_annealing(
         so that a repeated call returns the same layout.
     time_limit : seconds for all runs together; runs stop early when it strikes.
     progress : called after each run with {"restart", "covered_weight", "best", "time"}.
+    executor : a :class:`concurrent.futures.Executor` (e.g. Dask's) running the restarts as tasks,
+        each sent a lean copy of the scenario and its own seed: the same runs as serially. There,
+        every run stops at the time limit counted from the call (runs are not cut short in order).
 
     Notes
     -----
@@ -315,11 +320,22 @@ def simulated_annealing(
         raise SolverError(f"`jump` must be a probability in [0, 1], not {jump!r}", key="jump")
     t0 = time.perf_counter()
     deadline = math.inf if time_limit is None else t0 + float(time_limit)
+    seq = np.random.SeedSequence(0 if seed is None else int(seed))
+    children = seq.spawn(int(restarts))
+    runs: list[AnnealRun] = []
+    if check_executor(executor) is not None:
+        wall_deadline = math.inf if time_limit is None else time.time() + float(time_limit)  # comparable across hosts
+        tasks = [(ship(sc, executor), M, child, r, int(iterations), schedule, positions, float(step), float(jump), wall_deadline)
+                 for r, child in enumerate(children)]
+        for run in map_ordered(_anneal_task, tasks, executor):
+            runs.append(run)
+            if progress is not None:
+                progress({"restart": run.run, "covered_weight": run.covered_weight,
+                          "best": max(x.covered_weight for x in runs), "time": time.perf_counter() - t0})
+        return max(runs, key=lambda x: x.covered_weight), runs
     stab = Stabber(sc.visibility)
     moves = _Moves(sc, positions, float(step))
-    seq = np.random.SeedSequence(0 if seed is None else int(seed))
-    runs: list[AnnealRun] = []
-    for r, child in enumerate(seq.spawn(int(restarts))):
+    for r, child in enumerate(children):
         run = anneal(sc, M, np.random.default_rng(child), stab=stab, moves=moves, iterations=int(iterations),
                      schedule=schedule, jump=float(jump), deadline=deadline, run=r)
         runs.append(run)
@@ -330,6 +346,14 @@ def simulated_annealing(
             break
     best = max(runs, key=lambda x: x.covered_weight)  # first of equals: deterministic
     return best, runs
+
+
+def _anneal_task(sc, M, child, r, iterations, schedule, positions, step, jump, wall_deadline) -> AnnealRun:
+    """One restart, as a task: the run ``simulated_annealing`` makes serially with seed ``child``."""
+    sc = resident(sc)
+    deadline = time.perf_counter() + (wall_deadline - time.time()) if math.isfinite(wall_deadline) else math.inf
+    return anneal(sc, M, np.random.default_rng(child), stab=Stabber(sc.visibility), moves=_Moves(sc, positions, step),
+                  iterations=iterations, schedule=schedule, jump=jump, deadline=deadline, run=r)
 
 
 def default_iterations(M: int, iterations: int | None = None) -> int:
@@ -344,7 +368,7 @@ def _check(value, name: str, kind, minimum) -> None:
 
 def solve_sa(sc: "Scenario", M: int, *, time_limit=None, threads=None, seed=None, progress=None,
              restarts: int = 10, schedule: str = "geometric", iterations: int | None = None,
-             positions: str = "continuous", step: float = 0.1, jump: float = 0.2, **other) -> Placement:
+             positions: str = "continuous", step: float = 0.1, jump: float = 0.2, executor=None, **other) -> Placement:
     """``solve_placement(..., method="sa")``: the best of ``restarts`` annealing runs as a Placement.
 
     The layout's coverage is re-evaluated with :func:`markeropt.evaluate_coverage`, independently of
@@ -356,7 +380,7 @@ def solve_sa(sc: "Scenario", M: int, *, time_limit=None, threads=None, seed=None
     t0 = time.perf_counter()
     best, runs = simulated_annealing(sc, M, restarts=restarts, schedule=schedule, iterations=iterations,
                                      positions=positions, step=step, jump=jump, seed=seed,
-                                     time_limit=time_limit, progress=progress)
+                                     time_limit=time_limit, progress=progress, executor=executor)
     order = np.lexsort((best.offset, best.face))
     markers = tuple(marker_on_face(sc, int(best.face[i]), float(best.offset[i])) for i in order)
     ev = evaluate_coverage(sc, markers, detail=True)
