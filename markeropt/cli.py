@@ -112,10 +112,13 @@ def cmd_solve(args) -> int:
     if not args.quiet:
         print(f"markeropt: {args.method} on {sc.name}: {len(sc.poses)} poses, {len(sc.slots)} slots, M = {args.M}", file=sys.stderr)
     extra = {"solver": args.solver} if args.method == "milp" else {}
-    res = solve_placement(
-        sc, args.M, method=args.method, time_limit=args.time_limit, threads=args.threads, seed=args.seed,
-        progress=_progress_printer(args) if args.method == "milp" else None, **extra,
-    )
+    from .parallel import dask_executor
+
+    with dask_executor(args.dask) as executor:
+        res = solve_placement(
+            sc, args.M, method=args.method, time_limit=args.time_limit, threads=args.threads, seed=args.seed,
+            progress=_progress_printer(args) if args.method == "milp" else None, executor=executor, **extra,
+        )
     if json_path:
         _write_json(json_path, res.to_json())
     if plot_path:
@@ -158,7 +161,8 @@ def _parse_range(text: str) -> list[int]:
 
 
 def cmd_curve(args) -> int:
-    from .placement import solve_placement
+    from .curve import coverage_curve
+    from .parallel import dask_executor
     from .scenario_file import load_scenario
 
     Ms = _parse_range(args.M)
@@ -167,12 +171,16 @@ def cmd_curve(args) -> int:
     sc = load_scenario(args.scenario)
     rows = []
     print(f"{'M':>3} {'coverage %':>11} {'bound %':>9} {'gap %':>8} {'status':<11} {'time s':>7}")
-    for M in Ms:
-        r = solve_placement(sc, M, method=args.method, time_limit=args.time_limit, threads=args.threads, seed=args.seed)
+
+    def row(r):
         rows.append(r.to_dict())
         b = "" if r.bound is None else f"{100 * r.bound:9.3f}"
         g = "" if r.gap is None else f"{100 * r.gap:8.4f}"
-        print(f"{M:3d} {100 * r.coverage:11.3f} {b:>9} {g:>8} {r.status:<11} {r.runtime_s:7.2f}", flush=True)
+        print(f"{r.M:3d} {100 * r.coverage:11.3f} {b:>9} {g:>8} {r.status:<11} {r.runtime_s:7.2f}", flush=True)
+
+    with dask_executor(args.dask) as executor:  # one task per M on Dask
+        coverage_curve(sc, Ms, method=args.method, executor=executor, on_result=row,
+                       time_limit=args.time_limit, threads=args.threads, seed=args.seed)
     if json_path:
         _write_json(json_path, {"scenario": sc.name, "method": args.method, "results": rows})
     if plot_path:
@@ -210,6 +218,11 @@ def cmd_evaluate(args) -> int:
     return EXIT_OK
 
 
+def add_dask_option(s) -> None:
+    s.add_argument("--dask", metavar="ADDRESS", default=None,
+                   help="run the parts that split cleanly on the Dask scheduler at ADDRESS (tcp://host:8786); same results")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="markeropt", description="Certified-optimal placement of visual markers on floor plans.")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress output")
@@ -236,6 +249,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--json", metavar="FILE", help="write the layout (SPEC §5 format)")
     s.add_argument("--plot", metavar="PNG", help="draw the layout with a coverage heatmap")
     s.add_argument("--plot-value", metavar="PNG", help="draw each slot's marginal value from the LP relaxation's duals (cvxpy)")
+    add_dask_option(s)
     s.set_defaults(func=cmd_solve)
 
     s = sub.add_parser("curve", help="coverage vs number of markers", description="Solve for every M and tabulate coverage and bound (paper Figs. 8-9).",
@@ -248,6 +262,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=None)
     s.add_argument("--json", metavar="FILE")
     s.add_argument("--plot", metavar="PNG")
+    add_dask_option(s)
     s.set_defaults(func=cmd_curve)
 
     s = sub.add_parser("evaluate", help="coverage of a saved layout", description="Coverage of the markers in a layout JSON file.",

@@ -212,7 +212,7 @@ def solve_placement(
             options["executor"] = executor
     known = {"mip_rel_gap", "solver", "n_groups", "highs_options", "formulation", "candidates",  # milp
              "strength", "symmetry",  # milp, formulation="literal"
-             "restarts", "schedule", "iterations", "positions", "step", "jump"}  # sa
+             "restarts", "schedule", "iterations", "positions", "step", "jump", "executor"}  # sa
     for k in options:
         if k not in known:
             warnings.warn(f"solve_placement: unknown option {k!r} ignored", stacklevel=2)

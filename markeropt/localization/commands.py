@@ -35,6 +35,9 @@ def register(subparsers) -> None:
     s.add_argument("--lost-m", type=float, default=1.0, metavar="M", help="position error at which a flight has lost track (default 1 m)")
     s.add_argument("--json", metavar="FILE", help="write the numbers as JSON")
     s.add_argument("--plot", metavar="PNG", help="draw trajectories, layouts and errors")
+    from ..cli import add_dask_option
+
+    add_dask_option(s)
     s.set_defaults(func=cmd_simulate)
 
 
@@ -64,7 +67,10 @@ def cmd_simulate(args) -> int:
     settings = FilterSettings(dt=args.dt, imu=args.imu, lost_m=args.lost_m)
     if not args.quiet:
         print(f"markeropt: {len(sc.trajectories)} trajectories × {args.runs} runs × 3 layouts, M = {len(markers)}", file=sys.stderr)
-    study = run_study(sc, markers, runs=args.runs, seed=args.seed, settings=settings)
+    from ..parallel import dask_executor
+
+    with dask_executor(args.dask) as executor:  # the Monte-Carlo runs as tasks
+        study = run_study(sc, markers, runs=args.runs, seed=args.seed, settings=settings, executor=executor)
     doc = study.to_dict()
     doc["layout_file"] = str(args.layout)
     if json_path:
