@@ -20,7 +20,7 @@ from markeropt.errors import MarkeroptError
 from markeropt.geometry import point_segment_distance
 from markeropt.localization import FilterSettings, run_study, sample_trajectory
 from markeropt.parallel import lean, map_ordered, resident
-from markeropt.scenario_file import load_scenario, save_scenario, scenario_from_dict
+from markeropt.scenario_file import load_scenario, scenario_from_dict
 from markeropt.solvers.sa import simulated_annealing
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
