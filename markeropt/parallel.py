@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 from concurrent.futures import Executor
 from typing import Callable, Iterable, Iterator, Sequence
 
@@ -81,7 +82,11 @@ def resident(sc):
 
     A worker sent lean copies of one scenario by several tasks computes its poses and visibility once.
     Keyed by content and source file (relative pose files resolve against it); keeps the last two.
+    A scenario that already carries derived arrays (the caller's own, in a serial run) is returned
+    as it is and not held.
     """
+    if any(isinstance(v, functools.cached_property) and k in sc.__dict__ for k, v in vars(type(sc)).items()):
+        return sc
     key = (sc, None if sc.source is None else str(sc.source))
     held = _RESIDENT.get(key)
     if held is None:

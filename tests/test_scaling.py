@@ -119,6 +119,7 @@ def test_lean_copies_are_equal_cheap_and_resident_once(small_sites):
     assert len(pickle.dumps(thin)) < len(pickle.dumps(sc)) / 10
     held = resident(thin)
     assert resident(lean(sc)) is held  # a second copy of the same site reuses the first
+    assert resident(sc) is sc  # the caller's own scenario, caches and all, is used as it is
 
 
 # ------------------------------------------------------------------------------ on Dask
