@@ -34,6 +34,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 JSON = ROOT / "benchmarks" / "growth.json"
 M_SWEEP = [1, 2, 5, 10, 20, 40, 80, 160, 320]
+POSES_SWEEP = [1_000, 10_000, 100_000, 1_000_000]
 DOC = ROOT / "docs" / "scaling.md"
 IMG = ROOT / "docs" / "img"
 
@@ -145,7 +146,7 @@ def _dask_speedup(kind: str, walls: int, poses: int, repeats: int = 2) -> dict:
 
 def run(quick: bool) -> dict:
     kinds = ("warehouse", "office")
-    poses_sweep = [1_000, 10_000, 100_000] if quick else [1_000, 10_000, 100_000, 1_000_000]
+    poses_sweep = [1_000, 10_000, 100_000] if quick else POSES_SWEEP
     walls_sweep = [10, 50, 200] if quick else [10, 50, 200, 500, 1000, 2000]
     M_sweep = [1, 5, 10] if quick else M_SWEEP
     res = {"started": time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()), "cpus": os.cpu_count(), "quick": quick}
@@ -220,7 +221,8 @@ def tables(res: dict) -> str:
     def f(v, d=2):
         return "—" if v is None else f"{v:.{d}f}"
 
-    lines = [f"Run of {res['started']} ({res['cpus']} cores, shared; {res['elapsed_s'] / 60:.1f} min in all). "
+    again = "".join(f"; {part} remeasured {when}" for part, when in res.get("reruns", []))
+    lines = [f"Run of {res['started']} ({res['cpus']} cores, shared; {res['elapsed_s'] / 60:.1f} min in all{again}). "
              "Times in seconds, memory = peak RSS of the measuring process in MB.", "",
              "**Poses** (200 walls asked, and the largest sites: 2,000 walls; certify = MILP for M = 10, 60 s limit):", "",
              "| site | poses | positions | walls | slots | poses s | visibility s | matrix s | nnz | rows after aggregation | "
@@ -271,7 +273,7 @@ def main(argv=None) -> None:
     p.add_argument("--quick", action="store_true")
     p.add_argument("--child", help=argparse.SUPPRESS)
     p.add_argument("--from-json", action="store_true", help="redraw plots and tables from benchmarks/growth.json")
-    p.add_argument("--only", choices=("M", "dask", "big"), help="remeasure one part and update benchmarks/growth.json")
+    p.add_argument("--only", choices=("poses", "M", "dask", "big"), help="remeasure one part and update benchmarks/growth.json")
     a = p.parse_args(argv)
     if a.child:
         print(json.dumps(_child(*json.loads(a.child))))
@@ -280,6 +282,8 @@ def main(argv=None) -> None:
         res = json.loads(JSON.read_text())
         if a.only == "dask":
             res["dask"] = _dask_speedup("warehouse", 400, 300_000)
+        elif a.only == "poses":
+            res["poses"] = [_measure(k, 200, p, M=10) for k in ("warehouse", "office") for p in POSES_SWEEP]
         elif a.only == "big":
             res["big"] = [_measure(k, 2000, 1_000_000, M=10) for k in ("warehouse", "office")]
         elif a.only == "M":
@@ -287,6 +291,7 @@ def main(argv=None) -> None:
         if a.only:
             from markeropt.atomic import write_atomic
 
+            res.setdefault("reruns", []).append([a.only, time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime())])
             write_atomic(JSON, json.dumps(res, indent=1) + "\n")
     else:
         res = run(a.quick)

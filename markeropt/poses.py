@@ -64,11 +64,33 @@ def free_space_mask(sc: "Scenario", xy, clearance: float) -> np.ndarray:
     for obs in sc.obstacles:
         keep &= ~points_in_polygon(xy, obs.points)
     walls = sc.walls
+    idx = np.flatnonzero(keep)
+    if len(idx) == 0 or len(walls) == 0:
+        return keep
+    # Bucket the points in a uniform grid: each wall tests only the points in the cells its box, grown
+    # by the clearance, meets — a point farther from the box passes the test anyway (large sites).
+    pts = xy[idx]
+    size = max(2.0 * clearance, 1.0)
+    origin = pts.min(axis=0)
+    cell = np.floor((pts - origin) / size).astype(np.int64)
+    n_cells = cell.max(axis=0) + 1
+    key = cell[:, 0] * n_cells[1] + cell[:, 1]
+    order = np.argsort(key, kind="stable")
+    skey = key[order]
+    grow = clearance + 1e-6
     for a, b in zip(walls.start, walls.end):
-        idx = np.flatnonzero(keep)
-        d = point_segment_distance(xy[idx], a, b)
+        lo = np.maximum(np.floor((np.minimum(a, b) - grow - origin) / size).astype(np.int64), 0)
+        hi = np.minimum(np.floor((np.maximum(a, b) + grow - origin) / size).astype(np.int64), n_cells - 1)
+        if np.any(hi < lo):
+            continue
+        cx = np.arange(lo[0], hi[0] + 1)
+        start = np.searchsorted(skey, cx * n_cells[1] + lo[1], side="left")
+        count = np.searchsorted(skey, cx * n_cells[1] + hi[1], side="right") - start
+        near = order[np.repeat(start - np.cumsum(count) + count, count) + np.arange(count.sum())]
+        near = near[keep[idx[near]]]
+        d = point_segment_distance(pts[near], a, b)
         # "strictly inside" also excludes points on a wall when the clearance is zero.
-        keep[idx] = (d >= clearance - TOL) & (d > TOL)
+        keep[idx[near]] = (d >= clearance - TOL) & (d > TOL)
     return keep
 
 

@@ -92,6 +92,25 @@ def test_wall_cells_lists_every_wall_within_the_radius():
     assert len(V.wall_cells(P, a, b, math.inf)) == 1  # unlimited range: one cell, every wall
 
 
+def test_free_space_mask_with_the_grid_equals_testing_every_wall(small_sites):
+    from markeropt.geometry import TOL, points_in_polygon
+    from markeropt.poses import free_space_mask
+
+    rng = np.random.default_rng(3)
+    for sc in small_sites:
+        lo, hi = sc.boundary.array.min(axis=0), sc.boundary.array.max(axis=0)
+        xy = np.vstack([rng.uniform(lo, hi, size=(20_000, 2)), np.round(rng.uniform(lo, hi, size=(20_000, 2)) * 4) / 4])
+        for clearance in (0.0, 0.3, 1.3):
+            ref = points_in_polygon(xy, sc.boundary.points)
+            for obs in sc.obstacles:
+                ref &= ~points_in_polygon(xy, obs.points)
+            for a, b in zip(sc.walls.start, sc.walls.end):  # every wall against every point
+                d = point_segment_distance(xy, a, b)
+                ref &= (d >= clearance - TOL) & (d > TOL)
+            got = free_space_mask(sc, xy, clearance)
+            assert ref.sum() > 1000 and np.array_equal(got, ref)
+
+
 def test_coverage_matrix_does_not_depend_on_the_order_of_the_runs(small_sites):
     sc = small_sites[0]
     r = slot_runs(sc)
