@@ -120,16 +120,25 @@ def _dask_speedup(kind: str, walls: int, poses: int, repeats: int = 2) -> dict:
                                 silence_logs=50, preload=["benchmarks._own_session"]) for n in (1, 2)}
     clients = {n: Client(c) for n, c in clusters.items()}
     times = {"serial": [], 1: [], 2: []}
+    cpu = {"serial": [], 1: [], 2: []}  # CPU seconds the computing processes got during each run
     loads = []
+
+    def cpu_now(n):
+        if n == "serial":
+            return time.process_time()
+        return sum(clients[n].run(time.process_time).values())
+
     try:
         for n in (1, 2):  # warm-up: workers import markeropt and build the scenario once
             seen_intervals(sc, executor=clients[n].get_executor())
         for _ in range(repeats):
             for n in ("serial", 1, 2):
                 loads.append(os.getloadavg()[0])
+                c = cpu_now(n)
                 t = time.perf_counter()
                 iv = seen_intervals(sc, executor=None if n == "serial" else clients[n].get_executor())
                 times[n].append(time.perf_counter() - t)
+                cpu[n].append(cpu_now(n) - c)
                 assert all(np.array_equal(getattr(iv, f), getattr(ref, f)) for f in ("pose", "face", "lo", "hi"))
     finally:
         for c in clients.values():
@@ -137,10 +146,14 @@ def _dask_speedup(kind: str, walls: int, poses: int, repeats: int = 2) -> dict:
         for c in clusters.values():
             c.close()
     best = {str(k): min(v) for k, v in times.items()}
+    i = {k: int(np.argmin(v)) for k, v in times.items()}
+    cores = {str(k): cpu[k][i[k]] / times[k][i[k]] for k in times}  # cores the run actually got
     out = {"kind": kind, "walls": len(sc.walls), "poses": len(sc.poses), "times": {str(k): v for k, v in times.items()},
+           "cpu": {str(k): v for k, v in cpu.items()}, "cores_obtained": cores,
            "best": best, "speedup_1_to_2": best["1"] / best["2"], "load": loads, "identical": True}
     print(f"  dask: serial {best['serial']:.2f} s, 1 worker {best['1']:.2f} s, 2 workers {best['2']:.2f} s: "
-          f"speedup 1 → 2 workers {out['speedup_1_to_2']:.2f}× (load average {min(loads):.1f}–{max(loads):.1f})", flush=True)
+          f"speedup 1 → 2 workers {out['speedup_1_to_2']:.2f}× (load average {min(loads):.1f}–{max(loads):.1f}; "
+          f"cores obtained {cores['1']:.2f} with 1 worker, {cores['2']:.2f} with 2)", flush=True)
     return out
 
 
@@ -254,8 +267,12 @@ def tables(res: dict) -> str:
     b = d["best"]
     lines += ["", f"**Dask** (warehouse, {d['walls']} walls, {d['poses']:,} poses; LocalCluster of single-threaded worker "
               f"processes; best of {len(d['times']['serial'])}, alternated; load average {min(d['load']):.1f}–{max(d['load']):.1f}):", "",
-              "| serial s | 1 worker s | 2 workers s | speedup 1 → 2 workers |", "|---:|---:|---:|---:|",
-              f"| {b['serial']:.2f} | {b['1']:.2f} | {b['2']:.2f} | {d['speedup_1_to_2']:.2f}× |"]
+              "| serial s | 1 worker s | 2 workers s | speedup 1 → 2 workers | cores obtained, 1 worker | cores obtained, 2 workers |",
+              "|---:|---:|---:|---:|---:|---:|",
+              f"| {b['serial']:.2f} | {b['1']:.2f} | {b['2']:.2f} | {d['speedup_1_to_2']:.2f}× | "
+              f"{d.get('cores_obtained', {}).get('1', float('nan')):.2f} | {d.get('cores_obtained', {}).get('2', float('nan')):.2f} |",
+              "", "(cores obtained = CPU seconds of the worker processes during the run / its wall time: what the "
+              "shared machine gave them; 2 workers can reach 2× only when they get 2 cores.)"]
     return "\n".join(lines) + "\n"
 
 
