@@ -21,17 +21,25 @@ from .scenario import (
     Camera,
     Interest,
     MarkerSettings,
+    MarkerType,
     PoseSettings,
     Polygon,
     Scenario,
     SightSettings,
     ThinWall,
     Trajectory,
+    Zone,
+    ZONE_KINDS,
 )
+from .zones import path_enters_polygon
 
 __all__ = ["load_scenario", "save_scenario", "scenario_from_dict", "scenario_to_dict"]
 
-_TOP_KEYS = {"name", "description", "camera", "markers", "los", "poses", "boundary", "obstacle", "wall", "interest", "trajectory"}
+_TOP_KEYS = {"name", "description", "camera", "markers", "los", "poses", "boundary", "obstacle", "wall", "interest", "trajectory", "zone",
+             "marker_type"}
+
+#: Ranges of the paper's marker kinds (ref. [6]); a ``[[marker_type]]`` with one of these names may omit range_m.
+BUILTIN_RANGES_M = {"aruco": 4.4, "whycon": 13.181}
 
 
 class _Table:
@@ -125,8 +133,12 @@ def _array_of_tables(data, key, path) -> list[_Table]:
     return [_Table(item, path, f"{key}[{i}]") for i, item in enumerate(v)]
 
 
+#: Keys of the polygon tables that are regions of the floor (not walls).
+_POLYGON_KEYS = {"interest": {"points", "weight"}, "zone": {"points", "kind", "name", "min_coverage", "min_views"}}
+
+
 def _polygon(t: _Table, kind: str) -> Polygon:
-    t.check_keys({"points", "unmountable_edges", "mountable"} if kind != "interest" else {"points", "weight"})
+    t.check_keys(_POLYGON_KEYS.get(kind, {"points", "unmountable_edges", "mountable"}))
     pts = t.points("points", min_count=3)
     arr = np.array(pts)
     edge = np.hypot(*(np.roll(arr, -1, axis=0) - arr).T)
@@ -140,7 +152,7 @@ def _polygon(t: _Table, kind: str) -> Polygon:
         t.fail("points", "polygon is degenerate (zero area)" if degenerate and np.linalg.matrix_rank(arr - arr[0], tol=1e-9) < 2 else "polygon is self-intersecting")
     if degenerate:
         t.fail("points", "polygon is degenerate (zero area)")
-    if kind == "interest":
+    if kind in _POLYGON_KEYS:
         return Polygon(points=pts)
     bad = t.data.get("unmountable_edges", [])
     if not isinstance(bad, list) or not all(isinstance(i, int) and not isinstance(i, bool) for i in bad):
@@ -162,6 +174,23 @@ def _inside_boundary(boundary: Polygon, pts, t: _Table, what: str):
     if not np.all(inside | on_edge):
         i = int(np.flatnonzero(~(inside | on_edge))[0])
         t.fail("points" if what == "obstacle" else ("from" if i == 0 else "to"), f"{what} is outside the boundary (point {list(pts[i])})")
+
+
+def _zone(t: _Table, i: int) -> Zone:
+    """A ``[[zone]]``: ``kind`` (required), a polygon, and for must-cover zones how much of it."""
+    if "kind" not in t.data:
+        t.fail("kind", f"is required: one of {', '.join(map(repr, ZONE_KINDS))}")
+    kind = t.string("kind", None, ZONE_KINDS)
+    poly = _polygon(t, "zone")
+    if kind != "must_cover":
+        for k in ("min_coverage", "min_views"):
+            if k in t.data:
+                t.fail(k, "applies to kind = 'must_cover' zones only")
+    share = t.number("min_coverage", 1.0, positive=True)
+    if share > 1:
+        t.fail("min_coverage", f"is a share of the zone's pose weight, in (0, 1], not {share!r}")
+    return Zone(points=poly.points, kind=kind, min_coverage=share, name=t.string("name", f"zone {i + 1}"),
+                min_views=t.number("min_views", 1, positive=True, integer=True))
 
 
 def scenario_from_dict(data: dict, path=None) -> Scenario:
@@ -256,6 +285,10 @@ def scenario_from_dict(data: dict, path=None) -> Scenario:
         _inside_boundary(boundary, np.array(tr.waypoints), t, "trajectory")
         trajectories.append(tr)
 
+    zones = [_zone(t, i) for i, t in enumerate(_array_of_tables(data, "zone", path))]
+    _trajectories_avoid(trajectories, zones, path)
+    marker_types = _marker_types(data, path)
+
     sc = Scenario(
         boundary=boundary,
         name=top.string("name", Path(path).stem if path else "scenario"),
@@ -268,10 +301,44 @@ def scenario_from_dict(data: dict, path=None) -> Scenario:
         thin_walls=tuple(thin),
         interest=tuple(interest),
         trajectories=tuple(trajectories),
+        zones=tuple(zones),
+        marker_types=marker_types,
         source=Path(path) if path else None,
     )
     sc.poses  # noqa: B018 — generate now, so that "no pose left" or a bad pose file fails at load
     return sc
+
+
+def _trajectories_avoid(trajectories, zones, path) -> None:
+    """A trajectory must not fly into a never-fly zone: no waypoint inside, no straight leg through it."""
+    for i, tr in enumerate(trajectories):
+        for j, z in enumerate(zones):
+            if z.kind != "never_fly" or (hit := path_enters_polygon(tr.waypoints, z.points)) is None:
+                continue
+            k, what = hit
+            pt = lambda n: "({:g}, {:g})".format(*tr.waypoints[n])  # noqa: E731
+            where = f"waypoint {k} {pt(k)}" if what == "waypoint" else f"the leg from waypoint {k} {pt(k)} to {k + 1} {pt(k + 1)}"
+            raise ScenarioError(f"{where} is inside never-fly zone[{j}] ({z.name})", path=path, key=f"trajectory[{i}].waypoints")
+
+
+def _marker_types(data, path) -> tuple[MarkerType, ...]:
+    """The ``[[marker_type]]`` tables: unique names, ranges > 0 (or "inf"), costs > 0."""
+    out, seen = [], {}
+    for t in _array_of_tables(data, "marker_type", path):
+        t.check_keys({"name", "range_m", "cost"})
+        if "name" not in t.data:
+            t.fail("name", "is required")
+        name = t.string("name", None).strip()
+        if not name:
+            t.fail("name", "must not be empty")
+        if name.lower() in seen:
+            t.fail("name", f"duplicate marker type {name!r} (also {seen[name.lower()]})")
+        seen[name.lower()] = t.prefix
+        if "range_m" not in t.data and name.lower() not in BUILTIN_RANGES_M:
+            t.fail("range_m", f"is required (only {', '.join(sorted(BUILTIN_RANGES_M))} have a default range)")
+        rng = t.number("range_m", BUILTIN_RANGES_M.get(name.lower()), positive=True, allow_inf=True)
+        out.append(MarkerType(name=name, range_m=rng, cost=t.number("cost", 1.0, positive=True)))
+    return tuple(out)
 
 
 def load_scenario(path) -> Scenario:
@@ -334,10 +401,17 @@ def scenario_to_dict(sc: Scenario, relative_to: Path | None = None) -> dict:
         "obstacle": [poly(o) for o in sc.obstacles],
         "wall": [{"from": list(w.start), "to": list(w.end), "mountable": w.mountable} for w in sc.thin_walls],
         "interest": [{"points": [list(q) for q in r.points], "weight": r.weight} for r in sc.interest],
+        "zone": [
+            {"name": z.name, "kind": z.kind, "points": [list(q) for q in z.points]}
+            | ({"min_coverage": z.min_coverage, "min_views": z.min_views} if z.kind == "must_cover" else {})
+            for z in sc.zones
+        ],
         "trajectory": [
             {f.name: ([list(p) for p in getattr(tr, f.name)] if f.name == "waypoints" else getattr(tr, f.name)) for f in fields(Trajectory)}
             for tr in sc.trajectories
         ],
+        "marker_type": [{"name": t.name, "range_m": "inf" if math.isinf(t.range_m) else t.range_m, "cost": t.cost}
+                        for t in sc.marker_types],
     }
     return {k: v for k, v in out.items() if v != []}
 

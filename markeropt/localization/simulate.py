@@ -1,9 +1,10 @@
 """Monte-Carlo flights: the EKF run along a ground-truth trajectory with simulated marker measurements.
 
 Per step k (paper §4.2, SPEC §6): the markers the true pose sees — by exactly the rules of SPEC §3,
-:func:`markeropt.visibility.sees` — each give one measurement z = h(s_k; X) + v, v ~ N(0, R) (R = 1 px²
-by default, eq. 25); the filter predicts (eqs. 18–19) and fuses them (eqs. 20–22). When no marker is
-in view it only predicts. The initial estimate is the true state plus an error drawn from P0.
+:func:`markeropt.visibility.sees`, a typed marker within its type's range — each give one
+measurement z = h(s_k; X) + v, v ~ N(0, R) (R = 1 px² by default, eq. 25); the filter predicts
+(eqs. 18–19) and fuses them (eqs. 20–22). When no marker is in view it only predicts. The initial
+estimate is the true state plus an error drawn from P0.
 """
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..poses import Poses
-from ..visibility import sees
+from ..visibility import sees_typed
 from .ekf import ExtendedKalmanFilter
 from .models import constant_velocity, imu_driven, marker_bearing, marker_pixel, white_acceleration_Q, wrap_angle
 from .trajectory import GroundTruth
@@ -35,8 +36,9 @@ class FilterSettings:
     R_px2 : variance of one marker's pixel measurement (paper: 1 px²).
     P0_diag : the paper's P0 = diag(0.04 m², 0.04 m², 0.02 (m/s)², 0.02 (m/s)², 1 deg², 0.25 (deg/s)²),
         in those units.
-    sigma_a : std of the white acceleration in Q, m/s² (see docs/localization.md for the choice).
-    sigma_alpha_deg : std of the white angular acceleration in Q, deg/s².
+    sigma_a : std of the white acceleration in Q, m/s²: the RMS per-axis acceleration of the ten
+        study flights (``trajectory.acceleration_rms``: 0.092), rounded; see docs/localization.md.
+    sigma_alpha_deg : std of the white angular acceleration in Q, deg/s², likewise (RMS 8.06).
     imu : predict with body-frame acceleration and gyro rate as inputs (beyond the paper).
     sigma_acc, sigma_gyro_deg : noise std of the step-averaged IMU readings, m/s² and deg/s.
     imu_sigma_a, imu_sigma_alpha_deg : the (small) Q kept in IMU mode for what the input model misses.
@@ -48,8 +50,8 @@ class FilterSettings:
     dt: float = 1.0
     R_px2: float = 1.0
     P0_diag: tuple[float, ...] = (0.04, 0.04, 0.02, 0.02, 1.0, 0.25)
-    sigma_a: float = 0.25
-    sigma_alpha_deg: float = 10.0
+    sigma_a: float = 0.1
+    sigma_alpha_deg: float = 8.0
     imu: bool = False
     sigma_acc: float = 0.05
     sigma_gyro_deg: float = 0.5
@@ -90,6 +92,8 @@ class MarkerSet:
     xy: np.ndarray
     normal: np.ndarray
     wall: np.ndarray
+    #: (n,) index into ``sc.marker_types`` of each marker's type, −1 for the camera's own range; None: all −1
+    kind: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.xy)
@@ -97,18 +101,21 @@ class MarkerSet:
 
 def marker_set(sc: "Scenario", markers) -> MarkerSet:
     """Markers given as :class:`~markeropt.layout.Marker` objects, layout dicts or (face, offset) pairs."""
-    from ..layout import resolve_markers
+    from ..layout import resolve_markers, resolve_types
 
+    markers = list(markers)
     face, offset = resolve_markers(sc, markers)
     faces = sc.faces
-    return MarkerSet(faces.point(face, offset).reshape(-1, 2), faces.normal[face].reshape(-1, 2), faces.wall[face])
+    return MarkerSet(faces.point(face, offset).reshape(-1, 2), faces.normal[face].reshape(-1, 2), faces.wall[face],
+                     resolve_types(sc, markers))
 
 
 def visible_markers(sc: "Scenario", ms: MarkerSet, xy, yaw) -> np.ndarray:
     """(N, n) bool: which markers each pose (xy[k], yaw[k]) sees, by the rules of SPEC §3 (``sees``)."""
     if len(ms) == 0:
         return np.zeros((len(yaw), 0), dtype=bool)
-    return sees(sc, ms.xy, ms.normal, ms.wall, poses=Poses.from_arrays(xy, yaw))
+    kind = np.full(len(ms), -1) if ms.kind is None else ms.kind  # a typed marker: its type's range
+    return sees_typed(sc, ms.xy, ms.normal, ms.wall, kind, poses=Poses.from_arrays(xy, yaw))
 
 
 @dataclass(frozen=True, eq=False)

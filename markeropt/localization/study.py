@@ -7,6 +7,9 @@ For every trajectory of the scenario and every Monte-Carlo run, the EKF flies wi
 * ``even`` — M markers evenly spaced along the total length of the mountable faces (what a person
   would do by hand),
 
+each with the given layout's marker types when it has them (a WhyCon marker is seen to 13 m, an
+ArUco one to 4.4 m: the baselines get the same types, so only the placement differs),
+
 with the same noise draws for every layout in a run (common random numbers: differences between
 layouts are not noise). The numbers: mean position and yaw error with 95 % confidence intervals over
 runs, their variance, the fraction of steps with no marker in view, the fraction of flights that
@@ -21,25 +24,28 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy import stats
 
-from ..layout import Marker, marker_on_face, resolve_markers
+from ..layout import Marker, marker_on_face, resolve_markers, resolve_types
 from .simulate import FilterSettings, fly, make_filter, marker_set, visible_markers
 from .trajectory import GroundTruth, sample_trajectory
 
 if TYPE_CHECKING:
     from ..scenario import Scenario
 
-__all__ = ["random_layout", "even_layout", "LayoutRuns", "Study", "run_study"]
+__all__ = ["random_layout", "even_layout", "LayoutRuns", "Study", "run_study", "consistency_bands"]
 
 
-def random_layout(sc: "Scenario", M: int, rng: np.random.Generator) -> list[Marker]:
-    """M distinct slots drawn uniformly at random (slots are ≥ slot spacing apart on a face)."""
+def random_layout(sc: "Scenario", M: int, rng: np.random.Generator, types=None) -> list[Marker]:
+    """M distinct slots drawn uniformly at random (slots are ≥ slot spacing apart on a face); marker
+    i of type ``types[i]`` when given (a typed layout's types, so only the placement differs)."""
     slots = sc.slots
     pick = np.sort(rng.choice(len(slots), size=M, replace=False))
-    return [marker_on_face(sc, int(slots.face[i]), float(slots.offset[i])) for i in pick]
+    types = [None] * M if types is None else types
+    return [marker_on_face(sc, int(slots.face[i]), float(slots.offset[i]), t) for i, t in zip(pick, types)]
 
 
-def even_layout(sc: "Scenario", M: int) -> list[Marker]:
-    """M markers evenly spaced along the total usable length of the mountable faces.
+def even_layout(sc: "Scenario", M: int, types=None) -> list[Marker]:
+    """M markers evenly spaced along the total usable length of the mountable faces (marker i of type
+    ``types[i]`` when given).
 
     The faces' usable stretches [m, W − m] are laid end to end in face order; marker i sits at
     (i + ½)·total/M along that line.
@@ -50,7 +56,8 @@ def even_layout(sc: "Scenario", M: int) -> list[Marker]:
     at = (np.arange(M) + 0.5) * ends[-1] / M
     f = np.searchsorted(ends, at, side="right").clip(0, len(faces) - 1)
     offset = m + at - (ends[f] - usable[f])
-    return [marker_on_face(sc, int(fi), float(o)) for fi, o in zip(f, offset)]
+    types = [None] * M if types is None else types
+    return [marker_on_face(sc, int(fi), float(o), t) for fi, o, t in zip(f, offset, types)]
 
 
 @dataclass(frozen=True, eq=False)
@@ -116,32 +123,61 @@ class LayoutRuns:
         }
 
     def consistency(self, level: float = 0.95) -> tuple[float | None, float | None]:
-        """Share of steps whose run-averaged NEES / NIS lies inside its two-sided χ² band.
-
-        NEES (6 dof per run) counts the steps at which every run sees a marker; NIS (n dof per
-        run with n markers in view) the steps at which some run does. None when no step qualifies.
-        """
-        lo_q, hi_q = (1 - level) / 2, (1 + level) / 2
-        nees_in, nees_n, nis_in, nis_n = 0, 0, 0, 0
-        for nees, nis, n in zip(self.nees, self.nis, self.n_seen):
-            runs = nees.shape[0]
-            every = (n > 0).all(axis=0)
-            s = nees[:, every].sum(axis=0)
-            nees_in += int(((s >= stats.chi2.ppf(lo_q, 6 * runs)) & (s <= stats.chi2.ppf(hi_q, 6 * runs))).sum())
-            nees_n += int(every.sum())
-            dof = n.sum(axis=0)
-            some = dof > 0
-            s = np.nansum(nis, axis=0)[some]
-            d = dof[some]
-            nis_in += int(((s >= stats.chi2.ppf(lo_q, d)) & (s <= stats.chi2.ppf(hi_q, d))).sum())
-            nis_n += int(some.sum())
-        return (nees_in / nees_n if nees_n else None), (nis_in / nis_n if nis_n else None)
+        """Share of in-view steps whose run-averaged NEES / NIS lies inside its two-sided χ² band
+        (see :func:`consistency_bands`; None when no step qualifies)."""
+        c = consistency_bands(self.nees, self.nis, self.n_seen, level)
+        return c["nees_in"], c["nis_in"]
 
     def mean_curves(self):
         """Per step along the trajectories laid end to end: mean and std over runs of both errors."""
         pos = np.concatenate(self.position_error, axis=1)
         yaw = np.concatenate(self.yaw_error_deg, axis=1)
         return pos.mean(axis=0), pos.std(axis=0), yaw.mean(axis=0), yaw.std(axis=0)
+
+
+def consistency_bands(nees, nis, n_seen, level: float = 0.95) -> dict:
+    """NEES and NIS of N Monte-Carlo runs against their two-sided ``level`` χ² bands.
+
+    ``nees``, ``nis``, ``n_seen``: per flight, arrays (runs, steps). At each step the NEES summed
+    over the N runs is χ² with 6N dof if the filter is consistent; the NIS summed over the runs
+    is χ² with Σ n dof (n markers in view per run). Counted steps ("while markers are in view"):
+    for NEES the steps at which every run sees ≥ 1 marker (for a fixed layout the views depend on
+    the true pose only, so these are the steps at which the layout is in sight at all); for NIS
+    the steps at which some run does. Nothing else is left out: a run whose filter has lost track
+    counts like any other (a NaN NEES — a singular P — counts as above the band).
+
+    Returns the shares of counted steps inside (``nees_in``, ``nis_in``), above (``*_above``:
+    overconfident) and below (``*_below``: too cautious) the band, and the counts (``*_steps``).
+    """
+    lo_q, hi_q = (1 - level) / 2, (1 + level) / 2
+    acc = dict.fromkeys(("nees_in", "nees_above", "nees_below", "nees_steps", "nis_in", "nis_above", "nis_below", "nis_steps"), 0)
+    for ne, ni, n in zip(nees, nis, n_seen):
+        runs = ne.shape[0]
+        every = (n > 0).all(axis=0)
+        with np.errstate(invalid="ignore"):
+            s = ne[:, every].sum(axis=0)
+        lo, hi = stats.chi2.ppf(lo_q, 6 * runs), stats.chi2.ppf(hi_q, 6 * runs)
+        above = ~(s <= hi)  # NaN counts as above
+        below = s < lo
+        acc["nees_in"] += int((~above & ~below).sum())
+        acc["nees_above"] += int(above.sum())
+        acc["nees_below"] += int(below.sum())
+        acc["nees_steps"] += int(every.sum())
+        dof = n.sum(axis=0)
+        some = dof > 0
+        s, d = np.nansum(ni, axis=0)[some], dof[some]
+        lo, hi = stats.chi2.ppf(lo_q, d), stats.chi2.ppf(hi_q, d)
+        acc["nis_in"] += int(((s >= lo) & (s <= hi)).sum())
+        acc["nis_above"] += int((s > hi).sum())
+        acc["nis_below"] += int((s < lo).sum())
+        acc["nis_steps"] += int(some.sum())
+    out = {}
+    for q in ("nees", "nis"):
+        n = acc[f"{q}_steps"]
+        for k in ("in", "above", "below"):
+            out[f"{q}_{k}"] = acc[f"{q}_{k}"] / n if n else None
+        out[f"{q}_steps"] = n
+    return out
 
 
 def _median(v: np.ndarray) -> float | None:
@@ -200,7 +236,7 @@ def _finite(d):
     return None if isinstance(d, float) and not math.isfinite(d) else d
 
 
-def _fly_runs(sc: "Scenario", name: str, runs, M: int, fixed, seed: int, settings: FilterSettings, truths) -> dict:
+def _fly_runs(sc: "Scenario", name: str, runs, M: int, fixed, seed: int, settings: FilterSettings, truths, types=None) -> dict:
     """Monte-Carlo runs ``runs`` of layout ``name`` over every trajectory: per trajectory, per run, the
     errors, views, NEES and NIS. A pure function of its arguments (one task of :func:`run_study`)."""
     from ..parallel import resident
@@ -211,7 +247,7 @@ def _fly_runs(sc: "Scenario", name: str, runs, M: int, fixed, seed: int, setting
     vis_fixed = None
     ekf = make_filter(sc, settings)  # one filter, reset per flight: its compiled steps stay bound
     for r in runs:
-        lay = random_layout(sc, M, np.random.default_rng([seed, r, 2**31 - 1])) if name == "random" else fixed
+        lay = random_layout(sc, M, np.random.default_rng([seed, r, 2**31 - 1]), types) if name == "random" else fixed
         ms = marker_set(sc, lay)
         if first is None:
             first = tuple(lay)
@@ -250,15 +286,18 @@ def run_study(sc: "Scenario", markers, *, runs: int = 50, seed: int = 0, setting
             raise MarkeroptError("the scenario has no [[trajectory]] table to fly", path=sc.source, key="trajectory")
         truths = [sample_trajectory(tr, settings.dt) for tr in sc.trajectories]
     markers = getattr(markers, "markers", markers)  # a Placement, or its markers
-    face, offset = resolve_markers(sc, list(markers))  # Marker objects, layout dicts or (face, offset)
-    given = [marker_on_face(sc, int(f), float(o)) for f, o in zip(face, offset)]
+    markers = list(markers)
+    face, offset = resolve_markers(sc, markers)  # Marker objects, layout dicts or (face, offset)
+    # a typed layout keeps its types (each seen within its range); random and even get the same ones
+    types = [None if k < 0 else sc.marker_types[k].name for k in resolve_types(sc, markers)]
+    given = [marker_on_face(sc, int(f), float(o), t) for f, o, t in zip(face, offset, types)]
     M = len(given)
-    fixed = {"given": given, "even": even_layout(sc, M) if M else []}
+    fixed = {"given": given, "even": even_layout(sc, M, types) if M else []}
     # serially one task per layout; on an executor about four per worker over all layouts
     pieces = 1 if executor is None else max(1, min(runs, -(-4 * executor_workers(executor) // max(1, len(layouts)))))
     bounds = np.linspace(0, runs, pieces + 1).round().astype(int)
     spans = [range(a, b) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
-    tasks = [(ship(sc, executor), name, rs, M, fixed.get(name), seed, settings, truths) for name in layouts for rs in spans]
+    tasks = [(ship(sc, executor), name, rs, M, fixed.get(name), seed, settings, truths, types) for name in layouts for rs in spans]
     parts = map_ordered(_fly_runs, tasks, executor)
     out = {}
     for i, name in enumerate(layouts):

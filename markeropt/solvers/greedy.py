@@ -4,6 +4,10 @@ Greedy adds, M times, the candidate that covers the most uncovered weight; on a 
 objective it is within (1 − 1/e) of the optimum (Nemhauser, Wolsey & Fisher 1978). Swap local
 search then exchanges one chosen candidate for one unchosen while that covers more. Both run on
 the sparse incidence: one sparse product per step, no loop over poses.
+
+With ``q`` ≥ 2 (poses that see at least q markers, docs/objectives.md) greedy maximises the
+submodular surrogate Σ w·min(views, q) — a pose counts a share of each of its first q markers —
+and swap search the true objective Σ w·[views ≥ q]: a start for the MILP, no guarantee.
 """
 from __future__ import annotations
 
@@ -12,7 +16,7 @@ import scipy.sparse as sp
 
 from ..formulations.cover import CoverModel
 
-__all__ = ["greedy", "swap_search", "greedy_swap"]
+__all__ = ["greedy", "swap_search", "greedy_swap", "budget_greedy", "budget_rounding"]
 
 
 def _conflict_matrix(model: CoverModel) -> sp.csr_matrix:
@@ -22,7 +26,7 @@ def _conflict_matrix(model: CoverModel) -> sp.csr_matrix:
     return B.tocsr()
 
 
-def greedy(model: CoverModel, M: int, *, A: sp.csr_matrix | None = None, start=()) -> np.ndarray:
+def greedy(model: CoverModel, M: int, *, A: sp.csr_matrix | None = None, start=(), q: int = 1) -> np.ndarray:
     """Column indices of the greedy layout (ties to the lowest index), extending ``start``."""
     A = model.matrix() if A is None else A
     At = A.T.tocsr()
@@ -34,7 +38,7 @@ def greedy(model: CoverModel, M: int, *, A: sp.csr_matrix | None = None, start=(
         blocked[c] = True
         blocked[B.indices[B.indptr[c] : B.indptr[c + 1]]] = True
     while len(chosen) < min(M, model.n_cols):
-        gain = At @ (model.weight * (views == 0))
+        gain = At @ (model.weight * (views < q))
         gain[blocked] = -1.0
         c = int(np.argmax(gain))
         if gain[c] < 0:
@@ -46,10 +50,13 @@ def greedy(model: CoverModel, M: int, *, A: sp.csr_matrix | None = None, start=(
     return np.array(chosen, dtype=np.int64)
 
 
-def swap_search(model: CoverModel, chosen, *, A: sp.csr_matrix | None = None, max_rounds: int = 10_000) -> np.ndarray:
-    """Best-improvement 1-swap local search from ``chosen``; stops at a 1-swap local optimum.
+def swap_search(model: CoverModel, chosen, *, A: sp.csr_matrix | None = None, max_rounds: int = 10_000,
+                q: int = 1) -> np.ndarray:
+    """Best-improvement 1-swap local search from ``chosen`` on Σ w·[views ≥ q]; stops at a 1-swap
+    local optimum.
 
-    For chosen o and unchosen i: Δ(o, i) = gain(i) − loss(o) + Σ_{rows seen by both, views = 1} w,
+    For chosen o and unchosen i: Δ(o, i) = gain(i) − loss(o) + Σ_{rows seen by both, views = q} w
+    − Σ_{rows seen by both, views = q − 1} w (gain(i) counts rows at q − 1 views, loss(o) rows at q),
     all M × C values from one sparse product per round.
     """
     A = model.matrix() if A is None else A
@@ -61,10 +68,12 @@ def swap_search(model: CoverModel, chosen, *, A: sp.csr_matrix | None = None, ma
         if len(chosen) == 0:
             break
         views = np.asarray(A[:, chosen].sum(axis=1)).ravel()
-        gain = At @ (w * (views == 0))  # (C,)
-        single = w * (views == 1)
+        gain = At @ (w * (views == q - 1))  # (C,)
+        single = w * (views == q)
         loss = At[chosen] @ single  # (M,)
         overlap = (At[chosen].multiply(single[None, :]) @ A).toarray()  # (M, C)
+        if q > 1:  # a row at q − 1 views that o also sees drops to q − 2 when o goes: i no longer lifts it
+            overlap -= (At[chosen].multiply((w * (views == q - 1))[None, :]) @ A).toarray()
         delta = gain[None, :] - loss[:, None] + overlap
         delta[:, chosen] = -np.inf
         if len(model.conflicts):
@@ -82,7 +91,64 @@ def swap_search(model: CoverModel, chosen, *, A: sp.csr_matrix | None = None, ma
     return np.sort(chosen)
 
 
-def greedy_swap(model: CoverModel, M: int) -> np.ndarray:
+def greedy_swap(model: CoverModel, M: int, q: int = 1) -> np.ndarray:
     """Greedy, then swap local search: a strong start for the MILP and the ``greedy`` method."""
     A = model.matrix()
-    return swap_search(model, greedy(model, M, A=A), A=A)
+    return swap_search(model, greedy(model, M, A=A, q=q), A=A, q=q)
+
+
+def _block(blocked: np.ndarray, B: sp.csr_matrix, c: int) -> None:
+    """Mark column c and every column in conflict with it as taken."""
+    blocked[c] = True
+    blocked[B.indices[B.indptr[c] : B.indptr[c + 1]]] = True
+
+
+def budget_greedy(model: CoverModel, cost: np.ndarray, budget: float, M: int | None = None, *, start=()) -> np.ndarray:
+    """Cost-effective greedy under a budget: add the affordable, conflict-free column of largest
+    uncovered weight per unit cost until none gains; return it or the best single column, whichever
+    covers more (Khuller, Moss & Naor 1999: within (1 − 1/e)/2 of the optimum). With ``start`` (a
+    feasible layout) the greedy only extends it."""
+    A = model.matrix()
+    At = A.T.tocsr()
+    B = _conflict_matrix(model)
+    cost = np.asarray(cost, dtype=float)
+    cap = model.n_cols if M is None else M
+    chosen = [int(c) for c in start]
+    left = float(budget) - float(cost[chosen].sum())
+    views = np.asarray(A[:, chosen].sum(axis=1)).ravel() if chosen else np.zeros(model.n_rows)
+    blocked = np.zeros(model.n_cols, dtype=bool)
+    for c in chosen:
+        _block(blocked, B, c)
+    while len(chosen) < cap:
+        gain = At @ (model.weight * (views == 0))
+        ratio = np.where(blocked | (cost > left) | (gain <= 0), -1.0, gain / cost)
+        c = int(np.argmax(ratio)) if len(ratio) else 0
+        if not len(ratio) or ratio[c] < 0:
+            break
+        chosen.append(c)
+        left -= cost[c]
+        _block(blocked, B, c)
+        views += A[:, c].toarray().ravel()
+    if model.n_cols and not len(start):
+        single = np.where(cost <= budget, At @ model.weight, -1.0)
+        best = int(np.argmax(single))
+        if single[best] > (model.covered_weight(chosen) if chosen else 0.0):
+            return np.array([best], dtype=np.int64)
+    return np.array(sorted(chosen), dtype=np.int64)
+
+
+def budget_rounding(model: CoverModel, cost: np.ndarray, budget: float, M: int | None, x: np.ndarray) -> np.ndarray:
+    """A layout from a fractional x̄: columns by decreasing x̄ while affordable and conflict-free,
+    then extended by :func:`budget_greedy` (the branch-and-cut's primal heuristic under a budget)."""
+    B = _conflict_matrix(model)
+    cap = model.n_cols if M is None else M
+    chosen, left = [], float(budget)
+    blocked = np.zeros(model.n_cols, dtype=bool)
+    for c in np.argsort(-x, kind="stable"):
+        if x[c] <= 1e-6 or len(chosen) == cap:
+            break
+        if not blocked[c] and cost[c] <= left:
+            chosen.append(int(c))
+            left -= cost[c]
+            _block(blocked, B, c)
+    return budget_greedy(model, cost, budget, M, start=chosen)
