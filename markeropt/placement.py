@@ -213,8 +213,9 @@ def solve_placement(
         Method options: ``mip_rel_gap`` (default 1e-6), ``solver``, ``n_groups`` (θ's of the
         multi-cut master, default 512), ``highs_options`` (dict of HiGHS options, with
         ``solver="highs"``), ``formulation`` ("compact" or "literal"), ``candidates`` ("slots", default,
-        or "exact": the maximal cells of the interval arrangement, docs/exact.md).
-        Unknown options warn.
+        or "exact": the maximal cells of the interval arrangement, docs/exact.md),
+        ``executor`` (a :class:`concurrent.futures.Executor`, e.g. Dask's: the visibility kernel's
+        blocks and SA's restarts run as tasks, same result; docs/scaling.md). Unknown options warn.
 
     Returns
     -------
@@ -229,6 +230,12 @@ def solve_placement(
     SolverError
         M out of range, unknown method, bad option value.
     """
+    executor = options.pop("executor", None)
+    if executor is not None and isinstance(scenario, Scenario):
+        # the kernel's blocks as tasks; the intervals are cached on the scenario for every path below
+        from .visibility import ensure_visibility
+
+        ensure_visibility(scenario, executor)
     if budget is not None:
         if target_coverage is not None or min_views != 1 or objective != "coverage":
             raise SolverError("`budget` maximises plain coverage: it is not combined with `min_views`, `objective` "
@@ -242,9 +249,11 @@ def solve_placement(
                                 target_coverage=target_coverage, time_limit=time_limit, threads=threads, seed=seed,
                                 progress=progress, **options)
     M = _validate(scenario, M, method, time_limit, threads)
+    if executor is not None and method == "sa":
+        options["executor"] = executor  # SA's restarts as tasks
     known = {"mip_rel_gap", "solver", "n_groups", "highs_options", "formulation", "candidates",  # milp
              "strength", "symmetry",  # milp, formulation="literal"
-             "restarts", "schedule", "iterations", "positions", "step", "jump"}  # sa
+             "restarts", "schedule", "iterations", "positions", "step", "jump", "executor"}  # sa
     for k in options:
         if k not in known:
             warnings.warn(f"solve_placement: unknown option {k!r} ignored", stacklevel=2)
