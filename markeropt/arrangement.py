@@ -81,8 +81,13 @@ def maximal_cells(sc: "Scenario") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return ef[i].astype(np.int64), ev[last_start[i]], ev[i]
 
 
-def _runs(sc: "Scenario", face: np.ndarray, offset: np.ndarray) -> SlotRuns:
-    """Each seen interval as the run of candidates (sorted by face, offset) inside it, SPEC §3 tolerance."""
+def _runs(sc: "Scenario", face: np.ndarray, offset: np.ndarray, until: np.ndarray | None = None) -> SlotRuns:
+    """Each seen interval as the run of candidates (sorted by face, offset) inside it, SPEC §3 tolerance.
+
+    With ``until``: candidates are stretches [offset, until] (sorted, disjoint but for shared ends),
+    and the run is of the stretches the interval meets (lo ≤ until and hi ≥ offset).
+    """
+    until = offset if until is None else until
     iv = sc.visibility
     ptr = np.searchsorted(face, np.arange(iv.n_faces + 1))
     first = np.zeros(len(iv), dtype=np.int64)
@@ -91,18 +96,22 @@ def _runs(sc: "Scenario", face: np.ndarray, offset: np.ndarray) -> SlotRuns:
     bounds = np.searchsorted(iv.face[order], np.arange(iv.n_faces + 1))
     for f in range(iv.n_faces):  # one vectorised searchsorted per face, as coverage.slot_runs
         j = order[bounds[f] : bounds[f + 1]]
-        offs = offset[ptr[f] : ptr[f + 1]]
-        first[j] = ptr[f] + np.searchsorted(offs, iv.lo[j] - TOL, side="left")
-        stop[j] = ptr[f] + np.searchsorted(offs, iv.hi[j] + TOL, side="right")
+        first[j] = ptr[f] + np.searchsorted(until[ptr[f] : ptr[f + 1]], iv.lo[j] - TOL, side="left")
+        stop[j] = ptr[f] + np.searchsorted(offset[ptr[f] : ptr[f + 1]], iv.hi[j] + TOL, side="right")
     keep = stop > first
     return SlotRuns(iv.pose[keep], first[keep], stop[keep], iv.n_poses, len(face))
 
 
-def _conflicts(face: np.ndarray, offset: np.ndarray, sep: float) -> np.ndarray:
-    """Pairs (a, b), a < b, on one face closer than ``sep`` (inputs sorted by face, offset)."""
-    span = (float(offset.max()) if len(offset) else 0.0) + sep + 1.0
+def _conflicts(face: np.ndarray, offset: np.ndarray, sep: float, until: np.ndarray | None = None) -> np.ndarray:
+    """Pairs (a, b), a < b, on one face closer than ``sep`` (inputs sorted by face, offset).
+
+    With ``until`` (the ends of stretches [offset, until], sorted the same way): pairs whose points
+    are *all* closer than ``sep``, i.e. until[b] − offset[a] < sep.
+    """
+    until = offset if until is None else until
+    span = (float(until.max()) if len(until) else 0.0) + sep + 1.0
     key = face * span + offset  # one sorted key: a face's block never reaches the next face's
-    end = np.searchsorted(key, key + sep - TOL, side="left")
+    end = np.searchsorted(face * span + until, key + sep - TOL, side="left")
     count = np.maximum(end - np.arange(len(face)) - 1, 0)
     a = np.repeat(np.arange(len(face)), count)
     b = a + 1 + (np.arange(len(a)) - np.repeat(np.cumsum(count) - count, count))
@@ -130,13 +139,17 @@ def exact_candidates(sc: "Scenario") -> Candidates:
     )
 
 
-def _best_point(sc: "Scenario", f: int, free: np.ndarray, others: np.ndarray) -> tuple[float, float]:
-    """(offset, gain) of the point of face f maximising the weight of ``free`` poses seen, at least
-    ``sep`` from every offset in ``others``; (nan, -1) when no point is allowed."""
+def _best_point(sc: "Scenario", f: int, free: np.ndarray, others: np.ndarray,
+                within: tuple[float, float] | None = None) -> tuple[float, float]:
+    """(offset, gain) of the point of face f (of the stretch ``within`` of it, if given) maximising
+    the weight of ``free`` poses seen, at least ``sep`` from every offset in ``others``; (nan, -1)
+    when no point is allowed."""
     iv = sc.visibility
     m, sep = sc.markers.edge_margin_m, sc.markers.min_separation_m
     W = float(sc.faces.length[f])
     a, b = min(m, W / 2.0), max(W - m, W / 2.0)
+    if within is not None:
+        a, b = max(a, within[0]), min(b, within[1])
     sel = (iv.face == f) & free[iv.pose]
     lo, hi, w = iv.lo[sel], iv.hi[sel], sc.poses.weight[iv.pose[sel]]
     # gain is piecewise constant and upper semicontinuous, so its maximum over a closed feasible set

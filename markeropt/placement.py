@@ -9,6 +9,7 @@ Methods: ``"milp"`` (exact over the slots or the exact continuous candidates, wi
 """
 from __future__ import annotations
 
+import functools
 import time
 import warnings
 from typing import Callable
@@ -84,30 +85,10 @@ def _placement(sc, cand: Candidates, model: CoverModel, cols, M, **fields) -> Pl
     )
 
 
-def _solve_milp(sc, M, *, time_limit, threads, progress, mip_rel_gap=1e-6, solver="branch-and-cut", highs_options=None,
-                formulation="compact", n_groups=512, candidates="slots", **opts):
-    if formulation == "literal":
-        from .solvers.literal import solve_literal  # the paper's eqs. 2–13, linearised (big-M)
-
-        return solve_literal(sc, M, time_limit=time_limit, threads=threads, progress=progress, mip_rel_gap=mip_rel_gap,
-                             highs_options=highs_options, **opts)
-    if formulation != "compact":
-        raise SolverError(f"`formulation` must be 'compact' or 'literal', not {formulation!r}", key="formulation")
-    if solver not in ("branch-and-cut", "highs"):
-        raise SolverError(f"`solver` must be 'branch-and-cut' or 'highs', not {solver!r}", key="solver")
-    if candidates not in ("slots", "exact"):
-        raise SolverError(f"`candidates` must be 'slots' or 'exact', not {candidates!r}", key="candidates")
-    t0 = time.perf_counter()
-    cand = slot_candidates(sc) if candidates == "slots" else exact_candidates(sc)  # exact: docs/exact.md
-    model = reduce_cover(cand)
-    start = greedy_swap(model, M)
-    info = {"model": dict(model.stats), "greedy_start": float(model.covered_weight(start) / model.total_weight),
-            "tolerance": mip_rel_gap, "solver": solver,
-            "candidates": {"kind": cand.kind, "count": len(cand), "conflicts": len(cand.conflicts),
-                           # exact over continuous positions only when no two candidates conflict (docs/exact.md)
-                           "continuous_exact": cand.kind == "exact" and (M == 1 or not len(cand.conflicts))}}
-    if time_limit is not None:  # the time already spent on visibility, reductions and the start counts
-        time_limit = max(0.05, time_limit - (time.perf_counter() - t0))
+def _solve_model(model: CoverModel, M, start, *, solver, time_limit, threads, mip_rel_gap, progress, n_groups,
+                 highs_options):
+    """Solve a covering model exactly: (columns, objective, bound, status, nodes, message, info)."""
+    info = {}
     if solver == "branch-and-cut":
         # node LPs of C + G columns, solved by HiGHS; the tree and the Benders cuts are ours
         bc = branch_and_cut(model, M, start=start, time_limit=time_limit, mip_rel_gap=mip_rel_gap, progress=progress,
@@ -123,6 +104,44 @@ def _solve_milp(sc, M, *, time_limit, threads, progress, mip_rel_gap=1e-6, solve
         message = out.message
         if not len(cols):
             cols, objective = start, model.covered_weight(start)
+    return cols, objective, bound, status, nodes, message, info
+
+
+def _solve_milp(sc, M, *, time_limit, threads, progress, mip_rel_gap=1e-6, solver="branch-and-cut", highs_options=None,
+                formulation="compact", n_groups=512, candidates="slots", **opts):
+    if formulation == "literal":
+        from .solvers.literal import solve_literal  # the paper's eqs. 2–13, linearised (big-M)
+
+        return solve_literal(sc, M, time_limit=time_limit, threads=threads, progress=progress, mip_rel_gap=mip_rel_gap,
+                             highs_options=highs_options, **opts)
+    if formulation != "compact":
+        raise SolverError(f"`formulation` must be 'compact' or 'literal', not {formulation!r}", key="formulation")
+    if solver not in ("branch-and-cut", "highs"):
+        raise SolverError(f"`solver` must be 'branch-and-cut' or 'highs', not {solver!r}", key="solver")
+    if candidates not in ("slots", "exact", "refine"):
+        raise SolverError(f"`candidates` must be 'slots', 'exact' or 'refine', not {candidates!r}", key="candidates")
+    solve = functools.partial(_solve_model, solver=solver, threads=threads, n_groups=n_groups, highs_options=highs_options)
+    if candidates == "refine":  # a certified continuous gap by refining fattened slots (docs/exact.md)
+        from .refine import solve_refined
+
+        return solve_refined(sc, M, solve_model=solve, time_limit=time_limit, mip_rel_gap=mip_rel_gap,
+                             progress=progress, **opts)
+    t0 = time.perf_counter()
+    cand = slot_candidates(sc) if candidates == "slots" else exact_candidates(sc)  # exact: docs/exact.md
+    model = reduce_cover(cand)
+    start = greedy_swap(model, M)
+    info = {"model": dict(model.stats), "greedy_start": float(model.covered_weight(start) / model.total_weight),
+            "tolerance": mip_rel_gap, "solver": solver,
+            "candidates": {"kind": cand.kind, "count": len(cand), "conflicts": len(cand.conflicts),
+                           # exact over continuous positions only when no two candidates conflict (docs/exact.md)
+                           "continuous_exact": cand.kind == "exact" and (M == 1 or not len(cand.conflicts))}}
+    # what `bound` bounds: the continuous problem, or only layouts on these candidates
+    info["guarantee"] = "continuous" if info["candidates"]["continuous_exact"] else cand.kind
+    if time_limit is not None:  # the time already spent on visibility, reductions and the start counts
+        time_limit = max(0.05, time_limit - (time.perf_counter() - t0))
+    cols, objective, bound, status, nodes, message, extra = solve(model, M, start, time_limit=time_limit,
+                                                                  mip_rel_gap=mip_rel_gap, progress=progress)
+    info.update(extra)
     gap = max(0.0, (bound - objective) / max(objective, 1e-12))
     res = _placement(
         sc, cand, model, cols, M,
@@ -187,7 +206,9 @@ def solve_placement(
         Method options: ``mip_rel_gap`` (default 1e-6), ``solver``, ``n_groups`` (θ's of the
         multi-cut master, default 512), ``highs_options`` (dict of HiGHS options, with
         ``solver="highs"``), ``formulation`` ("compact" or "literal"), ``candidates`` ("slots", default,
-        or "exact": the maximal cells of the interval arrangement, docs/exact.md).
+        "exact": the maximal cells of the interval arrangement, or "refine": a layout over continuous
+        positions with a proven continuous bound from refined fattened slots, docs/exact.md;
+        ``info["guarantee"]`` says which problem ``bound`` bounds), ``refine_iterations`` (default 50).
         Unknown options warn.
 
     Returns
@@ -203,6 +224,7 @@ def solve_placement(
     """
     M = _validate(scenario, M, method, time_limit, threads)
     known = {"mip_rel_gap", "solver", "n_groups", "highs_options", "formulation", "candidates",  # milp
+             "refine_iterations",  # milp, candidates="refine"
              "strength", "symmetry",  # milp, formulation="literal"
              "restarts", "schedule", "iterations", "positions", "step", "jump"}  # sa
     for k in options:
