@@ -138,11 +138,11 @@ def _start(model, M: int, face, start, end, layout) -> np.ndarray:
     if layout:
         f = np.array([g for g, _ in layout])
         o = np.array([x for _, x in layout])
-        s = np.lexsort((start, face))  # stretches are sorted by (face, start) already
-        pos = np.searchsorted(face[s] * 1e6 + start[s], f * 1e6 + o + 1e-12, side="right") - 1
+        span = float(end.max()) + 1.0  # stretches are sorted by (face, start): one sorted key
+        pos = np.searchsorted(face * span + start, f * span + o + 1e-12, side="right") - 1
         remap = np.full(len(face), -1, dtype=np.int64)
         remap[model.columns] = np.arange(model.n_cols)
-        mine = np.unique(remap[s[pos]])
+        mine = np.unique(remap[pos])
         if np.all(mine >= 0) and model.covered_weight(mine) > model.covered_weight(cols):
             cols = mine
     return cols
