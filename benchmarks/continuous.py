@@ -1,0 +1,87 @@
+"""The continuous optimum certified (or the gap left) by refined fattened slots, against the slots.
+
+    python -m benchmarks.continuous [--models models/room1.toml,models/room2.toml] [--M 1-20]
+                                    [--time-limit 40] [--slot-time-limit 15] [--grids 0.6,0.45,0.3,0.2]
+                                    [--threads 1] [--json out.json]
+
+For each model and M: the MILP over the default slots (status, coverage, proven slot bound) and
+``candidates="refine"`` (status, coverage, proven continuous bound, gap, rounds, stretches), each
+with its own time limit; what the slots lose is bracketed by [refine coverage − slot coverage,
+refine bound − slot coverage]. Then, per model, how the exact candidate set (maximal cells) grows
+with the pose count: the pose grid swept over ``--grids`` (m), the other settings kept.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import time
+from pathlib import Path
+
+import markeropt as mo
+from markeropt.arrangement import exact_candidates
+from markeropt.atomic import write_atomic
+
+
+def _ms(text: str) -> list[int]:
+    if "-" in text:
+        a, b = map(int, text.split("-"))
+        return list(range(a, b + 1))
+    return [int(x) for x in text.split(",")]
+
+
+def sweep(sc, grids) -> list[dict]:
+    """Poses, seen intervals, exact candidates and their conflicts as the pose grid gets finer."""
+    out = []
+    for g in grids:
+        s = dataclasses.replace(sc, pose_settings=dataclasses.replace(sc.pose_settings, grid_m=float(g)))
+        t = time.perf_counter()
+        iv = s.visibility
+        t_vis = time.perf_counter() - t
+        t = time.perf_counter()
+        cand = exact_candidates(s)
+        out.append({"grid_m": g, "poses": len(s.poses.weight), "intervals": len(iv), "slots": len(s.slots),
+                    "exact_candidates": len(cand), "exact_conflicts": len(cand.conflicts),
+                    "visibility_s": round(t_vis, 2), "exact_build_s": round(time.perf_counter() - t, 3)})
+        print(json.dumps(out[-1]), flush=True)
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--models", default="models/room1.toml,models/room2.toml")
+    ap.add_argument("--M", default="1-20")
+    ap.add_argument("--time-limit", type=float, default=40.0)
+    ap.add_argument("--slot-time-limit", type=float, default=15.0)
+    ap.add_argument("--grids", default="0.6,0.45,0.3,0.2")
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--json", type=Path, default=None)
+    args = ap.parse_args(argv)
+    report = {"time_limit": args.time_limit, "slot_time_limit": args.slot_time_limit, "rows": [], "sweep": {}}
+    for path in args.models.split(","):
+        sc = mo.load_scenario(path)
+        sc.visibility  # computed once, outside the timed solves
+        for M in _ms(args.M):
+            row = {"model": path, "M": M}
+            t = time.perf_counter()
+            s = mo.solve_placement(sc, M, time_limit=args.slot_time_limit, threads=args.threads)
+            row["slots"] = {"status": s.status, "coverage": s.coverage, "bound": s.bound,
+                            "time_s": round(time.perf_counter() - t, 2)}
+            t = time.perf_counter()
+            r = mo.solve_placement(sc, M, candidates="refine", time_limit=args.time_limit, threads=args.threads)
+            last = r.info["rounds"][-1]
+            row["refine"] = {"status": r.status, "coverage": r.coverage, "bound": r.bound, "gap": r.gap,
+                             "guarantee": r.info["guarantee"], "rounds": len(r.info["rounds"]),
+                             "stretches": last["stretches"], "conflicts": last["conflicts"],
+                             "first_bound": r.info["rounds"][0]["bound"], "time_s": round(time.perf_counter() - t, 2)}
+            row["slot_loss"] = [r.coverage - s.coverage, r.bound - s.coverage]
+            print(json.dumps(row), flush=True)
+            report["rows"].append(row)
+        report["sweep"][path] = sweep(sc, [float(g) for g in args.grids.split(",")])
+        if args.json:  # after each model: a partial run still leaves its results
+            write_atomic(args.json, json.dumps(report, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
