@@ -39,6 +39,9 @@ if TYPE_CHECKING:
 
 __all__ = ["slot_stretches", "fattened_candidates", "split_stretches", "solve_refined"]
 
+#: At most POOL[0]·M + POOL[1] stretches are examined for splitting per round.
+POOL = (6, 30)  # measured on room1, M = 2, 3: (2, 8) leaves 4× the gap in 40 s, (20, 100) worse again
+
 #: Stretches narrower than this (m) are not split further (well below the 1e-7 m of a T-junction's
 #: hidden point, visibility.JUNCTION_M, whose two sides only a split can tell apart).
 MIN_WIDTH_M = 1e-8
@@ -175,7 +178,7 @@ def solve_refined(sc: "Scenario", M: int, *, solve_model: Callable, time_limit=N
     total = float(sc.poses.weight.sum())
     face, start, end = slot_stretches(sc)
     ub, lb, layout = np.inf, -1.0, []
-    history, status, nodes = [], "node_limit", 0
+    history, status, nodes, tight = [], "node_limit", 0, False
     tol = lambda: max(1e-9 * total, mip_rel_gap * max(lb, 0.0))  # noqa: E731  (the gap convention of Placement)
     for it in range(refine_iterations):
         cand = fattened_candidates(sc, face, start, end)
@@ -183,7 +186,8 @@ def solve_refined(sc: "Scenario", M: int, *, solve_model: Callable, time_limit=N
         left = None if time_limit is None else max(0.05, time_limit - (time.perf_counter() - t0))
         # the inner MILP need not be closed further than a fraction of the outer gap: its proven bound
         # is valid whatever its tolerance, and its solution only steers the splits
-        inner_gap = mip_rel_gap if lb <= 0 else max(mip_rel_gap, 0.25 * (ub - lb) / lb)
+        inner_gap = mip_rel_gap if lb <= 0 or tight else max(mip_rel_gap, 0.25 * (ub - lb) / lb)
+        tight = False
         cols, objective, bound, inner, n, _, _ = solve_model(model, M, _start(model, M, face, start, end, layout),
                                                              time_limit=left, mip_rel_gap=inner_gap, progress=None)
         nodes += int(n or 0)
@@ -196,12 +200,12 @@ def solve_refined(sc: "Scenario", M: int, *, solve_model: Callable, time_limit=N
         if value > lb:
             lb, layout = value, trial
         # the chosen stretches, and those heavy enough to replace the lightest chosen one in a layout
-        # above the lower bound, heaviest first and at most 2M + 8: the ones whose best point sees
+        # above the lower bound, heaviest first and at most POOL: the ones whose best point sees
         # less than their fattened set
         wide = end - start > MIN_WIDTH_M
         heavy = np.flatnonzero(wide & (fat_all > (fat_all[chosen].min() if len(chosen) else 0.0) - (ub - lb)))
         pool = np.r_[chosen[wide[chosen]], heavy[np.argsort(-fat_all[heavy], kind="stable")]]
-        pool = pool[np.sort(np.unique(pool, return_index=True)[1])][: 2 * M + 8]
+        pool = pool[np.sort(np.unique(pool, return_index=True)[1])][: POOL[0] * M + POOL[1]]
         point = _single_point_weight(sc, face, start, end, pool)
         carriers = pool[fat_all[pool] > point + 1e-9 * total]
         history.append({"round": it, "stretches": len(face), "conflicts": len(cand.conflicts),
@@ -222,17 +226,19 @@ def solve_refined(sc: "Scenario", M: int, *, solve_model: Callable, time_limit=N
             sep = sc.markers.min_separation_m
             near = [s for s in chosen if end[s] - start[s] > MIN_WIDTH_M and any(
                 t != s and face[t] == face[s] and start[t] - end[s] < sep and start[s] - end[t] < sep for t in chosen)]
+            if not near and inner_gap > mip_rel_gap:
+                tight = True  # the inner MILP was left open by its loose tolerance: close it, same stretches
+                continue
             if not near:
                 status = "time_limit" if inner == "time_limit" else "node_limit"
                 break
             carriers = np.asarray(near, dtype=np.int64)
         face, start, end = split_stretches(sc, face, start, end, carriers, pieces)
     ev = evaluate_coverage(sc, layout, detail=True)
-    ub = max(ub, ev.covered_weight)  # the bound is ≥ every real layout; guards the inner tolerance
+    if ub < ev.covered_weight - 1e-6 * max(1.0, total):
+        raise RuntimeError(f"internal error: the continuous bound {ub} is below a real layout's {ev.covered_weight}")
+    ub = max(ub, ev.covered_weight)  # within the tolerance of the inner MILP
     gap = max(0.0, (ub - ev.covered_weight) / max(ev.covered_weight, 1e-12))
-    exact = _single_point_weight(sc, face, start, end, np.arange(len(face)))
-    fat = fattened_candidates(sc, face, start, end).matrix().T @ sc.poses.weight
-    n_exact = int(np.sum(fat <= exact + 1e-9 * total))
     return Placement(
         markers=tuple(marker_on_face(sc, f, o) for f, o in layout),
         coverage=ev.coverage,
@@ -245,10 +251,8 @@ def solve_refined(sc: "Scenario", M: int, *, solve_model: Callable, time_limit=N
         runtime_s=time.perf_counter() - t0,
         scenario=sc.name,
         M=M,
-        message=(f"continuous bound from {len(history)} rounds of fattened slots, {len(face)} stretches "
-                 f"({n_exact} exact); gap {100 * gap:.4f} %"),
+        message=f"continuous bound from {len(history)} rounds of fattened slots, {len(face)} stretches; gap {100 * gap:.4f} %",
         nodes=nodes,
         info={"guarantee": "continuous", "tolerance": mip_rel_gap, "rounds": history,
-              "candidates": {"kind": "refine", "count": len(face), "exact_stretches": n_exact,
-                             "slots": len(sc.slots)}},
+              "candidates": {"kind": "refine", "count": len(face), "slots": len(sc.slots)}},
     )
