@@ -3,11 +3,12 @@
     python -m benchmarks.continuous [--models models/room1.toml,models/room2.toml] [--M 1-20]
                                     [--time-limit 40] [--slot-time-limit 15] [--grids 0.6,0.45,0.3,0.2]
                                     [--threads 1] [--json out.json]
+    python -m benchmarks.continuous --table benchmarks/continuous.json   # the markdown tables
 
 For each model and M: the MILP over the default slots (status, coverage, proven slot bound) and
 ``candidates="refine"`` (status, coverage, proven continuous bound, gap, rounds, stretches), each
-with its own time limit; what the slots lose is bracketed by [refine coverage − slot coverage,
-refine bound − slot coverage]. Then, per model, how the exact candidate set (maximal cells) grows
+with its own time limit; what the slot optimum loses is bracketed by [refine coverage − slot bound,
+refine bound − slot coverage] (one number when both are optimal). Then, per model, how the exact candidate set (maximal cells) grows
 with the pose count: the pose grid swept over ``--grids`` (m), the other settings kept.
 """
 from __future__ import annotations
@@ -47,6 +48,32 @@ def sweep(sc, grids) -> list[dict]:
     return out
 
 
+def _loss(slots: dict, refine: dict) -> tuple[float, float]:
+    """What the slot optimum loses against the continuous optimum, bracketed by what is proven:
+    [continuous layout − slot bound, continuous bound − slot layout]."""
+    return max(0.0, refine["coverage"] - slots["bound"]), refine["bound"] - slots["coverage"]
+
+
+def table(report: dict) -> str:
+    """The results as the markdown tables of docs/exact.md."""
+    out = ["| model | M | slots (status) | refine: coverage | continuous bound | gap | status | rounds | "
+           "stretches | first bound | slots lose (points) |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in report["rows"]:
+        s, f = r["slots"], r["refine"]
+        lo, hi = _loss(s, f)
+        lose = f"{100 * lo:.2f}" if f["status"] == s["status"] == "optimal" else f"{100 * lo:.2f}–{100 * hi:.2f}"
+        out.append(f"| {Path(r['model']).stem} | {r['M']} | {s['coverage']:.5f} ({s['status']}) | {f['coverage']:.5f} | "
+                   f"{f['bound']:.5f} | {100 * f['gap']:.2f} % | {f['status']} | {f['rounds']} | {f['stretches']} | "
+                   f"{f['first_bound']:.5f} | {lose} |")
+    out += ["", "| model | pose grid (m) | poses | seen intervals | slots | exact candidates | conflicting pairs |",
+            "|---|---|---|---|---|---|---|"]
+    for model, rows in report["sweep"].items():
+        for r in rows:
+            out.append(f"| {Path(model).stem} | {r['grid_m']} | {r['poses']} | {r['intervals']} | {r['slots']} | "
+                       f"{r['exact_candidates']} | {r['exact_conflicts']} |")
+    return "\n".join(out)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--models", default="models/room1.toml,models/room2.toml")
@@ -56,7 +83,11 @@ def main(argv=None) -> int:
     ap.add_argument("--grids", default="0.6,0.45,0.3,0.2")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--table", type=Path, default=None, help="print the tables of a saved --json run and exit")
     args = ap.parse_args(argv)
+    if args.table:
+        print(table(json.loads(args.table.read_text())))
+        return 0
     report = {"time_limit": args.time_limit, "slot_time_limit": args.slot_time_limit, "rows": [], "sweep": {}}
     for path in args.models.split(","):
         sc = mo.load_scenario(path)
@@ -74,7 +105,7 @@ def main(argv=None) -> int:
                              "guarantee": r.info["guarantee"], "rounds": len(r.info["rounds"]),
                              "stretches": last["stretches"], "conflicts": last["conflicts"],
                              "first_bound": r.info["rounds"][0]["bound"], "time_s": round(time.perf_counter() - t, 2)}
-            row["slot_loss"] = [r.coverage - s.coverage, r.bound - s.coverage]
+            row["slot_loss"] = list(_loss(row["slots"], row["refine"]))
             print(json.dumps(row), flush=True)
             report["rows"].append(row)
         report["sweep"][path] = sweep(sc, [float(g) for g in args.grids.split(",")])
