@@ -4,7 +4,8 @@
     over      M marker positions on mountable wall faces (eqs. 2–3), at least the minimum
               separation apart on one face, with z_k = 1 when pose k sees a marker (eqs. 4–12).
 
-Methods: ``"milp"`` (exact over the slots or the exact continuous candidates, with a proven bound),
+Methods: ``"milp"`` (exact over the slots or the exact continuous candidates, with a proven bound;
+or, ``candidates="refine"``, a continuous layout with a proven continuous bound),
 ``"sa"`` (the paper's simulated annealing, heuristic), ``"greedy"`` (greedy + swap, heuristic).
 """
 from __future__ import annotations
