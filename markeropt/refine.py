@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING, Callable
 import numpy as np
 
 from .arrangement import _best_point, _conflicts, _runs, polish_layout
-from .candidates import Candidates
+from .candidates import Candidates, slot_candidates
 from .coverage import evaluate_coverage, marker_views
 from .errors import SolverError
 from .formulations.cover import reduce_cover
@@ -41,6 +41,9 @@ __all__ = ["slot_stretches", "fattened_candidates", "split_stretches", "solve_re
 
 #: At most POOL[0]·M + POOL[1] stretches are examined for splitting per round.
 POOL = (6, 30)  # measured on room1, M = 2, 3: (2, 8) leaves 4× the gap in 40 s, (20, 100) worse again
+
+#: Share of the time limit given to the slot MILP whose polished layout is the first lower bound.
+SLOT_SHARE = 0.25
 
 #: Stretches narrower than this (m) are not split further (well below the 1e-7 m of a T-junction's
 #: hidden point, visibility.JUNCTION_M, whose two sides only a split can tell apart).
@@ -109,21 +112,30 @@ def split_stretches(sc: "Scenario", face, start, end, which, pieces: int = 2):
 def _realise(sc: "Scenario", face, start, end, chosen, M: int) -> list[tuple[int, float]]:
     """A real layout from chosen stretches: in each (most fattened weight first) the point seeing the
     most uncovered weight, apart from the markers already placed; topped up to M anywhere; polished."""
-    w = sc.poses.weight
-    covered = np.zeros(len(w), dtype=bool)
+    covered = np.zeros(len(sc.poses.weight), dtype=bool)
     layout: list[tuple[int, float]] = []
 
-    def place(f, within=None):
-        others = np.array([o for g, o in layout if g == f])
-        return _best_point(sc, f, ~covered, others, within)
+    def place(f, within):
+        return _best_point(sc, f, ~covered, np.array([o for g, o in layout if g == f]), within)
 
     for s in chosen:
         x, _ = place(int(face[s]), (float(start[s]), float(end[s])))
         if np.isfinite(x):
             layout.append((int(face[s]), x))
             covered |= marker_views(sc, [layout[-1]]) > 0
-    faces = np.unique(face)
-    while len(layout) < M:  # a chosen stretch left empty (separation): the best point anywhere
+    return _complete(sc, layout, M)
+
+
+def _complete(sc: "Scenario", layout: list, M: int) -> list[tuple[int, float]]:
+    """``layout`` topped up to M markers (each at the best point anywhere, apart from the others), polished."""
+    layout = list(layout)
+    covered = marker_views(sc, layout) > 0 if layout else np.zeros(len(sc.poses.weight), dtype=bool)
+
+    def place(f):
+        return _best_point(sc, f, ~covered, np.array([o for g, o in layout if g == f]))
+
+    faces = np.unique(sc.slots.face)
+    while len(layout) < M:  # a chosen stretch left empty (separation), or a reduced model's gap
         best = max(((place(int(f)), int(f)) for f in faces), key=lambda t: t[0][1])
         (x, _), f = best
         if not np.isfinite(x):
@@ -176,8 +188,18 @@ def solve_refined(sc: "Scenario", M: int, *, solve_model: Callable, time_limit=N
                           key="refine_iterations")
     t0 = time.perf_counter()
     total = float(sc.poses.weight.sum())
+    # the first lower bound: the slot MILP (a share of the time), polished; also the first start
+    slots = slot_candidates(sc)
+    m0 = reduce_cover(slots)
+    left = None if time_limit is None else SLOT_SHARE * time_limit
+    cols0, _, _, slot_status, _, _, _ = solve_model(m0, M, greedy_swap(m0, M), time_limit=left,
+                                                    mip_rel_gap=mip_rel_gap, progress=None)
+    cols0 = m0.columns[np.asarray(cols0, dtype=np.int64)]
+    layout = _complete(sc, [(int(slots.face[c]), float(slots.offset[c])) for c in cols0], M)
+    lb = evaluate_coverage(sc, layout, detail=True).covered_weight
+    slot_start = {"status": slot_status, "coverage_polished": lb / total, "time_s": round(time.perf_counter() - t0, 3)}
     face, start, end = slot_stretches(sc)
-    ub, lb, layout = np.inf, -1.0, []
+    ub = np.inf
     history, status, nodes, tight = [], "node_limit", 0, False
     tol = lambda: max(1e-9 * total, mip_rel_gap * max(lb, 0.0))  # noqa: E731  (the gap convention of Placement)
     for it in range(refine_iterations):
@@ -186,7 +208,8 @@ def solve_refined(sc: "Scenario", M: int, *, solve_model: Callable, time_limit=N
         left = None if time_limit is None else max(0.05, time_limit - (time.perf_counter() - t0))
         # the inner MILP need not be closed further than a fraction of the outer gap: its proven bound
         # is valid whatever its tolerance, and its solution only steers the splits
-        inner_gap = mip_rel_gap if lb <= 0 or tight else max(mip_rel_gap, 0.25 * (ub - lb) / lb)
+        inner_gap = mip_rel_gap if not np.isfinite(ub) or tight else max(mip_rel_gap,
+                                                                         0.25 * (ub - lb) / max(lb, 1e-12))
         tight = False
         cols, objective, bound, inner, n, _, _ = solve_model(model, M, _start(model, M, face, start, end, layout),
                                                              time_limit=left, mip_rel_gap=inner_gap, progress=None)
@@ -253,6 +276,6 @@ def solve_refined(sc: "Scenario", M: int, *, solve_model: Callable, time_limit=N
         M=M,
         message=f"continuous bound from {len(history)} rounds of fattened slots, {len(face)} stretches; gap {100 * gap:.4f} %",
         nodes=nodes,
-        info={"guarantee": "continuous", "tolerance": mip_rel_gap, "rounds": history,
+        info={"guarantee": "continuous", "tolerance": mip_rel_gap, "slot_start": slot_start, "rounds": history,
               "candidates": {"kind": "refine", "count": len(face), "slots": len(sc.slots)}},
     )
