@@ -8,8 +8,9 @@
 For each model and M: the MILP over the default slots (status, coverage, proven slot bound) and
 ``candidates="refine"`` (status, coverage, proven continuous bound, gap, rounds, stretches), each
 with its own time limit; what the slot optimum loses is bracketed by [refine coverage − slot bound,
-refine bound − slot coverage] (one number when both are optimal). Then, per model, how the exact candidate set (maximal cells) grows
-with the pose count: the pose grid swept over ``--grids`` (m), the other settings kept.
+refine bound − slot coverage] (one number when both are optimal). Then, per model, how the exact
+candidate set (maximal cells) grows with the pose count: the pose grid swept over ``--grids`` (m),
+the other settings kept.
 """
 from __future__ import annotations
 
@@ -62,7 +63,8 @@ def table(report: dict) -> str:
         s, f = r["slots"], r["refine"]
         lo, hi = _loss(s, f)
         lose = f"{100 * lo:.2f}" if f["status"] == s["status"] == "optimal" else f"{100 * lo:.2f}–{100 * hi:.2f}"
-        out.append(f"| {Path(r['model']).stem} | {r['M']} | {s['coverage']:.5f} ({s['status']}) | {f['coverage']:.5f} | "
+        out.append(f"| {Path(r['model']).stem} | {r['M']} | {s['coverage']:.5f} ({s['status']}) | "
+                   f"{f['coverage']:.5f} | "
                    f"{f['bound']:.5f} | {100 * f['gap']:.2f} % | {f['status']} | {f['rounds']} | {f['stretches']} | "
                    f"{f['first_bound']:.5f} | {lose} |")
     out += ["", "| model | pose grid (m) | poses | seen intervals | slots | exact candidates | conflicting pairs |",

@@ -274,7 +274,8 @@ def solve_refined(sc: "Scenario", M: int, *, solve_model: Callable, time_limit=N
         runtime_s=time.perf_counter() - t0,
         scenario=sc.name,
         M=M,
-        message=f"continuous bound from {len(history)} rounds of fattened slots, {len(face)} stretches; gap {100 * gap:.4f} %",
+        message=(f"continuous bound from {len(history)} rounds of fattened slots, {len(face)} stretches; "
+                 f"gap {100 * gap:.4f} %"),
         nodes=nodes,
         info={"guarantee": "continuous", "tolerance": mip_rel_gap, "slot_start": slot_start, "rounds": history,
               "candidates": {"kind": "refine", "count": len(face), "slots": len(sc.slots)}},
