@@ -21,6 +21,9 @@ def test_ctrl_c_writes_best_layout_with_bound(tmp_path, solver):
         [sys.executable, "-m", "markeropt", "solve", str(ROOT / "models" / "room1.toml"), "-M", "12", "--solver", solver,
          "--json", str(out)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path, env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        # a test run started in the background (nohup, `&`) ignores SIGINT, and so would the child: a
+        # user's Ctrl-C reaches a foreground process, so give the child the default disposition
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     # wait until the solver is running (its first progress line), then interrupt it
     t0 = time.time()
