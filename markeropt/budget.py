@@ -21,6 +21,7 @@ import numpy as np
 from .coverage import evaluate_coverage
 from .errors import SolverError
 from .formulations.budget import budget_rows, reduce_budget
+from .limits import check_limits
 from .marker_types import typed_candidates
 from .result import Placement
 from .scenario import Scenario
@@ -31,7 +32,7 @@ from .solvers.highs import solve_cover_highs
 __all__ = ["solve_budget"]
 
 
-def _validate(sc, budget, M, method):
+def _validate(sc, budget, M, method, time_limit=None, threads=None):
     if not isinstance(sc, Scenario):
         raise SolverError(f"`scenario` must be a Scenario (from load_scenario), not {type(sc).__name__}")
     if isinstance(budget, bool) or not isinstance(budget, (int, float, np.integer, np.floating)) or not math.isfinite(budget) or budget <= 0:
@@ -45,6 +46,7 @@ def _validate(sc, budget, M, method):
     if budget < cheapest.cost:
         raise SolverError(f"budget {budget:g} buys no marker: the cheapest type, {cheapest.name!r}, costs {cheapest.cost:g}",
                           path=sc.source, key="budget")
+    check_limits(time_limit, threads)
     if method not in ("milp", "greedy"):
         raise SolverError(f"with a budget, `method` must be 'milp' or 'greedy', not {method!r}", key="method")
     if any(getattr(z, "kind", None) == "must_cover" for z in getattr(sc, "zones", ())):
@@ -66,7 +68,7 @@ def solve_budget(sc: Scenario, budget: float, *, M: int | None = None, method: s
     (no integer-hull facets; for benchmarks). Each marker records its ``type``;
     ``info`` holds ``budget``, ``cost`` (spent), ``max_markers`` and the count of each ``types``.
     """
-    _validate(sc, budget, M, method)
+    _validate(sc, budget, M, method, time_limit, threads)
     if solver not in ("branch-and-cut", "highs"):
         raise SolverError(f"`solver` must be 'branch-and-cut' or 'highs', not {solver!r}", key="solver")
     for k in ignored:

@@ -72,7 +72,7 @@ def cmd_front(args) -> int:
         ax.plot([p.M for p in cur], [100 * p.coverage for p in cur], "o-", label="best layout (coverage)")
         if all(p.bound is not None for p in cur) and cur:
             ax.plot([p.M for p in cur], [100 * p.bound for p in cur], "v--", ms=4, label="proven bound")
-        pts = [p for p in front.points if p.kind == "min_markers"]
+        pts = [p for p in front.points if p.kind == "min_markers" and p.status != "infeasible" and p.M > 0]
         for p in pts:
             ax.plot([p.M], [100 * p.target], "*", ms=12, color="C3" if p.certified else "C7")
             ax.axhline(100 * p.target, color="C3", lw=0.5, alpha=0.4)

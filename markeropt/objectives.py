@@ -4,8 +4,9 @@ Reached through :func:`markeropt.solve_placement` (docs/objectives.md):
 
 - ``min_views=q``: maximise the weight of the poses that see at least q markers;
 - ``objective="weighted"``: maximise  coverage + λ·coverage_q  (λ = ``redundancy_weight``);
-- ``objective="lexicographic"``: 1-coverage at its certified optimum C* first, then coverage_q
-  subject to 1-coverage ≥ C* (stage 1's incumbent, minus 1e-9 of the total weight);
+- ``objective="lexicographic"``: 1-coverage at its certified optimum C* first (certified within
+  ``mip_rel_gap``), then coverage_q subject to 1-coverage ≥ stage 1's incumbent (minus 1e-9 of the
+  total weight): with a gap tolerance > 0 that incumbent may lie below C* by up to the tolerance;
 - ``target_coverage=t`` and no M: the fewest markers whose coverage (≥ q views) reaches t;
 - must-cover ``[[zone]]``s: constraints of any of these, and of plain 1-coverage.
 
@@ -119,7 +120,9 @@ def solve_objective(sc, M, *, min_views=1, objective="coverage", redundancy_weig
     """Solve one of the objectives of this module; see :func:`markeropt.solve_placement`."""
     _check(min_views, objective, redundancy_weight, target_coverage, M)
     if candidates not in ("slots", "exact"):
-        raise SolverError(f"`candidates` must be 'slots' or 'exact', not {candidates!r}", key="candidates")
+        raise SolverError(f"`candidates` must be 'slots' or 'exact' here, not {candidates!r} ('refine' certifies plain "
+                          "1-coverage only: no min_views, objective, target_coverage or must-cover zones)",
+                          key="candidates")
     if solver not in ("branch-and-cut", "highs"):
         raise SolverError(f"`solver` must be 'branch-and-cut' or 'highs', not {solver!r}", key="solver")
     t0 = time.perf_counter()
@@ -145,7 +148,8 @@ def solve_objective(sc, M, *, min_views=1, objective="coverage", redundancy_weig
                 "weighted": f"(coverage + {lam:g}·coverage≥{q}) / (1 + {lam:g})",
                 "lexicographic": f"coverage≥{q} among the layouts of optimal 1-coverage"}[objective]
     info = {"objective": describe, "min_views": q, "model": dict(model.stats), "tolerance": mip_rel_gap,
-            "candidates": {"kind": cand.kind, "count": len(cand), "conflicts": len(cand.conflicts)}}
+            "candidates": {"kind": cand.kind, "count": len(cand), "conflicts": len(cand.conflicts)},
+            "guarantee": _guarantee(cand, M)}
     floors = _floors(sc, model)
     why = _unreachable(model, floors, M)
     if why:
@@ -254,12 +258,19 @@ def _greedy_prefix(model, floors, q=1):
     return order[:lo]
 
 
+def _guarantee(cand, M) -> str:
+    """What ``bound`` bounds, as ``info["guarantee"]`` of a plain solve: the continuous problem only
+    when the exact candidates cannot conflict (docs/exact.md), else layouts on these candidates."""
+    return "continuous" if cand.kind == "exact" and (M == 1 or not len(cand.conflicts)) else cand.kind
+
+
 def _min_markers(sc, cand, model, q, target, t0, remaining, threads, progress, highs_options) -> Placement:
     """Set-cover form: min Σ x  s.t.  weight seeing ≥ q markers ≥ target × total (and the zones)."""
     name = "min_markers"
     info = {"objective": f"fewest markers so that ≥ {100 * target:g} % of the weight sees ≥ {q} marker{'s' * (q > 1)}",
             "target_coverage": target, "min_views": q, "model": dict(model.stats),
-            "candidates": {"kind": cand.kind, "count": len(cand), "conflicts": len(cand.conflicts)}}
+            "candidates": {"kind": cand.kind, "count": len(cand), "conflicts": len(cand.conflicts)},
+            "guarantee": _guarantee(cand, None)}
     floors = _floors(sc, model, target, q)
     why = _unreachable(model, floors)
     if why:

@@ -22,6 +22,7 @@ from .candidates import Candidates, slot_candidates
 from .coverage import evaluate_coverage
 from .errors import SolverError
 from .formulations.cover import CoverModel, reduce_cover
+from .limits import check_limits
 from .result import Placement
 from .scenario import Scenario
 from .solvers.benders import branch_and_cut
@@ -39,10 +40,7 @@ def _validate(sc: Scenario, M, method: str, time_limit, threads) -> int:
         raise SolverError(f"`M` must be a whole number ≥ 1, not {M!r}", key="M")
     if method not in METHODS:
         raise SolverError(f"`method` must be one of {', '.join(map(repr, METHODS))}, not {method!r}", key="method")
-    if time_limit is not None and not (isinstance(time_limit, (int, float)) and time_limit > 0):
-        raise SolverError(f"`time_limit` must be a number of seconds > 0, not {time_limit!r}", key="time_limit")
-    if threads is not None and not (isinstance(threads, int) and threads >= 1):
-        raise SolverError(f"`threads` must be a whole number ≥ 1, not {threads!r}", key="threads")
+    check_limits(time_limit, threads)
     n = len(sc.slots)
     if M > n:
         raise SolverError(

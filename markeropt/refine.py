@@ -155,6 +155,9 @@ def _start(model, M: int, face, start, end, layout) -> np.ndarray:
         o = np.array([x for _, x in layout])
         span = float(end.max()) + 1.0  # stretches are sorted by (face, start): one sorted key
         pos = np.searchsorted(face * span + start, f * span + o + 1e-12, side="right") - 1
+        inside = (pos >= 0) & (face[np.maximum(pos, 0)] == f) & (end[np.maximum(pos, 0)] >= o - 1e-12)
+        if not np.all(inside):  # a marker outside every stretch of its face: no start from this layout
+            return cols
         remap = np.full(len(face), -1, dtype=np.int64)
         remap[model.columns] = np.arange(model.n_cols)
         mine = np.unique(remap[pos])

@@ -257,3 +257,20 @@ def test_flight_study_keeps_the_layout_types_for_every_baseline():
     assert np.asarray(given.n_seen[0])[0].tolist() == seen.tolist()
     untyped = visible_markers(sc, marker_set(sc, [{k: v for k, v in m.items() if k != "type"} for m in layout]), truth.xy, truth.yaw)
     assert seen.sum() > untyped.sum(axis=1).sum()  # the WhyCon marker is seen from farther
+
+
+def test_budget_checks_its_limits_like_every_solve():
+    """A bad time limit or thread count is one clear SolverError with a budget too, not a TypeError."""
+    sc = scenario_from_dict(_dict(must_cover=False))
+    for kw, key in (({"time_limit": "10"}, "time_limit"), ({"time_limit": -1}, "time_limit"), ({"threads": 0}, "threads")):
+        with pytest.raises(SolverError, match=key):
+            mo.solve_placement(sc, budget=2, **kw)
+
+
+def test_first_fix_steps_must_be_a_whole_number():
+    from markeropt.errors import MarkeroptError
+    from markeropt.localization.simulate import FilterSettings
+
+    for bad in (-1, 1.5, True):
+        with pytest.raises(MarkeroptError, match="first_fix_steps"):
+            FilterSettings(first_fix_steps=bad)

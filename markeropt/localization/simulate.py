@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..errors import MarkeroptError
 from ..poses import Poses
 from ..visibility import sees_typed
 from .ekf import ExtendedKalmanFilter
@@ -68,6 +69,11 @@ class FilterSettings:
     jit: bool = False
     iterations: int = 1
     first_fix_steps: int = 0
+
+    def __post_init__(self):
+        W = self.first_fix_steps
+        if isinstance(W, bool) or not isinstance(W, (int, np.integer)) or W < 0:
+            raise MarkeroptError(f"must be a whole number of steps ≥ 0, not {W!r}", key="first_fix_steps")
 
     @property
     def P0(self) -> np.ndarray:
