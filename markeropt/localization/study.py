@@ -165,10 +165,11 @@ def consistency_bands(nees, nis, n_seen, level: float = 0.95) -> dict:
         acc["nees_steps"] += int(every.sum())
         dof = n.sum(axis=0)
         some = dof > 0
-        s, d = np.nansum(ni, axis=0)[some], dof[some]
+        # a run with nothing in view adds nothing; a NaN NIS with markers in view counts as above, as for NEES
+        s, d = np.where(n > 0, ni, 0.0).sum(axis=0)[some], dof[some]
         lo, hi = stats.chi2.ppf(lo_q, d), stats.chi2.ppf(hi_q, d)
         acc["nis_in"] += int(((s >= lo) & (s <= hi)).sum())
-        acc["nis_above"] += int((s > hi).sum())
+        acc["nis_above"] += int((~(s <= hi)).sum())
         acc["nis_below"] += int((s < lo).sum())
         acc["nis_steps"] += int(some.sum())
     out = {}
