@@ -376,7 +376,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 #: Modules whose ``register(subparsers)`` adds further subcommands (each sets ``func`` to its handler).
-COMMAND_MODULES: tuple[str, ...] = ("markeropt.cli_import", "markeropt.cli_kit", "markeropt.cli_figure", "markeropt.localization.commands",
+COMMAND_MODULES: tuple[str, ...] = ("markeropt.cli_import", "markeropt.cli_kit", "markeropt.cli_figure", "markeropt.cli_simulate",
                                       "markeropt.cli_front")
 
 

@@ -37,19 +37,19 @@ def register(subparsers) -> None:
     s.add_argument("--lost-m", type=float, default=1.0, metavar="M", help="position error at which a flight has lost track (default 1 m)")
     s.add_argument("--json", metavar="FILE", help="write the numbers as JSON")
     s.add_argument("--plot", metavar="PNG", help="draw trajectories, layouts and errors")
-    from ..cli import add_dask_option
+    from .cli import add_dask_option
 
     add_dask_option(s)
     s.set_defaults(func=cmd_simulate)
 
 
 def cmd_simulate(args) -> int:
-    from ..cli import EXIT_OK, _out_path, _write_json
-    from ..errors import MarkeroptError
-    from ..layout import read_layout, resolve_markers
-    from ..scenario_file import load_scenario
-    from .simulate import FilterSettings
-    from .study import run_study
+    from .cli import EXIT_OK, _out_path, _write_json
+    from .errors import MarkeroptError
+    from .layout import read_layout, resolve_markers
+    from .scenario_file import load_scenario
+    from .localization.simulate import FilterSettings
+    from .localization.study import run_study
 
     json_path = _out_path(args.json, "--json")
     plot_path = _out_path(args.plot, "--plot")
@@ -71,7 +71,7 @@ def cmd_simulate(args) -> int:
     settings = FilterSettings(dt=args.dt, imu=args.imu, lost_m=args.lost_m, iterations=args.iterations)
     if not args.quiet:
         print(f"markeropt: {len(sc.trajectories)} trajectories × {args.runs} runs × 3 layouts, M = {len(markers)}", file=sys.stderr)
-    from ..parallel import dask_executor
+    from .parallel import dask_executor
 
     with dask_executor(args.dask) as executor:  # the Monte-Carlo runs as tasks
         study = run_study(sc, markers, runs=args.runs, seed=args.seed, settings=settings, executor=executor)
@@ -80,8 +80,8 @@ def cmd_simulate(args) -> int:
     if json_path:
         _write_json(json_path, json.dumps(doc, indent=2))
     if plot_path:
-        from ..plotting import save_figure
-        from .figures import plot_study
+        from .plotting import save_figure
+        from .localization.figures import plot_study
 
         save_figure(plot_study(sc, study), plot_path)
     mode = "IMU-driven prediction" if args.imu else "constant-velocity model (paper)"
