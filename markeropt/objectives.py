@@ -26,7 +26,7 @@ from .coverage import evaluate_coverage
 from .errors import SolverError
 from .formulations.multicover import Floor, floor_weights, multicover_model, views_per_row
 from .layout import resolve_markers
-from .placement import _solve_milp, layout_markers
+from .milp import layout_markers, solve_milp
 from .result import Placement
 from .solvers.greedy import greedy, greedy_swap
 from .solvers.multicover import solve_multicover_highs
@@ -215,7 +215,7 @@ def _stage_one(sc, cand, model, M, floors, start, remaining, threads, progress, 
     branch-and-Benders-cut of the base problem does it; with floors, HiGHS on this model."""
     total = model.total_weight
     if not floors and solver == "branch-and-cut":
-        r = _solve_milp(sc, M, time_limit=remaining(0.5), threads=threads, progress=progress, mip_rel_gap=mip_rel_gap,
+        r = solve_milp(sc, M, time_limit=remaining(0.5), threads=threads, progress=progress, mip_rel_gap=mip_rel_gap,
                         candidates=candidates)
         return ({"coverage": r.coverage, "covered_weight": r.covered_weight, "bound": r.bound, "status": r.status,
                  "message": r.message}, _columns_of(sc, cand, model, r.markers))
