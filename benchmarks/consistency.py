@@ -25,19 +25,27 @@ Rows change one thing at a time, to find out why the filter is inconsistent:
 * ``IEKF k`` — the iterated update, k Gauss–Newton linearisations per update (``iterations``);
 * ``batch 10, …`` — the first 10 steps estimated by the batch Gauss–Newton MAP over all their
   measurements (``first_fix_steps``, ``localization.first_fix``), then the IEKF;
-* ``imu, …`` — the IMU-driven prediction (``--imu`` of the study), with the EKF, the IEKF, the batch.
+* ``imu, …`` — the IMU-driven prediction (``--imu`` of the study: 100 Hz readings preintegrated),
+  with the EKF, the IEKF, the batch;
+* ``2nd order`` — the Gaussian second-order update (``second_order``): the bearing's curvature
+  under the prior in the innovation and in S; with the paper's model and with the IMU.
 
 ``--only ROW …`` runs some rows (names as printed); docs/localization.md has the table.
+``--components`` prints instead, for the rows given with ``--only``, per flight the RMS over runs
+and in-view steps of each state component's normalised error eᵢ/√Pᵢᵢ (1 for a consistent filter).
 """
 from __future__ import annotations
 
 import argparse
 from dataclasses import replace
+
+import numpy as np
 from pathlib import Path
 
 import markeropt as mo
 from markeropt.layout import read_layout
 from markeropt.localization import FilterSettings, even_layout, run_study, sample_trajectory
+from markeropt.localization.simulate import fly, make_filter, marker_set, visible_markers
 from markeropt.localization.study import consistency_bands
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -66,6 +74,9 @@ def rows(sc):
         "imu": (replace(d, imu=True), None, None),
         "imu, IEKF 10": (replace(d, imu=True, iterations=10), None, None),
         "imu, batch 10, IEKF 10": (replace(d, imu=True, iterations=10, first_fix_steps=10), None, None),
+        "2nd order": (replace(d, second_order=True), None, None),
+        "imu, 2nd order": (replace(d, imu=True, second_order=True), None, None),
+        "imu, batch 10, 2nd": (replace(d, imu=True, second_order=True, first_fix_steps=10), None, None),
     }
 
 
@@ -74,7 +85,10 @@ def main(argv=None) -> None:
     ap.add_argument("--runs", type=int, default=50)
     ap.add_argument("--per-flight", action="store_true", help="also print some rows per flight")
     ap.add_argument("--only", nargs="+", metavar="ROW", help="run only these rows (names as printed)")
+    ap.add_argument("--components", action="store_true", help="per-component normalised errors of the --only rows")
     args = ap.parse_args(argv)
+    if args.components:
+        return components(args.runs, args.only or ["default"])
     print(f"{args.runs} runs per flight; shares of in-view steps: NEES in / above / below its band, NIS in / above; lost = "
           f"position error > 1 m at some step")
     print(f"{'room':<6} {'setting':<22} {'NEES in':>8} {'above':>6} {'below':>6} {'NIS in':>7} {'above':>6} {'lost':>6}")
@@ -94,12 +108,39 @@ def main(argv=None) -> None:
                   f"{c['nis_in']:7.3f} {c['nis_above']:6.3f} {lost:6.3f}")
             if args.per_flight and name in ("default", "Q → 0", "Q → 0, P0 / 100", "120 markers", "120 markers, raw turns",
                                             "120 markers, P0 / 100", "IEKF 10", "IEKF 10, Q → 0", "batch 10, IEKF 10",
-                                            "batch 10, IEKF, Q → 0", "imu", "imu, IEKF 10", "imu, batch 10, IEKF 10"):
+                                            "batch 10, IEKF, Q → 0", "imu", "imu, IEKF 10", "imu, batch 10, IEKF 10",
+                                            "2nd order", "imu, 2nd order", "imu, batch 10, 2nd"):
                 for j, g in enumerate(truths):
                     cj = consistency_bands(lr.nees[j:j + 1], lr.nis[j:j + 1], lr.n_seen[j:j + 1])
                     lj = float((lr.position_error[j].max(axis=1) > 1.0).mean())
                     print(f"{'':<6}   {g.name[:20]:<20} {cj['nees_in']:8.3f} {cj['nees_above']:6.3f} {cj['nees_below']:6.3f} "
                           f"{cj['nis_in']:7.3f} {cj['nis_above']:6.3f} {lj:6.3f}")
+
+
+def components(runs: int, names) -> None:
+    """Per flight: RMS of eᵢ/√Pᵢᵢ over runs and in-view steps, for each state component."""
+    print(f"{runs} runs per flight; RMS of e_i/sqrt(P_ii) over the in-view steps, state [x, y, vx, vy, psi, omega]")
+    for room in ("room1", "room2"):
+        sc = mo.load_scenario(ROOT / "models" / f"{room}.toml")
+        ms = marker_set(sc, read_layout(ROOT / "docs" / "img" / f"layout_{room}.json"))
+        for name, (st, window, dense) in rows(sc).items():
+            if name not in names:
+                continue
+            if dense:
+                ms = marker_set(sc, even_layout(sc, dense))
+            kw = {} if window is None else {"turn_window_s": window}
+            ekf = make_filter(sc, st)
+            print(f"{room} {name}")
+            for j, tr in enumerate(sc.trajectories):
+                g = sample_trajectory(tr, st.dt, **kw)
+                vis = visible_markers(sc, ms, g.xy, g.yaw)
+                z = []
+                for r in range(runs):  # the study's seeds (run_study)
+                    f = fly(sc, ms, g, st, np.random.default_rng([0, r, j]), visible=vis, ekf=ekf)
+                    z.append(f.error / np.sqrt(np.einsum("kii->ki", f.P)))
+                z = np.array(z)[:, vis.any(axis=1)]
+                rms = np.sqrt(np.nanmean(z**2, axis=(0, 1)))
+                print(f"   {g.name[:20]:<20} " + " ".join(f"{v:9.3g}" for v in rms))
 
 
 if __name__ == "__main__":

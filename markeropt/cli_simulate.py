@@ -34,6 +34,8 @@ def register(subparsers) -> None:
     s.add_argument("--dt", type=float, default=1.0, metavar="S", help="sampling period Δt (default: the paper's 1 s)")
     s.add_argument("--iterations", type=int, default=1, metavar="K",
                    help="linearisations per update: 1 = the paper's EKF (default), K > 1 the iterated EKF")
+    s.add_argument("--second-order", action="store_true",
+                   help="the Gaussian second-order update: the bearing's curvature under the prior joins S (with K = 1)")
     s.add_argument("--lost-m", type=float, default=1.0, metavar="M", help="position error at which a flight has lost track (default 1 m)")
     s.add_argument("--json", metavar="FILE", help="write the numbers as JSON")
     s.add_argument("--plot", metavar="PNG", help="draw trajectories, layouts and errors")
@@ -59,6 +61,9 @@ def cmd_simulate(args) -> int:
         raise MarkeroptError(f"must be > 0, not {args.dt}", key="--dt")
     if args.iterations < 1:
         raise MarkeroptError(f"must be a whole number ≥ 1 (1: the paper's EKF), not {args.iterations}", key="--iterations")
+    if args.second_order and args.iterations != 1:
+        raise MarkeroptError(f"the second-order update is not iterated: needs --iterations 1, not {args.iterations}",
+                             key="--second-order")
     if not args.lost_m > 0:
         raise MarkeroptError(f"must be > 0, not {args.lost_m}", key="--lost-m")
     sc = load_scenario(args.scenario)
@@ -68,7 +73,8 @@ def cmd_simulate(args) -> int:
         raise MarkeroptError("the layout has no marker", path=args.layout, key="markers")
     if not sc.trajectories:
         raise MarkeroptError("the scenario has no [[trajectory]] table to fly", path=sc.source, key="trajectory")
-    settings = FilterSettings(dt=args.dt, imu=args.imu, lost_m=args.lost_m, iterations=args.iterations)
+    settings = FilterSettings(dt=args.dt, imu=args.imu, lost_m=args.lost_m, iterations=args.iterations,
+                              second_order=args.second_order)
     if not args.quiet:
         print(f"markeropt: {len(sc.trajectories)} trajectories × {args.runs} runs × 3 layouts, M = {len(markers)}", file=sys.stderr)
     from .parallel import dask_executor
@@ -87,6 +93,8 @@ def cmd_simulate(args) -> int:
     mode = "IMU-driven prediction" if args.imu else "constant-velocity model (paper)"
     if args.iterations > 1:
         mode += f", iterated EKF ({args.iterations} iterations)"
+    if args.second_order:
+        mode += ", second-order update"
     print(f"{sc.name}: M = {len(markers)}, {args.runs} runs, {mode}, Δt = {args.dt:g} s, lost = position error > {args.lost_m:g} m")
     print(f"  {'layout':<7} {'pos. error m (95% CI)':>24} {'median':>7} {'yaw error ° (95% CI)':>24} {'blind':>6} {'≥2 seen':>7} {'lost':>6}")
     for name, s in doc["layouts"].items():

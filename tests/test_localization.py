@@ -12,12 +12,14 @@ import pytest
 from scipy import stats
 
 from markeropt.localization import ExtendedKalmanFilter, constant_velocity, imu_driven, marker_bearing, marker_pixel
+from markeropt.localization.imu import preintegrate, read_imu
 from markeropt.localization.models import _measurement, white_acceleration_Q, wrap_angle
 from markeropt.localization.trajectory import sample_trajectory
 from markeropt.scenario import Trajectory
 
 F_PX = 960 / math.tan(math.radians(47))  # the paper's camera: 1920 px, 94° FOV
 P0 = np.diag([0.04, 0.04, 0.02, 0.02, math.radians(1) ** 2, math.radians(0.5) ** 2])
+U_IMU = np.diag([1e-4, 1e-4, 0.01, 0.01, 1e-4, 1e-3])  # a preintegrated input's noise (IMU model)
 RING = np.array([[4 * math.cos(a), 4 * math.sin(a)] for a in np.linspace(0, 2 * math.pi, 12, endpoint=False)])
 
 
@@ -118,13 +120,13 @@ def test_linear_gaussian_case_equals_filterpy_kalman_filter():
     shutil.which("gcc") is None, reason="CasADi's JIT needs a C compiler (gcc)"))], ids=["vm", "jit"])
 def test_fast_path_equals_the_numpy_reference(jit):
     proc, meas = imu_driven(1.0), marker_pixel(F_PX)
-    Q, U = white_acceleration_Q(1.0, 0.1, 0.02), np.diag([0.01, 0.01, 1e-4])
+    Q, U = white_acceleration_Q(1.0, 0.1, 0.02), U_IMU
     x0 = np.array([0.0, 0.0, 0.2, 0.1, 0.3, 0.0])
     fast = ExtendedKalmanFilter(proc, meas, x0, P0, Q, 1.0, U, jit=jit)
     ref = ExtendedKalmanFilter(proc, meas, x0, P0, Q, 1.0, U, fast=False)
     rng = np.random.default_rng(5)
     for k in range(15):
-        u = rng.normal(scale=0.1, size=3)
+        u = rng.normal(scale=0.1, size=6)
         n = [3, 1, 0, 2][k % 4]
         X = RING[[0, 1, 11][:n]] if n != 2 else RING[[0, 11]]
         z = np.array([float(meas.h(fast.x, m)) for m in X]) + rng.normal(size=len(X))
@@ -220,15 +222,47 @@ def test_nees_and_nis_inside_their_95_percent_bands_on_a_model_matched_simulatio
     assert nis_in >= 0.85, nis_in
 
 
+def _imu_steps(g, dt):
+    """The study's preintegrated IMU inputs of a noise-free flight and the states they predict."""
+    proc = imu_driven(dt)
+    u, _ = preintegrate(g.acc, g.gyro, dt, 0.05, math.radians(0.5))
+    return np.array([np.array(proc.f(g.s[k], u[k])).ravel() for k in range(len(g) - 1)])
+
+
 def test_imu_prediction_is_exact_without_corners_and_noise():
-    """On a straight, spinning flight the step-averaged IMU inputs reproduce the truth exactly."""
+    """On a straight, spinning flight the preintegrated noise-free readings reproduce the truth exactly."""
     tr = Trajectory("line", ((0.0, 0.0), (6.0, 2.0)), speed_m_s=0.4, yaw="rotate", yaw_deg=10.0, yaw_rate_deg_s=12.0)
     g = sample_trajectory(tr, dt=0.5)
-    proc = imu_driven(0.5)
-    s = g.s[0]
-    for k in range(len(g) - 1):
-        s = np.array(proc.f(s, g.imu[k])).ravel()
-        np.testing.assert_allclose(s, g.s[k + 1], atol=1e-9)
+    np.testing.assert_allclose(_imu_steps(g, 0.5), g.s[1:], atol=1e-9)
+
+
+def test_imu_prediction_converges_on_flights_with_corners():
+    """Through the arcs the midpoint rule errs only where the acceleration jumps (an arc's ends):
+    first order in the IMU period, millimetres at 100 Hz against centimetres of noise per step."""
+    tr = Trajectory("loop", ((1.0, 1.0), (5.0, 1.0), (5.0, 5.0), (1.0, 5.0)), speed_m_s=0.5, yaw="tangent")
+    errs = []
+    for rate in (100.0, 1000.0):
+        g = sample_trajectory(tr, dt=1.0, imu_rate_hz=rate)
+        e = np.abs(_imu_steps(g, 1.0) - g.s[1:])
+        e[:, 4] = np.abs(wrap_angle(e[:, 4]))
+        errs.append(e.max(axis=0))
+    assert errs[0][:2].max() < 2e-3 and errs[0][2:4].max() < 4e-3 and errs[0][4] < 1e-5  # m, m/s, rad
+    assert (errs[1] <= errs[0] / 3 + 1e-12).all()  # 10× the rate: several times smaller (first order)
+
+
+def test_preintegrated_covariance_matches_monte_carlo():
+    """U of one step (readings on an arc, turning camera) is the covariance of the preintegrated
+    input over draws of the readings' white noise, in every entry of the 6 × 6 matrix."""
+    tr = Trajectory("arc", ((0.0, 0.0), (3.0, 0.0), (3.0, 3.0)), speed_m_s=0.5, yaw="tangent")
+    g = sample_trajectory(tr, dt=1.0, imu_rate_hz=50.0)
+    k = int(np.argmax(np.abs(g.gyro).mean(axis=1)))  # the step that turns most
+    draws = 20000
+    acc, gyro = read_imu(np.repeat(g.acc[k:k + 1], draws, 0), np.repeat(g.gyro[k:k + 1], draws, 0), 1.0, 0.05,
+                         math.radians(0.5), np.random.default_rng(4))
+    u, U = preintegrate(acc, gyro, 1.0, 0.05, math.radians(0.5))
+    C = np.cov(u.T)
+    scale = np.sqrt(np.outer(np.diag(C), np.diag(C)))
+    np.testing.assert_allclose(U.mean(axis=0) / scale, C / scale, atol=0.04)  # correlations to ±0.04
 
 
 def test_reset_filter_repeats_a_fresh_filter_exactly():
@@ -257,7 +291,7 @@ def test_fused_predict_update_is_invisible_to_the_user():
     reference's numbers (prior read before the update, two predicts, Q changed after predict,
     an update without markers, an update without predict, IMU inputs)."""
     proc, meas = imu_driven(1.0), marker_pixel(F_PX)
-    Q, U = white_acceleration_Q(1.0, 0.1, 0.02), np.diag([0.01, 0.01, 1e-4])
+    Q, U = white_acceleration_Q(1.0, 0.1, 0.02), U_IMU
     x0 = np.array([0.0, 0.0, 0.2, 0.1, 0.3, 0.0])
     fast = ExtendedKalmanFilter(proc, meas, x0, P0, Q, 1.0, U)
     ref = ExtendedKalmanFilter(proc, meas, x0, P0, Q, 1.0, U, fast=False)
@@ -272,7 +306,7 @@ def test_fused_predict_update_is_invisible_to_the_user():
         ("predict",), ("update", 2), ("prior",),
     ]
     for op in script:
-        u = rng.normal(scale=0.1, size=3)
+        u = rng.normal(scale=0.1, size=6)
         data = (z2()[:1] if op[-1] == 1 else rng.normal(scale=30, size=op[1])) if op[0] == "update" else None
         for f in (fast, ref):
             if op[0] == "predict":
@@ -304,14 +338,14 @@ def test_iterated_update_with_one_iteration_is_the_ekf(fast):
     """iterations=1 is one linearisation at the prior: the very EKF update (≤ 1e-12), whether set on
     the filter or per call, fused with the predict or not."""
     proc, meas = imu_driven(1.0), marker_pixel(F_PX)
-    Q, U = white_acceleration_Q(1.0, 0.1, 0.02), np.diag([0.01, 0.01, 1e-4])
+    Q, U = white_acceleration_Q(1.0, 0.1, 0.02), U_IMU
     x0 = np.array([0.2, -0.1, 0.1, 0.0, 0.3, 0.01])
     ekf = ExtendedKalmanFilter(proc, meas, x0, P0, Q, 1.0, U, fast=fast)
     one = ExtendedKalmanFilter(proc, meas, x0, P0, Q, 1.0, U, fast=fast, iterations=1)
     per_call = ExtendedKalmanFilter(proc, meas, x0, P0, Q, 1.0, U, fast=fast, iterations=4)
     rng = np.random.default_rng(11)
     for X, z in _pixel_flight_inputs(rng, 12):
-        u = rng.normal(scale=0.1, size=3)
+        u = rng.normal(scale=0.1, size=6)
         for f in (ekf, one, per_call):
             f.predict(u)
         ekf.update(z, X)
@@ -459,13 +493,13 @@ def test_iterated_update_fused_with_the_predict_equals_the_numpy_reference():
     """The IEKF's k iterations unrolled into the fused, in-place predict + update Function give the
     numpy reference's numbers (IMU model, 0–3 markers per step, 4 iterations)."""
     proc, meas = imu_driven(1.0), marker_pixel(F_PX)
-    Q, U = white_acceleration_Q(1.0, 0.1, 0.02), np.diag([0.01, 0.01, 1e-4])
+    Q, U = white_acceleration_Q(1.0, 0.1, 0.02), U_IMU
     x0 = np.array([0.1, 0.0, 0.2, 0.1, 0.3, 0.0])
     fast = ExtendedKalmanFilter(proc, meas, x0, P0, Q, 1.0, U, iterations=4)
     ref = ExtendedKalmanFilter(proc, meas, x0, P0, Q, 1.0, U, fast=False, iterations=4)
     rng = np.random.default_rng(13)
     for X, z in _pixel_flight_inputs(rng, 15):
-        u = rng.normal(scale=0.1, size=3)
+        u = rng.normal(scale=0.1, size=6)
         for f in (fast, ref):
             f.predict(u)
             f.update(z, X)
@@ -475,3 +509,78 @@ def test_iterated_update_fused_with_the_predict_equals_the_numpy_reference():
             assert fast.nis == pytest.approx(ref.nis, rel=1e-7, abs=1e-9)
             np.testing.assert_allclose(fast.K, ref.K, atol=1e-9)
     assert any(k[1] == 4 for k in fast._steps)  # the fused path was taken
+
+
+# ------------------------------------------------------------- the second-order update
+def _quadratic_measurement():
+    """z = x² + x·y + 0.5·ψ² − vx: quadratic in the state ('marker' X unused)."""
+    s, m = ca.SX.sym("s", 6), ca.SX.sym("X", 2)
+    return _measurement("quadratic", "m", s, m, s[0] ** 2 + s[0] * s[1] + 0.5 * s[4] ** 2 - s[2] + 0 * m[0], angular=False)
+
+
+@pytest.mark.parametrize("fast", [True, False], ids=["fast", "numpy"])
+def test_second_order_update_has_the_exact_moments_of_a_quadratic_measurement(fast):
+    """For quadratic h and x ~ N(x⁻, P⁻), the second-order update's predicted measurement
+    z − y and its S − R are exactly E[h(x)] and Cov[h(x)] — checked against 10⁶ samples — and the
+    gain is the one those moments give."""
+    meas = _quadratic_measurement()
+    x = np.array([0.4, -0.3, 0.2, 0.1, 0.5, 0.0])
+    A = np.random.default_rng(1).normal(size=(6, 6))
+    P = 0.05 * (A @ A.T) + 0.01 * np.eye(6)
+    ekf = ExtendedKalmanFilter(constant_velocity(1.0), meas, x, P, np.zeros((6, 6)), R=0.01, fast=fast, second_order=True)
+    X = np.zeros((2, 2))  # two identical readings: S is 2 × 2, its off-diagonal the same covariance
+    ekf.update(np.array([0.3, 0.2]), X)
+    draws = np.random.default_rng(2).multivariate_normal(x, P, size=1_000_000)
+    h = draws[:, 0] ** 2 + draws[:, 0] * draws[:, 1] + 0.5 * draws[:, 4] ** 2 - draws[:, 2]
+    mean, var = h.mean(), h.var()
+    np.testing.assert_allclose(np.array([0.3, 0.2]) - ekf.y, [mean, mean], rtol=0, atol=4 * h.std() / 1000)
+    np.testing.assert_allclose(ekf.S - 0.01 * np.eye(2), np.full((2, 2), var), rtol=0.01)
+    H = np.array(meas.H(x, X[:, 0])).reshape(1, 6)
+    np.testing.assert_allclose(ekf.K, np.tile(P @ H.T, 2) @ np.linalg.inv(ekf.S), rtol=1e-9, atol=1e-12)
+
+
+def test_second_order_update_of_a_linear_measurement_is_the_ekf():
+    proc, meas = constant_velocity(1.0), _linear_measurement()
+    Q = white_acceleration_Q(1.0, 0.3, 0.1)
+    a = ExtendedKalmanFilter(proc, meas, np.ones(6), P0, Q, R=0.5)
+    b = ExtendedKalmanFilter(proc, meas, np.ones(6), P0, Q, R=0.5, second_order=True)
+    rng = np.random.default_rng(6)
+    for n in (2, 0, 1, 3):
+        X, z = rng.normal(size=(n, 2)), rng.normal(size=n)
+        for f in (a, b):
+            f.predict()
+            f.update(z, X)
+        np.testing.assert_allclose(b.x, a.x, atol=1e-12)
+        np.testing.assert_allclose(b.P, a.P, atol=1e-12)
+
+
+@pytest.mark.parametrize("jit", [False, pytest.param(True, marks=pytest.mark.skipif(
+    shutil.which("gcc") is None, reason="CasADi's JIT needs a C compiler (gcc)"))], ids=["vm", "jit"])
+def test_second_order_fast_path_equals_the_numpy_reference(jit):
+    """The fused, in-place predict + second-order update gives the numpy reference's numbers
+    (IMU model, pixel measurements of 0–3 markers)."""
+    proc, meas = imu_driven(1.0), marker_pixel(F_PX)
+    Q = white_acceleration_Q(1.0, 0.1, 0.02)
+    x0 = np.array([0.1, 0.0, 0.2, 0.1, 0.3, 0.0])
+    fast = ExtendedKalmanFilter(proc, meas, x0, P0, Q, 1.0, U_IMU, jit=jit, second_order=True)
+    ref = ExtendedKalmanFilter(proc, meas, x0, P0, Q, 1.0, U_IMU, fast=False, second_order=True)
+    rng = np.random.default_rng(14)
+    for X, z in _pixel_flight_inputs(rng, 15):
+        u = rng.normal(scale=0.1, size=6)
+        for f in (fast, ref):
+            f.predict(u)
+            f.update(z, X)
+        np.testing.assert_allclose(fast.x, ref.x, atol=1e-9)
+        np.testing.assert_allclose(fast.P, ref.P, atol=1e-12)
+        if len(z):
+            assert fast.nis == pytest.approx(ref.nis, rel=1e-7, abs=1e-9)
+    assert fast._steps  # the fused path was taken
+
+
+def test_second_order_update_is_not_iterated():
+    proc, meas = constant_velocity(1.0), marker_pixel(F_PX)
+    with pytest.raises(ValueError, match="iterations=1"):
+        ExtendedKalmanFilter(proc, meas, np.zeros(6), P0, np.eye(6), iterations=3, second_order=True)
+    ekf = ExtendedKalmanFilter(proc, meas, np.zeros(6), P0, np.eye(6), second_order=True)
+    with pytest.raises(ValueError, match="iterations must be 1"):
+        ekf.update(np.zeros(1), RING[:1], iterations=2)

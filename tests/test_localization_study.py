@@ -192,6 +192,37 @@ def test_consistency_on_a_study_flight_where_the_model_holds(room1):
     assert study["nees_above"] >= 0.9, study
 
 
+def test_imu_with_the_second_order_update_is_consistent_on_a_study_flight(room1):
+    """Room 1's "through the opening" (corners, tangent yaw) with the preintegrated IMU — the model
+    right, the corners in the readings — 30 runs, greedy M = 10 layout, every in-view step counted:
+    the second-order update puts the run-averaged NEES inside its 95 % band at ≥ 60 % of the steps
+    (0.86 at seed 0, 0.68–0.96 over seeds 0–3) and the NIS at ≥ 80 % (0.86–1.00); the EKF update,
+    taking each bearing as a 1 px measurement, leaves the NEES above its band at ≥ 85 % (0.89–1.00)."""
+    from markeropt.localization.study import consistency_bands
+
+    truth = [sample_trajectory(room1.trajectories[1])]
+    assert truth[0].name == "through the opening"
+    layout = mo.solve_placement(room1, 10, method="greedy")
+
+    def bands(settings):
+        lr = run_study(room1, layout, runs=30, seed=0, settings=settings, truths=truth, layouts=("given",)).layouts["given"]
+        return consistency_bands(lr.nees, lr.nis, lr.n_seen)
+
+    second, ekf = bands(FilterSettings(imu=True, second_order=True)), bands(FilterSettings(imu=True))
+    assert second["nees_in"] >= 0.6 and second["nis_in"] >= 0.8, second
+    assert ekf["nees_above"] >= 0.85, ekf
+
+
+def test_second_order_settings_and_cli_refuse_iterations(tmp_path):
+    from markeropt.errors import MarkeroptError
+
+    with pytest.raises(MarkeroptError, match="iterations"):
+        FilterSettings(second_order=True, iterations=3)
+    layout = tmp_path / "l.json"
+    assert main(["-q", "solve", str(MODELS / "room1.toml"), "-M", "2", "--method", "greedy", "--json", str(layout)]) == 0
+    assert main(["simulate", str(MODELS / "room1.toml"), "--layout", str(layout), "--second-order", "--iterations", "2"]) == 2
+
+
 def test_consistency_bands_hold_95_percent_of_chi2_draws():
     """Draws from the very distributions a consistent filter gives (NEES ~ χ²(6), NIS ~ χ²(n) per
     run) fall inside the run-averaged bands at ≈ 95 % of the steps; steps without a marker in view

@@ -3,13 +3,15 @@
 * :mod:`.models` — the constant-velocity and IMU process models and the pixel/bearing measurement
   of one marker, as CasADi functions with CasADi Jacobians;
 * :mod:`.ekf` — :class:`ExtendedKalmanFilter` (filterpy's names, Joseph form, variable-size updates,
-  the iterated update as an option);
+  the iterated and the second-order update as options);
+* :mod:`.imu` — the simulated IMU's readings and their preintegration into the IMU model's inputs;
 * :mod:`.first_fix` — the first steps estimated by a batch Gauss–Newton (an option of the flights);
 * :mod:`.trajectory` — ground truth sampled from a scenario's ``[[trajectory]]`` tables;
 * :mod:`.simulate` — one Monte-Carlo flight with simulated measurements (SPEC §3 visibility);
 * :mod:`.study` — the paper's comparison of a given layout with random and evenly spaced ones.
 """
 from .ekf import ExtendedKalmanFilter
+from .imu import preintegrate, read_imu
 from .models import constant_velocity, imu_driven, marker_bearing, marker_pixel, white_acceleration_Q
 from .simulate import FilterSettings, Flight, fly, marker_set, visible_markers
 from .study import Study, consistency_bands, even_layout, random_layout, run_study
@@ -22,6 +24,8 @@ __all__ = [
     "marker_pixel",
     "marker_bearing",
     "white_acceleration_Q",
+    "preintegrate",
+    "read_imu",
     "FilterSettings",
     "Flight",
     "fly",

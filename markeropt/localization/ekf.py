@@ -15,6 +15,14 @@ Update with the n markers in view (eqs. 20–22, n varies from step to step)::
 
 ``iterations=k`` (k > 1) makes it the iterated EKF: the update re-linearised k − 1 more times at
 its own estimate, Gauss–Newton on the MAP cost (Bell & Cathey 1993; ``_update_function``).
+``second_order=True`` makes it the Gaussian second-order filter (Athans, Wishner & Bertolini 1968):
+the innovation and S take the measurement's curvature into account, with Hᵢᵢ = ∂²hᵢ/∂s²::
+
+    y_i = z_i − h_i(x⁻) − ½ tr(Hᵢᵢ P⁻)
+    S_ij = (H P⁻ Hᵀ)_ij + ½ tr(Hᵢᵢ P⁻ Hⱼⱼ P⁻) + R_ij
+
+— the mean and covariance of h under x ~ N(x⁻, P⁻) to second order (exact for quadratic h), so a
+bearing seen with a prior wide against its range no longer counts as a 1 px measurement.
 
 Each step is one fused CasADi Function (one per measurement count n, built on first use and cached)
 evaluated through preallocated buffers: no per-call conversion of arguments. On the fast path a
@@ -89,9 +97,29 @@ def _predict_function(process: ProcessModel, jit: bool = False) -> ca.Function:
 
 
 @lru_cache(maxsize=None)
-def _update_function(meas: MeasurementModel, n: int, jit: bool = False, iterations: int = 1) -> ca.Function:
+def _hessian(meas: MeasurementModel) -> ca.Function:
+    """(s, X) -> (6, 6) ∂²h/∂s² of one marker, by CasADi's algorithmic differentiation."""
+    return ca.Function("Hxx", [meas.sym_s, meas.sym_m], [ca.hessian(meas.expr, meas.sym_s)[0]], ["s", "X"], ["Hxx"])
+
+
+def _second_order_terms(meas: MeasurementModel, x, P, X, n: int):
+    """(b, T) of the Gaussian second-order filter at (x, P) for the n markers X (2, n):
+    b_i = ½ tr(Hᵢᵢ P), T_ij = ½ tr(Hᵢᵢ P Hⱼⱼ P) — the bias of h and its extra covariance."""
+    hess = _hessian(meas)
+    HP = [hess(x, X[:, i]) @ P for i in range(n)]
+    b = ca.vertcat(*[0.5 * ca.trace(A) for A in HP])
+    T = [[None] * n for _ in range(n)]
+    for i in range(n):
+        for j in range(i, n):
+            T[i][j] = T[j][i] = 0.5 * ca.sum1(ca.sum2(HP[i] * HP[j].T))  # tr(A B) = Σ A ∘ Bᵀ
+    return b, ca.blockcat(T)
+
+
+@lru_cache(maxsize=None)
+def _update_function(meas: MeasurementModel, n: int, jit: bool = False, iterations: int = 1,
+                     second_order: bool = False) -> ca.Function:
     """(x⁻, P⁻, X, z, R) -> (x, P, y, S, K, H, NIS) of eqs. 20–22 for n markers, one Function per
-    (n, iterations).
+    (n, iterations, second_order).
 
     ``iterations`` = k linearisations: k = 1 is the EKF; k > 1 the iterated EKF (Bell & Cathey
     1993), Gauss–Newton on the MAP cost ½‖x − x⁻‖²_{P⁻⁻¹} + ½‖z − h(x)‖²_{R⁻¹} with the prior term,
@@ -102,10 +130,18 @@ def _update_function(meas: MeasurementModel, n: int, jit: bool = False, iteratio
     The estimate is η_k; P comes from the last linearisation (K_{k−1}, H_{k−1}, Joseph form), so
     k = 1 is exactly the EKF. ``y``, ``S`` and the NIS are those of the prior (at η₀ = x⁻: the
     innovation whose distribution the NIS test knows); ``K``, ``H`` those of the last linearisation.
+
+    ``second_order`` (with k = 1): the Gaussian second-order update (module docstring): the bias
+    ½ tr(Hᵢᵢ P⁻) leaves the innovation and ½ tr(Hᵢᵢ P⁻ Hⱼⱼ P⁻) joins R — in S, the gain and the
+    Joseph form alike, the curvature acting as extra measurement noise.
     """
     x, P_in = ca.SX.sym("x", DIM_X), ca.SX.sym("P", DIM_X, DIM_X)
-    X, z, R = ca.SX.sym("X", 2, n), ca.SX.sym("z", n), ca.SX.sym("R", n, n)
+    X, z, R_in = ca.SX.sym("X", 2, n), ca.SX.sym("z", n), ca.SX.sym("R", n, n)
     P = _symmetric(P_in)
+    R, bias = R_in, 0
+    if second_order:
+        bias, T = _second_order_terms(meas, x, P, X, n)
+        R = R_in + T
     eta = x
     for i in range(int(iterations)):
         hx = ca.vertcat(*[meas.h(eta, X[:, j]) for j in range(n)])
@@ -113,6 +149,7 @@ def _update_function(meas: MeasurementModel, n: int, jit: bool = False, iteratio
         r = z - hx  # residual at the linearisation point
         if meas.angular:
             r = ca.atan2(ca.sin(r), ca.cos(r))  # an angle's residual lies in (−π, π]
+        r = r - bias
         PHT = P @ H.T
         S = H @ PHT + R  # S = H P Hᵀ + R
         if i:  # the linearised residual z − h(η) − H (x⁻ − η); the same as r at η = x⁻
@@ -130,16 +167,16 @@ def _update_function(meas: MeasurementModel, n: int, jit: bool = False, iteratio
     AP = P - K @ PHT.T  # (I − KH) P
     APHT = PHT - K @ (S - R)  # (I − KH) P Hᵀ
     P_post = _symmetric(AP + (K @ R - APHT) @ K.T)
-    name = f"update{n}" if iterations == 1 else f"update{n}_it{iterations}"
+    name = f"update{n}" + ("" if iterations == 1 else f"_it{iterations}") + ("_so" if second_order else "")
     return _compile(ca.Function(
-        name, [x, P_in, X, z, R], [ca.densify(e) for e in (x_post, P_post, y, S0, K, H, nis)],
+        name, [x, P_in, X, z, R_in], [ca.densify(e) for e in (x_post, P_post, y, S0, K, H, nis)],
         ["x", "P", "X", "z", "R"], ["x_post", "P_post", "y", "S", "K", "H", "nis"],
     ), jit)
 
 
 @lru_cache(maxsize=None)
 def _step_function(process: ProcessModel, meas: MeasurementModel, n: int, jit: bool = False,
-                   iterations: int = 1) -> ca.Function:
+                   iterations: int = 1, second_order: bool = False) -> ca.Function:
     """predict then update with n markers, one Function: (x, P, u, Q, U, X, z, R) ->
     (x_post, P_post, y, S, K, H, NIS, x_prior, P_prior).
 
@@ -149,7 +186,7 @@ def _step_function(process: ProcessModel, meas: MeasurementModel, n: int, jit: b
     that input entry is never read: the lower triangle of P). ``_in_place_safe`` checks this
     structurally for the given models.
     """
-    pf, uf = _predict_function(process), _update_function(meas, n, iterations=iterations)
+    pf, uf = _predict_function(process), _update_function(meas, n, iterations=iterations, second_order=second_order)
     ins = pf.sx_in() + uf.sx_in()[2:]
     x_prior, P_prior = pf.call(ins[:5])
     outs = uf.call([x_prior, P_prior] + ins[5:])
@@ -190,6 +227,8 @@ class ExtendedKalmanFilter:
         measurement count on first use), instead of CasADi's virtual machine.
     iterations : linearisations per update: 1 (default) is the EKF, k > 1 the iterated EKF — k
         Gauss–Newton steps on the MAP cost of the update, prior term included (Bell & Cathey 1993).
+    second_order : the Gaussian second-order update (module docstring; needs ``iterations=1``):
+        the measurements' curvature under P⁻ corrects the innovation and joins S.
 
     Attributes
     ----------
@@ -207,14 +246,19 @@ class ExtendedKalmanFilter:
     References
     ----------
     R. Labbe, *Kalman and Bayesian Filters in Python* (filterpy), ch. 11. Y. Bar-Shalom, X. R. Li,
-    T. Kirubarajan, *Estimation with Applications to Tracking and Navigation*, Wiley 2001, §5.2; B. M. Bell, F. W. Cathey, "The iterated Kalman filter update as a Gauss–Newton method",
-    IEEE Trans. Automatic Control 38(2), 1993.
+    T. Kirubarajan, *Estimation with Applications to Tracking and Navigation*, Wiley 2001, §5.2, §10.3; B. M. Bell, F. W. Cathey, "The iterated Kalman filter update as a Gauss–Newton method",
+    IEEE Trans. Automatic Control 38(2), 1993; M. Athans, R. P. Wishner, A. Bertolini, "Suboptimal
+    state estimation for continuous-time nonlinear systems from discrete noisy measurements",
+    IEEE Trans. Automatic Control 13(5), 1968.
     """
 
     def __init__(self, process: ProcessModel, measurement: MeasurementModel, x, P, Q, R: float = 1.0, U=None, *,
-                 fast: bool = True, jit: bool = False, iterations: int = 1):
+                 fast: bool = True, jit: bool = False, iterations: int = 1, second_order: bool = False):
         self.process, self.measurement, self.fast, self.jit = process, measurement, bool(fast), bool(jit)
         self.iterations = _check_iterations(iterations)
+        self._second_order = bool(second_order)
+        if self._second_order and self.iterations != 1:
+            raise ValueError("second_order=True is the Gaussian second-order EKF update: it needs iterations=1")
         n_u = process.n_u
         self._predict = _Buffered(_predict_function(process, self.jit))
         # prior (written by predict, read by update) and posterior (the reverse): flat, column-major
@@ -230,6 +274,8 @@ class ExtendedKalmanFilter:
         self._steps: dict[tuple[int, int], _Buffered] = {}
         self._fuse = self.fast  # becomes False for models whose fused step cannot run in place
         self._last: _Buffered | None = None
+
+    second_order = property(lambda self: self._second_order, doc="Gaussian second-order update (read-only).")
 
     # -------------------------------------------------------------------------- the state
     def _state(self):
@@ -323,7 +369,7 @@ class ExtendedKalmanFilter:
 
     # ------------------------------------------------------------------------------- update
     def _bound_update(self, n: int, it: int) -> _Buffered:
-        fn = _update_function(self.measurement, n, self.jit, it)
+        fn = _update_function(self.measurement, n, self.jit, it, self._second_order)
         b = self._updates[n, it] = _Buffered(fn, share={0: self._pre[0], 1: self._pre[1]})
         # ... and its outputs x, P are the posterior buffers
         b.buf.set_res(0, memoryview(self._post[0]))
@@ -339,7 +385,7 @@ class ExtendedKalmanFilter:
     def _bound_step(self, n: int, it: int) -> _Buffered | None:
         """The fused predict + update for n markers, reading and writing the posterior in place
         (see ``_step_function``); None — and no more fusing — if the models do not allow it."""
-        fn = _step_function(self.process, self.measurement, n, self.jit, it)
+        fn = _step_function(self.process, self.measurement, n, self.jit, it, self._second_order)
         if not _in_place_safe(fn):
             self._fuse = False
             return None
@@ -359,6 +405,8 @@ class ExtendedKalmanFilter:
         """
         n = len(z)
         it = self.iterations if iterations is None else _check_iterations(iterations)
+        if self._second_order and it != 1:
+            raise ValueError("the second-order update is not iterated: iterations must be 1")
         if n == 0:
             if self._pending:
                 self._flush()
@@ -395,6 +443,11 @@ class ExtendedKalmanFilter:
     def _update_numpy(self, b: _Buffered, iterations: int = 1) -> None:
         meas = self.measurement
         x, P, X, z, Rm = b.vin[0][:, 0], b.vin[1], b.vin[2], b.vin[3][:, 0], b.vin[4]
+        bias = 0.0
+        if self._second_order:  # the measurements' curvature under P⁻: a bias, and extra noise
+            HP = [np.array(_hessian(meas)(x, m)) @ P for m in X.T]
+            bias = np.array([0.5 * np.trace(A) for A in HP])
+            Rm = Rm + np.array([[0.5 * np.trace(A @ B) for B in HP] for A in HP])
         eta = x.copy()
         for i in range(iterations):  # Gauss–Newton from η₀ = x⁻ (one pass: the EKF)
             hx = np.array([float(meas.h(eta, m)) for m in X.T])
@@ -402,7 +455,7 @@ class ExtendedKalmanFilter:
             r = z - hx  # y = z − h(x⁻) at i = 0
             if meas.angular:
                 r = np.arctan2(np.sin(r), np.cos(r))
-            r = r - H @ (x - eta)
+            r = r - bias - H @ (x - eta)
             PHT = P @ H.T
             S = H @ PHT + Rm  # S = H P Hᵀ + R
             K = np.linalg.solve(S, PHT.T).T  # K = P Hᵀ S⁻¹

@@ -37,6 +37,8 @@ def batch_fix(process: ProcessModel, meas: MeasurementModel, x0, P0, Q, U, R: fl
     """MAP estimate of steps 0 … k given the prior (x0, P0) of step 0 and the measurements of every step.
 
     ``inputs``: k inputs u_j (step j → j+1; empty arrays for the constant-velocity model).
+    ``U``: the inputs' noise covariance, one matrix for all steps or a sequence of k (None entries
+    or None: no input noise).
     ``zs``, ``markers``: k + 1 arrays, the measurements (n_j,) and marker points (n_j, 2) of each
     step (n_j may be 0). ``guess``: a previous solution's parameter vector θ = (s₀, w₁, …) to start
     from (shorter ones are padded with zero noise).
@@ -54,8 +56,9 @@ def batch_fix(process: ProcessModel, meas: MeasurementModel, x0, P0, Q, U, R: fl
     Ls, r_noise = [], []
     for j in range(k):
         u = np.asarray(inputs[j], float)
+        U_j = U[j] if isinstance(U, (list, tuple)) else U
         G = np.array(process.G(s, u)).reshape(DIM_X, process.n_u)
-        Ls.append(_noise_factor(G @ U @ G.T + Q if process.n_u else Q))
+        Ls.append(_noise_factor(G @ U_j @ G.T + Q if process.n_u and U_j is not None else Q))
         r_noise.append(Ls[-1].shape[1])
         s = np.array(process.f(s, u)).reshape(DIM_X)
     dim = DIM_X + sum(r_noise)

@@ -4,9 +4,9 @@ State (eq. 23): s = [x, y, vx, vy, ψ, ω] of the camera in the world frame.
 
 * :func:`constant_velocity` — the paper's discrete constant-velocity model (eqs. 16, 18–19):
   p' = p + v·Δt, v' = v, ψ' = ψ + ω·Δt, ω' = ω; no input.
-* :func:`imu_driven` — beyond the paper (its future work): body-frame acceleration a = (a_x, a_y)
-  and gyro rate g as inputs u = [a_x, a_y, g]:
-  p' = p + v·Δt + ½·Rot(ψ)·a·Δt², v' = v + Rot(ψ)·a·Δt, ψ' = ψ + g·Δt, ω' = g.
+* :func:`imu_driven` — beyond the paper (its future work): the IMU's readings of the step
+  preintegrated in the body frame, u = [Δp (2), Δv (2), Δψ, g] (:mod:`.imu`):
+  p' = p + v·Δt + Rot(ψ)·Δp, v' = v + Rot(ψ)·Δv, ψ' = ψ + Δψ, ω' = g.
 * :func:`marker_pixel` — the measurement of one marker (eqs. 14, 24–25): its horizontal image
   coordinate X = f·x_C/z_C, with z_C the depth along the optical axis, x_C the lateral offset (to
   the right in the image) and f = (image_width/2)/tan(FOV/2) the paper's K·D.
@@ -110,24 +110,29 @@ def constant_velocity(dt: float = 1.0) -> ProcessModel:
 
 @lru_cache(maxsize=None)  # one model object per setting: compiled steps are cached on it
 def imu_driven(dt: float = 1.0) -> ProcessModel:
-    """IMU-driven prediction: body-frame acceleration and gyro rate as inputs (beyond the paper).
+    """IMU-driven prediction from preintegrated readings (beyond the paper: its future work).
 
-    The inputs are the IMU's readings averaged over the step, the acceleration expressed in the
-    body frame at the start of the step; Rot(ψ) turns it into the world frame.
+    The input u = [Δp_x, Δp_y, Δv_x, Δv_y, Δψ, g] is what the IMU's readings of the step add up to
+    in the body frame at its start (:func:`~markeropt.localization.imu.preintegrate`): the
+    displacement and velocity change due to acceleration, the yaw change, and the last gyro
+    reading. Rot(ψ) turns them into the world frame::
+
+        p' = p + v·Δt + Rot(ψ)·Δp,   v' = v + Rot(ψ)·Δv,   ψ' = ψ + Δψ,   ω' = g
+
+    Exact for exact readings (the motion between two samples is what the IMU integrates); the
+    noise of the readings enters through G = ∂f/∂u and the preintegrated covariance U.
     """
     s = ca.SX.sym("s", DIM_X)
-    u = ca.SX.sym("u", 3)
+    u = ca.SX.sym("u", 6)
     x, y, vx, vy, psi, _ = (s[i] for i in range(DIM_X))
     c, si = ca.cos(psi), ca.sin(psi)
-    awx = c * u[0] - si * u[1]  # Rot(ψ)·a
-    awy = si * u[0] + c * u[1]
     expr = ca.vertcat(
-        x + vx * dt + 0.5 * awx * dt**2,
-        y + vy * dt + 0.5 * awy * dt**2,
-        vx + awx * dt,
-        vy + awy * dt,
-        psi + u[2] * dt,
-        u[2],
+        x + vx * dt + c * u[0] - si * u[1],
+        y + vy * dt + si * u[0] + c * u[1],
+        vx + c * u[2] - si * u[3],
+        vy + si * u[2] + c * u[3],
+        psi + u[4],
+        u[5],
     )
     return _process("imu", s, u, expr, dt)
 

@@ -19,6 +19,7 @@ from ..poses import Poses
 from ..visibility import sees_typed
 from .ekf import ExtendedKalmanFilter
 from .first_fix import batch_fix
+from .imu import preintegrate, read_imu
 from .models import constant_velocity, imu_driven, marker_bearing, marker_pixel, white_acceleration_Q, wrap_angle
 from .trajectory import GroundTruth
 
@@ -41,14 +42,21 @@ class FilterSettings:
     sigma_a : std of the white acceleration in Q, m/s²: the RMS per-axis acceleration of the ten
         study flights (``trajectory.acceleration_rms``: 0.092), rounded; see docs/localization.md.
     sigma_alpha_deg : std of the white angular acceleration in Q, deg/s², likewise (RMS 8.06).
-    imu : predict with body-frame acceleration and gyro rate as inputs (beyond the paper).
-    sigma_acc, sigma_gyro_deg : noise std of the step-averaged IMU readings, m/s² and deg/s.
-    imu_sigma_a, imu_sigma_alpha_deg : the (small) Q kept in IMU mode for what the input model misses.
+    imu : predict with the IMU's preintegrated acceleration and gyro readings as inputs (beyond the
+        paper; :mod:`~markeropt.localization.imu`, the readings' rate is the truth's).
+    acc_noise_density : white noise of the accelerometer, m/s²/√Hz (a step of Δt = 1 s then
+        averages it to 0.05 m/s²; MEMS datasheets give 0.001–0.002, vibration on a drone more).
+    gyro_noise_density_deg : white noise of the gyro, deg/s/√Hz (0.5 deg/s over a 1 s step).
+    imu_sigma_a, imu_sigma_alpha_deg : white acceleration Q added in IMU mode for what the readings
+        would miss (biases, vibration); 0: the simulated IMU has white noise only, and its
+        preintegration is exact up to O(δ²).
     measurement : "pixel" (eq. 25) or "bearing" (the same marker as an angle; R then in rad²).
     lost_m : a flight has lost track once its position error exceeds this, m.
     jit : compile the filter's steps to machine code (needs a C compiler).
     iterations : linearisations per update, 1 = the paper's EKF, k > 1 the iterated EKF
         (``ExtendedKalmanFilter``; docs/localization.md, Consistency).
+    second_order : the Gaussian second-order update (``ExtendedKalmanFilter``; with ``iterations=1``):
+        the bearing's curvature under the prior joins S — docs/localization.md, Consistency.
     first_fix_steps : W > 0 estimates the first W steps by a batch Gauss–Newton on all their
         measurements (:func:`~markeropt.localization.first_fix.batch_fix`), then hands over to the
         filter; 0 (default): the filter from step 0, as in the paper.
@@ -60,20 +68,24 @@ class FilterSettings:
     sigma_a: float = 0.1
     sigma_alpha_deg: float = 8.0
     imu: bool = False
-    sigma_acc: float = 0.05
-    sigma_gyro_deg: float = 0.5
-    imu_sigma_a: float = 0.1
-    imu_sigma_alpha_deg: float = 1.0
+    acc_noise_density: float = 0.05
+    gyro_noise_density_deg: float = 0.5
+    imu_sigma_a: float = 0.0
+    imu_sigma_alpha_deg: float = 0.0
     measurement: str = "pixel"
     lost_m: float = 1.0
     jit: bool = False
     iterations: int = 1
+    second_order: bool = False
     first_fix_steps: int = 0
 
     def __post_init__(self):
         W = self.first_fix_steps
         if isinstance(W, bool) or not isinstance(W, (int, np.integer)) or W < 0:
             raise MarkeroptError(f"must be a whole number of steps ≥ 0, not {W!r}", key="first_fix_steps")
+        if self.second_order and self.iterations != 1:
+            raise MarkeroptError(f"the second-order update is not iterated: needs iterations = 1, not {self.iterations!r}",
+                                 key="second_order")
 
     @property
     def P0(self) -> np.ndarray:
@@ -87,11 +99,6 @@ class FilterSettings:
         if self.imu:
             return white_acceleration_Q(self.dt, self.imu_sigma_a, math.radians(self.imu_sigma_alpha_deg))
         return white_acceleration_Q(self.dt, self.sigma_a, math.radians(self.sigma_alpha_deg))
-
-    @property
-    def U(self) -> np.ndarray | None:
-        """Input noise covariance of the IMU readings (IMU mode), else None."""
-        return np.diag([self.sigma_acc**2, self.sigma_acc**2, math.radians(self.sigma_gyro_deg) ** 2]) if self.imu else None
 
     def models(self, sc: "Scenario"):
         process = imu_driven(self.dt) if self.imu else constant_velocity(self.dt)
@@ -189,8 +196,8 @@ class Flight:
 def make_filter(sc: "Scenario", settings: FilterSettings) -> ExtendedKalmanFilter:
     """The EKF the settings describe, at x = 0, P = P0 (``fly`` resets it per flight)."""
     process, meas = settings.models(sc)
-    return ExtendedKalmanFilter(process, meas, np.zeros(6), settings.P0, settings.Q, settings.R_px2, settings.U, jit=settings.jit,
-                                iterations=settings.iterations)
+    return ExtendedKalmanFilter(process, meas, np.zeros(6), settings.P0, settings.Q, settings.R_px2, jit=settings.jit,
+                                iterations=settings.iterations, second_order=settings.second_order)
 
 
 def fly(sc: "Scenario", ms: MarkerSet, truth: GroundTruth, settings: FilterSettings, rng: np.random.Generator,
@@ -199,8 +206,8 @@ def fly(sc: "Scenario", ms: MarkerSet, truth: GroundTruth, settings: FilterSetti
 
     ``visible`` (N, n) may be passed when already computed (it depends on the layout and the
     trajectory only, not on the noise). ``ekf`` may be a filter from :func:`make_filter` with the
-    same settings, reused across flights. Random draws, in this order: the initial error, then per
-    step the IMU noise (IMU mode) and the measurement noise.
+    same settings, reused across flights. Random draws, in this order: the initial error, the noise
+    of every IMU reading of the flight (IMU mode), then per step the measurement noise.
     """
     _, meas = settings.models(sc)
     N = len(truth)
@@ -217,16 +224,24 @@ def fly(sc: "Scenario", ms: MarkerSet, truth: GroundTruth, settings: FilterSetti
     else:
         h = np.empty(0)
     ptr = np.searchsorted(k_idx, np.arange(N + 1))
-    U_chol = np.linalg.cholesky(settings.U) if settings.imu else None
+    if settings.imu:  # the step inputs u_k and their covariances U_k, from the noisy readings
+        acc, gyro = read_imu(truth.acc, truth.gyro, settings.dt, settings.acc_noise_density,
+                             math.radians(settings.gyro_noise_density_deg), rng)
+        us, Us = preintegrate(acc, gyro, settings.dt, settings.acc_noise_density,
+                              math.radians(settings.gyro_noise_density_deg))
     xs, Ps = np.empty((N, 6)), np.empty((N, 6, 6))
     n_seen, nis = np.diff(ptr), np.full(N, np.nan)
     W = min(settings.first_fix_steps, N)
-    window = {"u": [], "z": [], "X": [], "theta": None}  # the batch first fix's data so far
+    window = {"u": [], "U": [], "z": [], "X": [], "theta": None}  # the batch first fix's data so far
     for k in range(N):
         if k > 0:
-            u = truth.imu[k - 1] + U_chol @ rng.standard_normal(3) if U_chol is not None else None
+            u = None
+            if settings.imu:
+                u, ekf.U = us[k - 1], Us[k - 1]
             ekf.predict(u)
-            window["u"].append(np.zeros(0) if u is None else u)
+            if k < W:
+                window["u"].append(np.zeros(0) if u is None else u)
+                window["U"].append(None if u is None else Us[k - 1])
         a, b = ptr[k], ptr[k + 1]
         z = h[a:b] + math.sqrt(R) * rng.standard_normal(b - a)
         if b > a:
@@ -236,7 +251,7 @@ def fly(sc: "Scenario", ms: MarkerSet, truth: GroundTruth, settings: FilterSetti
             window["z"].append(z)
             window["X"].append(ms.xy[m_idx[a:b]])
             states, P_k, window["theta"] = batch_fix(ekf.process, ekf.measurement, x0, P0, settings.Q,
-                                                     settings.U, R, window["u"], window["z"], window["X"],
+                                                     window["U"], R, window["u"], window["z"], window["X"],
                                                      guess=window["theta"])
             ekf.reset(states[-1], P_k)
         xs[k], Ps[k] = ekf.x, ekf.P

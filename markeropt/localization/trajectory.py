@@ -20,10 +20,12 @@ import numpy as np
 if TYPE_CHECKING:
     from ..scenario import Trajectory
 
-__all__ = ["GroundTruth", "sample_trajectory", "flown_path", "acceleration_rms", "TURN_WINDOW_S"]
+__all__ = ["GroundTruth", "sample_trajectory", "flown_path", "acceleration_rms", "TURN_WINDOW_S", "IMU_RATE_HZ"]
 
 #: Window over which a "tangent" camera averages the direction of flight, s (see sample_trajectory).
 TURN_WINDOW_S = 2.0
+#: Sampling rate of the simulated IMU, Hz (flight controllers' IMUs run at 100 Hz – 1 kHz).
+IMU_RATE_HZ = 100.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -35,14 +37,16 @@ class GroundTruth:
     name : the trajectory's name.
     t : (N,) times, s.
     s : (N, 6) true states [x, y, vx, vy, ψ, ω] (eq. 23).
-    imu : (N−1, 3) noise-free IMU inputs of each step k → k+1: the mean acceleration over the step
-        in the body frame at t_k, and the mean yaw rate (what ``imu_driven`` expects).
+    acc : (N−1, n, 2) noise-free accelerometer readings of step k → k+1, n per step at the middle
+        of each IMU period Δt/n: the acceleration in the body frame of that instant, m/s².
+    gyro : (N−1, n) the yaw rate at the same instants, rad/s.
     """
 
     name: str
     t: np.ndarray
     s: np.ndarray
-    imu: np.ndarray
+    acc: np.ndarray
+    gyro: np.ndarray
 
     def __len__(self) -> int:
         return len(self.t)
@@ -113,24 +117,56 @@ def _fly_path(pieces, sigma):
     return xy, np.column_stack([np.cos(head), np.sin(head)]), head, curv
 
 
-def _smoothed_heading(pieces, v: float, T: float, t: np.ndarray, window: float, n: int = 401):
-    """Heading averaged over the sliding window [t − w/2, t + w/2] (clamped to the flight), and
-    its exact time derivative (h(t + w/2) − h(t − w/2))/w.
+def _heading_in_time(pieces, v: float):
+    """Start times, start headings and heading rates of the pieces flown at speed ``v``: the
+    heading is piecewise linear in time (constant on lines, turning at ±v/r on arcs)."""
+    t0 = np.concatenate([[0.0], np.cumsum([p[1] / v for p in pieces])])
+    h0 = np.array([p[3] for p in pieces], dtype=float)
+    rate = np.array([p[4] * v / p[5] if p[0] == 1 else 0.0 for p in pieces])
+    return t0, h0, rate
 
-    The heading is piecewise linear in time (constant on lines, linear on arcs), so the average,
-    taken by the trapezoid rule on ``n`` points, is exact up to O((w/n)²) at the arcs' ends.
-    """
-    tau = np.clip(t[:, None] + window * np.linspace(-0.5, 0.5, n)[None, :], 0.0, T)
-    h = _fly_path(pieces, v * tau.ravel())[2].reshape(tau.shape)
-    yaw = np.trapezoid(h, dx=1.0 / (n - 1), axis=1)
-    ends = _fly_path(pieces, v * np.clip(np.concatenate([t - window / 2, t + window / 2]), 0.0, T))[2]
-    return yaw, (ends[len(t):] - ends[: len(t)]) / window
+
+def _heading_and_integral(pieces, v: float, tau: np.ndarray):
+    """h(clip(τ, 0, T)) and its exact integral H(τ) = ∫₀^τ h(clip(s, 0, T)) ds (piecewise quadratic)."""
+    t0, h0, rate = _heading_in_time(pieces, v)
+    T = t0[-1]
+    dur = np.diff(t0)
+    H0 = np.concatenate([[0.0], np.cumsum(h0 * dur + 0.5 * rate * dur**2)])  # H at each piece's start
+    c = np.clip(tau, 0.0, T)
+    i = np.clip(np.searchsorted(t0, c, side="right") - 1, 0, len(dur) - 1)
+    ds = c - t0[i]
+    h = h0[i] + rate[i] * ds
+    H = H0[i] + h0[i] * ds + 0.5 * rate[i] * ds**2 + h * (tau - c)  # outside [0, T] the heading is held
+    return h, H
+
+
+def _smoothed_heading(pieces, v: float, t: np.ndarray, window: float):
+    """Heading averaged over the sliding window [t − w/2, t + w/2] (the heading held constant
+    outside the flight), and its exact time derivative (h(t + w/2) − h(t − w/2))/w — both in
+    closed form, the heading being piecewise linear in time."""
+    h, H = _heading_and_integral(pieces, v, np.concatenate([t - window / 2, t + window / 2]))
+    n = len(t)
+    return (H[n:] - H[:n]) / window, (h[n:] - h[:n]) / window
+
+
+def _yaw(tr: "Trajectory", pieces, v: float, t: np.ndarray, turn_window_s: float):
+    """Yaw and yaw rate of the camera at times ``t`` (see :func:`sample_trajectory`)."""
+    if tr.yaw == "tangent" and turn_window_s > 0:
+        return _smoothed_heading(pieces, v, t, float(turn_window_s))
+    if tr.yaw == "tangent":
+        _, _, head, curv = _fly_path(pieces, v * t)
+        return head, v * curv
+    if tr.yaw == "fixed":
+        return np.full(len(t), math.radians(tr.yaw_deg)), np.zeros(len(t))
+    rate = math.radians(tr.yaw_rate_deg_s)  # "rotate"
+    return math.radians(tr.yaw_deg) + rate * t, np.full(len(t), rate)
 
 
 def sample_trajectory(tr: "Trajectory", dt: float = 1.0, corner_radius_m: float = 1.0,
-                      turn_window_s: float = TURN_WINDOW_S) -> GroundTruth:
+                      turn_window_s: float = TURN_WINDOW_S, imu_rate_hz: float = IMU_RATE_HZ) -> GroundTruth:
     """Sample ``tr`` every ``dt`` seconds from its first waypoint to its last (inclusive when it
-    falls on the grid): positions, velocities, yaw and yaw rate, and the IMU inputs between samples.
+    falls on the grid): positions, velocities, yaw and yaw rate, and the IMU's noise-free readings
+    between samples at ``imu_rate_hz``.
 
     The drone flies at constant speed along the waypoints' polyline with each corner rounded by
     an arc of radius ``corner_radius_m`` (less where the segments are short): a drone does not
@@ -140,30 +176,27 @@ def sample_trajectory(tr: "Trajectory", dt: float = 1.0, corner_radius_m: float 
     last and next ``turn_window_s``/2 seconds: its yaw rate ramps up and down over
     ``turn_window_s`` instead of jumping to v/r where an arc begins (bounded angular
     acceleration, at most the largest v/r over ``turn_window_s``). 0 gives the raw heading.
+
+    The IMU reads, at the middle of each of its periods δ = Δt/n (n = round(Δt·rate) per step),
+    the body-frame acceleration (the centripetal v²/r on the arcs, 0 on the lines, turned by the
+    true yaw) and the true yaw rate: the midpoint rule makes their integration second-order in δ.
     """
     wp = np.asarray(tr.waypoints, dtype=float)
     pieces = _pieces(wp, corner_radius_m)
     v = float(tr.speed_m_s)
     T = sum(p[1] for p in pieces) / v
     t = dt * np.arange(int(math.floor(T / dt + 1e-9)) + 1)
-    xy, direction, head, curv = _fly_path(pieces, v * t)
-    vel = v * direction
-    if tr.yaw == "tangent" and turn_window_s > 0:
-        yaw, omega = _smoothed_heading(pieces, v, T, t, float(turn_window_s))
-    elif tr.yaw == "tangent":
-        yaw, omega = head, v * curv
-    elif tr.yaw == "fixed":
-        yaw, omega = np.full(len(t), math.radians(tr.yaw_deg)), np.zeros(len(t))
-    else:  # "rotate"
-        rate = math.radians(tr.yaw_rate_deg_s)
-        yaw, omega = math.radians(tr.yaw_deg) + rate * t, np.full(len(t), rate)
-    s = np.column_stack([xy, vel, yaw, omega])
-    # IMU inputs of step k: mean world acceleration turned into the body frame at t_k, mean yaw rate
-    acc = np.diff(vel, axis=0) / dt
-    c, sn = np.cos(yaw[:-1]), np.sin(yaw[:-1])
-    body = np.column_stack([c * acc[:, 0] + sn * acc[:, 1], -sn * acc[:, 0] + c * acc[:, 1]])
-    imu = np.column_stack([body, np.diff(yaw) / dt])
-    return GroundTruth(tr.name, t, s, imu)
+    xy, direction, _, _ = _fly_path(pieces, v * t)
+    yaw, omega = _yaw(tr, pieces, v, t, turn_window_s)
+    s = np.column_stack([xy, v * direction, yaw, omega])
+    n = max(1, int(round(dt * imu_rate_hz)))
+    t_imu = (t[:-1, None] + (np.arange(n) + 0.5) * (dt / n)).ravel()
+    _, d, _, curv = _fly_path(pieces, v * t_imu)
+    a_world = (v * v * curv)[:, None] * np.column_stack([-d[:, 1], d[:, 0]])  # towards the turn's centre
+    yaw_i, omega_i = _yaw(tr, pieces, v, t_imu, turn_window_s)
+    c, sn = np.cos(yaw_i), np.sin(yaw_i)
+    body = np.column_stack([c * a_world[:, 0] + sn * a_world[:, 1], -sn * a_world[:, 0] + c * a_world[:, 1]])
+    return GroundTruth(tr.name, t, s, body.reshape(len(t) - 1, n, 2), omega_i.reshape(len(t) - 1, n))
 
 
 def flown_path(tr: "Trajectory", corner_radius_m: float = 1.0, step: float = 0.05) -> np.ndarray:
