@@ -49,7 +49,7 @@ class FilterSettings:
     gyro_noise_density_deg : white noise of the gyro, deg/s/√Hz (0.5 deg/s over a 1 s step).
     imu_sigma_a, imu_sigma_alpha_deg : white acceleration Q added in IMU mode for what the readings
         would miss (biases, vibration); 0: the simulated IMU has white noise only, and its
-        preintegration is exact up to O(δ²).
+        preintegration errs by the midpoint rule only (mm per step at 100 Hz, docs/localization.md).
     measurement : "pixel" (eq. 25) or "bearing" (the same marker as an angle; R then in rad²).
     lost_m : a flight has lost track once its position error exceeds this, m.
     jit : compile the filter's steps to machine code (needs a C compiler).
