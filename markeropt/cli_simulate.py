@@ -87,7 +87,7 @@ def cmd_simulate(args) -> int:
         _write_json(json_path, json.dumps(doc, indent=2))
     if plot_path:
         from .plotting import save_figure
-        from .localization.figures import plot_study
+        from .figures_flight import plot_study
 
         save_figure(plot_study(sc, study), plot_path)
     mode = "IMU-driven prediction" if args.imu else "constant-velocity model (paper)"
