@@ -186,7 +186,7 @@ def _step_function(process: ProcessModel, meas: MeasurementModel, n: int, jit: b
     that input entry is never read: the lower triangle of P). ``_in_place_safe`` checks this
     structurally for the given models.
     """
-    pf, uf = _predict_function(process), _update_function(meas, n, iterations=iterations, second_order=second_order)
+    pf, uf = _predict_function(process), _update_function(meas, n, False, iterations, second_order)  # one cache key
     ins = pf.sx_in() + uf.sx_in()[2:]
     x_prior, P_prior = pf.call(ins[:5])
     outs = uf.call([x_prior, P_prior] + ins[5:])
