@@ -179,7 +179,9 @@ def sample_trajectory(tr: "Trajectory", dt: float = 1.0, corner_radius_m: float 
 
     The IMU reads, at the middle of each of its periods δ = Δt/n (n = round(Δt·rate) per step),
     the body-frame acceleration (the centripetal v²/r on the arcs, 0 on the lines, turned by the
-    true yaw) and the true yaw rate: the midpoint rule makes their integration second-order in δ.
+    true yaw) and the true yaw rate. Integrated by the midpoint rule (``imu.preintegrate``) they give
+    the motion to second order in δ where it is smooth, to first order where the acceleration jumps
+    (an arc's ends).
     """
     wp = np.asarray(tr.waypoints, dtype=float)
     pieces = _pieces(wp, corner_radius_m)
