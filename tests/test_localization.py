@@ -489,14 +489,19 @@ def test_batch_first_fix_of_one_step_is_the_converged_iterated_update():
     np.testing.assert_allclose(P_k, iekf.P, rtol=1e-6, atol=1e-14)
 
 
-def test_iterated_update_fused_with_the_predict_equals_the_numpy_reference():
-    """The IEKF's k iterations unrolled into the fused, in-place predict + update Function give the
-    numpy reference's numbers (IMU model, 0–3 markers per step, 4 iterations)."""
+_JIT = pytest.mark.skipif(shutil.which("gcc") is None, reason="CasADi's JIT needs a C compiler (gcc)")
+
+
+@pytest.mark.parametrize("kw", [{"iterations": 4}, {"second_order": True}, pytest.param({"second_order": True, "jit": True}, marks=_JIT)],
+                         ids=["iekf4", "second-order", "second-order-jit"])
+def test_update_variants_fused_with_the_predict_equal_the_numpy_reference(kw):
+    """The IEKF's k iterations, and the second-order update, inside the fused, in-place predict +
+    update Function give the numpy reference's numbers (IMU model, 0–3 markers per step)."""
     proc, meas = imu_driven(1.0), marker_pixel(F_PX)
     Q, U = white_acceleration_Q(1.0, 0.1, 0.02), U_IMU
     x0 = np.array([0.1, 0.0, 0.2, 0.1, 0.3, 0.0])
-    fast = ExtendedKalmanFilter(proc, meas, x0, P0, Q, 1.0, U, iterations=4)
-    ref = ExtendedKalmanFilter(proc, meas, x0, P0, Q, 1.0, U, fast=False, iterations=4)
+    fast = ExtendedKalmanFilter(proc, meas, x0, P0, Q, 1.0, U, **kw)
+    ref = ExtendedKalmanFilter(proc, meas, x0, P0, Q, 1.0, U, fast=False, **{k: v for k, v in kw.items() if k != "jit"})
     rng = np.random.default_rng(13)
     for X, z in _pixel_flight_inputs(rng, 15):
         u = rng.normal(scale=0.1, size=6)
@@ -508,7 +513,7 @@ def test_iterated_update_fused_with_the_predict_equals_the_numpy_reference():
         if len(z):
             assert fast.nis == pytest.approx(ref.nis, rel=1e-7, abs=1e-9)
             np.testing.assert_allclose(fast.K, ref.K, atol=1e-9)
-    assert any(k[1] == 4 for k in fast._steps)  # the fused path was taken
+    assert any(k[1] == kw.get("iterations", 1) for k in fast._steps)  # the fused path was taken
 
 
 # ------------------------------------------------------------- the second-order update
@@ -552,29 +557,6 @@ def test_second_order_update_of_a_linear_measurement_is_the_ekf():
             f.update(z, X)
         np.testing.assert_allclose(b.x, a.x, atol=1e-12)
         np.testing.assert_allclose(b.P, a.P, atol=1e-12)
-
-
-@pytest.mark.parametrize("jit", [False, pytest.param(True, marks=pytest.mark.skipif(
-    shutil.which("gcc") is None, reason="CasADi's JIT needs a C compiler (gcc)"))], ids=["vm", "jit"])
-def test_second_order_fast_path_equals_the_numpy_reference(jit):
-    """The fused, in-place predict + second-order update gives the numpy reference's numbers
-    (IMU model, pixel measurements of 0–3 markers)."""
-    proc, meas = imu_driven(1.0), marker_pixel(F_PX)
-    Q = white_acceleration_Q(1.0, 0.1, 0.02)
-    x0 = np.array([0.1, 0.0, 0.2, 0.1, 0.3, 0.0])
-    fast = ExtendedKalmanFilter(proc, meas, x0, P0, Q, 1.0, U_IMU, jit=jit, second_order=True)
-    ref = ExtendedKalmanFilter(proc, meas, x0, P0, Q, 1.0, U_IMU, fast=False, second_order=True)
-    rng = np.random.default_rng(14)
-    for X, z in _pixel_flight_inputs(rng, 15):
-        u = rng.normal(scale=0.1, size=6)
-        for f in (fast, ref):
-            f.predict(u)
-            f.update(z, X)
-        np.testing.assert_allclose(fast.x, ref.x, atol=1e-9)
-        np.testing.assert_allclose(fast.P, ref.P, atol=1e-12)
-        if len(z):
-            assert fast.nis == pytest.approx(ref.nis, rel=1e-7, abs=1e-9)
-    assert fast._steps  # the fused path was taken
 
 
 def test_second_order_update_is_not_iterated():
