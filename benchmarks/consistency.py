@@ -122,12 +122,11 @@ def components(runs: int, names) -> None:
     print(f"{runs} runs per flight; RMS of e_i/sqrt(P_ii) over the in-view steps, state [x, y, vx, vy, psi, omega]")
     for room in ("room1", "room2"):
         sc = mo.load_scenario(ROOT / "models" / f"{room}.toml")
-        ms = marker_set(sc, read_layout(ROOT / "docs" / "img" / f"layout_{room}.json"))
+        layout = read_layout(ROOT / "docs" / "img" / f"layout_{room}.json")
         for name, (st, window, dense) in rows(sc).items():
             if name not in names:
                 continue
-            if dense:
-                ms = marker_set(sc, even_layout(sc, dense))
+            ms = marker_set(sc, even_layout(sc, dense) if dense else layout)
             kw = {} if window is None else {"turn_window_s": window}
             ekf = make_filter(sc, st)
             print(f"{room} {name}")
