@@ -23,6 +23,7 @@ from .imu import preintegrate, read_imu
 from .models import (constant_velocity, imu_driven, marker_bearing, marker_pixel, marker_pixel_implicit,
                      white_acceleration_Q, wrap_angle)
 from .trajectory import GroundTruth
+from .twin import Linearization
 
 if TYPE_CHECKING:
     from ..scenario import Scenario
@@ -168,6 +169,8 @@ class Flight:
     ----------
     truth : GroundTruth.  x : (N, 6) estimates after each step's update.  P : (N, 6, 6) covariances.
     n_seen : (N,) markers in view at each step.  nis : (N,) yᵀS⁻¹y, NaN when nothing was seen.
+    linearization : the filter's linearisation along the flight (``fly(..., record=True)``), for
+        its linear-Gaussian twin (:mod:`~markeropt.localization.twin`); None otherwise.
     """
 
     truth: GroundTruth
@@ -175,6 +178,7 @@ class Flight:
     P: np.ndarray
     n_seen: np.ndarray
     nis: np.ndarray
+    linearization: Linearization | None = None
 
     @property
     def error(self) -> np.ndarray:
@@ -222,14 +226,24 @@ def make_filter(sc: "Scenario", settings: FilterSettings) -> ExtendedKalmanFilte
 
 
 def fly(sc: "Scenario", ms: MarkerSet, truth: GroundTruth, settings: FilterSettings, rng: np.random.Generator,
-        visible: np.ndarray | None = None, ekf: ExtendedKalmanFilter | None = None) -> Flight:
+        visible: np.ndarray | None = None, ekf: ExtendedKalmanFilter | None = None, record: bool = False) -> Flight:
     """Run the EKF along ``truth`` with noisy measurements of the markers in view.
 
     ``visible`` (N, n) may be passed when already computed (it depends on the layout and the
     trajectory only, not on the noise). ``ekf`` may be a filter from :func:`make_filter` with the
     same settings, reused across flights. Random draws, in this order: the initial error, the noise
     of every IMU reading of the flight (IMU mode), then per step the measurement noise.
+
+    ``record``: also keep the filter's linearisation (``Flight.linearization``: F, Q of every
+    prediction, K, H, S and the effective R of every update), for the flight's linear-Gaussian twin;
+    not with the batch first fix, whose steps are no Kalman recursion.
     """
+    if record and settings.first_fix_steps:
+        raise MarkeroptError("the batch first fix's steps have no Kalman gain to record: needs first_fix_steps = 0",
+                             key="first_fix_steps")
+    if record and settings.iterations != 1:
+        raise MarkeroptError("the iterated update's P is not its innovation's: recording needs iterations = 1",
+                             key="iterations")
     _, meas = settings.models(sc)
     N = len(truth)
     vis = visible_markers(sc, ms, truth.xy, truth.yaw) if visible is None else visible
@@ -254,11 +268,21 @@ def fly(sc: "Scenario", ms: MarkerSet, truth: GroundTruth, settings: FilterSetti
     n_seen, nis = np.diff(ptr), np.full(N, np.nan)
     W = min(settings.first_fix_steps, N)
     window = {"u": [], "U": [], "z": [], "X": [], "theta": None}  # the batch first fix's data so far
+    if record:
+        process, Qf = ekf.process, ekf.Q
+        F, Qk, P_prior = np.zeros((N, 6, 6)), np.zeros((N, 6, 6)), P0
+        gains = {name: [None] * N for name in ("K", "H", "R", "S")}
     for k in range(N):
         if k > 0:
             u = None
             if settings.imu:
                 u, ekf.U = us[k - 1], Us[k - 1]
+            if record:  # the prediction the filter makes, from its posterior of step k − 1
+                uu = np.zeros(process.n_u) if u is None else u
+                F[k] = np.array(process.F(xs[k - 1], uu))
+                G = np.array(process.G(xs[k - 1], uu)).reshape(6, process.n_u)
+                Qk[k] = Qf + (G @ Us[k - 1] @ G.T if settings.imu else 0.0)
+                P_prior = F[k] @ Ps[k - 1] @ F[k].T + Qk[k]
             ekf.predict(u)
             if k < W:
                 window["u"].append(np.zeros(0) if u is None else u)
@@ -268,6 +292,11 @@ def fly(sc: "Scenario", ms: MarkerSet, truth: GroundTruth, settings: FilterSetti
         if b > a:
             ekf.update(z, ms.xy[m_idx[a:b]])
             nis[k] = ekf.nis  # in the window: the innovation against the batch estimate of step k − 1
+            if record:
+                H, S = ekf.H, ekf.S
+                gains["K"][k], gains["H"][k], gains["S"][k] = ekf.K, H, S
+                Rk = S - H @ P_prior @ H.T  # what the update counted as noise, its extra terms included
+                gains["R"][k] = 0.5 * (Rk + Rk.T)
         if k < W:  # the batch estimate of step k from all measurements of steps 0 … k replaces the filter's
             window["z"].append(z)
             window["X"].append(ms.xy[m_idx[a:b]])
@@ -276,4 +305,5 @@ def fly(sc: "Scenario", ms: MarkerSet, truth: GroundTruth, settings: FilterSetti
                                                      guess=window["theta"])
             ekf.reset(states[-1], P_k)
         xs[k], Ps[k] = ekf.x, ekf.P
-    return Flight(truth, xs, Ps, n_seen, nis)
+    lin = Linearization(P0, F, Qk, *(tuple(gains[n]) for n in ("K", "H", "R", "S"))) if record else None
+    return Flight(truth, xs, Ps, n_seen, nis, lin)

@@ -27,6 +27,7 @@ from scipy import stats
 from ..layout import Marker, marker_on_face, resolve_markers, resolve_types
 from .simulate import FilterSettings, fly, make_filter, marker_set, visible_markers
 from .trajectory import GroundTruth, sample_trajectory
+from .twin import twin_draws
 
 if TYPE_CHECKING:
     from ..scenario import Scenario
@@ -64,7 +65,9 @@ def even_layout(sc: "Scenario", M: int, types=None) -> list[Marker]:
 class LayoutRuns:
     """All flights of one layout: per trajectory, arrays of shape (runs, steps).
 
-    ``markers`` is the layout (for ``random``, the first run's, for drawing).
+    ``markers`` is the layout (for ``random``, the first run's, for drawing). ``twin_nees``,
+    ``twin_nis``: with ``run_study(..., twin_draws=B)``, per trajectory (B, steps) the NEES and NIS
+    of the flights' linear-Gaussian twins summed over the runs (:mod:`~markeropt.localization.twin`).
     """
 
     name: str
@@ -75,6 +78,8 @@ class LayoutRuns:
     nees: list
     nis: list
     lost_m: float
+    twin_nees: list | None = None
+    twin_nis: list | None = None
 
     @property
     def runs(self) -> int:
@@ -118,6 +123,7 @@ class LayoutRuns:
             "lost_threshold_m": self.lost_m,
             "nees_in_band_fraction": nees_ok,
             "nis_in_band_fraction": nis_ok,
+            **({"consistency_test": self.consistency_test()} if self.twin_nees is not None else {}),
             "runs": runs,
             "flights": n_flights,
         }
@@ -127,6 +133,33 @@ class LayoutRuns:
         (see :func:`consistency_bands`; None when no step qualifies)."""
         c = consistency_bands(self.nees, self.nis, self.n_seen, level)
         return c["nees_in"], c["nis_in"]
+
+    def consistency_test(self, level: float = 0.95) -> dict:
+        """The in-band shares of :meth:`consistency` against those of a consistent filter on the same
+        flights — the flights' linear-Gaussian twins (:mod:`~markeropt.localization.twin`; the study
+        run with ``twin_draws`` > 0).
+
+        Returns, for ``"nees"`` and ``"nis"``: ``in_band_fraction`` (the filter's share),
+        ``twin_mean`` and ``twin_q05`` (the twins' mean share and its 5 % quantile: a consistent
+        filter scores below it once in 20 studies) and ``p_value`` = the share of twins scoring no
+        more than the filter (one-sided: consistency is rejected at 5 % when p < 0.05); ``draws``.
+        """
+        from ..errors import MarkeroptError
+
+        if self.twin_nees is None:
+            raise MarkeroptError("the study kept no twins: run it with twin_draws > 0", key="twin_draws")
+        mine = consistency_bands(self.nees, self.nis, self.n_seen, level)
+        twins = _band_shares(self.twin_nees, self.twin_nis, self.n_seen, level)
+        out = {"draws": int(self.twin_nees[0].shape[0])}
+        for q in ("nees", "nis"):
+            o, t = mine[f"{q}_in"], twins[f"{q}_in"]
+            if o is None:
+                out[q] = None
+                continue
+            t = np.asarray(t, float)
+            out[q] = {"in_band_fraction": o, "twin_mean": float(t.mean()), "twin_q05": float(np.quantile(t, 0.05)),
+                      "p_value": float(np.mean(t <= o))}
+        return out
 
     def mean_curves(self):
         """Per step along the trajectories laid end to end: mean and std over runs of both errors."""
@@ -148,37 +181,46 @@ def consistency_bands(nees, nis, n_seen, level: float = 0.95) -> dict:
 
     Returns the shares of counted steps inside (``nees_in``, ``nis_in``), above (``*_above``:
     overconfident) and below (``*_below``: too cautious) the band, and the counts (``*_steps``).
+    What share a consistent filter scores on the same flights: :meth:`LayoutRuns.consistency_test`.
     """
+    with np.errstate(invalid="ignore"):
+        sums = [(ne.sum(axis=0), np.where(n > 0, ni, 0.0).sum(axis=0)) for ne, ni, n in zip(nees, nis, n_seen)]
+    out = _band_shares([a for a, _ in sums], [b for _, b in sums], n_seen, level)
+    return {k: v if v is None or k.endswith("_steps") else float(v) for k, v in out.items()}
+
+
+def _band_shares(nees_sums, nis_sums, n_seen, level: float = 0.95) -> dict:
+    """:func:`consistency_bands` from the run sums: per flight the NEES and NIS summed over the runs,
+    arrays (..., steps) — leading axes (the twin's draws) are kept in the shares."""
     lo_q, hi_q = (1 - level) / 2, (1 + level) / 2
-    acc = dict.fromkeys(("nees_in", "nees_above", "nees_below", "nees_steps", "nis_in", "nis_above", "nis_below", "nis_steps"), 0)
-    for ne, ni, n in zip(nees, nis, n_seen):
-        runs = ne.shape[0]
+    acc = {}
+    for ne, ni, n in zip(nees_sums, nis_sums, n_seen):
+        runs = n.shape[0]
         every = (n > 0).all(axis=0)
-        with np.errstate(invalid="ignore"):
-            s = ne[:, every].sum(axis=0)
+        s = ne[..., every]
         lo, hi = stats.chi2.ppf(lo_q, 6 * runs), stats.chi2.ppf(hi_q, 6 * runs)
         above = ~(s <= hi)  # NaN counts as above
         below = s < lo
-        acc["nees_in"] += int((~above & ~below).sum())
-        acc["nees_above"] += int(above.sum())
-        acc["nees_below"] += int(below.sum())
-        acc["nees_steps"] += int(every.sum())
+        _add(acc, "nees", ~above & ~below, above, below)
         dof = n.sum(axis=0)
         some = dof > 0
         # a run with nothing in view adds nothing; a NaN NIS with markers in view counts as above, as for NEES
-        s, d = np.where(n > 0, ni, 0.0).sum(axis=0)[some], dof[some]
+        s, d = ni[..., some], dof[some]
         lo, hi = stats.chi2.ppf(lo_q, d), stats.chi2.ppf(hi_q, d)
-        acc["nis_in"] += int(((s >= lo) & (s <= hi)).sum())
-        acc["nis_above"] += int((~(s <= hi)).sum())
-        acc["nis_below"] += int((s < lo).sum())
-        acc["nis_steps"] += int(some.sum())
+        _add(acc, "nis", (s >= lo) & (s <= hi), ~(s <= hi), s < lo)
     out = {}
     for q in ("nees", "nis"):
-        n = acc[f"{q}_steps"]
+        n = acc.get(f"{q}_steps", 0)
         for k in ("in", "above", "below"):
             out[f"{q}_{k}"] = acc[f"{q}_{k}"] / n if n else None
         out[f"{q}_steps"] = n
     return out
+
+
+def _add(acc: dict, q: str, inside, above, below) -> None:
+    for k, v in (("in", inside), ("above", above), ("below", below)):
+        acc[f"{q}_{k}"] = acc.get(f"{q}_{k}", 0) + v.sum(axis=-1)
+    acc[f"{q}_steps"] = acc.get(f"{q}_steps", 0) + inside.shape[-1]
 
 
 def _median(v: np.ndarray) -> float | None:
@@ -237,13 +279,16 @@ def _finite(d):
     return None if isinstance(d, float) and not math.isfinite(d) else d
 
 
-def _fly_runs(sc: "Scenario", name: str, runs, M: int, fixed, seed: int, settings: FilterSettings, truths, types=None) -> dict:
+def _fly_runs(sc: "Scenario", name: str, runs, M: int, fixed, seed: int, settings: FilterSettings, truths, types=None,
+              twin: int = 0) -> dict:
     """Monte-Carlo runs ``runs`` of layout ``name`` over every trajectory: per trajectory, per run, the
-    errors, views, NEES and NIS. A pure function of its arguments (one task of :func:`run_study`)."""
+    errors, views, NEES and NIS; with ``twin`` = B > 0 also B twins of every flight, their NEES and
+    NIS summed over the runs. A pure function of its arguments (one task of :func:`run_study`)."""
     from ..parallel import resident
 
     sc = resident(sc)
     acc = {k: [[] for _ in truths] for k in ("pos", "yaw", "n", "nees", "nis")}
+    acc["twin"] = [[0.0, 0.0] for _ in truths]
     first = None
     vis_fixed = None
     ekf = make_filter(sc, settings)  # one filter, reset per flight: its compiled steps stay bound
@@ -255,7 +300,13 @@ def _fly_runs(sc: "Scenario", name: str, runs, M: int, fixed, seed: int, setting
         if name == "random" or vis_fixed is None:  # a fixed layout's views do not change between runs
             vis_fixed = [visible_markers(sc, ms, t.xy, t.yaw) for t in truths]
         for j, truth in enumerate(truths):
-            f = fly(sc, ms, truth, settings, np.random.default_rng([seed, r, j]), visible=vis_fixed[j], ekf=ekf)
+            f = fly(sc, ms, truth, settings, np.random.default_rng([seed, r, j]), visible=vis_fixed[j], ekf=ekf,
+                    record=twin > 0)
+            if twin:  # the twins draw from a stream of their own: the flights stay those of a study without them
+                with np.errstate(all="ignore"):
+                    ne, ni = twin_draws(f.linearization, f.P, twin, np.random.default_rng([seed, r, j, 2**31 - 2]))
+                acc["twin"][j][0] = acc["twin"][j][0] + ne
+                acc["twin"][j][1] = acc["twin"][j][1] + np.where(f.n_seen > 0, ni, 0.0)
             acc["pos"][j].append(f.position_error)
             acc["yaw"][j].append(f.yaw_error_deg)
             acc["n"][j].append(f.n_seen)
@@ -267,7 +318,8 @@ def _fly_runs(sc: "Scenario", name: str, runs, M: int, fixed, seed: int, setting
 
 
 def run_study(sc: "Scenario", markers, *, runs: int = 50, seed: int = 0, settings: FilterSettings | None = None,
-              truths: list[GroundTruth] | None = None, layouts=("given", "random", "even"), executor=None) -> Study:
+              truths: list[GroundTruth] | None = None, layouts=("given", "random", "even"), executor=None,
+              twin_draws: int = 0) -> Study:
     """Fly every trajectory ``runs`` times with the given, random and even layouts of M = len(markers).
 
     ``markers``: a :class:`~markeropt.result.Placement`, :class:`~markeropt.layout.Marker` objects,
@@ -277,6 +329,11 @@ def run_study(sc: "Scenario", markers, *, runs: int = 50, seed: int = 0, setting
     random layout of run r from ``default_rng([seed, r, 2**31 - 1])``. Every flight depends on its
     seeds only, so with ``executor`` (any :class:`concurrent.futures.Executor`, e.g. Dask's) the runs
     of each layout are split into tasks and the study is the same as the serial one.
+
+    ``twin_draws`` = B > 0: every flight also records its filter's linearisation and draws B
+    linear-Gaussian twins (:mod:`~markeropt.localization.twin`, own seeds ``[seed, r, trajectory,
+    2**31 − 2]``), for ``LayoutRuns.consistency_test``: what share of steps a consistent filter
+    keeps inside the χ² bands on these flights (needs ``iterations = 1``, no batch first fix).
     """
     from ..errors import MarkeroptError
     from ..parallel import executor_workers, map_ordered, ship
@@ -298,7 +355,10 @@ def run_study(sc: "Scenario", markers, *, runs: int = 50, seed: int = 0, setting
     pieces = 1 if executor is None else max(1, min(runs, -(-4 * executor_workers(executor) // max(1, len(layouts)))))
     bounds = np.linspace(0, runs, pieces + 1).round().astype(int)
     spans = [range(a, b) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
-    tasks = [(ship(sc, executor), name, rs, M, fixed.get(name), seed, settings, truths, types) for name in layouts for rs in spans]
+    if isinstance(twin_draws, bool) or not isinstance(twin_draws, (int, np.integer)) or twin_draws < 0:
+        raise MarkeroptError(f"must be a whole number ≥ 0, not {twin_draws!r}", key="twin_draws")
+    tasks = [(ship(sc, executor), name, rs, M, fixed.get(name), seed, settings, truths, types, int(twin_draws))
+             for name in layouts for rs in spans]
     parts = map_ordered(_fly_runs, tasks, executor)
     out = {}
     for i, name in enumerate(layouts):
@@ -306,6 +366,7 @@ def run_study(sc: "Scenario", markers, *, runs: int = 50, seed: int = 0, setting
         stack = {k: [np.array([a for p in mine for a in p[k][j]]) for j in range(len(truths))]
                  for k in ("pos", "yaw", "n", "nees", "nis")}
         first = mine[0]["first"] if mine else None
+        twins = [[sum(p["twin"][j][i] for p in mine) for j in range(len(truths))] for i in (0, 1)] if twin_draws else (None, None)
         out[name] = LayoutRuns(name, first if first is not None else (), stack["pos"], stack["yaw"], stack["n"],
-                               stack["nees"], stack["nis"], settings.lost_m)
+                               stack["nees"], stack["nis"], settings.lost_m, *twins)
     return Study(sc.name, M, tuple(truths), out, settings, seed)

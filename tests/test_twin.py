@@ -1,0 +1,109 @@
+"""The flights' linear-Gaussian twins and the calibrated consistency test built on them."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy import stats
+
+import markeropt as mo
+from markeropt.errors import MarkeroptError
+from markeropt.localization import FilterSettings, fly, marker_set, run_study, sample_trajectory
+from markeropt.localization.twin import twin_covariances, twin_draws
+
+MODELS = Path(__file__).resolve().parents[1] / "models"
+IMPLICIT = FilterSettings(imu=True, measurement="implicit", second_order=True)
+SETTINGS = {"paper": FilterSettings(), "imu": FilterSettings(imu=True), "imu, implicit, 2nd": IMPLICIT,
+            "bearing, 2nd": FilterSettings(measurement="bearing", R_px2=1e-6, second_order=True)}
+
+
+@pytest.fixture(scope="module")
+def room1():
+    return mo.load_scenario(MODELS / "room1.toml")
+
+
+@pytest.fixture(scope="module")
+def greedy(room1):
+    return mo.solve_placement(room1, 10, method="greedy")
+
+
+@pytest.mark.parametrize("name", list(SETTINGS))
+def test_the_recorded_linearisation_reproduces_the_flights_covariances(room1, greedy, name):
+    """F, Q, K, H and the effective R = S − H P⁻ Hᵀ recorded along a flight give back, through the
+    Joseph-form recursion, every P of the flight (≤ 1e-9 relative) — the second-order and implicit
+    updates' extra terms included — and recording changes no estimate."""
+    st = SETTINGS[name]
+    ms, g = marker_set(room1, greedy), sample_trajectory(room1.trajectories[2], st.dt)
+    f = fly(room1, ms, g, st, np.random.default_rng(3), record=True)
+    plain = fly(room1, ms, g, st, np.random.default_rng(3))
+    assert f.n_seen.sum() > 0 and (f.n_seen == 0).any()  # updates and blind predictions both
+    np.testing.assert_array_equal(f.x, plain.x)
+    P = twin_covariances(f.linearization)
+    assert np.abs(P - f.P).max() <= 1e-9 * np.abs(f.P).max()
+    assert all((k is None) == (n == 0) for k, n in zip(f.linearization.K, f.n_seen))
+
+
+def test_twins_are_consistent_by_construction(room1, greedy):
+    """4000 twins of one flight: at every step the NEES has mean 6 (± 6 standard errors) and its
+    distribution is χ²(6), the NIS χ²(n) with n markers in view (Kolmogorov–Smirnov at every step,
+    p ≥ 1e-4: a false alarm in about 1 of 250 such tests over the flight's 39 steps)."""
+    ms, g = marker_set(room1, greedy), sample_trajectory(room1.trajectories[2])
+    f = fly(room1, ms, g, IMPLICIT, np.random.default_rng(0), record=True)
+    B = 4000
+    nees, nis = twin_draws(f.linearization, f.P, B, np.random.default_rng(1))
+    assert nees.shape == nis.shape == (B, len(g))
+    assert np.all(np.abs(nees.mean(axis=0) - 6.0) <= 6 * np.sqrt(12.0 / B))
+    seen = f.n_seen > 0
+    assert min(stats.kstest(v, stats.chi2(6).cdf).pvalue for v in nees.T) >= 1e-4
+    assert min(stats.kstest(nis[:, k], stats.chi2(f.n_seen[k]).cdf).pvalue for k in np.flatnonzero(seen)) >= 1e-4
+    assert np.isnan(nis[:, ~seen]).all() and np.all(np.abs(nis[:, seen].mean(axis=0) / f.n_seen[seen] - 1) <= 0.1)
+
+
+def test_consistency_test_rejects_the_papers_filter_and_accepts_the_near_linear_regime(room1, greedy):
+    """Room 1's five flights, 30 runs, greedy layout, 100 twins per flight. The twins keep their
+    run-averaged NEES inside the 95 % band at 95 % of the in-view steps on average (measured
+    0.947–0.953). The paper's filter (0–1 % inside) is rejected (p = 0); the IMU filter with the
+    implicit second-order update at every uncertainty / 10 — the near-linear regime — is not
+    (NEES p 0.27, NIS p 0.98 at seed 0); at the study's scale it is (NEES p = 0: 0.79–0.86 inside
+    where a consistent filter keeps ≥ 0.91 in 95 of 100 studies) — docs/localization.md."""
+    def test(settings):
+        lr = run_study(room1, greedy, runs=30, seed=0, settings=settings, layouts=("given",), twin_draws=100)
+        return lr.layouts["given"].consistency_test()
+
+    paper, near, scale = test(FilterSettings()), test(IMPLICIT.scaled(0.1)), test(IMPLICIT)
+    for c in (paper, near, scale):
+        assert c["draws"] == 100
+        for q in ("nees", "nis"):
+            assert 0.93 <= c[q]["twin_mean"] <= 0.97 and c[q]["twin_q05"] <= c[q]["twin_mean"], c
+    assert paper["nees"]["p_value"] == 0.0 and paper["nis"]["p_value"] == 0.0, paper
+    assert near["nees"]["p_value"] >= 0.05 and near["nis"]["p_value"] >= 0.05, near
+    assert scale["nees"]["p_value"] < 0.05 and scale["nees"]["in_band_fraction"] < scale["nees"]["twin_q05"], scale
+
+
+def test_twins_leave_the_flights_alone_and_reach_the_summary(room1, greedy):
+    truths = [sample_trajectory(room1.trajectories[0])]
+    kw = dict(runs=4, seed=2, truths=truths, layouts=("given",))
+    a = run_study(room1, greedy, **kw).layouts["given"]
+    b = run_study(room1, greedy, twin_draws=20, **kw).layouts["given"]
+    np.testing.assert_array_equal(a.nees[0], b.nees[0])
+    assert a.twin_nees is None and b.twin_nees[0].shape == (20, len(truths[0]))
+    assert "consistency_test" not in a.summary() and b.summary()["consistency_test"] == b.consistency_test()
+    with pytest.raises(MarkeroptError, match="twin_draws"):
+        a.consistency_test()
+
+
+@pytest.mark.parametrize("kw, key", [({"first_fix_steps": 3}, "first_fix_steps"), ({"iterations": 3}, "iterations")])
+def test_recording_is_refused_where_the_step_is_no_kalman_update(room1, greedy, kw, key):
+    st = FilterSettings(**kw)
+    g = sample_trajectory(room1.trajectories[0], st.dt)
+    with pytest.raises(MarkeroptError) as e:
+        fly(room1, marker_set(room1, greedy), g, st, np.random.default_rng(0), record=True)
+    assert e.value.key == key
+
+
+@pytest.mark.parametrize("bad", [-1, 2.5, True])
+def test_twin_draws_must_be_a_whole_number(room1, greedy, bad):
+    with pytest.raises(MarkeroptError) as e:
+        run_study(room1, greedy, runs=1, layouts=("given",), twin_draws=bad)
+    assert e.value.key == "twin_draws"
