@@ -36,7 +36,8 @@ Rows change one thing at a time, to find out why the filter is inconsistent:
   (``FilterSettings.scaled``: P0's standard deviations and the IMU's noise densities halved, or
   divided by 10; the IMU mode's extra Q is 0): how far the remaining
   inconsistency is the nonlinearity of the study's scale; ``…, gyro / 5`` — the gyro's noise alone
-  divided by 5 (0.1 °/s/√Hz).
+  divided by 5 (0.1 °/s/√Hz); ``…, IMU / 5`` — both of the IMU's noise densities divided by 5
+  (0.01 m/s²/√Hz, 0.1 °/s/√Hz), P0 the paper's.
 
 ``--only ROW …`` runs some rows (names as printed); docs/localization.md has the table.
 ``--components`` prints instead, for the rows given with ``--only``, per flight the RMS over runs
@@ -44,6 +45,10 @@ and in-view steps of each state component's normalised error eᵢ/√Pᵢᵢ (1 
 ``--steps ROOM:J`` the same step by step along one flight (trajectory J of ROOM), with the markers
 in view, their ranges and the run-mean NEES. ``--worst`` adds, per row, the largest NEES and the
 largest position error at an in-view step over all runs and flights (a diverged run shows there).
+``--twin B`` tests each row that has a Kalman recursion to record (iterations 1, no batch first fix)
+against B linear-Gaussian twins of every flight (``localization.twin``): the share of in-view steps
+a consistent filter keeps inside the bands on the same flights (mean, 5 % quantile) and the
+one-sided p-value of the row's share.
 ``--plot PNG`` draws, per room, the run-averaged NEES of every ``--only`` row along the five flights
 laid end to end, with its 95 % band (log scale, clipped at 60; steps without a marker in every run
 left out).
@@ -99,6 +104,8 @@ def rows(sc):
         "imu, implicit, 2nd, σ / 2": (imp2.scaled(0.5), None, None),
         "imu, implicit, 2nd, σ / 10": (imp2.scaled(0.1), None, None),
         "imu, implicit, 2nd, gyro / 5": (replace(imp2, gyro_noise_density_deg=d.gyro_noise_density_deg / 5), None, None),
+        "imu, implicit, 2nd, IMU / 5": (replace(imp2, gyro_noise_density_deg=d.gyro_noise_density_deg / 5,
+                                               acc_noise_density=d.acc_noise_density / 5), None, None),
     }
 
 
@@ -110,6 +117,8 @@ def main(argv=None) -> None:
     ap.add_argument("--components", action="store_true", help="per-component normalised errors of the --only rows")
     ap.add_argument("--steps", metavar="ROOM:J", help="step by step along trajectory J of ROOM, for the --only rows")
     ap.add_argument("--worst", action="store_true", help="also the largest in-view NEES and position error of each row")
+    ap.add_argument("--twin", type=int, default=0, metavar="B",
+                    help="also test each row (iterations 1, no batch fix) against B linear-Gaussian twins per flight")
     ap.add_argument("--plot", metavar="PNG", help="the run-averaged NEES of the rows along the flights, with its band")
     args = ap.parse_args(argv)
     curves = {}  # (room, row) -> per flight (run-mean NEES with NaN where some run sees nothing)
@@ -127,12 +136,19 @@ def main(argv=None) -> None:
             kw = {} if window is None else {"turn_window_s": window}
             truths = [sample_trajectory(t, st.dt, **kw) for t in sc.trajectories]
             markers = even_layout(sc, dense) if dense else layout
-            lr = run_study(sc, markers, runs=args.runs, settings=st, truths=truths, layouts=("given",)).layouts["given"]
+            twin = args.twin if st.iterations == 1 and not st.first_fix_steps else 0
+            lr = run_study(sc, markers, runs=args.runs, settings=st, truths=truths, layouts=("given",),
+                           twin_draws=twin).layouts["given"]
             c = consistency_bands(lr.nees, lr.nis, lr.n_seen)
             lost = lr.summary()["lost_fraction"]
             curves[room, name] = [np.where((n > 0).all(axis=0), np.mean(e, axis=0), np.nan) for e, n in zip(lr.nees, lr.n_seen)]
             print(f"{room:<6} {name:<28} {c['nees_in']:8.3f} {c['nees_above']:6.3f} {c['nees_below']:6.3f} "
                   f"{c['nis_in']:7.3f} {c['nis_above']:6.3f} {lost:6.3f}")
+            if twin:
+                t = lr.consistency_test()
+                print(f"{'':<6}   a consistent filter ({twin} twins): " + ";  ".join(
+                    f"{q.upper()} in {t[q]['twin_mean']:.3f} (5 %: {t[q]['twin_q05']:.3f}), p = {t[q]['p_value']:.3g}"
+                    for q in ("nees", "nis")))
             if args.worst:
                 seen = [n > 0 for n in lr.n_seen]
                 worst_nees = max(np.nanmax(np.where(v, x, np.nan)) for x, v in zip(lr.nees, seen))

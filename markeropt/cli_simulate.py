@@ -11,7 +11,8 @@ EPILOG = """example:
   markeropt simulate models/room1.toml --layout layout.json --runs 100 --json flights.json --plot flights.png
 
 --json writes {"layouts": {"given"|"random"|"even": {"mean_position_error_m", "mean_yaw_error_deg",
-"blind_fraction", "lost_fraction", "runs", ... confidence intervals ...}}}."""
+"blind_fraction", "lost_fraction", "runs", ... confidence intervals ...}}}; with --twin B also
+"consistency_test": {"nees"|"nis": {"in_band_fraction", "twin_mean", "twin_q05", "p_value"}, "draws"}."""
 
 
 def _g(v) -> str:
@@ -39,6 +40,9 @@ def register(subparsers) -> None:
     s.add_argument("--implicit", action="store_true",
                    help="fuse each pixel through its implicit equation f·x_C − z·z_C = 0 (linear in the position) "
                         "instead of z − h(s)")
+    s.add_argument("--twin", type=int, default=0, metavar="B",
+                   help="test consistency against B linear-Gaussian twins of every flight (what share of the in-view "
+                        "steps a consistent filter keeps inside the χ² bands; needs --iterations 1)")
     s.add_argument("--lost-m", type=float, default=1.0, metavar="M", help="position error at which a flight has lost track (default 1 m)")
     s.add_argument("--json", metavar="FILE", help="write the numbers as JSON")
     s.add_argument("--plot", metavar="PNG", help="draw trajectories, layouts and errors")
@@ -67,6 +71,11 @@ def cmd_simulate(args) -> int:
     if args.second_order and args.iterations != 1:
         raise MarkeroptError(f"the second-order update is not iterated: needs --iterations 1, not {args.iterations}",
                              key="--second-order")
+    if args.twin < 0:
+        raise MarkeroptError(f"must be a whole number ≥ 0, not {args.twin}", key="--twin")
+    if args.twin and args.iterations != 1:
+        raise MarkeroptError(f"the iterated update's P is not its innovation's: needs --iterations 1, not {args.iterations}",
+                             key="--twin")
     if not args.lost_m > 0:
         raise MarkeroptError(f"must be > 0, not {args.lost_m}", key="--lost-m")
     sc = load_scenario(args.scenario)
@@ -83,7 +92,8 @@ def cmd_simulate(args) -> int:
     from .parallel import dask_executor
 
     with dask_executor(args.dask) as executor:  # the Monte-Carlo runs as tasks
-        study = run_study(sc, markers, runs=args.runs, seed=args.seed, settings=settings, executor=executor)
+        study = run_study(sc, markers, runs=args.runs, seed=args.seed, settings=settings, executor=executor,
+                          twin_draws=args.twin)
     doc = study.to_dict()
     doc["layout_file"] = str(args.layout)
     if json_path:
@@ -109,4 +119,12 @@ def cmd_simulate(args) -> int:
         yaw = f"{_g(s['mean_yaw_error_deg'])} [{_g(ylo)}, {_g(yhi)}]"
         print(f"  {name:<7} {pos:>24} {_g(s['median_position_error_m']):>7} {yaw:>24} {s['blind_fraction']:6.3f}"
               f" {s['two_or_more_in_view_fraction']:7.3f} {s['lost_fraction']:6.3f}")
+    if args.twin:
+        print(f"  consistency (in-view steps inside the 95 % χ² band; a consistent filter: mean and 5 % quantile of "
+              f"{args.twin} twins; p one-sided)")
+        for name, s in doc["layouts"].items():
+            c = s["consistency_test"]
+            cells = [f"{q.upper()} {_g(c[q]['in_band_fraction'])} vs {_g(c[q]['twin_mean'])} (5 %: {_g(c[q]['twin_q05'])}),"
+                     f" p = {_g(c[q]['p_value'])}" for q in ("nees", "nis") if c[q] is not None]
+            print(f"  {name:<7} " + ";  ".join(cells))
     return EXIT_OK

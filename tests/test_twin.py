@@ -107,3 +107,20 @@ def test_twin_draws_must_be_a_whole_number(room1, greedy, bad):
     with pytest.raises(MarkeroptError) as e:
         run_study(room1, greedy, runs=1, layouts=("given",), twin_draws=bad)
     assert e.value.key == "twin_draws"
+
+
+def test_cli_simulate_twin_writes_the_test_and_refuses_bad_values(tmp_path, capsys, greedy):
+    from markeropt.cli import main
+
+    scen, lay, out = str(MODELS / "room1.toml"), tmp_path / "lay.json", tmp_path / "sim.json"
+    lay.write_text(greedy.to_json())
+    assert main(["simulate", scen, "--layout", str(lay), "--runs", "3", "--twin", "10", "--json", str(out)]) == 0
+    text = capsys.readouterr().out
+    doc = __import__("json").loads(out.read_text())
+    c = doc["layouts"]["given"]["consistency_test"]
+    assert c["draws"] == 10 and set(c["nees"]) == {"in_band_fraction", "twin_mean", "twin_q05", "p_value"}
+    assert "consistency" in text and f"p = {c['nees']['p_value']:.3g}" in text
+    assert main(["simulate", scen, "--layout", str(lay), "--twin", "-1"]) == 2
+    assert "--twin: must be a whole number ≥ 0" in capsys.readouterr().err
+    assert main(["simulate", scen, "--layout", str(lay), "--twin", "5", "--iterations", "2"]) == 2
+    assert "--twin" in capsys.readouterr().err
