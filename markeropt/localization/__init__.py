@@ -9,6 +9,8 @@
 * :mod:`.trajectory` — ground truth sampled from a scenario's ``[[trajectory]]`` tables;
 * :mod:`.simulate` — one Monte-Carlo flight with simulated measurements (SPEC §3 visibility);
 * :mod:`.study` — the paper's comparison of a given layout with random and evenly spaced ones.
+* :mod:`.twin` — the flights' linear-Gaussian twins: what share of steps a consistent filter keeps
+  inside the χ² bands on the same flights (the calibrated consistency test).
 """
 from .ekf import ExtendedKalmanFilter
 from .imu import preintegrate, read_imu
