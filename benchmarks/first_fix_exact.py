@@ -1,6 +1,6 @@
 """The first fix of every study flight: the filters' updates against the exact Bayesian posterior.
 
-    /work/venv/bin/python benchmarks/first_fix_exact.py [--runs 400] [--draws 200000] [--seed 9]
+    /work/venv/bin/python benchmarks/first_fix_exact.py [--runs 400] [--draws 100000] [--seed 9]
 
 For each [[trajectory]] of models/room1.toml and room2.toml whose first pose sees a marker of the
 study's layout (docs/img/layout_ROOM.json), ``--runs`` first fixes: the initial estimate drawn
@@ -15,7 +15,7 @@ Printed per flight and update: the NEES's mean and variance over the runs (a χ�
 6 and 12) and the probability that the mean of 50 runs — what the study's band test looks at — lies
 inside its 95 % band [χ²₃₀₀(0.025), χ²₃₀₀(0.975)] / 50, by resampling the runs. For the exact
 posterior E[NEES] = 6 whatever its shape; its variance, and so the band's hit rate, is that of a
-Gaussian only if the posterior is one. ≈ 1 minute with the defaults.
+Gaussian only if the posterior is one. ≈ 9 minutes with --draws 100000 (docs/localization.md).
 """
 from __future__ import annotations
 
@@ -46,7 +46,7 @@ def nees(m, C, s):
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=400)
-    ap.add_argument("--draws", type=int, default=200_000, help="importance samples per exact update")
+    ap.add_argument("--draws", type=int, default=100_000, help="importance samples per exact update")
     ap.add_argument("--seed", type=int, default=9)
     args = ap.parse_args(argv)
     lo, hi = stats.chi2.ppf([0.025, 0.975], 6 * 50) / 50
