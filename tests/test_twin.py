@@ -124,3 +124,23 @@ def test_cli_simulate_twin_writes_the_test_and_refuses_bad_values(tmp_path, caps
     assert "--twin: must be a whole number ≥ 0" in capsys.readouterr().err
     assert main(["simulate", scen, "--layout", str(lay), "--twin", "5", "--iterations", "2"]) == 2
     assert "--twin" in capsys.readouterr().err
+
+
+def test_a_diverged_flight_leaves_the_twins_consistent(room1, greedy):
+    """From the step at which a flight's covariances stop being usable (here: P made singular, then
+    infinite), the twins' NEES and NIS are drawn from χ²(6) and χ²(n): finite, mean 6 and n."""
+    from dataclasses import replace as dc_replace
+
+    ms, g = marker_set(room1, greedy), sample_trajectory(room1.trajectories[2])
+    f = fly(room1, ms, g, IMPLICIT, np.random.default_rng(0), record=True)
+    k = 10
+    P = f.P.copy()
+    P[k] = 0.0
+    Q = f.linearization.Q.copy()
+    Q[k + 1 :] = np.inf
+    lin = dc_replace(f.linearization, Q=Q)
+    nees, nis = twin_draws(lin, P, 3000, np.random.default_rng(1))
+    assert np.isfinite(nees).all() and np.isfinite(nis[:, f.n_seen > 0]).all()
+    assert np.all(np.abs(nees[:, k:].mean(axis=0) - 6.0) <= 6 * np.sqrt(12.0 / 3000))
+    seen = np.flatnonzero(f.n_seen[k:] > 0) + k
+    assert np.all(np.abs(nis[:, seen].mean(axis=0) - f.n_seen[seen]) <= 6 * np.sqrt(2.0 * f.n_seen[seen] / 3000))

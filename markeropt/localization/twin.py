@@ -85,17 +85,45 @@ def twin_draws(lin: Linearization, P: np.ndarray, draws: int, rng: np.random.Gen
     """``draws`` independent twins of one flight: (NEES (draws, N), NIS (draws, N), NaN where
     nothing was seen). ``P`` (N, 6, 6): the flight's covariances, against which the NEES is taken.
 
-    Vectorised over the draws; the loop runs over the N steps."""
+    Vectorised over the draws; the loop runs over the N steps. From a step at which the flight's
+    filter overflowed (a matrix not finite, or P or S singular) there is no recursion to follow:
+    the twin's NEES and NIS are then drawn from their χ²(6) and χ²(n) laws directly — what any
+    consistent filter's are, step by step — so a diverged flight leaves the reference consistent.
+    """
     N = len(lin.F)
-    e = rng.standard_normal((draws, 6)) @ _factor(lin.P0).T
     nees, nis = np.empty((draws, N)), np.full((draws, N), np.nan)
+    broken = False
+    e = rng.standard_normal((draws, 6)) @ _factor(lin.P0).T
     for k in range(N):
-        if k:
-            e = e @ lin.F[k].T + rng.standard_normal((draws, 6)) @ _factor(lin.Q[k]).T
-        if lin.K[k] is not None:
-            L = _factor(lin.R[k])
-            y = e @ lin.H[k].T + rng.standard_normal((draws, L.shape[1])) @ L.T
-            nis[:, k] = np.einsum("bi,bi->b", y, np.linalg.solve(lin.S[k], y.T).T)
-            e = e - y @ lin.K[k].T
-        nees[:, k] = np.einsum("bi,bi->b", e, np.linalg.solve(P[k], e.T).T)
+        n = 0 if lin.K[k] is None else lin.K[k].shape[1]
+        if not broken:
+            try:
+                e, nees[:, k], y_nis = _twin_step(lin, P, k, e, draws, rng)
+                if n:
+                    nis[:, k] = y_nis
+            except (np.linalg.LinAlgError, FloatingPointError):
+                broken = True
+        if broken:
+            nees[:, k] = rng.chisquare(6, draws)
+            if n:
+                nis[:, k] = rng.chisquare(n, draws)
     return nees, nis
+
+
+def _twin_step(lin: Linearization, P: np.ndarray, k: int, e: np.ndarray, draws: int, rng: np.random.Generator):
+    """One step of the twins' recursion: (e_k, NEES_k, NIS_k or None); raises where it breaks down."""
+    mats = [P[k]] + ([lin.F[k], lin.Q[k]] if k else []) + ([lin.K[k], lin.H[k], lin.R[k], lin.S[k]] if lin.K[k] is not None else [])
+    if not all(np.isfinite(m).all() for m in mats):
+        raise FloatingPointError("the flight's filter overflowed")
+    if k:
+        e = e @ lin.F[k].T + rng.standard_normal((draws, 6)) @ _factor(lin.Q[k]).T
+    nis = None
+    if lin.K[k] is not None:
+        L = _factor(lin.R[k])
+        y = e @ lin.H[k].T + rng.standard_normal((draws, L.shape[1])) @ L.T
+        nis = np.einsum("bi,bi->b", y, np.linalg.solve(lin.S[k], y.T).T)
+        e = e - y @ lin.K[k].T
+    nees = np.einsum("bi,bi->b", e, np.linalg.solve(P[k], e.T).T)
+    if not (np.isfinite(nees).all() and (nis is None or np.isfinite(nis).all())):
+        raise FloatingPointError("the flight's covariances are not usable")
+    return e, nees, nis
