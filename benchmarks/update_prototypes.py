@@ -26,6 +26,13 @@ eᵢ/√Pᵢᵢ of each state component:
   reweighted by their innovation likelihood, and reduced to 8 (``--gsf-max``) by merging the closest
   pair (weighted Mahalanobis distance); the estimate and P are the mixture's moments. About 7× the
   cost of ``so`` and pure Python: minutes per flight;
+* ``vgsf`` — the same idea vectorised over the components (numpy, batched second-order implicit
+  updates, so hundreds of components are affordable): components whose tr T / tr R a² exceeds
+  ``--vgsf-ratio`` are split in 3 along their whitened Hessian's main direction, up to
+  ``--vgsf-depth`` times per update; each component is weighted by its pseudo-measurement's
+  likelihood times Π|z_C| (the Jacobian from c back to the pixel, so components at different
+  depths compare); components below 1e-9 of the largest weight are dropped and beyond
+  ``--vgsf-max`` the lightest are moment-merged into one. With one component it is exactly ``so``;
 * ``pf`` — a particle filter (``--particles``, 2000 by default) with the locally linearised optimal
   proposal (``fly_pf``): a reference for what a non-Gaussian posterior scores, if enough particles
   are affordable — a 1 px bearing against a belief decimetres wide along the ray leaves few
@@ -35,7 +42,7 @@ eᵢ/√Pᵢᵢ of each state component:
 ``--scale K`` multiplies every uncertainty's σ by K (``FilterSettings.scaled``).
 
 The NIS of the merged methods is that of the mixture's predicted pseudo-measurement (``gsf``) or
-the ``so`` update's (``is``, ``gh``, ``split*``, ``seq``); ``pf`` reports none (NaN).
+the ``so`` update's (``is``, ``gh``, ``split*``, ``seq``); ``pf`` and ``vgsf`` report none (NaN).
 """
 from __future__ import annotations
 
@@ -62,6 +69,7 @@ SPLIT = {  # Huber et al.'s univariate splitting library: weights, means and σ 
         np.array([-1.6899729111, -0.8009283834, 0.0, 0.8009283834, 1.6899729111]), 0.4422555386),
 }
 GSF = {"ratio": 10.0, "depth": 2, "max": 8}  # --gsf-ratio, --gsf-depth, --gsf-max
+VGSF = {"ratio": 1.0, "depth": 6, "max": 256}  # --vgsf-ratio, --vgsf-depth, --vgsf-max
 
 
 class Updates:
@@ -244,6 +252,115 @@ def fly(sc, ms, g, rng, vis, up: Updates, method: str):
     return nees, nis, np.diff(ptr), e / np.sqrt(np.einsum("kii->ki", Ps))
 
 
+def _gsf_terms(mu, Q, z, X, f, R):
+    """Batched second-order implicit update of N Gaussians N(mu_i, Q_i) with the n pixels z of markers
+    X: posterior means, covariances, log-likelihoods of z (with the Jacobian Π|z_C|), the
+    nonlinearity tr T / tr R a² and the Hessian Σ_j ∂²c_j/∂s² of every component."""
+    N, n = len(mu), len(z)
+    dx, dy = X[None, :, 0] - mu[:, None, 0], X[None, :, 1] - mu[:, None, 1]  # (N, n)
+    c, s = np.cos(mu[:, 4])[:, None], np.sin(mu[:, 4])[:, None]
+    z_c, x_c = c * dx + s * dy, s * dx - c * dy
+    Dx, Dz = np.zeros((N, n, 6)), np.zeros((N, n, 6))
+    Dx[..., 0], Dx[..., 1], Dx[..., 4] = -s, c, z_c
+    Dz[..., 0], Dz[..., 1], Dz[..., 4] = -c, -s, -x_c
+    H = f * Dx - z[None, :, None] * Dz
+    Hs = np.zeros((N, n, 6, 6))
+    Hs[..., 0, 4] = Hs[..., 4, 0] = -f * c - z[None] * s
+    Hs[..., 1, 4] = Hs[..., 4, 1] = -f * s + z[None] * c
+    Hs[..., 4, 4] = -f * x_c + z[None] * z_c
+    HP = np.einsum("Njab,Nbc->Njac", Hs, Q)
+    T = 0.5 * np.einsum("Niab,Njba->Nij", HP, HP)
+    Rn = R * np.eye(n)[None] * (np.einsum("Nj,Nk->Njk", z_c, z_c) + np.einsum("Nja,Nab,Nkb->Njk", Dz, Q, Dz)) + T
+    QHt = np.einsum("Nab,Njb->Naj", Q, H)
+    S = np.einsum("Nja,Nak->Njk", H, QHt) + Rn
+    y = -(f * x_c - z[None] * z_c) - 0.5 * np.einsum("Njaa->Nj", HP)
+    ll = (-0.5 * np.einsum("Nj,Nj->N", y, np.linalg.solve(S, y[..., None])[..., 0]) - 0.5 * np.linalg.slogdet(S)[1]
+          + np.log(np.abs(z_c)).sum(axis=1))
+    ll = np.where((z_c > 0).all(axis=1), ll, -np.inf)
+    K = np.linalg.solve(S, np.transpose(QHt, (0, 2, 1))).transpose(0, 2, 1)
+    m = mu + np.einsum("Naj,Nj->Na", K, y)
+    IKH = np.eye(6)[None] - np.einsum("Naj,Njb->Nab", K, H)
+    C = np.einsum("Nab,Nbc,Ndc->Nad", IKH, Q, IKH) + np.einsum("Naj,Njk,Nbk->Nab", K, Rn, K)
+    ratio = np.einsum("Njj->N", T) / (R * (z_c**2).sum(axis=1))
+    return m, 0.5 * (C + np.transpose(C, (0, 2, 1))), ll, ratio, Hs.sum(axis=1)
+
+
+def _gsf_split(W, M, C, Hsum, mask):
+    """Components ``mask`` split in 3 (Huber's library) along their whitened Hessian's main direction."""
+    w3, mu3, sig3 = SPLIT[3]
+    idx = np.flatnonzero(mask)
+    L = np.linalg.cholesky(C[idx] + 1e-14 * np.eye(6))
+    ev, V = np.linalg.eigh(np.einsum("Nba,Nbc,Ncd->Nad", L, Hsum[idx], L))
+    d = np.einsum("Nab,Nb->Na", L, V[np.arange(len(idx)), :, np.argmax(np.abs(ev), axis=1)])
+    Cn = C[idx] - (1 - sig3**2) * np.einsum("Na,Nb->Nab", d, d)
+    return (np.concatenate([W[~mask], (W[idx, None] * w3[None]).reshape(-1)]),
+            np.concatenate([M[~mask], (M[idx, None, :] + mu3[None, :, None] * d[:, None, :]).reshape(-1, 6)]),
+            np.concatenate([C[~mask], np.repeat(Cn, 3, axis=0)]))
+
+
+def _gsf_moments(W, M, C):
+    w = W / W.sum()
+    m = w @ M
+    D = M - m
+    D[:, 4] = wrap_angle(D[:, 4])
+    return m, np.einsum("k,kij->ij", w, C) + np.einsum("k,ki,kj->ij", w, D, D)
+
+
+def _gsf_predict(M, C, u, U, dt):
+    """The IMU model's EKF prediction of every component at once (the library's, vectorised)."""
+    c, s = np.cos(M[:, 4]), np.sin(M[:, 4])
+    N = len(M)
+    new = np.column_stack([M[:, 0] + M[:, 2] * dt + c * u[0] - s * u[1], M[:, 1] + M[:, 3] * dt + s * u[0] + c * u[1],
+                           M[:, 2] + c * u[2] - s * u[3], M[:, 3] + s * u[2] + c * u[3], M[:, 4] + u[4], np.full(N, u[5])])
+    F = np.broadcast_to(np.eye(6), (N, 6, 6)).copy()
+    F[:, 0, 2] = F[:, 1, 3] = dt
+    F[:, 5, 5] = 0.0
+    F[:, 0, 4], F[:, 1, 4] = -s * u[0] - c * u[1], c * u[0] - s * u[1]
+    F[:, 2, 4], F[:, 3, 4] = -s * u[2] - c * u[3], c * u[2] - s * u[3]
+    G = np.zeros((N, 6, 6))
+    for b in (0, 2):
+        G[:, b, b], G[:, b, b + 1], G[:, b + 1, b], G[:, b + 1, b + 1] = c, -s, s, c
+    G[:, 4, 4] = G[:, 5, 5] = 1.0
+    Cn = np.einsum("Nab,Nbc,Ndc->Nad", F, C, F) + np.einsum("Nab,bc,Ndc->Nad", G, U, G)
+    return new, 0.5 * (Cn + np.transpose(Cn, (0, 2, 1)))
+
+
+def fly_vgsf(sc, ms, g, rng, vis, up: Updates):
+    """The vectorised Gaussian-sum filter (``vgsf``) along one flight, ``fly``'s noise draws."""
+    st, N = up.st, len(g)
+    x0, h, ptr, m_idx, us, Us = _flight_inputs(ms, g, rng, vis, up)
+    W, M, C = np.ones(1), x0[None].copy(), up.st.P0[None].copy()
+    xs, Ps = np.empty((N, 6)), np.empty((N, 6, 6))
+    for k in range(N):
+        if k:
+            M, C = _gsf_predict(M, C, us[k - 1], Us[k - 1], st.dt)
+        a, b = ptr[k], ptr[k + 1]
+        z = h[a:b] + math.sqrt(st.R_px2) * rng.standard_normal(b - a)
+        if b > a:
+            X = ms.xy[m_idx[a:b]]
+            for _ in range(VGSF["depth"]):
+                ratio, Hsum = _gsf_terms(M, C, z, X, up.f, st.R_px2)[3:]
+                mask = ratio > VGSF["ratio"]
+                if not mask.any() or 3 * len(W) > 4 * VGSF["max"]:
+                    break
+                W, M, C = _gsf_split(W, M, C, Hsum, mask)
+            M, C, ll = _gsf_terms(M, C, z, X, up.f, st.R_px2)[:3]
+            lw = np.log(W) + (ll if np.isfinite(ll).any() else 0.0)
+            W = np.exp(lw - lw.max())
+            keep = W > 1e-9
+            W, M, C = W[keep] / W[keep].sum(), M[keep], C[keep]
+            if len(W) > VGSF["max"]:  # the lightest moment-merged into one
+                o = np.argsort(-W)
+                top, rest = o[: VGSF["max"] - 1], o[VGSF["max"] - 1 :]
+                m, P = _gsf_moments(W[rest], M[rest], C[rest])
+                W, M, C = np.append(W[top], W[rest].sum()), np.vstack([M[top], m]), np.concatenate([C[top], P[None]])
+        xs[k], Ps[k] = _gsf_moments(W, M, C)
+    e = xs - g.s
+    e[:, 4] = wrap_angle(e[:, 4])
+    nees = np.einsum("ki,ki->k", e, np.linalg.solve(Ps, e[..., None])[..., 0])
+    return nees, np.full(N, np.nan), np.diff(ptr), e / np.sqrt(np.einsum("kii->ki", Ps))
+
+
 def _implicit_moments(mu, Q, z, X, f, R):
     """Batched second-order implicit update of N Gaussians N(mu_i, Q_i) (N, 6), (N, 6, 6) with the n
     pixels z of markers X: posterior means and covariances (the library's ``so`` algebra, vectorised)."""
@@ -350,17 +467,21 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=50)
     ap.add_argument("--method", nargs="+", default=["so", "is", "gh", "split3", "split5", "gsf"],
-                    choices=["so", "seq", "is", "gh", "split3", "split5", "gsf", "pf"])
+                    choices=["so", "seq", "is", "gh", "split3", "split5", "gsf", "vgsf", "pf"])
     ap.add_argument("--particles", type=int, default=2000, help="particles of the pf method")
     ap.add_argument("--flights", nargs="+", default=["room1:2", "room2:2"], metavar="ROOM:J",
                     help="flights as room:index of its [[trajectory]] (default: the two fixed-yaw flights)")
     ap.add_argument("--gsf-ratio", type=float, default=GSF["ratio"], help="split where tr T / tr R a² exceeds this")
     ap.add_argument("--gsf-depth", type=int, default=GSF["depth"], help="splits in 3 per update, at most")
     ap.add_argument("--gsf-max", type=int, default=GSF["max"], help="components kept")
+    ap.add_argument("--vgsf-ratio", type=float, default=VGSF["ratio"], help="vgsf: split where tr T / tr R a² exceeds this")
+    ap.add_argument("--vgsf-depth", type=int, default=VGSF["depth"], help="vgsf: splits in 3 per update, at most")
+    ap.add_argument("--vgsf-max", type=int, default=VGSF["max"], help="vgsf: components kept")
     ap.add_argument("--scale", type=float, default=1.0, metavar="K",
                     help="every uncertainty's σ × K (FilterSettings.scaled; 0.1: the near-linear regime)")
     args = ap.parse_args(argv)
     GSF.update(ratio=args.gsf_ratio, depth=args.gsf_depth, max=args.gsf_max)
+    VGSF.update(ratio=args.vgsf_ratio, depth=args.vgsf_depth, max=args.vgsf_max)
     settings = SETTINGS.scaled(args.scale)
     print(f"{args.runs} runs; shares of in-view steps: NEES in / above its band, NIS in; RMS e_i/sqrt(P_ii) [x, y, vx, vy, psi, omega]")
     for method in args.method:
@@ -371,13 +492,15 @@ def main(argv=None) -> None:
             g = sample_trajectory(sc.trajectories[int(j)], settings.dt)
             vis = visible_markers(sc, ms, g.xy, g.yaw)
             up = Updates(sc, settings)
-            out = [fly_pf(sc, ms, g, np.random.default_rng([0, r, int(j)]), vis, up, args.particles) if method == "pf" else
-                   fly(sc, ms, g, np.random.default_rng([0, r, int(j)]), vis, up, method) for r in range(args.runs)]
+            fn = {"pf": lambda rng: fly_pf(sc, ms, g, rng, vis, up, args.particles),
+                  "vgsf": lambda rng: fly_vgsf(sc, ms, g, rng, vis, up)}.get(method, lambda rng: fly(sc, ms, g, rng, vis, up, method))
+            out = [fn(np.random.default_rng([0, r, int(j)])) for r in range(args.runs)]
             nees, nis, seen, z = (np.array(v) for v in zip(*out))
             c = consistency_bands([nees], [nis], [seen])
             rms = np.sqrt((z[:, vis.any(axis=1)] ** 2).mean(axis=(0, 1)))
+            nis_in = "  —  " if np.isnan(nis).all() else f"{c['nis_in']:.3f}"
             print(f"{method:<7} {room} {g.name[:26]:<26} NEES in {c['nees_in']:.3f} above {c['nees_above']:.3f} "
-                  f"NIS in {c['nis_in']:.3f}  rms " + " ".join(f"{v:.2f}" for v in rms), flush=True)
+                  f"NIS in {nis_in}  rms " + " ".join(f"{v:.2f}" for v in rms), flush=True)
 
 
 if __name__ == "__main__":

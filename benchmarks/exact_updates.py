@@ -1,6 +1,7 @@
-"""The first fix of every study flight: the filters' updates against the exact Bayesian posterior.
+"""The filters' updates against the exact Bayesian update of the same Gaussian prior.
 
-    /work/venv/bin/python benchmarks/first_fix_exact.py [--runs 400] [--draws 100000] [--seed 9]
+    /work/venv/bin/python benchmarks/exact_updates.py [--runs 400] [--draws 100000] [--seed 9]
+    /work/venv/bin/python benchmarks/exact_updates.py --along room1:2 --steps 21 22 23 24 26 28 30 --runs 200
 
 For each [[trajectory]] of models/room1.toml and room2.toml whose first pose sees a marker of the
 study's layout (docs/img/layout_ROOM.json), ``--runs`` first fixes: the initial estimate drawn
@@ -15,7 +16,14 @@ Printed per flight and update: the NEES's mean and variance over the runs (a χ�
 6 and 12) and the probability that the mean of 50 runs — what the study's band test looks at — lies
 inside its 95 % band [χ²₃₀₀(0.025), χ²₃₀₀(0.975)] / 50, by resampling the runs. For the exact
 posterior E[NEES] = 6 whatever its shape; its variance, and so the band's hit rate, is that of a
-Gaussian only if the posterior is one. ≈ 9 minutes with --draws 100000 (docs/localization.md).
+Gaussian only if the posterior is one. ≈ 9 minutes with the defaults (docs/localization.md).
+
+``--along ROOM:J --steps K …`` flies trajectory J of ROOM with the study's layout and the IMU filter
+with the implicit second-order update (``--runs`` runs, the study's seeds) and, at each step K,
+compares three NEES means over the runs: the filter's prior (its prediction), its posterior, and
+the exact update of that Gaussian prior by the same pixels. If the prior is right in its first two
+moments (NEES ≈ 6) and the exact update of it is no better than the filter's, the update is not
+what is wrong: the information is in the shape of the belief a Gaussian drops. ≈ 1 minute.
 """
 from __future__ import annotations
 
@@ -30,6 +38,7 @@ import markeropt as mo
 from markeropt.layout import read_layout
 from markeropt.localization import FilterSettings, sample_trajectory
 from markeropt.localization.exact_update import exact_update
+from markeropt.localization.imu import preintegrate, read_imu
 from markeropt.localization.models import marker_pixel, wrap_angle
 from markeropt.localization.simulate import make_filter, marker_set, visible_markers
 
@@ -48,7 +57,11 @@ def main(argv=None) -> None:
     ap.add_argument("--runs", type=int, default=400)
     ap.add_argument("--draws", type=int, default=100_000, help="importance samples per exact update")
     ap.add_argument("--seed", type=int, default=9)
+    ap.add_argument("--along", metavar="ROOM:J", help="step by step along trajectory J of ROOM instead")
+    ap.add_argument("--steps", type=int, nargs="+", default=[21, 22, 23, 24, 26, 28, 30], metavar="K")
     args = ap.parse_args(argv)
+    if args.along:
+        return along(args.along, args.steps, args.runs, args.draws)
     lo, hi = stats.chi2.ppf([0.025, 0.975], 6 * 50) / 50
     boot = np.random.default_rng(args.seed)
     print(f"{args.runs} first fixes per flight; NEES mean / variance (χ²(6): 6 / 12) / P(mean of 50 runs inside its 95 % band)")
@@ -88,6 +101,50 @@ def main(argv=None) -> None:
                 cells.append(f"{v.mean():6.2f} {v.var():7.1f} {np.mean((means >= lo) & (means <= hi)):6.3f}")
             print(f"{room:<6} {tr.name[:24]:<24} {len(X):>2} " + " ".join(f"{c:>24}" for c in cells) + f"  {min(ess):7.0f}",
                   flush=True)
+
+
+def along(spec: str, steps, runs: int, draws: int) -> None:
+    """NEES means of the filter's prior, its posterior and the exact update of its prior, per step."""
+    room, j = spec.split(":")
+    j = int(j)
+    st = FilterSettings(imu=True, measurement="implicit", second_order=True)
+    sc = mo.load_scenario(ROOT / "models" / f"{room}.toml")
+    ms = marker_set(sc, read_layout(ROOT / "docs" / "img" / f"layout_{room}.json"))
+    g = sample_trajectory(sc.trajectories[j], st.dt)
+    vis = visible_markers(sc, ms, g.xy, g.yaw)
+    pixel, ekf = marker_pixel(sc.camera.focal_px), make_filter(sc, st)
+    k_idx, m_idx = np.nonzero(vis)
+    ptr = np.searchsorted(k_idx, np.arange(len(g) + 1))
+    h = np.asarray(pixel.h.map(len(k_idx))(g.s[k_idx].T, ms.xy[m_idx].T)).reshape(-1)
+    steps = [k for k in steps if vis[k].any()]
+    out = {k: {"prior": [], "filter": [], "exact": []} for k in steps}
+    nd, gd = st.acc_noise_density, math.radians(st.gyro_noise_density_deg)
+    for r in range(runs):
+        rng = np.random.default_rng([0, r, j])  # the study's draws: initial error, IMU noise, pixels
+        x0 = g.s[0] + np.linalg.cholesky(st.P0) @ rng.standard_normal(6)
+        ekf.reset(x0, st.P0)
+        us, Us = preintegrate(*read_imu(g.acc, g.gyro, st.dt, nd, gd, rng), st.dt, nd, gd)
+        for k in range(max(steps) + 1):
+            if k:
+                ekf.U = Us[k - 1]
+                ekf.predict(us[k - 1])
+            prior = (ekf.x.copy(), ekf.P.copy())
+            a, b = ptr[k], ptr[k + 1]
+            z = h[a:b] + math.sqrt(st.R_px2) * rng.standard_normal(b - a)
+            if b > a:
+                X = ms.xy[m_idx[a:b]]
+                ekf.update(z, X)
+                if k in out:
+                    post = (ekf.x.copy(), ekf.P.copy())
+                    m, C, _ = exact_update(pixel, *prior, z, X, st.R_px2, post, draws=draws,
+                                           rng=np.random.default_rng([1, r, k]))
+                    for name, (mu, P) in (("prior", prior), ("filter", post), ("exact", (m, C))):
+                        out[k][name].append(nees(mu, P, g.s[k]))
+    print(f"{room} {g.name}: {runs} runs; NEES mean (± standard error) of the filter's prior, its update, the exact update of its prior")
+    for k in steps:
+        ranges = ", ".join(f"{np.hypot(*(ms.xy[i] - g.xy[k])):.2f}" for i in np.flatnonzero(vis[k]))
+        cells = "  ".join(f"{name} {np.mean(v):5.2f} ± {np.std(v) / math.sqrt(len(v)):.2f}" for name, v in out[k].items())
+        print(f"  step {k:3d}  markers at {ranges:<12} m   {cells}", flush=True)
 
 
 if __name__ == "__main__":
