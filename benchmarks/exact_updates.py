@@ -9,7 +9,7 @@ from the paper's P0 around the true state, the pixels of the markers in view wit
 
 * ``exact`` — :func:`markeropt.localization.exact_update.exact_update` (importance sampling over the
   pose, the rest by the prior's regression; its proposal centred on the ``implicit, 2nd`` update);
-* ``implicit, 2nd`` — the library's implicit second-order update (the study's consistent option);
+* ``implicit, 2nd`` — the library's implicit second-order update (the study's most consistent option);
 * ``EKF`` — the paper's update (z − h(s), one linearisation).
 
 Printed per flight and update: the NEES's mean and variance over the runs (a χ²(6) variable has
