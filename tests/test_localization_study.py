@@ -192,7 +192,7 @@ def test_consistency_on_a_study_flight_where_the_model_holds(room1):
     assert study["nees_above"] >= 0.9, study
 
 
-def test_implicit_second_order_imu_filter_is_consistent_on_the_study_flights(room1):
+def test_implicit_second_order_imu_filter_is_the_most_consistent_on_the_study_flights(room1):
     """All five flights of room 1 (corners, tangent, fixed and spinning yaw, blind stretches), the
     preintegrated IMU, 30 runs, greedy M = 10 layout, every in-view step counted: fusing each pixel
     through its implicit equation with the second-order update puts the run-averaged NEES inside
