@@ -364,31 +364,7 @@ def fly_vgsf(sc, ms, g, rng, vis, up: Updates):
 def _implicit_moments(mu, Q, z, X, f, R):
     """Batched second-order implicit update of N Gaussians N(mu_i, Q_i) (N, 6), (N, 6, 6) with the n
     pixels z of markers X: posterior means and covariances (the library's ``so`` algebra, vectorised)."""
-    N, n = len(mu), len(z)
-    dx, dy = X[None, :, 0] - mu[:, None, 0], X[None, :, 1] - mu[:, None, 1]  # (N, n)
-    c, s = np.cos(mu[:, 4])[:, None], np.sin(mu[:, 4])[:, None]
-    z_c, x_c = c * dx + s * dy, s * dx - c * dy
-    Dx = np.zeros((N, n, 6)); Dz = np.zeros((N, n, 6))
-    Dx[..., 0], Dx[..., 1], Dx[..., 4] = -s, c, z_c
-    Dz[..., 0], Dz[..., 1], Dz[..., 4] = -c, -s, -x_c
-    H = f * Dx - z[None, :, None] * Dz
-    g = f * x_c - z[None] * z_c
-    Hs = np.zeros((N, n, 6, 6))
-    Hs[..., 0, 4] = Hs[..., 4, 0] = -f * c - z[None] * s
-    Hs[..., 1, 4] = Hs[..., 4, 1] = -f * s + z[None] * c
-    Hs[..., 4, 4] = -f * x_c + z[None] * z_c
-    HP = np.einsum("Njab,Nbc->Njac", Hs, Q)
-    bias = 0.5 * np.einsum("Njaa->Nj", HP)
-    T = 0.5 * np.einsum("Niab,Njba->Nij", HP, HP)
-    # independent pixels: the pseudo-noise's covariance R ∘ (a aᵀ + A Q Aᵀ) is diagonal
-    Rn = R * np.eye(n)[None] * (np.einsum("Nj,Nk->Njk", z_c, z_c) + np.einsum("Nja,Nab,Nkb->Njk", Dz, Q, Dz)) + T
-    QHt = np.einsum("Nab,Njb->Naj", Q, H)
-    S = np.einsum("Nja,Nak->Njk", H, QHt) + Rn
-    K = np.linalg.solve(S, np.transpose(QHt, (0, 2, 1))).transpose(0, 2, 1)
-    m = mu + np.einsum("Naj,Nj->Na", K, -g - bias)
-    IKH = np.eye(6)[None] - np.einsum("Naj,Njb->Nab", K, H)
-    C = np.einsum("Nab,Nbc,Ndc->Nad", IKH, Q, IKH) + np.einsum("Naj,Njk,Nbk->Nab", K, Rn, K)
-    return m, 0.5 * (C + np.transpose(C, (0, 2, 1)))
+    return _gsf_terms(mu, Q, z, X, f, R)[:2]
 
 
 def _log_normal(x, m, C):
