@@ -1,5 +1,9 @@
 """The exact Bayesian update of a Gaussian prior by one step's pixels: a reference for filters.
 
+Exact given the pixels: like the filters, it leaves out what the detections themselves tell
+(which markers are in range and in the field of view, and which are not); only a marker behind
+the camera has likelihood zero.
+
 A pixel depends on the state only through the pose (x, y, ψ) (eq. 25). Given a Gaussian prior
 N(x, P), the posterior of the pose is the prior's pose marginal times the pixels' likelihood — a
 three-dimensional density, whose mean and covariance importance sampling gets to any accuracy —
@@ -48,7 +52,8 @@ def exact_update(meas: MeasurementModel, x, P, z, markers, R: float, guess, *, d
     rng = np.random.default_rng() if rng is None else rng
     x, P = np.asarray(x, float), np.asarray(P, float)
     z, X = np.asarray(z, float).reshape(-1), np.asarray(markers, float).reshape(-1, 2)
-    m_guess, C_guess = (np.asarray(v, float) for v in guess)
+    m_guess, C_guess = (np.asarray(v, float).copy() for v in guess)
+    m_guess[4] = x[4] + np.arctan2(np.sin(m_guess[4] - x[4]), np.cos(m_guess[4] - x[4]))  # the guess's ψ next to the prior's
     P3, x3 = P[np.ix_(POSE, POSE)], x[POSE]
     L_prior, L_guess = np.linalg.cholesky(P3), np.linalg.cholesky(9.0 * C_guess[np.ix_(POSE, POSE)])
     half = draws // 2
@@ -72,8 +77,7 @@ def exact_update(meas: MeasurementModel, x, P, z, markers, R: float, guess, *, d
     w = np.exp(log_w - log_w.max())
     w /= w.sum()
     mu = w @ pose
-    D = pose - mu
-    D[:, 2] = np.arctan2(np.sin(D[:, 2]), np.cos(D[:, 2]))
+    D = pose - mu  # ψ unwrapped: the draws lie within a few σ of the prior's ψ, as μ does
     sigma = (D * w[:, None]).T @ D
     B = P[:, POSE] @ np.linalg.inv(P3)
     mean = x + B @ (mu - x3)

@@ -142,7 +142,8 @@ class LayoutRuns:
         Returns, for ``"nees"`` and ``"nis"``: ``in_band_fraction`` (the filter's share),
         ``twin_mean`` and ``twin_q05`` (the twins' mean share and its 5 % quantile: a consistent
         filter scores below it once in 20 studies) and ``p_value`` = the share of twins scoring no
-        more than the filter (one-sided: consistency is rejected at 5 % when p < 0.05); ``draws``.
+        more than the filter (one-sided: consistency is rejected at 5 % when p < 0.05; it resolves to
+        1/``draws``, so 0 means "none of the twins scored as low"); ``draws``.
         """
         from ..errors import MarkeroptError
 
@@ -328,7 +329,8 @@ def run_study(sc: "Scenario", markers, *, runs: int = 50, seed: int = 0, setting
     Seeds: run r draws its noise from ``default_rng([seed, r, trajectory])`` for every layout; the
     random layout of run r from ``default_rng([seed, r, 2**31 - 1])``. Every flight depends on its
     seeds only, so with ``executor`` (any :class:`concurrent.futures.Executor`, e.g. Dask's) the runs
-    of each layout are split into tasks and the study is the same as the serial one.
+    of each layout are split into tasks and the study is the same as the serial one (the twins' run
+    sums up to rounding: they are added in task order).
 
     ``twin_draws`` = B > 0: every flight also records its filter's linearisation and draws B
     linear-Gaussian twins (:mod:`~markeropt.localization.twin`, own seeds ``[seed, r, trajectory,

@@ -82,13 +82,15 @@ def _factor(C: np.ndarray) -> np.ndarray:
 
 
 def twin_draws(lin: Linearization, P: np.ndarray, draws: int, rng: np.random.Generator):
-    """``draws`` independent twins of one flight: (NEES (draws, N), NIS (draws, N), NaN where
+    """``draws`` independent twins of one flight: (NEES (draws, N), NIS (draws, N); the NIS NaN where
     nothing was seen). ``P`` (N, 6, 6): the flight's covariances, against which the NEES is taken.
 
     Vectorised over the draws; the loop runs over the N steps. From a step at which the flight's
     filter overflowed (a matrix not finite, or P or S singular) there is no recursion to follow:
     the twin's NEES and NIS are then drawn from their χ²(6) and χ²(n) laws directly — what any
-    consistent filter's are, step by step — so a diverged flight leaves the reference consistent.
+    consistent filter's are, step by step — so a diverged flight leaves the reference consistent
+    (its steps then independent: the reference scatters a little less there than a real filter's
+    would; the diverged flight's own NaN NEES counts as above the band anyway).
     """
     N = len(lin.F)
     nees, nis = np.empty((draws, N)), np.full((draws, N), np.nan)
