@@ -39,7 +39,6 @@ import markeropt as mo
 from markeropt.layout import read_layout
 from markeropt.localization import FilterSettings, sample_trajectory
 from markeropt.localization.exact_update import exact_update
-from markeropt.localization.imu import preintegrate, read_imu
 from markeropt.localization.models import marker_pixel, wrap_angle
 from markeropt.localization.simulate import make_filter, marker_set, visible_markers
 
@@ -108,23 +107,20 @@ def along(spec: str, steps, runs: int, draws: int) -> None:
     """NEES means of the filter's prior, its posterior and the exact update of its prior, per step."""
     room, j = spec.split(":")
     j = int(j)
-    st = FilterSettings(imu=True, measurement="implicit", second_order=True)
+    from update_prototypes import SETTINGS as st, Updates, _flight_inputs  # the study's flight, draw by draw
+
     sc = mo.load_scenario(ROOT / "models" / f"{room}.toml")
     ms = marker_set(sc, read_layout(ROOT / "docs" / "img" / f"layout_{room}.json"))
     g = sample_trajectory(sc.trajectories[j], st.dt)
     vis = visible_markers(sc, ms, g.xy, g.yaw)
-    pixel, ekf = marker_pixel(sc.camera.focal_px), make_filter(sc, st)
-    k_idx, m_idx = np.nonzero(vis)
-    ptr = np.searchsorted(k_idx, np.arange(len(g) + 1))
-    h = np.asarray(pixel.h.map(len(k_idx))(g.s[k_idx].T, ms.xy[m_idx].T)).reshape(-1)
+    up = Updates(sc, st)
+    pixel, ekf = marker_pixel(sc.camera.focal_px), up.ekf
     steps = [k for k in steps if vis[k].any()]
     out = {k: {"prior": [], "filter": [], "exact": []} for k in steps}
-    nd, gd = st.acc_noise_density, math.radians(st.gyro_noise_density_deg)
     for r in range(runs):
-        rng = np.random.default_rng([0, r, j])  # the study's draws: initial error, IMU noise, pixels
-        x0 = g.s[0] + np.linalg.cholesky(st.P0) @ rng.standard_normal(6)
+        rng = np.random.default_rng([0, r, j])  # the study's seeds
+        x0, h, ptr, m_idx, us, Us = _flight_inputs(ms, g, rng, vis, up)
         ekf.reset(x0, st.P0)
-        us, Us = preintegrate(*read_imu(g.acc, g.gyro, st.dt, nd, gd, rng), st.dt, nd, gd)
         for k in range(max(steps) + 1):
             if k:
                 ekf.U = Us[k - 1]
