@@ -23,7 +23,7 @@ with the implicit second-order update (``--runs`` runs, the study's seeds) and, 
 compares three NEES means over the runs: the filter's prior (its prediction), its posterior, and
 the exact update of that Gaussian prior by the same pixels. If the prior is right in its first two
 moments (NEES ≈ 6) and the exact update of it is no better than the filter's, the update is not
-what is wrong: the information is in the shape of the belief a Gaussian drops. ≈ 1 minute per step
+what is wrong: the information is in the shape of the belief a Gaussian drops. ≈ 30 s per step
 at 200 runs (more with two markers in view).
 """
 from __future__ import annotations
