@@ -106,6 +106,9 @@ def rows(sc):
         "imu, implicit, 2nd, gyro / 5": (replace(imp2, gyro_noise_density_deg=d.gyro_noise_density_deg / 5), None, None),
         "imu, implicit, 2nd, IMU / 5": (replace(imp2, gyro_noise_density_deg=d.gyro_noise_density_deg / 5,
                                                acc_noise_density=d.acc_noise_density / 5), None, None),
+        "imu, particles 5000": (replace(d, imu=True, particles=5000, jit=True), None, None),
+        "imu, particles 20000": (replace(d, imu=True, particles=20000, jit=True), None, None),
+        "particles 20000": (replace(d, particles=20000, jit=True), None, None),
     }
 
 
@@ -120,6 +123,7 @@ def main(argv=None) -> None:
     ap.add_argument("--twin", type=int, default=0, metavar="B",
                     help="also test each row (iterations 1, no batch fix) against B linear-Gaussian twins per flight")
     ap.add_argument("--plot", metavar="PNG", help="the run-averaged NEES of the rows along the flights, with its band")
+    ap.add_argument("--rooms", nargs="+", default=["room1", "room2"], choices=["room1", "room2"], help="rooms to run")
     args = ap.parse_args(argv)
     curves = {}  # (room, row) -> per flight (run-mean NEES with NaN where some run sees nothing)
     if args.components or args.steps:
@@ -127,7 +131,7 @@ def main(argv=None) -> None:
     print(f"{args.runs} runs per flight; shares of in-view steps: NEES in / above / below its band, NIS in / above; lost = "
           f"position error > 1 m at some step")
     print(f"{'room':<6} {'setting':<28} {'NEES in':>8} {'above':>6} {'below':>6} {'NIS in':>7} {'above':>6} {'lost':>6}")
-    for room in ("room1", "room2"):
+    for room in args.rooms:
         sc = mo.load_scenario(ROOT / "models" / f"{room}.toml")
         layout = read_layout(ROOT / "docs" / "img" / f"layout_{room}.json")
         for name, (st, window, dense) in rows(sc).items():
@@ -136,7 +140,7 @@ def main(argv=None) -> None:
             kw = {} if window is None else {"turn_window_s": window}
             truths = [sample_trajectory(t, st.dt, **kw) for t in sc.trajectories]
             markers = even_layout(sc, dense) if dense else layout
-            twin = args.twin if st.iterations == 1 and not st.first_fix_steps else 0
+            twin = args.twin if st.iterations == 1 and not st.first_fix_steps and not st.particles else 0
             lr = run_study(sc, markers, runs=args.runs, settings=st, truths=truths, layouts=("given",),
                            twin_draws=twin).layouts["given"]
             c = consistency_bands(lr.nees, lr.nis, lr.n_seen)
@@ -158,7 +162,8 @@ def main(argv=None) -> None:
                                             "120 markers, P0 / 100", "IEKF 10", "IEKF 10, Q → 0", "batch 10, IEKF 10",
                                             "batch 10, IEKF, Q → 0", "imu", "imu, IEKF 10", "imu, batch 10, IEKF 10",
                                             "2nd order", "imu, 2nd order", "imu, batch 10, 2nd", "imu, implicit, 2nd",
-                                            "imu, implicit, 2nd, σ / 2", "imu, implicit, 2nd, gyro / 5"):
+                                            "imu, implicit, 2nd, σ / 2", "imu, implicit, 2nd, gyro / 5",
+                                            "imu, particles 5000", "imu, particles 20000", "particles 20000"):
                 for j, g in enumerate(truths):
                     cj = consistency_bands(lr.nees[j:j + 1], lr.nis[j:j + 1], lr.n_seen[j:j + 1])
                     lj = float((lr.position_error[j].max(axis=1) > 1.0).mean())

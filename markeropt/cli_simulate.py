@@ -43,6 +43,9 @@ def register(subparsers) -> None:
     s.add_argument("--twin", type=int, default=0, metavar="B",
                    help="test consistency against B linear-Gaussian twins of every flight (what share of the in-view "
                         "steps a consistent filter keeps inside the χ² bands; needs --iterations 1)")
+    s.add_argument("--particles", type=int, default=0, metavar="N",
+                   help="fly the marginalised particle filter with N particles instead of the EKF (the pixels' exact "
+                        "likelihood; docs/localization.md, Consistency)")
     s.add_argument("--lost-m", type=float, default=1.0, metavar="M", help="position error at which a flight has lost track (default 1 m)")
     s.add_argument("--json", metavar="FILE", help="write the numbers as JSON")
     s.add_argument("--plot", metavar="PNG", help="draw trajectories, layouts and errors")
@@ -76,6 +79,13 @@ def cmd_simulate(args) -> int:
     if args.twin and args.iterations != 1:
         raise MarkeroptError(f"the iterated update's P is not its innovation's: needs --iterations 1, not {args.iterations}",
                              key="--twin")
+    if args.particles < 0:
+        raise MarkeroptError(f"must be a whole number ≥ 0 (0: the EKF), not {args.particles}", key="--particles")
+    if args.particles:
+        ekf_only = [flag for flag, on in (("--iterations", args.iterations != 1), ("--second-order", args.second_order),
+                                          ("--twin", args.twin)) if on]
+        if ekf_only:
+            raise MarkeroptError(f"flies the particle filter, and {', '.join(ekf_only)} belongs to the EKF", key="--particles")
     if not args.lost_m > 0:
         raise MarkeroptError(f"must be > 0, not {args.lost_m}", key="--lost-m")
     sc = load_scenario(args.scenario)
@@ -86,7 +96,8 @@ def cmd_simulate(args) -> int:
     if not sc.trajectories:
         raise MarkeroptError("the scenario has no [[trajectory]] table to fly", path=sc.source, key="trajectory")
     settings = FilterSettings(dt=args.dt, imu=args.imu, lost_m=args.lost_m, iterations=args.iterations,
-                              second_order=args.second_order, measurement="implicit" if args.implicit else "pixel")
+                              second_order=args.second_order, measurement="implicit" if args.implicit else "pixel",
+                              particles=args.particles)
     if not args.quiet:
         print(f"markeropt: {len(sc.trajectories)} trajectories × {args.runs} runs × 3 layouts, M = {len(markers)}", file=sys.stderr)
     from .parallel import dask_executor
@@ -110,6 +121,8 @@ def cmd_simulate(args) -> int:
         mode += ", implicit pixel equation"
     if args.second_order:
         mode += ", second-order update"
+    if args.particles:
+        mode += f", marginalised particle filter ({args.particles} particles)"
     print(f"{sc.name}: M = {len(markers)}, {args.runs} runs, {mode}, Δt = {args.dt:g} s, lost = position error > {args.lost_m:g} m")
     print(f"  {'layout':<7} {'pos. error m (95% CI)':>24} {'median':>7} {'yaw error ° (95% CI)':>24} {'blind':>6} {'≥2 seen':>7} {'lost':>6}")
     for name, s in doc["layouts"].items():

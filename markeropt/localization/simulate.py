@@ -22,6 +22,7 @@ from .first_fix import batch_fix
 from .imu import preintegrate, read_imu
 from .models import (constant_velocity, imu_driven, marker_bearing, marker_pixel, marker_pixel_implicit,
                      white_acceleration_Q, wrap_angle)
+from .particle import MarginalizedParticleFilter
 from .trajectory import GroundTruth
 from .twin import Linearization
 
@@ -68,6 +69,11 @@ class FilterSettings:
     first_fix_steps : W > 0 estimates the first W steps by a batch Gauss–Newton on all their
         measurements (:func:`~markeropt.localization.first_fix.batch_fix`), then hands over to the
         filter; 0 (default): the filter from step 0, as in the paper.
+    particles : N > 0 flies the marginalised particle filter with N particles
+        (:class:`~markeropt.localization.particle.MarginalizedParticleFilter`: the pixels' exact
+        likelihood, the pose sampled, the velocities by a Kalman filter per particle) instead of the
+        EKF; 0 (default): the EKF. With the pixel measurement ("pixel" or "implicit" alike), no
+        iterations, second order or batch first fix, which are the EKF's.
     """
 
     dt: float = 1.0
@@ -86,6 +92,7 @@ class FilterSettings:
     iterations: int = 1
     second_order: bool = False
     first_fix_steps: int = 0
+    particles: int = 0
 
     def __post_init__(self):
         W = self.first_fix_steps
@@ -96,6 +103,15 @@ class FilterSettings:
         if self.second_order and self.iterations != 1:
             raise MarkeroptError(f"the second-order update is not iterated: needs iterations = 1, not {self.iterations!r}",
                                  key="second_order")
+        n = self.particles
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
+            raise MarkeroptError(f"must be a whole number of particles ≥ 0, not {n!r}", key="particles")
+        if n:
+            for key, bad in (("measurement", self.measurement == "bearing"), ("iterations", self.iterations != 1),
+                             ("second_order", self.second_order), ("first_fix_steps", self.first_fix_steps)):
+                if bad:
+                    raise MarkeroptError(f"is an option of the EKF, not of the particle filter (particles = {n}): "
+                                         f"{getattr(self, key)!r}", key=key)
 
     def scaled(self, k: float) -> "FilterSettings":
         """The same settings with every uncertainty's standard deviation multiplied by ``k``: P0's,
@@ -218,9 +234,13 @@ class Flight:
         return out
 
 
-def make_filter(sc: "Scenario", settings: FilterSettings) -> ExtendedKalmanFilter:
-    """The EKF the settings describe, at x = 0, P = P0 (``fly`` resets it per flight)."""
+def make_filter(sc: "Scenario", settings: FilterSettings) -> ExtendedKalmanFilter | MarginalizedParticleFilter:
+    """The filter the settings describe — the EKF, or with ``particles`` the marginalised particle
+    filter — at x = 0, P = P0 (``fly`` resets it per flight)."""
     process, meas = settings.models(sc)
+    if settings.particles:
+        return MarginalizedParticleFilter(process, sc.camera.focal_px, np.zeros(6), settings.P0, settings.Q,
+                                          settings.R_px2, particles=settings.particles, jit=settings.jit)
     return ExtendedKalmanFilter(process, meas, np.zeros(6), settings.P0, settings.Q, settings.R_px2, jit=settings.jit,
                                 iterations=settings.iterations, second_order=settings.second_order)
 
@@ -236,11 +256,16 @@ def fly(sc: "Scenario", ms: MarkerSet, truth: GroundTruth, settings: FilterSetti
 
     ``record``: also keep the filter's linearisation (``Flight.linearization``: F, Q of every
     prediction, K, H, S and the effective R of every update), for the flight's linear-Gaussian twin;
-    not with the batch first fix, whose steps are no Kalman recursion.
+    not with the batch first fix, whose steps are no Kalman recursion, nor the particle filter.
+
+    The particle filter (``settings.particles``) draws from its own stream, ``rng.spawn(1)[0]``,
+    which leaves ``rng``'s draws — the flight's noise — as they are for the EKF.
     """
     if record and settings.first_fix_steps:
         raise MarkeroptError("the batch first fix's steps have no Kalman gain to record: needs first_fix_steps = 0",
                              key="first_fix_steps")
+    if record and settings.particles:
+        raise MarkeroptError("a particle filter has no Kalman gain to record: needs particles = 0", key="particles")
     if record and settings.iterations != 1:
         raise MarkeroptError("the iterated update's P is not its innovation's: recording needs iterations = 1",
                              key="iterations")
@@ -251,7 +276,10 @@ def fly(sc: "Scenario", ms: MarkerSet, truth: GroundTruth, settings: FilterSetti
     x0 = truth.s[0] + np.linalg.cholesky(P0) @ rng.standard_normal(6)
     R = settings.R_px2
     ekf = ekf or make_filter(sc, settings)
-    ekf.reset(x0, P0)
+    if isinstance(ekf, MarginalizedParticleFilter):
+        ekf.reset(x0, P0, rng=rng.spawn(1)[0])
+    else:
+        ekf.reset(x0, P0)
     # noise-free measurements of every (step, marker) in view, with one vectorised CasADi call
     k_idx, m_idx = np.nonzero(vis)
     if len(k_idx):
