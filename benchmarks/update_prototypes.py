@@ -33,21 +33,21 @@ eᵢ/√Pᵢᵢ of each state component:
   likelihood times Π|z_C| (the Jacobian from c back to the pixel, so components at different
   depths compare); components below 1e-9 of the largest weight are dropped and beyond
   ``--vgsf-max`` the lightest are moment-merged into one. With one component it is exactly ``so``;
-* ``pf`` — a particle filter (``--particles``, 2000 by default) with the locally linearised optimal
-  proposal (``fly_pf``): a reference for what a non-Gaussian posterior scores, if enough particles
-  are affordable — a 1 px bearing against a belief decimetres wide along the ray leaves few
-  particles with weight at every step (2·10⁴ particles, 50 runs: no better than ``so`` on the
-  fixed-yaw flights; consistent with ``--scale 0.1``).
+* ``mpf`` — the library's marginalised particle filter (``FilterSettings(particles=N)``,
+  ``--particles``, 20 000 by default; ``localization.particle``): pose particles, a Kalman filter over
+  the velocities each, the exact pixel likelihood — the reference of a belief that is not Gaussian,
+  converging on the exact posterior as N grows.
 
 ``--scale K`` multiplies every uncertainty's σ by K (``FilterSettings.scaled``).
 
 The NIS of the merged methods is that of the mixture's predicted pseudo-measurement (``gsf``) or
-the ``so`` update's (``is``, ``gh``, ``split*``, ``seq``); ``pf`` and ``vgsf`` report none (NaN).
+the ``so`` update's (``is``, ``gh``, ``split*``, ``seq``); ``vgsf`` reports none (NaN), ``mpf`` that of its predictive pixel moments.
 """
 from __future__ import annotations
 
 import argparse
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -58,6 +58,7 @@ from markeropt.localization import FilterSettings, sample_trajectory
 from markeropt.localization.ekf import _hessian, _noise_gain
 from markeropt.localization.imu import preintegrate, read_imu
 from markeropt.localization.models import wrap_angle
+from markeropt.localization.simulate import fly as sim_fly
 from markeropt.localization.simulate import make_filter, marker_set, visible_markers
 from markeropt.localization.study import consistency_bands
 
@@ -361,90 +362,19 @@ def fly_vgsf(sc, ms, g, rng, vis, up: Updates):
     return nees, np.full(N, np.nan), np.diff(ptr), e / np.sqrt(np.einsum("kii->ki", Ps))
 
 
-def _implicit_moments(mu, Q, z, X, f, R):
-    """Batched second-order implicit update of N Gaussians N(mu_i, Q_i) (N, 6), (N, 6, 6) with the n
-    pixels z of markers X: posterior means and covariances (the library's ``so`` algebra, vectorised)."""
-    return _gsf_terms(mu, Q, z, X, f, R)[:2]
-
-
-def _log_normal(x, m, C):
-    L = np.linalg.cholesky(C)
-    u = np.linalg.solve(L, (x - m)[..., None])[..., 0]
-    return -0.5 * (u**2).sum(-1) - np.log(np.diagonal(L, axis1=-2, axis2=-1)).sum(-1)
-
-
-def fly_pf(sc, ms, g, rng, vis, up: Updates, particles: int = 2000):
-    """A particle filter with the locally linearised optimal proposal: every particle, propagated by
-    the IMU step, is moved by the second-order implicit update of its own process-noise Gaussian and
-    weighted by likelihood × transition / proposal (exact pixel likelihood); systematic resampling
-    when the effective sample size falls below half. Same noise draws as ``fly`` for the truth's
-    readings and pixels; the particles draw from their own stream."""
-    st, N, P0 = up.st, len(g), up.st.P0
-    x0, h, ptr, m_idx, us, Us = _flight_inputs(ms, g, rng, vis, up)
-    prng = np.random.default_rng(rng.integers(2**63))
-    part, logw = x0 + prng.standard_normal((particles, 6)) @ np.linalg.cholesky(P0).T, np.zeros(particles)
-    xs, Ps = np.empty((N, 6)), np.empty((N, 6, 6))
-    f, R, jitter = up.f, st.R_px2, 1e-14 * np.eye(6)
-    for k in range(N):
-        a, b = ptr[k], ptr[k + 1]
-        z = h[a:b] + math.sqrt(R) * rng.standard_normal(b - a)
-        if k == 0 and b > a:  # the first fix: drawn from the second-order update of N(x0, P0), σ doubled
-            m, C = _implicit_moments(x0[None], P0[None], z, ms.xy[m_idx[a:b]], f, R)
-            C = 4.0 * C[0] + jitter
-            part = m[0] + prng.standard_normal((particles, 6)) @ np.linalg.cholesky(C).T
-            logw = _log_normal(part, x0, P0) - _log_normal(part, m[0], C)
-        if k:
-            u, U = us[k - 1], Us[k - 1]
-            c, s = np.cos(part[:, 4]), np.sin(part[:, 4])
-            G = np.zeros((particles, 6, 6))
-            for blk in (0, 2):  # Rot(ψ) on Δp and on Δv
-                G[:, blk, blk], G[:, blk, blk + 1], G[:, blk + 1, blk], G[:, blk + 1, blk + 1] = c, -s, s, c
-            G[:, 4, 4] = G[:, 5, 5] = 1.0
-            mu = np.column_stack([part[:, 0] + part[:, 2] * st.dt + c * u[0] - s * u[1],
-                                  part[:, 1] + part[:, 3] * st.dt + s * u[0] + c * u[1],
-                                  part[:, 2] + c * u[2] - s * u[3], part[:, 3] + s * u[2] + c * u[3],
-                                  part[:, 4] + u[4], np.full(particles, u[5])])
-            Q = np.einsum("Nab,bc,Ndc->Nad", G, U, G) + jitter
-            if b > a:
-                X = ms.xy[m_idx[a:b]]
-                m, C = _implicit_moments(mu, Q, z, X, f, R)
-                C = C + jitter
-                new = m + np.einsum("Nab,Nb->Na", np.linalg.cholesky(C), prng.standard_normal((particles, 6)))
-                logw = logw + _log_normal(new, mu, Q) - _log_normal(new, m, C)
-            else:
-                new = mu + np.einsum("Nab,Nb->Na", np.linalg.cholesky(Q), prng.standard_normal((particles, 6)))
-            part = new
-        if b > a:
-            X = ms.xy[m_idx[a:b]]
-            dx, dy = X[None, :, 0] - part[:, None, 0], X[None, :, 1] - part[:, None, 1]
-            c, s = np.cos(part[:, 4])[:, None], np.sin(part[:, 4])[:, None]
-            z_c, x_c = c * dx + s * dy, s * dx - c * dy
-            with np.errstate(divide="ignore", invalid="ignore"):
-                ll = -0.5 * ((z[None] - f * x_c / z_c) ** 2).sum(1) / R
-            logw = logw + np.where((z_c > 0).all(1), ll, -np.inf)
-        w = np.exp(logw - logw.max())
-        w /= w.sum()
-        xs[k] = w @ part
-        D = part - xs[k]
-        Ps[k] = (D * w[:, None]).T @ D
-        if 1.0 / (w**2).sum() < particles / 2:  # systematic resampling
-            idx = np.searchsorted(np.cumsum(w), (prng.random() + np.arange(particles)) / particles)
-            part, logw = part[np.minimum(idx, particles - 1)], np.zeros(particles)
-        else:
-            with np.errstate(divide="ignore"):  # a particle behind the camera has weight 0
-                logw = np.log(w)
-    e = xs - g.s
-    e[:, 4] = wrap_angle(e[:, 4])
-    nees = np.einsum("ki,ki->k", e, np.linalg.solve(Ps, e[..., None])[..., 0])
-    return nees, np.full(N, np.nan), np.diff(ptr), e / np.sqrt(np.einsum("kii->ki", Ps))
+def fly_mpf(sc, ms, g, rng, vis, up: Updates, particles: int):
+    """The library's marginalised particle filter (``FilterSettings(particles=N)``) on the same
+    flight and draws as ``fly``: ``simulate.fly`` itself, its particles on a stream of their own."""
+    f = sim_fly(sc, ms, g, replace(up.st, particles=particles, jit=True, second_order=False), rng, visible=vis)
+    return f.nees, f.nis, f.n_seen, f.error / np.sqrt(np.einsum("kii->ki", f.P))
 
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=50)
     ap.add_argument("--method", nargs="+", default=["so", "is", "gh", "split3", "split5", "gsf"],
-                    choices=["so", "seq", "is", "gh", "split3", "split5", "gsf", "vgsf", "pf"])
-    ap.add_argument("--particles", type=int, default=2000, help="particles of the pf method")
+                    choices=["so", "seq", "is", "gh", "split3", "split5", "gsf", "vgsf", "mpf"])
+    ap.add_argument("--particles", type=int, default=20000, help="particles of the mpf method")
     ap.add_argument("--flights", nargs="+", default=["room1:2", "room2:2"], metavar="ROOM:J",
                     help="flights as room:index of its [[trajectory]] (default: the two fixed-yaw flights)")
     ap.add_argument("--gsf-ratio", type=float, default=GSF["ratio"], help="split where tr T / tr R a² exceeds this")
@@ -468,7 +398,7 @@ def main(argv=None) -> None:
             g = sample_trajectory(sc.trajectories[int(j)], settings.dt)
             vis = visible_markers(sc, ms, g.xy, g.yaw)
             up = Updates(sc, settings)
-            fn = {"pf": lambda rng: fly_pf(sc, ms, g, rng, vis, up, args.particles),
+            fn = {"mpf": lambda rng: fly_mpf(sc, ms, g, rng, vis, up, args.particles),
                   "vgsf": lambda rng: fly_vgsf(sc, ms, g, rng, vis, up)}.get(method, lambda rng: fly(sc, ms, g, rng, vis, up, method))
             out = [fn(np.random.default_rng([0, r, int(j)])) for r in range(args.runs)]
             nees, nis, seen, z = (np.array(v) for v in zip(*out))

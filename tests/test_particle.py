@@ -122,3 +122,26 @@ def test_a_particle_filter_has_no_linearisation_to_record(room1):
     with pytest.raises(MarkeroptError) as e:
         fly(sc, ms, g, FilterSettings(particles=10), np.random.default_rng(0), record=True)
     assert e.value.key == "particles"
+
+
+def test_cli_simulate_particles(tmp_path, capsys):
+    """``markeropt simulate --particles N`` flies the particle filter (the same study, the same noise:
+    the blind fractions are the EKF's) and refuses the EKF's options with it."""
+    import json
+
+    from markeropt.cli import main
+
+    scen, lay = str(MODELS / "room1.toml"), str(MODELS.parent / "docs" / "img" / "layout_room1.json")
+    out_pf, out_ekf = tmp_path / "pf.json", tmp_path / "ekf.json"
+    common = ["-q", "simulate", scen, "--layout", lay, "--runs", "1", "--imu"]
+    assert main(common + ["--particles", "200", "--json", str(out_pf)]) == 0
+    assert "marginalised particle filter (200 particles)" in capsys.readouterr().out
+    assert main(common + ["--json", str(out_ekf)]) == 0
+    pf, ekf = (json.loads(p.read_text())["layouts"]["given"] for p in (out_pf, out_ekf))
+    assert pf["blind_fraction"] == ekf["blind_fraction"] and pf["runs"] == 1
+    assert 0 < pf["mean_position_error_m"] < 5
+    for extra, flag in ((["--particles", "-3"], "--particles: must be a whole number ≥ 0"),
+                        (["--particles", "50", "--second-order"], "--second-order belongs to the EKF"),
+                        (["--particles", "50", "--twin", "5"], "--twin belongs to the EKF")):
+        assert main(common + extra) == 2
+        assert flag in capsys.readouterr().err
