@@ -39,7 +39,11 @@ Rows change one thing at a time, to find out why the filter is inconsistent:
   divided by 5 (0.1 °/s/√Hz); ``…, IMU / 5`` — both of the IMU's noise densities divided by 5
   (0.01 m/s²/√Hz, 0.1 °/s/√Hz), P0 the paper's.
 
-``--only ROW …`` runs some rows (names as printed); docs/localization.md has the table.
+* ``imu, particles N``, ``particles N`` — the marginalised particle filter (``particles=N``,
+  ``localization.particle``) instead of the EKF, with the IMU or the paper's model: a belief that
+  is not Gaussian (JIT-compiled prediction, ≈ 0.1 s a step at N = 20 000: a quarter of an hour a room).
+
+``--only ROW …`` runs some rows (names as printed), ``--rooms`` some rooms; docs/localization.md has the table.
 ``--components`` prints instead, for the rows given with ``--only``, per flight the RMS over runs
 and in-view steps of each state component's normalised error eᵢ/√Pᵢᵢ (1 for a consistent filter);
 ``--steps ROOM:J`` the same step by step along one flight (trajectory J of ROOM), with the markers

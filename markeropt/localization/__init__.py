@@ -4,6 +4,8 @@
   of one marker (and the pixel's implicit equation), as CasADi functions with CasADi Jacobians;
 * :mod:`.ekf` — :class:`ExtendedKalmanFilter` (filterpy's names, Joseph form, variable-size updates,
   the iterated and the second-order update as options);
+* :mod:`.particle` — :class:`MarginalizedParticleFilter` (pose particles, a Kalman filter over the
+  velocities each: a belief that is not Gaussian; ``FilterSettings(particles=N)``);
 * :mod:`.imu` — the simulated IMU's readings and their preintegration into the IMU model's inputs;
 * :mod:`.first_fix` — the first steps estimated by a batch Gauss–Newton (an option of the flights);
 * :mod:`.trajectory` — ground truth sampled from a scenario's ``[[trajectory]]`` tables;
@@ -15,12 +17,14 @@
 from .ekf import ExtendedKalmanFilter
 from .imu import preintegrate, read_imu
 from .models import constant_velocity, imu_driven, marker_bearing, marker_pixel, marker_pixel_implicit, white_acceleration_Q
+from .particle import MarginalizedParticleFilter
 from .simulate import FilterSettings, Flight, fly, marker_set, visible_markers
 from .study import Study, consistency_bands, even_layout, random_layout, run_study
 from .trajectory import GroundTruth, acceleration_rms, sample_trajectory
 
 __all__ = [
     "ExtendedKalmanFilter",
+    "MarginalizedParticleFilter",
     "constant_velocity",
     "imu_driven",
     "marker_pixel",

@@ -267,7 +267,11 @@ class MarginalizedParticleFilter:
         self._pose, self._pred = pose, None
 
     def _finish(self) -> None:
-        """5. Effective sample size; systematic resampling below half."""
+        """5. Effective sample size; systematic resampling below half. When no particle explains the
+        pixels (a marker behind every particle's camera: the filter has lost track) the weights stay
+        equal, as if the step had not been seen."""
+        if not np.isfinite(self._logw).any():
+            self._logw = np.zeros(self.particles)
         w = self._weights()
         self.ess = float(1.0 / (w**2).sum())
         if self.ess < self.particles / 2:
