@@ -41,7 +41,8 @@ eᵢ/√Pᵢᵢ of each state component:
 ``--scale K`` multiplies every uncertainty's σ by K (``FilterSettings.scaled``).
 
 The NIS of the merged methods is that of the mixture's predicted pseudo-measurement (``gsf``) or
-the ``so`` update's (``is``, ``gh``, ``split*``, ``seq``); ``vgsf`` reports none (NaN), ``mpf`` that of its predictive pixel moments.
+the ``so`` update's (``is``, ``gh``, ``split*``, ``seq``); ``vgsf`` reports none (NaN), ``mpf`` that of
+its predictive pixel moments.
 """
 from __future__ import annotations
 

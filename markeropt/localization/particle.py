@@ -13,14 +13,17 @@ affordable. Per step:
 
 1. **predict** — every particle's (ξ, l) goes through the process model, exactly: the joint
    predictive of (ξ', l') given the particle is Gaussian, mean f(s, u), covariance
-   F_l P_l F_lᵀ + G U Gᵀ + Q (F_l the columns of ∂f/∂s for l);
-2. **look ahead** (auxiliary particle filter, Pitt & Shephard 1999) — particles are resampled by
-   their predictive likelihood of the step's pixels (linearised, its pose covariance × 1.5), so that
-   the ones the pixels will keep are the ones propagated;
+   F_l P_l F_lᵀ + G U Gᵀ + Q (F_l the columns of ∂f/∂s for l) — the EKF's prediction (eqs. 18–19)
+   of each particle, whose pose is known, mapped over them in one CasADi call;
+2. **look ahead** (auxiliary particle filter, Pitt & Shephard 1999) — when the particles'
+   predictive likelihoods of the step's pixels (linearised, the pose covariance × 1.5) are uneven
+   (effective sample size below half), the particles are resampled by them first, so that the ones
+   the pixels will keep are the ones propagated; not otherwise, as resampling costs diversity;
 3. **propose** — each particle's new pose is drawn from its predictive pose Gaussian updated by the
-   pixels' implicit equations f·x_C − z·z_C = 0 (``models.marker_pixel_implicit``, covariance × 2),
-   mixed with 10 % of the predictive itself (defensive, Hesterberg 1995), and weighted by the
-   exact pixel likelihood × predictive / (proposal × look-ahead);
+   pixels' implicit equations f·x_C − z·z_C = 0 (``models.marker_pixel_implicit``, linear in the
+   position given the yaw: the linearised optimal proposal, linearised where z − h(s) is not), mixed with 10 % of
+   the predictive itself (defensive, Hesterberg 1995), and weighted by the exact pixel likelihood ×
+   predictive / (proposal × look-ahead);
 4. **condition** — the velocities given the drawn pose, from the joint predictive (Gaussian
    conditioning: this is where the pose's motion tells the velocities);
 5. systematic resampling when the effective sample size drops below half.
@@ -29,7 +32,9 @@ The estimate ``x``, ``P`` is the mixture's mean and covariance, so NEES and NIS 
 for the EKF; the NIS is that of the pixels' predictive mean and covariance (one predictive draw
 per particle). As the number of particles grows the filter tends to the exact posterior given the
 pixels (like the EKF, it leaves out which markers were detected and which not): the reference the
-Gaussian filters are measured against in docs/localization.md (Consistency). It has the EKF's names
+Gaussian filters are measured against in docs/localization.md (Consistency) — only in the limit:
+with the IMU model the yaw is a random walk of small steps, whose spread the particles regain
+slowly once resampling has thinned them. It has the EKF's names
 (``x``, ``P``, ``Q``, ``R``, ``U``, ``predict``, ``update``, ``nis``) and takes its place in
 :func:`~markeropt.localization.simulate.fly` (``FilterSettings(particles=N)``).
 
@@ -201,7 +206,8 @@ class MarginalizedParticleFilter:
             Hz = self.f * (Dx * z_c[..., None] - x_c[..., None] * Dz) / (z_c**2)[..., None]  # ∂h/∂pose
             Sl = Hz @ (LOOKAHEAD_INFLATION * C) @ Hz.transpose(0, 2, 1) + R * np.eye(len(z))
             r = z[None] - h
-            lam = -0.5 * np.einsum("ni,ni->n", r, np.linalg.solve(Sl, r[..., None])[..., 0]) - 0.5 * np.linalg.slogdet(Sl)[1]
+            lam = (-0.5 * np.einsum("ni,ni->n", r, np.linalg.solve(Sl, r[..., None])[..., 0])
+                   - 0.5 * np.linalg.slogdet(Sl)[1])
             lam = np.where((z_c > 0).all(axis=1), lam, -1e300)
             lw = self._logw + lam
             w1 = np.exp(lw - lw.max())
@@ -240,6 +246,9 @@ class MarginalizedParticleFilter:
         d = m + np.einsum("nab,nb->na", Lc, self.rng.standard_normal((self.particles, 3)))
         h, z_c = pixel_geometry(d, X, self.f)[:2]
         ok = (z_c > 0).all(axis=1)
+        if not (w * ok).any():  # no predicted pose has the markers ahead: no predictive to test against
+            self.y, self.S, self.nis = None, None, float("nan")
+            return
         w = np.where(ok, w, 0.0)
         w = w / w.sum()
         h = np.where(ok[:, None], h, 0.0)
