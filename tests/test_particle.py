@@ -145,3 +145,16 @@ def test_cli_simulate_particles(tmp_path, capsys):
                         (["--particles", "50", "--twin", "5"], "--twin belongs to the EKF")):
         assert main(common + extra) == 2
         assert flag in capsys.readouterr().err
+
+
+def test_a_particle_filter_that_has_lost_track_keeps_going():
+    """Every particle has the marker behind its camera: no particle explains the pixel, the weights
+    stay equal (as if the step had not been seen), and nothing breaks."""
+    x0 = np.array([0.0, 0.0, 0.2, 0.0, np.pi, 0.0])  # looking along −x, the marker at +x
+    pf = MarginalizedParticleFilter(constant_velocity(1.0), 300.0, x0, FilterSettings().P0, FilterSettings().Q,
+                                    particles=500, rng=np.random.default_rng(0))
+    pf.update([10.0], [[3.0, 0.0]])
+    pf.predict()
+    pf.update([10.0], [[3.0, 0.0]])
+    assert np.isfinite(pf.x).all() and np.isfinite(pf.P).all()
+    assert np.isnan(pf.nis) and pf.ess == pytest.approx(pf.particles)

@@ -203,12 +203,15 @@ class MarginalizedParticleFilter:
         self._innovation(z, X, R, m, Lc)
         if self._pose is not None:  # 2. look ahead (not at the prior: its particles are all alike)
             h, z_c, x_c, Dx, Dz = pixel_geometry(m, X, self.f)
-            Hz = self.f * (Dx * z_c[..., None] - x_c[..., None] * Dz) / (z_c**2)[..., None]  # ∂h/∂pose
+            ahead = (z_c > 0).all(axis=1)  # elsewhere the particle cannot explain the pixels: λ = 0
+            with np.errstate(divide="ignore", invalid="ignore"):
+                Hz = self.f * (Dx * z_c[..., None] - x_c[..., None] * Dz) / (z_c**2)[..., None]  # ∂h/∂pose
+            Hz = np.where(ahead[:, None, None], Hz, 0.0)
             Sl = Hz @ (LOOKAHEAD_INFLATION * C) @ Hz.transpose(0, 2, 1) + R * np.eye(len(z))
-            r = z[None] - h
+            r = np.where(ahead[:, None], z[None] - h, 0.0)
             lam = (-0.5 * np.einsum("ni,ni->n", r, np.linalg.solve(Sl, r[..., None])[..., 0])
                    - 0.5 * np.linalg.slogdet(Sl)[1])
-            lam = np.where((z_c > 0).all(axis=1), lam, -1e300)
+            lam = np.where(ahead, lam, -1e300)
             lw = self._logw + lam
             w1 = np.exp(lw - lw.max())
             w1 /= w1.sum()
@@ -219,10 +222,12 @@ class MarginalizedParticleFilter:
                 self._logw = -lam[idx]
         # 3. propose from the implicit update of each particle's predictive pose
         h, z_c, x_c, Dx, Dz = pixel_geometry(m, X, self.f)
-        Hc = self.f * Dx - z[None, :, None] * Dz  # ∂c/∂pose, c = f·x_C − z·z_C
-        Sc = Hc @ C @ Hc.transpose(0, 2, 1) + R * (z_c[..., None] * z_c[:, None, :]) * np.eye(len(z))
+        ahead = (z_c > 0).all(axis=1)  # elsewhere the proposal is the predictive itself
+        Hc = np.where(ahead[:, None, None], self.f * Dx - z[None, :, None] * Dz, 0.0)  # ∂c/∂pose, c = f·x_C − z·z_C
+        zc2 = np.where(ahead[:, None], z_c**2, 1.0)
+        Sc = Hc @ C @ Hc.transpose(0, 2, 1) + R * zc2[..., None] * np.eye(len(z))
         K = np.linalg.solve(Sc, Hc @ C).transpose(0, 2, 1)
-        mq = m - np.einsum("naj,nj->na", K, self.f * x_c - z[None] * z_c)
+        mq = m - np.einsum("naj,nj->na", K, np.where(ahead[:, None], self.f * x_c - z[None] * z_c, 0.0))
         Lq = _cholesky(PROPOSAL_INFLATION * (C - K @ Sc @ K.transpose(0, 2, 1)))
         eps = self.rng.standard_normal((self.particles, 3))
         prior = (self.rng.random(self.particles) < DEFENSIVE)[:, None]
