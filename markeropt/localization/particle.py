@@ -56,7 +56,6 @@ __all__ = ["MarginalizedParticleFilter", "pixel_geometry"]
 #: the state's pose components (x, y, ψ), which the pixels see, and the velocities (vx, vy, ω)
 POSE, LIN = np.array([0, 1, 4]), np.array([2, 3, 5])
 LOOKAHEAD_INFLATION = 1.5  # the look-ahead's pose covariance factor: wider than the proposal's need
-PROPOSAL_INFLATION = 1.0
 DEFENSIVE = 0.1
 _JITTER = 1e-12
 
@@ -103,7 +102,7 @@ class MarginalizedParticleFilter:
     focal_px : the camera's f (``marker_pixel``'s): the filter uses the pixel's exact likelihood.
     x, P : the Gaussian prior.  Q : (6, 6) process noise.  R : a pixel's noise variance, px².
     U : the IMU input's covariance (IMU model).  particles : how many.  rng : numpy Generator.
-    jit : compile the particles' prediction to machine code (needs a C compiler; ≈ 5× faster).
+    jit : compile the particles' prediction to machine code (needs a C compiler; `benchmarks/particle_vs_kalman.py` times it).
 
     Attributes
     ----------
@@ -134,6 +133,7 @@ class MarginalizedParticleFilter:
                       np.repeat(np.asarray(P, float).reshape(1, DIM_X, DIM_X), n, axis=0))
         self._pose = self._lin = self._linP = None
         self._logw = np.zeros(n)
+        self._cache = None
         self.y = self.S = None
         self.nis, self.ess = float("nan"), float(n)
 
@@ -162,8 +162,13 @@ class MarginalizedParticleFilter:
             cov += np.einsum("n,nab->ab", w, covs)
         return mean, 0.5 * (cov + cov.T)
 
-    x = property(lambda self: self._moments()[0], doc="(6,) the mixture's mean.")
-    P = property(lambda self: self._moments()[1], doc="(6, 6) the mixture's covariance.")
+    def _cached(self):
+        if self._cache is None:  # x and P are read together: the mixture's moments once per state
+            self._cache = self._moments()
+        return self._cache
+
+    x = property(lambda self: self._cached()[0].copy(), doc="(6,) the mixture's mean.")
+    P = property(lambda self: self._cached()[1].copy(), doc="(6, 6) the mixture's covariance.")
 
     # ------------------------------------------------------------------------------ predict
     def predict(self, u=None) -> None:
@@ -183,7 +188,7 @@ class MarginalizedParticleFilter:
         b.args[4][:] = self.U.T.reshape(-1)
         b.run()
         mean, cov = b.res[0].reshape(n, DIM_X).copy(), b.res[1].reshape(n, DIM_X, DIM_X).copy()
-        self._pred = (mean, 0.5 * (cov + cov.transpose(0, 2, 1)))
+        self._pred, self._cache = (mean, 0.5 * (cov + cov.transpose(0, 2, 1))), None
 
     # ------------------------------------------------------------------------------- update
     def update(self, z, markers, R: float | None = None) -> None:
@@ -228,7 +233,7 @@ class MarginalizedParticleFilter:
         Sc = Hc @ C @ Hc.transpose(0, 2, 1) + R * zc2[..., None] * np.eye(len(z))
         K = np.linalg.solve(Sc, Hc @ C).transpose(0, 2, 1)
         mq = m - np.einsum("naj,nj->na", K, np.where(ahead[:, None], self.f * x_c - z[None] * z_c, 0.0))
-        Lq = _cholesky(PROPOSAL_INFLATION * (C - K @ Sc @ K.transpose(0, 2, 1)))
+        Lq = _cholesky(C - K @ Sc @ K.transpose(0, 2, 1))
         eps = self.rng.standard_normal((self.particles, 3))
         prior = (self.rng.random(self.particles) < DEFENSIVE)[:, None]
         new = np.where(prior, m + np.einsum("nab,nb->na", Lc, eps), mq + np.einsum("nab,nb->na", Lq, eps))
@@ -278,12 +283,13 @@ class MarginalizedParticleFilter:
         self._lin = mean[:, LIN] + np.einsum("nab,nb->na", Kl, pose - mean[:, POSE])
         Pl = cov[:, LIN[:, None], LIN[None, :]] - Kl @ Clp.transpose(0, 2, 1)
         self._linP = 0.5 * (Pl + Pl.transpose(0, 2, 1))
-        self._pose, self._pred = pose, None
+        self._pose, self._pred, self._cache = pose, None, None
 
     def _finish(self) -> None:
         """5. Effective sample size; systematic resampling below half. When no particle explains the
         pixels (a marker behind every particle's camera: the filter has lost track) the weights stay
         equal, as if the step had not been seen."""
+        self._cache = None
         if not np.isfinite(self._logw).any():
             self._logw = np.zeros(self.particles)
         w = self._weights()
