@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 import markeropt as mo
-from markeropt.atomic import write_atomic
+from markeropt.io.atomic import write_atomic
 
 ROOT = Path(__file__).resolve().parents[1]
 BASELINE = Path(__file__).with_name("baseline.json")

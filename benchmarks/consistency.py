@@ -66,7 +66,7 @@ import numpy as np
 from pathlib import Path
 
 import markeropt as mo
-from markeropt.layout import read_layout
+from markeropt.site.markers import read_layout
 from markeropt.localization import FilterSettings, even_layout, run_study, sample_trajectory
 from markeropt.localization.simulate import fly, make_filter, marker_set, visible_markers
 from markeropt.localization.study import consistency_bands
@@ -181,7 +181,7 @@ def plot_nees(curves: dict, runs: int, path) -> None:
     """Run-averaged NEES along each room's flights laid end to end, one line per row, with the band."""
     from scipy import stats
 
-    from markeropt.plotting import _mpl, save_figure
+    from markeropt.reports.plotting import _mpl, save_figure
 
     plt = _mpl()
     rooms = sorted({room for room, _ in curves})

@@ -21,8 +21,8 @@ import time
 from pathlib import Path
 
 import markeropt as mo
-from markeropt.arrangement import exact_candidates
-from markeropt.atomic import write_atomic
+from markeropt.candidates.exact import exact_candidates
+from markeropt.io.atomic import write_atomic
 
 
 def _ms(text: str) -> list[int]:
@@ -38,11 +38,11 @@ def sweep(sc, grids) -> list[dict]:
     for g in grids:
         s = dataclasses.replace(sc, pose_settings=dataclasses.replace(sc.pose_settings, grid_m=float(g)))
         t = time.perf_counter()
-        iv = s.visibility
+        iv = mo.site_of(s).visibility
         t_vis = time.perf_counter() - t
         t = time.perf_counter()
         cand = exact_candidates(s)
-        out.append({"grid_m": g, "poses": len(s.poses.weight), "intervals": len(iv), "slots": len(s.slots),
+        out.append({"grid_m": g, "poses": len(mo.site_of(s).poses.weight), "intervals": len(iv), "slots": len(mo.site_of(s).slots),
                     "exact_candidates": len(cand), "exact_conflicts": len(cand.conflicts),
                     "visibility_s": round(t_vis, 2), "exact_build_s": round(time.perf_counter() - t, 3)})
         print(json.dumps(out[-1]), flush=True)
@@ -93,7 +93,7 @@ def main(argv=None) -> int:
     report = {"time_limit": args.time_limit, "slot_time_limit": args.slot_time_limit, "rows": [], "sweep": {}}
     for path in args.models.split(","):
         sc = mo.load_scenario(path)
-        sc.visibility  # computed once, outside the timed solves
+        mo.site_of(sc).visibility  # computed once, outside the timed solves
         for M in _ms(args.M):
             row = {"model": path, "M": M}
             t = time.perf_counter()

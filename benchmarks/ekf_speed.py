@@ -3,7 +3,7 @@
     /work/venv/bin/python benchmarks/ekf_speed.py [--runs 5] [--repeat 7]
 
 The paper's model (constant velocity, one horizontal pixel per marker in view, R = 1 px², Δt = 1 s)
-on room 1's five trajectories with a greedy M = 10 layout. Measurements are simulated once (SPEC §3
+on room 1's five trajectories with a greedy M = 10 layout. Measurements are simulated once (docs/reference/visibility.md
 visibility, seeded noise); every filter then consumes exactly the same sequence of
 (z, marker positions) from the same initial estimate, and the estimates are compared step by step
 along each flight; then once more with both filters given the same prior (x, P) before every step

@@ -17,9 +17,9 @@ import time
 from pathlib import Path
 
 import markeropt as mo
-from markeropt.arrangement import exact_candidates, polish_layout
-from markeropt.atomic import write_atomic
-from markeropt.coverage import evaluate_coverage
+from markeropt.candidates.exact import exact_candidates, polish_layout
+from markeropt.io.atomic import write_atomic
+from markeropt.coverage.evaluate import evaluate_coverage
 
 
 def main(argv=None) -> int:
@@ -33,12 +33,12 @@ def main(argv=None) -> int:
     for path in args.models.split(","):
         sc = mo.load_scenario(path)
         t = time.perf_counter()
-        iv = sc.visibility
+        iv = mo.site_of(sc).visibility
         t_vis = time.perf_counter() - t
         t = time.perf_counter()
         cand = exact_candidates(sc)
         t_cand = time.perf_counter() - t
-        head = {"model": path, "poses": sc.poses.weight.size, "intervals": len(iv), "slots": len(sc.slots),
+        head = {"model": path, "poses": mo.site_of(sc).poses.weight.size, "intervals": len(iv), "slots": len(mo.site_of(sc).slots),
                 "exact_candidates": len(cand), "exact_conflicts": len(cand.conflicts),
                 "visibility_s": round(t_vis, 3), "exact_build_s": round(t_cand, 3)}
         print(json.dumps(head), flush=True)

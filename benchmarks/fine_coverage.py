@@ -14,9 +14,9 @@ import time
 from pathlib import Path
 
 import markeropt as mo
-from markeropt.atomic import write_atomic
-from markeropt.fine_coverage import fine_coverage
-from markeropt.layout import read_layout
+from markeropt.io.atomic import write_atomic
+from markeropt.coverage.fine import fine_coverage
+from markeropt.site.markers import read_layout
 
 ROOT = Path(__file__).resolve().parent.parent
 CASES = [("room1", 5, None), ("room2", 6, None), ("room1", 10, "docs/img/layout_room1.json"), ("room2", 20, "docs/img/layout_room2.json")]

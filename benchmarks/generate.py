@@ -14,8 +14,8 @@
 
 ``walls`` sets the number of wall segments (about: 10 → 2,000), ``poses`` the number of poses
 (about: 10^3 → 10^6) through the pose grid's spacing. Every instance goes through
-:func:`markeropt.scenario_file.scenario_from_dict` (the file format's validation) and is saved with
-:func:`markeropt.scenario_file.save_scenario`, so it loads back equal.
+:func:`markeropt.io.scenario_file.scenario_from_dict` (the file format's validation) and is saved with
+:func:`markeropt.io.scenario_file.save_scenario`, so it loads back equal.
 """
 from __future__ import annotations
 
@@ -23,9 +23,10 @@ import argparse
 import math
 from pathlib import Path
 
+import markeropt as mo
 import numpy as np
 
-from markeropt.scenario_file import save_scenario, scenario_from_dict
+from markeropt.io.scenario_file import save_scenario, scenario_from_dict
 
 __all__ = ["warehouse", "office", "generate", "KINDS"]
 
@@ -124,7 +125,7 @@ def main(argv=None) -> None:
     p.add_argument("-o", "--output", required=True, help="scenario file to write (.toml or .json)")
     a = p.parse_args(argv)
     sc = generate(a.kind, a.walls, a.poses, a.seed, Path(a.output))
-    print(f"{a.output}: {len(sc.walls)} walls, {len(sc.faces)} faces, {len(sc.slots)} slots, {len(sc.poses)} poses")
+    print(f"{a.output}: {len(mo.site_of(sc).walls)} walls, {len(mo.site_of(sc).faces)} faces, {len(mo.site_of(sc).slots)} slots, {len(mo.site_of(sc).poses)} poses")
 
 
 if __name__ == "__main__":

@@ -42,17 +42,17 @@ IMG = ROOT / "docs" / "img"
 def _child(kind: str, walls: int, poses: int, seed: int, M: int | None, unculled: bool, time_limit: float) -> dict:
     """One measurement, in this (fresh) process."""
     from benchmarks.generate import generate
-    from markeropt.coverage import coverage_matrix, slot_runs
-    from markeropt.candidates import slot_candidates
+    from markeropt.coverage.evaluate import coverage_matrix, slot_runs
+    from markeropt.candidates.candidates import slot_candidates
     from markeropt.formulations.cover import reduce_cover
-    from markeropt.visibility import seen_intervals
+    from markeropt.site.visibility import seen_intervals
 
     out = {"kind": kind, "walls_asked": walls, "poses_asked": poses, "seed": seed, "load": os.getloadavg()[0]}
     t = time.perf_counter()
     sc = generate(kind, walls, poses, seed)  # validates and makes the poses
     out["t_poses"] = time.perf_counter() - t
-    out.update(walls=len(sc.walls), faces=len(sc.faces), slots=len(sc.slots), poses=len(sc.poses),
-               positions=len(sc.poses.positions))
+    out.update(walls=len(mo.site_of(sc).walls), faces=len(mo.site_of(sc).faces), slots=len(mo.site_of(sc).slots), poses=len(mo.site_of(sc).poses),
+               positions=len(mo.site_of(sc).poses.positions))
     t = time.perf_counter()
     iv = seen_intervals(sc)
     out["t_visibility"] = time.perf_counter() - t
@@ -104,7 +104,7 @@ def _dask_speedup(kind: str, walls: int, poses: int, repeats: int = 2) -> dict:
     from distributed import Client, LocalCluster
 
     from benchmarks.generate import generate
-    from markeropt.visibility import seen_intervals
+    from markeropt.site.visibility import seen_intervals
 
     import dask
 
@@ -148,7 +148,7 @@ def _dask_speedup(kind: str, walls: int, poses: int, repeats: int = 2) -> dict:
     best = {str(k): min(v) for k, v in times.items()}
     i = {k: int(np.argmin(v)) for k, v in times.items()}
     cores = {str(k): cpu[k][i[k]] / times[k][i[k]] for k in times}  # cores the run actually got
-    out = {"kind": kind, "walls": len(sc.walls), "poses": len(sc.poses), "times": {str(k): v for k, v in times.items()},
+    out = {"kind": kind, "walls": len(mo.site_of(sc).walls), "poses": len(mo.site_of(sc).poses), "times": {str(k): v for k, v in times.items()},
            "cpu": {str(k): v for k, v in cpu.items()}, "cores_obtained": cores,
            "best": best, "speedup_1_to_2": best["1"] / best["2"], "load": loads, "identical": True}
     print(f"  dask: serial {best['serial']:.2f} s, 1 worker {best['1']:.2f} s, 2 workers {best['2']:.2f} s: "
@@ -181,7 +181,7 @@ def run(quick: bool) -> dict:
 
 def _finish(fig, axes, name: str) -> None:
     """Log grid and legend on every panel, then save to docs/img/NAME."""
-    from markeropt.plotting import save_figure
+    from markeropt.reports.plotting import save_figure
 
     for ax in axes:
         ax.grid(alpha=0.3, which="both")
@@ -190,7 +190,7 @@ def _finish(fig, axes, name: str) -> None:
 
 
 def plots(res: dict) -> None:
-    from markeropt.plotting import _mpl, save_figure
+    from markeropt.reports.plotting import _mpl, save_figure
 
     plt = _mpl()
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
@@ -285,7 +285,7 @@ def write_doc(res: dict) -> None:
     text = DOC.read_text() if DOC.exists() else "<!-- growth:begin -->\n<!-- growth:end -->\n"
     a, b = text.index("<!-- growth:begin -->"), text.index("<!-- growth:end -->")
     text = text[: a + len("<!-- growth:begin -->")] + "\n" + tables(res) + text[b:]
-    from markeropt.atomic import write_atomic
+    from markeropt.io.atomic import write_atomic
 
     write_atomic(DOC, text)
 
@@ -311,13 +311,13 @@ def main(argv=None) -> None:
         elif a.only == "M":
             res["M"] = [_measure(k, 200, 10_000, M=M) for k in ("warehouse", "office") for M in M_SWEEP]
         if a.only:
-            from markeropt.atomic import write_atomic
+            from markeropt.io.atomic import write_atomic
 
             res.setdefault("reruns", []).append([a.only, time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime())])
             write_atomic(JSON, json.dumps(res, indent=1) + "\n")
     else:
         res = run(a.quick)
-        from markeropt.atomic import write_atomic
+        from markeropt.io.atomic import write_atomic
 
         write_atomic(JSON, json.dumps(res, indent=1) + "\n")
     plots(res)

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from markeropt.importers.rosmap import read_rosmap
+from markeropt.io.importers.rosmap import read_rosmap
 
 
 def make_map(folder: Path, n: int = 2000, boxes: int = 200, seed: int = 0) -> Path:

@@ -19,10 +19,10 @@ import time
 from pathlib import Path
 
 import markeropt as mo
-from markeropt.atomic import write_atomic
-from markeropt.candidates import slot_candidates
+from markeropt.io.atomic import write_atomic
+from markeropt.candidates.candidates import slot_candidates
 from markeropt.formulations.cover import build_highs, reduce_cover
-from markeropt.scenario_file import scenario_from_dict
+from markeropt.io.scenario_file import scenario_from_dict
 from markeropt.solvers.highs import solve_cover_highs
 from markeropt.solvers.literal import solve_literal
 
@@ -87,7 +87,7 @@ def main(argv=None) -> int:
                 break
             sc = instance(K, L)
             c = compact(sc, M, args.time_limit)
-            row = {"sweep": name, "K": len(sc.poses), "L": len(sc.walls), "M": M, "S": len(sc.slots), "compact": c}
+            row = {"sweep": name, "K": len(mo.site_of(sc).poses), "L": len(mo.site_of(sc).walls), "M": M, "S": len(mo.site_of(sc).slots), "compact": c}
             head = f"{name:5} {row['K']:4d} {row['L']:3d} {M:2d} {row['S']:4d} |"
             print(f"{head} {'compact':14} {c['variables']:7d} {c['constraints']:7d} {c['nonzeros']:8d} "
                   f"{c['time_s']:7.2f} {c['status']:10} {c['coverage']:8.4f}   (solve_placement {c['solve_placement_s']:.2f} s)",

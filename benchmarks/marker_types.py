@@ -16,8 +16,8 @@ from dataclasses import replace
 from pathlib import Path
 
 import markeropt as mo
-from markeropt.atomic import write_atomic
-from markeropt.scenario import MarkerType
+from markeropt.io.atomic import write_atomic
+from markeropt.model.scenario import MarkerType
 
 ROOT = Path(__file__).resolve().parent.parent
 

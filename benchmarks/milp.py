@@ -16,7 +16,7 @@ import json
 from pathlib import Path
 
 import markeropt as mo
-from markeropt.candidates import slot_candidates
+from markeropt.candidates.candidates import slot_candidates
 from markeropt.formulations.cover import reduce_cover
 from markeropt.solvers.highs import solve_cover_highs
 

@@ -14,7 +14,7 @@ from pathlib import Path
 import pyomo.environ as pyo
 
 import markeropt as mo
-from markeropt.candidates import slot_candidates
+from markeropt.candidates.candidates import slot_candidates
 from markeropt.formulations.cover import build_highs, build_pyomo, reduce_cover
 
 ROOT = Path(__file__).resolve().parent.parent

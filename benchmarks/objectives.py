@@ -44,9 +44,9 @@ def main(argv=None):
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
     sc = mo.load_scenario(args.scenario)
-    sc.visibility  # noqa: B018 — not timed
+    mo.site_of(sc).visibility  # noqa: B018 — not timed
     rows = []
-    print(f"{sc.name}: {len(sc.poses)} poses, {len(sc.slots)} slots, time limit {args.time_limit:g} s per solve")
+    print(f"{sc.name}: {len(mo.site_of(sc).poses)} poses, {len(mo.site_of(sc).slots)} slots, time limit {args.time_limit:g} s per solve")
     print(f"{'case':<16} {'M':>3} {'status':<11} {'value %':>9} {'bound':>9} {'cov≥1 %':>8} {'cov≥2 %':>8} {'cov≥3 %':>8} {'s':>6}")
     for name, kw in CASES:
         r = run(sc, kw, args.time_limit)

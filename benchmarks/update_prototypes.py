@@ -54,7 +54,7 @@ from pathlib import Path
 import numpy as np
 
 import markeropt as mo
-from markeropt.layout import read_layout
+from markeropt.site.markers import read_layout
 from markeropt.localization import FilterSettings, sample_trajectory
 from markeropt.localization.ekf import _hessian, _noise_gain
 from markeropt.localization.imu import preintegrate, read_imu

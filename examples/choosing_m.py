@@ -10,8 +10,8 @@ import tempfile
 from pathlib import Path
 
 import markeropt as mo
-from markeropt.figures import figure_curve
-from markeropt.plotting import save_figure
+from markeropt.reports.figures import figure_curve
+from markeropt.reports.plotting import save_figure
 
 MODELS = Path(__file__).resolve().parent.parent / "models"
 out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(tempfile.mkdtemp(prefix="markeropt-"))

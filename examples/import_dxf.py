@@ -12,7 +12,7 @@ from pathlib import Path
 import ezdxf
 
 import markeropt as mo
-from markeropt.importers import import_plan
+from markeropt.io.importers import import_plan
 
 out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(tempfile.mkdtemp(prefix="markeropt-"))
 out.mkdir(parents=True, exist_ok=True)
@@ -30,9 +30,9 @@ msp.add_line((0, 1500), (0, 4500), dxfattribs={"layer": "WINDOWS"})
 doc.saveas(out / "plan.dxf")
 
 sc = import_plan(out / "plan.dxf", out / "plan.toml", layers=["WALLS"], unmountable_layers=["WINDOWS"])
-print(f"wrote {out / 'plan.toml'}: {len(sc.walls)} walls ({int((~sc.walls.mountable).sum())} unmountable), "
+print(f"wrote {out / 'plan.toml'}: {len(mo.site_of(sc).walls)} walls ({int((~mo.site_of(sc).walls.mountable).sum())} unmountable), "
       f"{len(sc.obstacles)} obstacle(s), {len(sc.thin_walls)} thin wall(s)")
-for j in range(len(sc.walls)):
-    print(f"  wall {j:2d} {sc.walls.label[j]:<20} {sc.walls.start[j]} -> {sc.walls.end[j]}  mountable={sc.walls.mountable[j]}")
+for j in range(len(mo.site_of(sc).walls)):
+    print(f"  wall {j:2d} {mo.site_of(sc).walls.label[j]:<20} {mo.site_of(sc).walls.start[j]} -> {mo.site_of(sc).walls.end[j]}  mountable={mo.site_of(sc).walls.mountable[j]}")
 res = mo.solve_placement(mo.load_scenario(out / "plan.toml"), M=4, method="greedy")
 print(res)

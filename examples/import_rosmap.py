@@ -9,10 +9,11 @@ import sys
 import tempfile
 from pathlib import Path
 
+import markeropt as mo
 import numpy as np
 from PIL import Image
 
-from markeropt.importers import import_plan
+from markeropt.io.importers import import_plan
 
 out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(tempfile.mkdtemp(prefix="markeropt-"))
 out.mkdir(parents=True, exist_ok=True)
@@ -29,4 +30,4 @@ sc = import_plan(out / "map.yaml", out / "map.toml", tolerance_m=0.05)
 print(f"wrote {out / 'map.toml'}")
 print("  boundary:", sc.boundary.points)
 print("  obstacles:", [o.points for o in sc.obstacles])
-print(f"  {len(sc.poses)} poses, {len(sc.slots)} slots")
+print(f"  {len(mo.site_of(sc).poses)} poses, {len(mo.site_of(sc).slots)} slots")

@@ -7,7 +7,7 @@ import tempfile
 from pathlib import Path
 
 import markeropt as mo
-from markeropt.kit import make_kit
+from markeropt.reports.kit import make_kit
 
 MODELS = Path(__file__).resolve().parent.parent / "models"
 out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(tempfile.mkdtemp(prefix="markeropt-"))

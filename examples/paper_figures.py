@@ -7,8 +7,8 @@ import tempfile
 from pathlib import Path
 
 import markeropt as mo
-from markeropt.figures import figure_landscape, figure_layout, single_marker_landscape
-from markeropt.plotting import save_figure
+from markeropt.reports.figures import figure_landscape, figure_layout, single_marker_landscape
+from markeropt.reports.plotting import save_figure
 
 MODELS = Path(__file__).resolve().parent.parent / "models"
 out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(tempfile.mkdtemp(prefix="markeropt-"))
@@ -16,7 +16,7 @@ out.mkdir(parents=True, exist_ok=True)
 
 sc = mo.load_scenario(MODELS / "room1.toml")
 ls = single_marker_landscape(sc)
-s = sc.slots
+s = mo.site_of(sc).slots
 print(f"best single marker: wall {s.wall[ls.best]}, offset {s.offset[ls.best]:.2f} m, covers {100 * ls.coverage[ls.best]:.2f} %")
 for ext in ("png", "svg"):
     save_figure(figure_landscape(sc), out / f"fig6.{ext}")

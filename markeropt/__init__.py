@@ -5,20 +5,23 @@
 >>> res = mo.solve_placement(sc, M=10)                  # doctest: +SKIP
 >>> mo.evaluate_coverage(sc, res.markers)               # doctest: +SKIP
 """
-from .coverage import coverage_matrix, evaluate_coverage
-from .errors import LayoutError, MarkeroptError, ScenarioError, SolverError
-from .fine_coverage import fine_coverage
-from .layout import Marker
-from .placement import solve_placement
-from .result import Placement
-from .scenario import Scenario
-from .scenario_file import load_scenario, save_scenario
-from .visibility import seen_intervals, sees
+from markeropt.coverage.evaluate import coverage_matrix, evaluate_coverage
+from markeropt.errors import LayoutError, MarkeroptError, ScenarioError, SolverError
+from markeropt.coverage.fine import fine_coverage
+from markeropt.site.markers import Marker
+from markeropt.placement.solve import solve_placement
+from markeropt.placement.result import Placement
+from markeropt.model.scenario import Scenario
+from markeropt.io.scenario_file import load_scenario, save_scenario
+from markeropt.site.site import Site, site_of
+from markeropt.site.visibility import seen_intervals, sees
 
 __version__ = "0.1.0"
 
 __all__ = [
     "Scenario",
+    "Site",
+    "site_of",
     "Marker",
     "load_scenario",
     "save_scenario",

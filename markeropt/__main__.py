@@ -1,6 +1,6 @@
 """``python -m markeropt`` runs the command line."""
 import sys
 
-from .cli import main
+from markeropt.cli.main import main
 
 sys.exit(main())

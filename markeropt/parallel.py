@@ -7,25 +7,19 @@ including Dask's ``distributed.Client(...).get_executor()``. Tasks are pure func
 are sent, and results are collected in submission order, so a run on an executor returns exactly
 what the serial run returns.
 
-What is sent must pickle cheaply: a :class:`~markeropt.scenario.Scenario` carries cached derived
-arrays (poses, visibility), so tasks get :func:`lean` copies — the file's content only — or plain
-arrays.
+What is sent must pickle cheaply: a :class:`~markeropt.model.scenario.Scenario` is the file's content
+only (its derived arrays belong to its :class:`~markeropt.site.Site`, which stays here), so tasks are
+sent scenarios or plain arrays; a worker maps equal copies to one (:func:`markeropt.site.resident`).
 """
 from __future__ import annotations
 
 import contextlib
-import dataclasses
-import functools
 from concurrent.futures import Executor
 from typing import Callable, Iterable, Iterator, Sequence
 
-from .errors import MarkeroptError
+from markeropt.errors import MarkeroptError
 
-__all__ = ["map_ordered", "imap_ordered", "check_executor", "lean", "ship", "resident", "executor_workers", "dask_executor"]
-
-#: Scenarios this process has computed derived arrays for, by content (see :func:`resident`).
-_RESIDENT: dict = {}
-_RESIDENT_MAX = 2
+__all__ = ["map_ordered", "imap_ordered", "check_executor", "executor_workers", "dask_executor"]
 
 
 def check_executor(executor) -> Executor | None:
@@ -62,38 +56,6 @@ def imap_ordered(fn: Callable, tasks: Iterable[Sequence], executor: Executor | N
 def map_ordered(fn: Callable, tasks: Iterable[Sequence], executor: Executor | None = None) -> list:
     """``[fn(*t) for t in tasks]``, on ``executor`` when given (see :func:`imap_ordered`)."""
     return list(imap_ordered(fn, tasks, executor))
-
-
-def lean(sc):
-    """A copy of scenario ``sc`` without its cached derived arrays: what a task should be sent.
-
-    Equal to ``sc``; a worker recomputes only the derived arrays it touches.
-    """
-    return dataclasses.replace(sc)
-
-
-def ship(sc, executor: Executor | None):
-    """What to put in a task for scenario ``sc``: ``sc`` itself when running here, else :func:`lean`."""
-    return sc if executor is None else lean(sc)
-
-
-def resident(sc):
-    """The scenario equal to ``sc`` that this process already holds (with its cached arrays), or ``sc``.
-
-    A worker sent lean copies of one scenario by several tasks computes its poses and visibility once.
-    Keyed by content and source file (relative pose files resolve against it); keeps the last two.
-    A scenario that already carries derived arrays (the caller's own, in a serial run) is returned
-    as it is and not held.
-    """
-    if any(isinstance(v, functools.cached_property) and k in sc.__dict__ for k, v in vars(type(sc)).items()):
-        return sc
-    key = (sc, None if sc.source is None else str(sc.source))
-    held = _RESIDENT.get(key)
-    if held is None:
-        while len(_RESIDENT) >= _RESIDENT_MAX:
-            _RESIDENT.pop(next(iter(_RESIDENT)))
-        _RESIDENT[key] = held = sc
-    return held
 
 
 def executor_workers(executor: Executor | None) -> int:

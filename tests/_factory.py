@@ -1,9 +1,9 @@
-"""Build small scenarios for tests from plain dicts (the file format of SPEC §4)."""
+"""Build small scenarios for tests from plain dicts (the file format of docs/reference/scenario_file.md)."""
 from __future__ import annotations
 
 import copy
 
-from markeropt.scenario_file import scenario_from_dict
+from markeropt.io.scenario_file import scenario_from_dict
 
 BOX = {
     "name": "box",

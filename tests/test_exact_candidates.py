@@ -7,8 +7,8 @@ import pytest
 import _factory
 
 import markeropt as mo
-from markeropt.arrangement import exact_candidates, maximal_cells, polish_layout
-from markeropt.coverage import evaluate_coverage
+from markeropt.candidates.exact import exact_candidates, maximal_cells, polish_layout
+from markeropt.coverage.evaluate import evaluate_coverage
 from markeropt.errors import SolverError
 
 from _factory import scenario
@@ -25,7 +25,7 @@ def fine_offsets(sc, step=0.01):
     """Every face sampled every ``step`` m over [m, W − m]: (face, offset) pairs."""
     m = sc.markers.edge_margin_m
     out = []
-    for f, W in enumerate(sc.faces.length):
+    for f, W in enumerate(mo.site_of(sc).faces.length):
         out += [(f, o) for o in np.arange(m, W - m + 1e-12, step)]
     return out
 
@@ -38,7 +38,7 @@ def test_cells_are_maximal_and_their_points_agree():
     sc = tiny()
     face, start, end = maximal_cells(sc)
     assert len(face) and np.all(start <= end)
-    iv = sc.visibility
+    iv = mo.site_of(sc).visibility
     for f, a, b in zip(face, start, end):
         s = set(iv.contains(f, a))
         assert s == set(iv.contains(f, b)) == set(iv.contains(f, (a + b) / 2))
@@ -62,7 +62,7 @@ def test_candidates_shape_runs_and_conflicts():
     assert np.all(np.diff(key) > 0)
     A = c.matrix().toarray()
     for j in range(len(c)):  # the runs are exactly the poses seeing each candidate
-        assert set(np.flatnonzero(A[:, j])) == set(sc.visibility.contains(int(c.face[j]), float(c.offset[j])))
+        assert set(np.flatnonzero(A[:, j])) == set(mo.site_of(sc).visibility.contains(int(c.face[j]), float(c.offset[j])))
     sep = sc.markers.min_separation_m
     close = {(a, b) for a in range(len(c)) for b in range(a + 1, len(c))
              if c.face[a] == c.face[b] and abs(c.offset[a] - c.offset[b]) < sep - 1e-9}
@@ -74,9 +74,9 @@ def test_m1_exact_equals_brute_force_max():
     c = exact_candidates(sc)
     best_cand = single_weights(sc, [(int(f), float(o)) for f, o in zip(c.face, c.offset)]).max()
     brute = single_weights(sc, fine_offsets(sc, 0.01)).max()
-    iv = sc.visibility  # every interval endpoint, clipped to the placeable range
+    iv = mo.site_of(sc).visibility  # every interval endpoint, clipped to the placeable range
     m = sc.markers.edge_margin_m
-    W = sc.faces.length[iv.face]
+    W = mo.site_of(sc).faces.length[iv.face]
     ends = [(int(f), float(np.clip(o, m, w - m))) for f, o, w in
             zip(np.r_[iv.face, iv.face], np.r_[iv.lo, iv.hi], np.r_[W, W])]
     at_ends = single_weights(sc, ends).max()
@@ -106,10 +106,10 @@ def test_exact_m2_beats_brute_force_pairs():
     sc = tiny(sep=0.0)
     pts = fine_offsets(sc, 0.1)
     res = mo.solve_placement(sc, 2, candidates="exact")
-    from markeropt.coverage import marker_views
+    from markeropt.coverage.evaluate import marker_views
 
     seen = np.array([marker_views(sc, [p]) > 0 for p in pts])  # (P, K)
-    w = sc.poses.weight
+    w = mo.site_of(sc).poses.weight
     best = max(float(w[seen[i] | seen[j]].sum()) for i in range(len(pts)) for j in range(i, len(pts))) / w.sum()
     assert res.coverage >= best - 1e-12
 
@@ -139,8 +139,8 @@ def test_polish_never_lowers_coverage():
         assert evaluate_coverage(sc, out) >= before - 1e-12
         by_face = {}
         for mk in out:  # the result respects the margin and the separation
-            f = sc.faces.index(mk.wall, mk.face)
-            assert sc.markers.edge_margin_m - 1e-9 <= mk.offset_m <= sc.faces.length[f] - sc.markers.edge_margin_m + 1e-9
+            f = mo.site_of(sc).faces.index(mk.wall, mk.face)
+            assert sc.markers.edge_margin_m - 1e-9 <= mk.offset_m <= mo.site_of(sc).faces.length[f] - sc.markers.edge_margin_m + 1e-9
             by_face.setdefault(f, []).append(mk.offset_m)
         for offs in by_face.values():
             offs = np.sort(offs)

@@ -4,13 +4,14 @@ from __future__ import annotations
 import json
 import xml.etree.ElementTree as ET
 
+import markeropt as mo
 import numpy as np
 import pytest
 from PIL import Image
 
 from markeropt import evaluate_coverage, load_scenario, solve_placement
-from markeropt.cli import main
-from markeropt.figures import figure_curve, figure_landscape, single_marker_landscape
+from markeropt.cli.main import main
+from markeropt.reports.figures import figure_curve, figure_landscape, single_marker_landscape
 
 SCENARIO = """
 name = "ell"
@@ -36,14 +37,14 @@ def sc(tmp_path_factory):
 
 def test_landscape_is_the_coverage_of_one_marker_at_each_slot(sc):
     ls = single_marker_landscape(sc)
-    s = sc.slots
+    s = mo.site_of(sc).slots
     brute = [evaluate_coverage(sc, [(int(f), float(o))]) for f, o in zip(s.face, s.offset)]
     assert ls.coverage == pytest.approx(brute, abs=1e-12)
     # the best slot is the exact optimum for M = 1 (the MILP proves it)
     res = solve_placement(sc, 1)
     assert res.status == "optimal" and res.coverage == pytest.approx(ls.coverage[ls.best], abs=1e-9)
     # unrolled positions increase within each face and faces follow each other
-    for f in range(len(sc.faces)):
+    for f in range(len(mo.site_of(sc).faces)):
         lo, hi = s.face_ptr[f], s.face_ptr[f + 1]
         assert np.all(np.diff(ls.along[lo:hi]) > 0)
         assert ls.face_start[f] <= ls.along[lo] and ls.along[hi - 1] <= ls.face_start[f + 1]
@@ -88,7 +89,7 @@ def test_cli_fig6_landscape_png_and_svg(sc, tmp_path, capsys):
     _check_png_svg(base)
     ls = single_marker_landscape(sc)
     assert data["best"]["coverage"] == pytest.approx(float(ls.coverage.max()))
-    assert len(data["slots"]) == len(sc.slots)
+    assert len(data["slots"]) == len(mo.site_of(sc).slots)
 
 
 def test_cli_curve_solves_or_reads_a_curve_file(sc, tmp_path, capsys):
@@ -118,7 +119,7 @@ def test_cli_layout_figure_and_errors(sc, tmp_path, capsys):
 
 def test_flight_figures_10_to_13_from_a_study(tmp_path, capsys):
     """The trajectories (Figs. 10-11) and errors (Figs. 12-13) figures draw the study's own curves."""
-    from markeropt.figures_flight import figure_errors, figure_trajectories
+    from markeropt.reports.figures_flight import figure_errors, figure_trajectories
     from markeropt.localization import run_study
 
     p = tmp_path / "fly.toml"

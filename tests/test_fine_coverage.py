@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 import markeropt as mo
-from markeropt.cli import main
-from markeropt.fine_coverage import fine_coverage, fine_poses, wilson_interval
-from markeropt.scenario_file import save_scenario
+from markeropt.cli.main import main
+from markeropt.coverage.fine import fine_coverage, fine_poses, wilson_interval
+from markeropt.io.scenario_file import save_scenario
 
 from _factory import scenario
 
@@ -25,8 +25,8 @@ def _open_box(**kw):
 
 
 def _centre_marker(sc, wall=0):
-    f = int(np.flatnonzero(sc.faces.wall == wall)[0])
-    return [(f, float(sc.faces.length[f]) / 2.0)]
+    f = int(np.flatnonzero(mo.site_of(sc).faces.wall == wall)[0])
+    return [(f, float(mo.site_of(sc).faces.length[f]) / 2.0)]
 
 
 def test_estimate_covers_the_exact_coverage_and_shrinks_with_n():
@@ -54,7 +54,7 @@ def test_weighted_estimate_uses_an_effective_size_and_still_covers_the_exact_val
 
 def test_a_layout_seeing_everything_scores_one_with_a_one_sided_interval():
     sc = scenario(camera={"fov_deg": 170.0, "range_m": "inf"})
-    all_slots = [(int(f), float(o)) for f, o in zip(sc.slots.face, sc.slots.offset)]
+    all_slots = [(int(f), float(o)) for f, o in zip(mo.site_of(sc).slots.face, mo.site_of(sc).slots.offset)]
     assert mo.evaluate_coverage(sc, all_slots) == 1.0
     r = fine_coverage(sc, all_slots, 5_000, seed=0)
     assert r.coverage == 1.0 and r.high == 1.0 and r.grid_coverage == 1.0
@@ -77,9 +77,9 @@ def test_seeded_repeatable_and_independent_of_the_optimisation_poses():
     assert fine_coverage(sc, m, 3_000, seed=8).coverage != a.coverage
     # seed 0 of the fine sample does not replay poses.random with seed 0
     fp = fine_poses(sc, 500, seed=0)
-    assert not np.isin(fp.xy[:, 0], sc.poses.xy[:, 0]).any()
+    assert not np.isin(fp.xy[:, 0], mo.site_of(sc).poses.xy[:, 0]).any()
     # every fine pose is in the free space, clearance included
-    from markeropt.poses import free_space_mask
+    from markeropt.site.poses import free_space_mask
 
     assert free_space_mask(sc, fp.xy, sc.pose_settings.clearance_m).all()
 
@@ -87,7 +87,7 @@ def test_seeded_repeatable_and_independent_of_the_optimisation_poses():
 def test_typed_markers_use_their_own_range_in_the_fine_sample():
     sc = scenario(camera={"fov_deg": FOV, "range_m": 1.5}, marker_type=[{"name": "far", "range_m": "inf"}])
     f, o = _centre_marker(sc)[0]
-    wall, side = int(sc.faces.wall[f]), sc.faces.side[f]
+    wall, side = int(mo.site_of(sc).faces.wall[f]), mo.site_of(sc).faces.side[f]
     far = fine_coverage(sc, [{"wall": wall, "face": side, "offset_m": o, "type": "far"}], 20_000, seed=3)
     near = fine_coverage(sc, [{"wall": wall, "face": side, "offset_m": o}], 20_000, seed=3)
     assert far.low <= EXACT <= far.high

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 
+import markeropt as mo
 import numpy as np
 import pytest
 
@@ -10,15 +11,15 @@ ezdxf = pytest.importorskip("ezdxf")
 Image = pytest.importorskip("PIL.Image")
 
 from markeropt import load_scenario  # noqa: E402
-from markeropt.cli import main  # noqa: E402
+from markeropt.cli.main import main  # noqa: E402
 from markeropt.errors import ScenarioError  # noqa: E402
-from markeropt.importers import import_plan, read_plan  # noqa: E402
-from markeropt.importers.rosmap import simplify_closed, trace_outlines  # noqa: E402
+from markeropt.io.importers import import_plan, read_plan  # noqa: E402
+from markeropt.io.importers.rosmap import simplify_closed, trace_outlines  # noqa: E402
 
 
 def _walls(sc):
     """Every wall as a rounded (start, end, mountable) tuple, in the scenario's numbering."""
-    w = sc.walls
+    w = mo.site_of(sc).walls
     return [(tuple(np.round(w.start[j], 6)), tuple(np.round(w.end[j], 6)), bool(w.mountable[j])) for j in range(len(w))]
 
 
@@ -145,7 +146,7 @@ def test_rosmap_simplification_honours_the_tolerance(tmp_path):
     simp = simplify_closed(raw[0], 1.0)
     assert 8 < len(simp) < len(raw[0]) / 3
     # every raw vertex is within the tolerance of the simplified polygon's edges
-    from markeropt.geometry import point_segment_distance
+    from markeropt.model.geometry import point_segment_distance
 
     d = np.min([point_segment_distance(raw[0], a, b) for a, b in zip(simp, np.roll(simp, -1, axis=0))], axis=0)
     assert d.max() <= 1.0 + 1e-9
@@ -204,8 +205,8 @@ def test_rosmap_seed_picks_the_free_region(tmp_path):
 
 
 def test_vectorised_touching_test_agrees_with_the_geometry_kernel():
-    from markeropt.geometry import segments_intersect
-    from markeropt.importers.rosmap import _touching
+    from markeropt.model.geometry import segments_intersect
+    from markeropt.io.importers.rosmap import _touching
 
     rng = np.random.default_rng(7)
     P = rng.integers(0, 5, (120, 4)).astype(float)  # small integer grid: many touching and collinear cases

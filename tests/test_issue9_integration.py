@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 
 import markeropt as mo
-from markeropt.cli import main
+from markeropt.cli.main import main
 from markeropt.errors import ScenarioError, SolverError
-from markeropt.fine_coverage import fine_poses
+from markeropt.coverage.fine import fine_poses
 from markeropt.localization import marker_set, visible_markers
-from markeropt.scenario_file import load_scenario, save_scenario, scenario_from_dict
-from markeropt.zones import path_enters_polygon
+from markeropt.io.scenario_file import load_scenario, save_scenario, scenario_from_dict
+from markeropt.model.geometry import path_enters_polygon
 
 NO_FLY = [[0, 0], [1.5, 0], [1.5, 1.5], [0, 1.5]]
 EAST = [[4.5, 0], [6, 0], [6, 4], [4.5, 4]]
@@ -39,9 +39,9 @@ def _dict(must_cover=True, trajectory=((2, 2), (5, 2), (5, 3))):
 
 
 def _literal_views(sc, markers):
-    views = np.zeros(len(sc.poses), dtype=np.int64)
+    views = np.zeros(len(mo.site_of(sc).poses), dtype=np.int64)
     for m in markers:
-        view = sc if m.type is None else sc.type_scenarios[m.type]
+        view = sc if m.type is None else mo.site_of(sc).type_scenarios[m.type]
         views += mo.sees(view, [m.x, m.y], [m.nx, m.ny], [m.wall])[:, 0]
     return views
 
@@ -70,12 +70,12 @@ def test_budget_with_never_fly_works_and_with_must_cover_is_refused(tmp_path, ca
     assert "budget: a budget cannot be combined with must-cover zones" in capsys.readouterr().err
 
     sc = scenario_from_dict(_dict(must_cover=False))
-    assert not mo.geometry.points_in_polygon(sc.poses.xy, NO_FLY).any()  # the never-fly poses are gone
+    assert not mo.model.geometry.points_in_polygon(mo.site_of(sc).poses.xy, NO_FLY).any()  # the never-fly poses are gone
     res = mo.solve_placement(sc, budget=6)
     assert res.status == "optimal" and res.info["cost"] <= 6 and all(m.type for m in res.markers)
     # the reported coverage is that of the typed layout, by the literal point test
     views = _literal_views(sc, res.markers)
-    assert res.covered_weight == pytest.approx(sc.poses.weight[views >= 1].sum())
+    assert res.covered_weight == pytest.approx(mo.site_of(sc).poses.weight[views >= 1].sum())
 
 
 def test_evaluate_typed_layout_with_zones_min_views_and_fine(tmp_path, capsys):
@@ -83,8 +83,8 @@ def test_evaluate_typed_layout_with_zones_min_views_and_fine(tmp_path, capsys):
     path = tmp_path / "s.toml"
     save_scenario(sc, path)
     types = ["WhyCon", "special", "ArUco", None]
-    slots = sc.slots
-    markers = [mo.layout.marker_on_face(sc, int(slots.face[s]), float(slots.offset[s]), t)
+    slots = mo.site_of(sc).slots
+    markers = [mo.site.markers.marker_on_face(sc, int(slots.face[s]), float(slots.offset[s]), t)
                for s, t in zip((1, 8, 14, 20), types)]
     layout = tmp_path / "lay.json"
     layout.write_text(json.dumps({"objective": "min_markers", "markers": [m.to_dict() for m in markers]}))
@@ -93,10 +93,10 @@ def test_evaluate_typed_layout_with_zones_min_views_and_fine(tmp_path, capsys):
                  "--json", str(out)]) == 0
     printed = capsys.readouterr().out
     ev = json.loads(out.read_text())
-    views, w = _literal_views(sc, markers), sc.poses.weight
+    views, w = _literal_views(sc, markers), mo.site_of(sc).poses.weight
     assert ev["coverage"] == pytest.approx(w[views >= 2].sum() / w.sum())
     assert ev["coverage_by_views"]["1"] == pytest.approx(w[views >= 1].sum() / w.sum())
-    inside = mo.geometry.points_in_polygon(sc.poses.xy, EAST)
+    inside = mo.model.geometry.points_in_polygon(mo.site_of(sc).poses.xy, EAST)
     zone_cov = w[inside & (views >= 2)].sum() / w[inside].sum()
     assert ev["zones"][0]["coverage"] == pytest.approx(zone_cov) and ev["zones"][0]["satisfied"] == (zone_cov >= 0.5)
     assert ev["fine"]["min_views"] == 2 and ev["fine"]["n"] == 3000 and ev["fine"]["low"] <= ev["fine"]["coverage"] <= ev["fine"]["high"]
@@ -104,10 +104,10 @@ def test_evaluate_typed_layout_with_zones_min_views_and_fine(tmp_path, capsys):
     # the fine sample avoids the never-fly zone and honours the types: a WhyCon marker alone is seen
     # by more fine poses than the same marker untyped (camera range 2.5 m)
     fine_w = mo.fine_coverage(sc, markers[:1], 2000).coverage
-    fine_u = mo.fine_coverage(sc, [mo.layout.marker_on_face(sc, int(slots.face[1]), float(slots.offset[1]))], 2000).coverage
+    fine_u = mo.fine_coverage(sc, [mo.site.markers.marker_on_face(sc, int(slots.face[1]), float(slots.offset[1]))], 2000).coverage
     assert fine_w > fine_u
     poses = fine_poses(sc, 2000)
-    assert not mo.geometry.points_in_polygon(poses.xy, NO_FLY).any()
+    assert not mo.model.geometry.points_in_polygon(poses.xy, NO_FLY).any()
 
 
 @pytest.mark.parametrize("waypoints, msg", [
@@ -133,12 +133,12 @@ def test_path_enters_polygon_is_exact():
 
 def test_ekf_sees_typed_markers_with_their_range():
     sc = scenario_from_dict(_dict(must_cover=False))
-    f = sc.faces.index(2, "left")  # north wall, facing south
+    f = mo.site_of(sc).faces.index(2, "left")  # north wall, facing south
     far = np.array([[3.0, 0.6]])  # 3.4 m from the marker, beyond the camera's 2.5 m
     yaw = np.array([np.pi / 2])  # looking north at it
-    typed = marker_set(sc, [mo.layout.marker_on_face(sc, f, 3.0, "WhyCon")])
-    plain = marker_set(sc, [mo.layout.marker_on_face(sc, f, 3.0)])
-    short = marker_set(sc, [mo.layout.marker_on_face(sc, f, 3.0, "special")])
+    typed = marker_set(sc, [mo.site.markers.marker_on_face(sc, f, 3.0, "WhyCon")])
+    plain = marker_set(sc, [mo.site.markers.marker_on_face(sc, f, 3.0)])
+    short = marker_set(sc, [mo.site.markers.marker_on_face(sc, f, 3.0, "special")])
     assert visible_markers(sc, typed, far, yaw).tolist() == [[True]]
     assert visible_markers(sc, plain, far, yaw).tolist() == [[False]]
     assert visible_markers(sc, short, far, yaw).tolist() == [[False]]
@@ -150,8 +150,8 @@ def test_kit_prints_whycon_rings_and_types(tmp_path):
     cv2 = pytest.importorskip("cv2")
     from PIL import Image
 
-    from markeropt.kit import make_kit
-    from markeropt.kit.maps import WHYCON_INNER_RATIO
+    from markeropt.reports.kit import make_kit
+    from markeropt.reports.kit.maps import WHYCON_INNER_RATIO
 
     types = ["whycon", "special", None]  # the name is matched case-insensitively
     sc = scenario_from_dict({**_dict(must_cover=False), "marker_type": [
@@ -195,7 +195,7 @@ def test_kit_prints_whycon_rings_and_types(tmp_path):
 
 
 def test_front_with_must_cover_zones_starts_at_the_first_feasible_M(capsys, tmp_path):
-    from markeropt.pareto import implied_minimum, pareto_front
+    from markeropt.placement.pareto import implied_minimum, pareto_front
 
     sc = scenario_from_dict(_dict())  # must-cover: half of the east strip sees ≥ 2 markers
     front = pareto_front(sc, range(1, 6), [0.3])
@@ -224,7 +224,7 @@ def test_budget_with_plot_value_is_refused_before_solving(tmp_path, capsys):
 
 
 def test_curve_figure_keeps_infeasible_M_off_the_curve():
-    from markeropt.figures import figure_curve
+    from markeropt.reports.figures import figure_curve
 
     rows = [{"M": M, "coverage": 0.0, "bound": None, "status": "infeasible", "method": "milp"} for M in (1, 2)]
     rows += [{"M": 3, "coverage": 0.3, "bound": 0.3, "status": "optimal", "method": "milp"},
@@ -243,9 +243,9 @@ def test_flight_study_keeps_the_layout_types_for_every_baseline():
     from markeropt.localization.study import even_layout, random_layout, run_study
 
     sc = scenario_from_dict(_dict(must_cover=False))
-    f = sc.faces.index(2, "left")
+    f = mo.site_of(sc).faces.index(2, "left")
     types = ["WhyCon", None, "special"]
-    layout = [mo.layout.marker_on_face(sc, f, o, t).to_dict() for o, t in zip((1.0, 3.0, 5.0), types)]
+    layout = [mo.site.markers.marker_on_face(sc, f, o, t).to_dict() for o, t in zip((1.0, 3.0, 5.0), types)]
     assert [m.type for m in random_layout(sc, 3, np.random.default_rng(0), types)] == types
     assert [m.type for m in even_layout(sc, 3, types)] == types
     study = run_study(sc, layout, runs=1, layouts=("given",))

@@ -14,10 +14,10 @@ pdfium = pytest.importorskip("pypdfium2")
 yaml = pytest.importorskip("yaml")
 
 from markeropt import load_scenario  # noqa: E402
-from markeropt.cli import main  # noqa: E402
+from markeropt.cli.main import main  # noqa: E402
 from markeropt.errors import MarkeroptError  # noqa: E402
-from markeropt.kit import make_kit  # noqa: E402
-from markeropt.kit.maps import marker_rotation, rotation_to_quaternion, rotation_to_rpy  # noqa: E402
+from markeropt.reports.kit import make_kit  # noqa: E402
+from markeropt.reports.kit.maps import marker_rotation, rotation_to_quaternion, rotation_to_rpy  # noqa: E402
 
 MM_PER_PT = 25.4 / 72
 

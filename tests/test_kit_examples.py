@@ -5,6 +5,7 @@ import runpy
 import sys
 from pathlib import Path
 
+import markeropt as mo
 import pytest
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
@@ -39,5 +40,5 @@ def test_imported_dxf_example_has_the_window_unmountable(tmp_path, monkeypatch, 
     from markeropt import load_scenario
 
     sc = load_scenario(tmp_path / "plan.toml")
-    bad = [j for j in range(len(sc.walls)) if not sc.walls.mountable[j]]
-    assert len(bad) == 1 and sorted(map(tuple, [sc.walls.start[bad[0]], sc.walls.end[bad[0]]])) == [(0.0, 1.5), (0.0, 4.5)]
+    bad = [j for j in range(len(mo.site_of(sc).walls)) if not mo.site_of(sc).walls.mountable[j]]
+    assert len(bad) == 1 and sorted(map(tuple, [mo.site_of(sc).walls.start[bad[0]], mo.site_of(sc).walls.end[bad[0]]])) == [(0.0, 1.5), (0.0, 4.5)]

@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 
 import markeropt as mo
-from markeropt.coverage import coverage_matrix, evaluate_coverage
+from markeropt.coverage.evaluate import coverage_matrix, evaluate_coverage
 from markeropt.formulations.literal import big_m, build_literal, literal_data, sight_flags
-from markeropt.poses import Poses
-from markeropt.scenario_file import scenario_from_dict
+from markeropt.site.poses import Poses
+from markeropt.io.scenario_file import scenario_from_dict
 from markeropt.solvers.literal import literal_start, solve_literal
-from markeropt.visibility import sees
+from markeropt.site.visibility import sees
 
 
 def tiny(K=24, seed=1, spacing=1.0, camera=None, **extra):
@@ -40,7 +40,7 @@ def tiny(K=24, seed=1, spacing=1.0, camera=None, **extra):
 def test_slot_flags_agree_with_point_test_and_kernel(camera):
     sc = tiny(K=60, seed=7, spacing=0.5, camera=camera)
     fl = sight_flags(literal_data(sc))
-    expect = sees(sc, sc.slots.xy, sc.slots.normal, sc.slots.wall)
+    expect = sees(sc, mo.site_of(sc).slots.xy, mo.site_of(sc).slots.normal, mo.site_of(sc).slots.wall)
     assert np.array_equal(fl["seen"].T, expect)
     assert np.array_equal(coverage_matrix(sc).toarray().astype(bool), expect)
     assert expect.any() and not expect.all()
@@ -100,8 +100,8 @@ def _table_case(extra_walls):
         "wall": walls,
     })
     own = 4  # the first thin wall
-    f = sc.faces.index(own, "left")  # direction +y, left normal −x: faces the pose
-    slots = SimpleNamespace(xy=np.array([[8.0, 5.0]]), normal=sc.faces.normal[[f]], wall=np.array([own]), offset=np.array([2.0]))
+    f = mo.site_of(sc).faces.index(own, "left")  # direction +y, left normal −x: faces the pose
+    slots = SimpleNamespace(xy=np.array([[8.0, 5.0]]), normal=mo.site_of(sc).faces.normal[[f]], wall=np.array([own]), offset=np.array([2.0]))
     poses = Poses.from_arrays([[2.0, 5.0]], [0.0])
     return sc, literal_data(sc, slots=slots, poses=poses), slots, poses
 
@@ -116,7 +116,7 @@ def test_table1_flags_for_a_clear_sight_line():
         expected[4 + n] = rstu
     for j, rstu in expected.items():
         got = tuple(int(fl[x][0, j, 0]) for x in "rstu")
-        assert got == rstu, (j, sc.walls.label[j])
+        assert got == rstu, (j, mo.site_of(sc).walls.label[j])
         assert fl["term"][0, j, 0] == 1
     assert d.raw_gamma_p[0, 4, 0] == pytest.approx(1.0) and d.raw_gamma_w[0, 4, 0] == pytest.approx(0.5)
     assert d.raw_gamma_p[0, 1, 0] == pytest.approx(8 / 6)  # the east wall lies beyond the marker: u
@@ -134,9 +134,9 @@ def test_table1_flags_for_a_clear_sight_line():
 def test_table1_a_blocking_wall_zeroes_every_flag_and_v(wall, why):
     sc, d, slots, poses = _table_case([(wall, why, None)])
     fl = sight_flags(d)
-    j = len(sc.walls) - 1
+    j = len(mo.site_of(sc).walls) - 1
     assert tuple(int(fl[x][0, j, 0]) for x in "rstu") == (0, 0, 0, 0), why
-    assert fl["term"][0, j, 0] == 0 and fl["term"][0].sum() == len(sc.walls) - 1
+    assert fl["term"][0, j, 0] == 0 and fl["term"][0].sum() == len(mo.site_of(sc).walls) - 1
     assert not fl["v"][0, 0] and not fl["seen"][0, 0]
     assert not sees(sc, slots.xy, slots.normal, slots.wall, poses=poses)[0, 0]
     # the MILP on this one slot and pose agrees: its optimum z is v
@@ -167,10 +167,10 @@ def test_table1_clear_case_milp_counts_the_pose():
 def _brute_force(sc, M):
     """Best covered weight over all M-subsets of non-conflicting slots, and the covered sets attaining it."""
     A = coverage_matrix(sc).toarray().astype(bool)
-    w = sc.poses.weight
-    bad = {tuple(p) for p in sc.slots.conflicts(sc.markers.min_separation_m)}
+    w = mo.site_of(sc).poses.weight
+    bad = {tuple(p) for p in mo.site_of(sc).slots.conflicts(sc.markers.min_separation_m)}
     best, sets = -1.0, set()
-    for combo in itertools.combinations(range(len(sc.slots)), M):
+    for combo in itertools.combinations(range(len(mo.site_of(sc).slots)), M):
         if any(p in bad for p in itertools.combinations(combo, 2)):
             continue
         cov = A[:, combo].any(axis=1)
@@ -223,9 +223,9 @@ def test_greedy_start_is_a_feasible_point_of_the_model():
         body = pyo.value(c.body)
         assert c.lower is None or body >= pyo.value(c.lower) - 1e-9, c.name
         assert c.upper is None or body <= pyo.value(c.upper) + 1e-9, c.name
-    views = mo.coverage.marker_views(sc, [(int(sc.slots.face[s]), float(sc.slots.offset[s]))
-                                          for s in range(len(sc.slots)) for i in range(2) if m.y[i, s].value > 0.5])
-    assert pyo.value(m.coverage) == pytest.approx(float(sc.poses.weight[views > 0].sum()))
+    views = mo.coverage.marker_views(sc, [(int(mo.site_of(sc).slots.face[s]), float(mo.site_of(sc).slots.offset[s]))
+                                          for s in range(len(mo.site_of(sc).slots)) for i in range(2) if m.y[i, s].value > 0.5])
+    assert pyo.value(m.coverage) == pytest.approx(float(mo.site_of(sc).poses.weight[views > 0].sum()))
 
 
 def test_progress_reports_incumbent_below_bound_and_bad_strength_is_one_clear_error():

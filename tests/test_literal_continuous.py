@@ -7,7 +7,7 @@ import pytest
 import _factory
 
 import markeropt as mo
-from markeropt.coverage import evaluate_coverage, marker_views
+from markeropt.coverage.evaluate import evaluate_coverage, marker_views
 from markeropt.formulations.literal import literal_data
 from markeropt.formulations.literal_continuous import build_continuous, default_gamma_bound
 from markeropt.solvers.literal import solve_literal, solve_literal_continuous
@@ -26,7 +26,7 @@ def test_continuous_model_names_the_papers_components():
     for name in ("G", "lam", "X", "gamma_A", "gamma_B", "a", "b", "c", "phi", "gamma_P", "gamma_W",
                  "r", "s", "t", "u", "v", "z", "eq2", "eq3", "eq6", "eq7_a", "eq8", "eq9_r", "eq11", "eq12"):
         assert hasattr(m, name), name
-        assert "eq." in getattr(m, name).doc or "SPEC" in getattr(m, name).doc
+        assert "eq." in getattr(m, name).doc or "docs/" in getattr(m, name).doc
     assert m.gamma_bound == GAMMA
     assert default_gamma_bound(sc) >= 10.0
 
@@ -59,5 +59,5 @@ def test_scip_continuous_optimum_is_at_least_the_slot_optimum(M):
         assert abs(cont.markers[0].offset_m - cont.markers[1].offset_m) >= sc.markers.min_separation_m - 1e-6
     margin = sc.markers.edge_margin_m
     for mk in cont.markers:
-        f = sc.faces.index(mk.wall, mk.face)
-        assert margin - 1e-9 <= mk.offset_m <= sc.faces.length[f] - margin + 1e-9
+        f = mo.site_of(sc).faces.index(mk.wall, mk.face)
+        assert margin - 1e-9 <= mk.offset_m <= mo.site_of(sc).faces.length[f] - margin + 1e-9

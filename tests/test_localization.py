@@ -16,7 +16,7 @@ from markeropt.localization import (ExtendedKalmanFilter, constant_velocity, imu
 from markeropt.localization.imu import preintegrate, read_imu
 from markeropt.localization.models import _measurement, white_acceleration_Q, wrap_angle
 from markeropt.localization.trajectory import sample_trajectory
-from markeropt.scenario import Trajectory
+from markeropt.model.scenario import Trajectory
 
 F_PX = 960 / math.tan(math.radians(47))  # the paper's camera: 1920 px, 94° FOV
 P0 = np.diag([0.04, 0.04, 0.02, 0.02, math.radians(1) ** 2, math.radians(0.5) ** 2])

@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 
 import markeropt as mo
-from markeropt.cli import main
+from markeropt.cli.main import main
 from markeropt.localization import (FilterSettings, even_layout, fly, marker_set, random_layout, run_study, sample_trajectory,
                                     visible_markers)
 from markeropt.localization.trajectory import flown_path
-from markeropt.poses import Poses, free_space_mask
-from markeropt.scenario import Trajectory
+from markeropt.site.poses import Poses, free_space_mask
+from markeropt.model.scenario import Trajectory
 
 MODELS = Path(__file__).resolve().parents[1] / "models"
 
@@ -78,7 +78,7 @@ def test_measurements_follow_the_spec_visibility_rules(room1):
 def test_even_layout_spaces_markers_evenly_along_the_mountable_faces(room1):
     M = 12
     lay = even_layout(room1, M)
-    faces, m = room1.faces, room1.markers.edge_margin_m
+    faces, m = mo.site_of(room1).faces, room1.markers.edge_margin_m
     usable = faces.length - 2 * m
     starts = np.concatenate([[0.0], np.cumsum(usable)[:-1]])
     f_idx = [faces.index(mk.wall, mk.face) for mk in lay]
@@ -303,7 +303,7 @@ def test_cli_simulate_flies_the_filter_its_options_name(tmp_path, flags, setting
     doc = json.loads(out.read_text())
     assert {k: doc["settings"][k] for k in ("iterations", "imu", "measurement", "second_order")} == \
         {k: getattr(settings, k) for k in ("iterations", "imu", "measurement", "second_order")}
-    from markeropt.layout import read_layout
+    from markeropt.site.markers import read_layout
 
     sc = mo.load_scenario(MODELS / "room1.toml")
     ref = run_study(sc, read_layout(layout), runs=1, settings=settings).to_dict()

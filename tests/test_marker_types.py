@@ -11,10 +11,10 @@ import pytest
 import scipy.sparse as sp
 
 import markeropt as mo
-from markeropt.cli import main
+from markeropt.cli.main import main
 from markeropt.formulations.budget import budget_dominated
-from markeropt.scenario import MarkerType
-from markeropt.scenario_file import save_scenario, scenario_from_dict
+from markeropt.model.scenario import MarkerType
+from markeropt.io.scenario_file import save_scenario, scenario_from_dict
 
 from _factory import BOX, scenario
 
@@ -39,9 +39,9 @@ def _tiny(types=TYPES, **kw):
 
 def _literal_views(sc, markers) -> np.ndarray:
     """(K,) markers seen per pose, by the literal point test, each marker with its own type's range."""
-    views = np.zeros(len(sc.poses), dtype=np.int64)
+    views = np.zeros(len(mo.site_of(sc).poses), dtype=np.int64)
     for m in markers:
-        view = sc if m.type is None else sc.type_scenarios[m.type]
+        view = sc if m.type is None else mo.site_of(sc).type_scenarios[m.type]
         views += mo.sees(view, [m.x, m.y], [m.nx, m.ny], [m.wall])[:, 0]
     return views
 
@@ -49,8 +49,8 @@ def _literal_views(sc, markers) -> np.ndarray:
 def _brute_force(sc, budget, M=None):
     """Best covered weight over every assignment slot → {nothing, type 0, type 1, ...} within the
     budget (and count cap), respecting the minimum separation across types — literal point test."""
-    slots, types, w = sc.slots, sc.marker_types, sc.poses.weight
-    seen = [mo.sees(sc.type_scenarios[t.name], slots.xy, slots.normal, slots.wall) for t in types]  # T × (K, S)
+    slots, types, w = mo.site_of(sc).slots, sc.marker_types, mo.site_of(sc).poses.weight
+    seen = [mo.sees(mo.site_of(sc).type_scenarios[t.name], slots.xy, slots.normal, slots.wall) for t in types]  # T × (K, S)
     masks = [[sum(1 << k for k in np.flatnonzero(seen[t][:, s])) for s in range(len(slots))] for t in range(len(types))]
     near = {s: set() for s in range(len(slots))}
     for a, b in slots.conflicts(sc.markers.min_separation_m):
@@ -78,7 +78,7 @@ def _brute_force(sc, budget, M=None):
 @pytest.mark.parametrize("budget, M", [(2.0, None), (3.5, None), (5.0, None), (5.0, 2)])
 def test_budget_optimum_equals_brute_force(budget, M, solver):
     sc = _tiny()
-    assert 8 <= len(sc.slots) <= 16
+    assert 8 <= len(mo.site_of(sc).slots) <= 16
     res = mo.solve_placement(sc, M, budget=budget, solver=solver)
     assert res.info["solver"] == solver
     assert res.status == "optimal" and res.bound >= res.coverage - 1e-12
@@ -92,7 +92,7 @@ def test_budget_optimum_equals_brute_force(budget, M, solver):
 
 def test_min_separation_holds_across_types_and_optimum_is_brute_force():
     sc = _tiny(markers={"slot_spacing_m": 1.2, "min_separation_m": 1.5})
-    assert len(sc.slots.conflicts(1.5)) > 0
+    assert len(mo.site_of(sc).slots.conflicts(1.5)) > 0
     res = mo.solve_placement(sc, budget=6.0)
     assert res.status == "optimal"
     assert res.covered_weight == pytest.approx(_brute_force(sc, 6.0), abs=1e-9)
@@ -109,7 +109,7 @@ def test_mixed_layout_is_reevaluated_with_each_markers_own_range():
     res = mo.solve_placement(sc, budget=5.0)
     assert {m.type for m in res.markers} == {"short", "long"}  # a mixed layout
     views = _literal_views(sc, res.markers)
-    w = sc.poses.weight
+    w = mo.site_of(sc).poses.weight
     assert res.covered_weight == pytest.approx(float(w[views >= 1].sum()), abs=1e-9)
     ev = mo.evaluate_coverage(sc, res.markers, detail=True)
     np.testing.assert_array_equal(ev.views, views)
@@ -159,7 +159,7 @@ def test_dominance_needs_coverage_cost_and_conflicts():
 def test_dominance_drops_the_shorter_type_when_the_longer_is_no_dearer():
     sc = _tiny(types=[{"name": "short", "range_m": 2.0, "cost": 1.0}, {"name": "long", "range_m": 6.0, "cost": 1.0}])
     res = mo.solve_placement(sc, budget=3.0)
-    assert res.info["model"]["columns_after_dominance"] <= len(sc.slots)
+    assert res.info["model"]["columns_after_dominance"] <= len(mo.site_of(sc).slots)
     assert all(m.type == "long" for m in res.markers)
     assert res.covered_weight == pytest.approx(_brute_force(sc, 3.0), abs=1e-9)
 
@@ -208,7 +208,7 @@ def test_marker_types_round_trip_and_untyped_files_are_unchanged(tmp_path):
     plain = scenario()
     save_scenario(plain, tmp_path / "p.toml")
     assert "marker_type" not in (tmp_path / "p.toml").read_text()
-    assert "type" not in mo.solve_placement(plain, 1).markers[0].to_dict()  # SPEC §5 keys only
+    assert "type" not in mo.solve_placement(plain, 1).markers[0].to_dict()  # docs/reference/layout_file.md keys only
 
 
 def test_budget_request_validation():
@@ -226,7 +226,7 @@ def test_budget_request_validation():
     with pytest.raises(mo.SolverError, match="cap on the number"):
         mo.solve_placement(sc, 0, budget=3)
     with pytest.raises(mo.LayoutError, match="unknown marker type 'gold'") as e:
-        mo.evaluate_coverage(sc, [{"wall": 0, "face": sc.faces.side[0], "offset_m": 1.0, "type": "gold"}])
+        mo.evaluate_coverage(sc, [{"wall": 0, "face": mo.site_of(sc).faces.side[0], "offset_m": 1.0, "type": "gold"}])
     assert e.value.key == "markers[0].type"
 
 

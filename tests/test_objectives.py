@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 import markeropt as mo
-from markeropt.cli import main
-from markeropt.pareto import implied_minimum, pareto_front
-from markeropt.scenario_file import save_scenario, scenario_from_dict
+from markeropt.cli.main import main
+from markeropt.placement.pareto import implied_minimum, pareto_front
+from markeropt.io.scenario_file import save_scenario, scenario_from_dict
 
 from _factory import scenario
 
@@ -40,7 +40,7 @@ def _independent_sets(sc, max_size):
     A = mo.coverage_matrix(sc).toarray().astype(np.int16)
     n = A.shape[1]
     conflict = np.zeros((n, n), dtype=bool)
-    for a, b in sc.slots.conflicts(sc.markers.min_separation_m):
+    for a, b in mo.site_of(sc).slots.conflicts(sc.markers.min_separation_m):
         conflict[a, b] = conflict[b, a] = True
     sets = []
 
@@ -62,7 +62,7 @@ def brute(sc):
 
 
 def _W(sc, views, q, weight=None):
-    w = sc.poses.weight if weight is None else weight
+    w = mo.site_of(sc).poses.weight if weight is None else weight
     return w @ (views >= q)
 
 
@@ -90,7 +90,7 @@ def test_weighted_equals_brute_force(sc, brute, lam):
     sel = views[:, sizes <= M]
     best = (_W(sc, sel, 1) + lam * _W(sc, sel, q)).max()
     res = mo.solve_placement(sc, M, min_views=q, objective="weighted", redundancy_weight=lam)
-    total = sc.poses.total_weight
+    total = mo.site_of(sc).poses.total_weight
     assert res.status == "optimal"
     assert res.covered_weight == pytest.approx(best, abs=1e-9)
     assert res.coverage == pytest.approx(best / ((1 + lam) * total))
@@ -107,7 +107,7 @@ def test_lexicographic_equals_brute_force(sc, brute, q, M):
     best_q = _W(sc, sel[:, W1 == c_star], q).max()
     res = mo.solve_placement(sc, M, min_views=q, objective="lexicographic")
     assert res.status == "optimal" and res.info["stage1"]["status"] == "optimal"
-    assert mo.evaluate_coverage(sc, res.markers) * sc.poses.total_weight == pytest.approx(c_star, abs=1e-9)
+    assert mo.evaluate_coverage(sc, res.markers) * mo.site_of(sc).poses.total_weight == pytest.approx(c_star, abs=1e-9)
     assert res.covered_weight == pytest.approx(best_q, abs=1e-9)
     # the lexicographic optimum gives up q-coverage for 1-coverage where the two conflict
     assert best_q <= _W(sc, sel, q).max()
@@ -116,7 +116,7 @@ def test_lexicographic_equals_brute_force(sc, brute, q, M):
 @pytest.mark.parametrize("q,target", [(1, 0.5), (1, 0.8), (1, 0.95), (2, 0.6), (3, 0.4)])
 def test_fewest_markers_is_minimal(sc, brute, q, target):
     sizes, views = brute
-    reach = _W(sc, views, q) >= target * sc.poses.total_weight - 1e-9
+    reach = _W(sc, views, q) >= target * mo.site_of(sc).poses.total_weight - 1e-9
     m_star = int(sizes[reach].min())
     res = mo.solve_placement(sc, target_coverage=target, min_views=q)
     assert res.status == "optimal" and res.objective == "min_markers"
@@ -129,9 +129,9 @@ def test_fewest_markers_is_minimal(sc, brute, q, target):
 
 def test_unreachable_targets_are_infeasible(sc, brute):
     sizes, views = brute
-    best2 = _W(sc, views, 2).max() / sc.poses.total_weight
+    best2 = _W(sc, views, 2).max() / mo.site_of(sc).poses.total_weight
     A = mo.coverage_matrix(sc).toarray()
-    all_slots = sc.poses.weight @ (A.sum(axis=1) >= 2) / sc.poses.total_weight
+    all_slots = mo.site_of(sc).poses.weight @ (A.sum(axis=1) >= 2) / mo.site_of(sc).poses.total_weight
     assert best2 < 0.9 < all_slots + 1e-12  # only the min separation makes 90 % unreachable
     res = mo.solve_placement(sc, target_coverage=0.9, min_views=2)
     assert res.status == "infeasible" and not res.markers and "90 %" in res.message
@@ -143,7 +143,7 @@ def test_unreachable_targets_are_infeasible(sc, brute):
 def test_pareto_front_certifies_every_point(sc, brute):
     sizes, views = brute
     front = pareto_front(sc, range(1, 7), targets=(0.5, 0.8, 1.0))
-    W1 = _W(sc, views, 1) / sc.poses.total_weight
+    W1 = _W(sc, views, 1) / mo.site_of(sc).poses.total_weight
     for p in front.points:
         assert p.certified
         if p.kind == "max_coverage":
@@ -159,20 +159,20 @@ def test_never_fly_zone_removes_poses():
     grid = {"grid_m": 0.5, "headings": 4, "clearance_m": 0.3}
     zone = [[0, 0], [2.2, 0], [2.2, 4], [0, 4]]
     free, fly = scenario(poses=grid), scenario(poses=grid, zone=[{"kind": "never_fly", "points": zone}])
-    inside = mo.geometry.points_in_polygon(free.poses.xy, zone)
-    assert 0 < inside.sum() < len(free.poses)
-    assert len(fly.poses) == len(free.poses) - inside.sum()
-    assert not mo.geometry.points_in_polygon(fly.poses.xy, zone).any()
+    inside = mo.model.geometry.points_in_polygon(mo.site_of(free).poses.xy, zone)
+    assert 0 < inside.sum() < len(mo.site_of(free).poses)
+    assert len(mo.site_of(fly).poses) == len(mo.site_of(free).poses) - inside.sum()
+    assert not mo.model.geometry.points_in_polygon(mo.site_of(fly).poses.xy, zone).any()
     # random poses are drawn outside the zone: K is kept
     rnd = scenario(poses={"random": 300, "seed": 2}, zone=[{"kind": "never_fly", "points": zone}])
-    assert len(rnd.poses) == 300 and not mo.geometry.points_in_polygon(rnd.poses.xy, zone).any()
+    assert len(mo.site_of(rnd).poses) == 300 and not mo.model.geometry.points_in_polygon(mo.site_of(rnd).poses.xy, zone).any()
 
 
 @pytest.mark.parametrize("share,q,M", [(1.0, 1, 4), (0.5, 2, 4)])
 def test_must_cover_zone_is_met_and_optimal(share, q, M):
     sc = _room(zone=[{"kind": "must_cover", "points": CORNER, "min_coverage": share, "min_views": q}])
     sizes, views = _independent_sets(sc, M)
-    zw = np.where(mo.geometry.points_in_polygon(sc.poses.xy, CORNER), sc.poses.weight, 0.0)
+    zw = np.where(mo.model.geometry.points_in_polygon(mo.site_of(sc).poses.xy, CORNER), mo.site_of(sc).poses.weight, 0.0)
     ok = _W(sc, views, q, zw) >= share * zw.sum() - 1e-9
     best = _W(sc, views[:, ok & (sizes <= M)], 1).max()
     unconstrained = _W(sc, views[:, sizes <= M], 1).max()
@@ -187,7 +187,7 @@ def test_must_cover_zone_is_met_and_optimal(share, q, M):
 def test_must_cover_zone_infeasible_with_too_few_markers():
     sc = _room(zone=[{"kind": "must_cover", "points": CORNER, "min_coverage": 0.5, "min_views": 2}])
     sizes, views = _independent_sets(sc, 3)
-    zw = np.where(mo.geometry.points_in_polygon(sc.poses.xy, CORNER), sc.poses.weight, 0.0)
+    zw = np.where(mo.model.geometry.points_in_polygon(mo.site_of(sc).poses.xy, CORNER), mo.site_of(sc).poses.weight, 0.0)
     assert not (_W(sc, views, 2, zw) >= 0.5 * zw.sum() - 1e-9).any()  # no 3 markers can do it
     res = mo.solve_placement(sc, 3)
     assert res.status == "infeasible" and "zone[0]" in res.message and not res.success
@@ -335,7 +335,7 @@ def test_pose_file_rows_in_never_fly_zones_are_dropped_and_evaluate_reports_zone
     path = tmp_path / "room.toml"
     save_scenario(scenario_from_dict(d, tmp_path / "x.toml"), path)
     sc = mo.load_scenario(path)
-    assert sc.poses.xy.tolist() == [[5.0, 1.0], [5.0, 3.0]] and sc.poses.weight.tolist() == [2.0, 1.0]
+    assert mo.site_of(sc).poses.xy.tolist() == [[5.0, 1.0], [5.0, 3.0]] and mo.site_of(sc).poses.weight.tolist() == [2.0, 1.0]
     res = mo.solve_placement(sc, 1)
     assert res.status == "optimal" and res.info["zones"][0]["satisfied"]
     lay = tmp_path / "lay.json"

@@ -23,7 +23,7 @@ MODELS = Path(__file__).resolve().parents[1] / "models"
 
 @pytest.fixture(scope="module")
 def room1():
-    from markeropt.layout import read_layout
+    from markeropt.site.markers import read_layout
 
     sc = mo.load_scenario(MODELS / "room1.toml")
     return sc, marker_set(sc, read_layout(MODELS.parent / "docs" / "img" / "layout_room1.json"))
@@ -129,7 +129,7 @@ def test_cli_simulate_particles(tmp_path, capsys):
     the blind fractions are the EKF's) and refuses the EKF's options with it."""
     import json
 
-    from markeropt.cli import main
+    from markeropt.cli.main import main
 
     scen, lay = str(MODELS / "room1.toml"), str(MODELS.parent / "docs" / "img" / "layout_room1.json")
     out_pf, out_ekf = tmp_path / "pf.json", tmp_path / "ekf.json"

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 import markeropt as mo
-from markeropt.candidates import slot_candidates
-from markeropt.cli import main
+from markeropt.candidates.candidates import slot_candidates
+from markeropt.cli.main import main
 from markeropt.formulations.cover import build_pyomo, reduce_cover
 from markeropt.formulations.cover_cvxpy import slot_values, solve_cover_cvxpy
 
@@ -31,8 +31,8 @@ def _tiny(**kw):
 def _brute_force(sc, M):
     """Best covered weight over every M-subset of slots that respects the min separation."""
     A = mo.coverage_matrix(sc).toarray().astype(bool)
-    w = sc.poses.weight
-    conflicts = {tuple(p) for p in sc.slots.conflicts(sc.markers.min_separation_m)}
+    w = mo.site_of(sc).poses.weight
+    conflicts = {tuple(p) for p in mo.site_of(sc).slots.conflicts(sc.markers.min_separation_m)}
     best = -1.0
     for S in itertools.combinations(range(A.shape[1]), M):
         if any((a, b) in conflicts for a, b in itertools.combinations(S, 2)):
@@ -44,7 +44,7 @@ def _brute_force(sc, M):
 @pytest.mark.parametrize("M", [1, 2, 3])
 def test_milp_optimum_equals_brute_force(M):
     sc = _tiny()
-    assert len(sc.slots) <= 60
+    assert len(mo.site_of(sc).slots) <= 60
     res = mo.solve_placement(sc, M)
     assert res.status == "optimal" and res.success
     assert res.covered_weight == pytest.approx(_brute_force(sc, M), abs=1e-9)
@@ -54,7 +54,7 @@ def test_milp_optimum_equals_brute_force(M):
 
 def test_min_separation_is_respected_and_optimal_under_conflicts():
     sc = _tiny(markers={"slot_spacing_m": 0.4, "min_separation_m": 0.9})
-    assert len(sc.slots.conflicts(0.9)) > 0
+    assert len(mo.site_of(sc).slots.conflicts(0.9)) > 0
     res = mo.solve_placement(sc, 3)
     by_face = {}
     for m in res.markers:
@@ -139,7 +139,7 @@ def test_lp_slot_values_price_the_lp_bound():
 
 def test_cli_solve_writes_layout_that_evaluate_reads(tmp_path, capsys):
     sc_path = tmp_path / "tiny.json"
-    from markeropt.scenario_file import save_scenario
+    from markeropt.io.scenario_file import save_scenario
 
     sc = _tiny()
     save_scenario(sc, sc_path)
@@ -161,7 +161,7 @@ def test_cli_solve_writes_layout_that_evaluate_reads(tmp_path, capsys):
 
 
 def test_evaluate_rejects_markers_off_the_walls(tmp_path, capsys):
-    from markeropt.scenario_file import save_scenario
+    from markeropt.io.scenario_file import save_scenario
 
     sc_path = tmp_path / "tiny.json"
     save_scenario(_tiny(), sc_path)
@@ -185,7 +185,7 @@ def test_solve_refuses_bad_arguments():
 
 
 def test_cli_plot_value_draws_lp_prices(tmp_path):
-    from markeropt.scenario_file import save_scenario
+    from markeropt.io.scenario_file import save_scenario
 
     sc_path = tmp_path / "tiny.json"
     save_scenario(_tiny(), sc_path)
@@ -195,7 +195,7 @@ def test_cli_plot_value_draws_lp_prices(tmp_path):
 
 
 def test_curve_tabulates_certified_coverage(tmp_path, capsys):
-    from markeropt.scenario_file import save_scenario
+    from markeropt.io.scenario_file import save_scenario
 
     sc_path = tmp_path / "tiny.json"
     save_scenario(_tiny(), sc_path)

@@ -9,12 +9,12 @@ import pytest
 import _factory
 
 import markeropt as mo
-from markeropt.arrangement import _conflicts
-from markeropt.coverage import evaluate_coverage, marker_views
+from markeropt.candidates.exact import _conflicts
+from markeropt.coverage.evaluate import evaluate_coverage, marker_views
 from markeropt.errors import SolverError
 from markeropt.formulations.cover import reduce_cover
-from markeropt.refine import fattened_candidates, slot_stretches, split_stretches
-from markeropt.scenario_file import scenario_from_dict
+from markeropt.placement.refine import fattened_candidates, slot_stretches, split_stretches
+from markeropt.io.scenario_file import scenario_from_dict
 from markeropt.solvers.benders import branch_and_cut
 from markeropt.solvers.greedy import greedy_swap
 
@@ -26,7 +26,7 @@ def with_sep(sc, sep):
 def samples(sc, step):
     """Every face sampled every ``step`` m over [m, W − m]: (face, offset) arrays and the poses each sees."""
     m = sc.markers.edge_margin_m
-    pts = [(f, o) for f, W in enumerate(sc.faces.length) for o in np.arange(m, W - m + 1e-12, step)]
+    pts = [(f, o) for f, W in enumerate(mo.site_of(sc).faces.length) for o in np.arange(m, W - m + 1e-12, step)]
     seen = np.array([marker_views(sc, [p]) > 0 for p in pts])  # (P, K)
     return np.array([p[0] for p in pts]), np.array([p[1] for p in pts]), seen
 
@@ -34,7 +34,7 @@ def samples(sc, step):
 def sampled_optimum(sc, M, step=0.02):
     """Best covered weight over layouts of M points of a ``step`` sampling, the separation kept (M ≤ 2)."""
     f, o, seen = samples(sc, step)
-    w = sc.poses.weight
+    w = mo.site_of(sc).poses.weight
     if M == 1:
         return float((seen * w).sum(axis=1).max())
     both = seen[:, None, :] | seen[None, :, :]  # (P, P, K)
@@ -55,21 +55,21 @@ def fattened_bound(sc, M):
 def test_stretches_cover_the_faces_and_hold_their_slots():
     sc = _factory.micro(6, 5)
     face, start, end = slot_stretches(sc)
-    slots = sc.slots
+    slots = mo.site_of(sc).slots
     assert np.array_equal(face, slots.face)
     assert np.all((start <= slots.offset) & (slots.offset <= end))
     m = sc.markers.edge_margin_m
     for f in np.unique(face):  # consecutive, from m to W − m
         a, b = start[face == f], end[face == f]
-        assert a[0] == pytest.approx(m) and b[-1] == pytest.approx(sc.faces.length[f] - m)
+        assert a[0] == pytest.approx(m) and b[-1] == pytest.approx(mo.site_of(sc).faces.length[f] - m)
         assert np.allclose(a[1:], b[:-1])
 
 
 def test_fattened_runs_are_the_poses_seeing_any_point():
     sc = _factory.micro(8, 3)
-    face, start, end = split_stretches(sc, *slot_stretches(sc), which=np.arange(len(sc.slots)), pieces=3)
+    face, start, end = split_stretches(sc, *slot_stretches(sc), which=np.arange(len(mo.site_of(sc).slots)), pieces=3)
     A = fattened_candidates(sc, face, start, end).matrix().toarray()
-    iv = sc.visibility
+    iv = mo.site_of(sc).visibility
     for s in range(len(face)):
         meets = (iv.face == face[s]) & (iv.lo <= end[s] + 1e-9) & (iv.hi >= start[s] - 1e-9)
         assert set(np.flatnonzero(A[:, s])) == set(iv.pose[meets])
@@ -101,7 +101,7 @@ def test_split_keeps_the_union_and_cuts_at_interval_ends():
     for f in np.unique(face):  # still consecutive from the face's first start to its last end
         assert np.allclose(a2[f2 == f][1:], b2[f2 == f][:-1])
         assert a2[f2 == f][0] == start[face == f][0] and b2[f2 == f][-1] == end[face == f][-1]
-    iv = sc.visibility
+    iv = mo.site_of(sc).visibility
     ends = np.r_[iv.lo, iv.hi]
     new = set(np.r_[a2, b2]) - set(np.r_[start, end])
     for c in new:  # every cut is an interval endpoint, or a midpoint when the stretch holds none

@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 import markeropt as mo
-from markeropt.coverage import coverage_matrix
-from markeropt.geometry import TOL
-from markeropt.scenario_file import scenario_from_dict
+from markeropt.coverage.evaluate import coverage_matrix
+from markeropt.model.geometry import TOL
+from markeropt.io.scenario_file import scenario_from_dict
 from markeropt.solvers.sa import Stabber, temperature
 
 
@@ -54,15 +54,15 @@ def brute_force(A: np.ndarray, w: np.ndarray, M: int, ok=lambda combo: True) -> 
 
 def slot_optimum(sc, M):
     A = coverage_matrix(sc).toarray().astype(bool)
-    conflict = {tuple(map(int, p)) for p in sc.slots.conflicts(sc.markers.min_separation_m)}
-    return brute_force(A, sc.poses.weight, M, lambda c: not any(p in conflict for p in itertools.combinations(c, 2)))
+    conflict = {tuple(map(int, p)) for p in mo.site_of(sc).slots.conflicts(sc.markers.min_separation_m)}
+    return brute_force(A, mo.site_of(sc).poses.weight, M, lambda c: not any(p in conflict for p in itertools.combinations(c, 2)))
 
 
 def continuous_candidates(sc):
     """Every distinct interval lower end per face: some optimum of the continuous problem without the
     separation rule sits at such points (slide each marker left to the last lower end it passes —
     it keeps every pose it saw), so brute force over them is that problem's exact optimum."""
-    iv = sc.visibility
+    iv = mo.site_of(sc).visibility
     pairs = sorted({(int(f), float(o)) for f, o in zip(iv.face, iv.lo)})
     stab = Stabber(iv)
     A = np.zeros((iv.n_poses, len(pairs)), dtype=bool)
@@ -85,20 +85,20 @@ def cont(sc):
 
 
 def test_tiny_scenario_is_small(sc):
-    assert (len(sc.poses), len(sc.slots)) == (132, 44)
+    assert (len(mo.site_of(sc).poses), len(mo.site_of(sc).slots)) == (132, 44)
 
 
 @pytest.mark.parametrize("M", [1, 2, 3])
 def test_sa_on_slots_reaches_the_slot_brute_force_optimum(sc, M):
     res = mo.solve_placement(sc, M, method="sa", seed=3, restarts=10, positions="slots")
     assert res.covered_weight == pytest.approx(slot_optimum(sc, M), abs=1e-12)
-    assert all(np.isclose(m.offset_m, sc.slots.offset).any() for m in res.markers)
+    assert all(np.isclose(m.offset_m, mo.site_of(sc).slots.offset).any() for m in res.markers)
 
 
 @pytest.mark.parametrize("M", [1, 2, 3])
 def test_sa_reaches_the_continuous_brute_force_optimum(sc, cont, M):
     pairs, A = cont
-    w = sc.poses.weight
+    w = mo.site_of(sc).poses.weight
     sep = sc.markers.min_separation_m
 
     def separated(combo):
@@ -152,7 +152,7 @@ def test_result_fields_and_constraints(sc):
     res = mo.solve_placement(sc, 5, method="sa", seed=2, restarts=2)
     assert (res.bound, res.gap, res.status, res.method, res.M) == (None, None, "heuristic", "sa", 5)
     assert len(res.markers) == 5 and not res.success
-    faces, m, sep = sc.faces, sc.markers.edge_margin_m, sc.markers.min_separation_m
+    faces, m, sep = mo.site_of(sc).faces, sc.markers.edge_margin_m, sc.markers.min_separation_m
     for a, b in itertools.combinations(res.markers, 2):
         if (a.wall, a.face) == (b.wall, b.face):
             assert abs(a.offset_m - b.offset_m) >= sep - TOL
@@ -173,11 +173,11 @@ def test_min_separation_is_respected_when_it_binds():
 
 
 def test_stabbing_query_matches_the_kernel(sc):
-    iv, stab = sc.visibility, Stabber(sc.visibility)
+    iv, stab = mo.site_of(sc).visibility, Stabber(mo.site_of(sc).visibility)
     rng = np.random.default_rng(0)
     points = [(int(f), float(o)) for f, o in zip(iv.face[::7], iv.lo[::7])]  # on interval ends
     points += [(int(f), float(o)) for f, o in zip(iv.face[::7], iv.hi[::7])]
-    points += [(int(f), float(rng.uniform(0.1, sc.faces.length[f] - 0.1))) for f in rng.integers(0, len(sc.faces), 200)]
+    points += [(int(f), float(rng.uniform(0.1, mo.site_of(sc).faces.length[f] - 0.1))) for f in rng.integers(0, len(mo.site_of(sc).faces), 200)]
     for f, o in points:
         assert np.array_equal(np.sort(stab(f, o)), iv.contains(f, o))
 
@@ -211,7 +211,7 @@ def test_bad_options_raise_one_clear_error(sc, opts, key):
 
 
 def test_cli_solve_with_sa(tmp_path, capsys):
-    from markeropt.cli import main
+    from markeropt.cli.main import main
 
     out = tmp_path / "sa.json"
     path = _root() / "models" / "ci" / "box4x3.toml"

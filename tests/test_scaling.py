@@ -12,15 +12,17 @@ import numpy as np
 import pytest
 
 import markeropt as mo
-from markeropt import visibility as V
-from markeropt.cli import main
-from markeropt.coverage import SlotRuns, coverage_matrix, slot_runs
-from markeropt.curve import coverage_curve
+from markeropt.site import culling as C
+from markeropt.site import visibility as V
+from markeropt.cli.main import main
+from markeropt.coverage.evaluate import SlotRuns, coverage_matrix, slot_runs
+from markeropt.placement.curve import coverage_curve
 from markeropt.errors import MarkeroptError
-from markeropt.geometry import point_segment_distance
+from markeropt.model.geometry import point_segment_distance
 from markeropt.localization import FilterSettings, run_study, sample_trajectory
-from markeropt.parallel import lean, map_ordered, resident
-from markeropt.scenario_file import load_scenario, scenario_from_dict
+from markeropt.parallel import map_ordered
+from markeropt.site import resident
+from markeropt.io.scenario_file import load_scenario, scenario_from_dict
 from markeropt.solvers.sa import simulated_annealing
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -47,10 +49,10 @@ def test_generator_is_seeded_and_writes_files_that_load_back_equal(tmp_path):
         sc = generate(kind, 200, 20_000, seed=1, path=tmp_path / f"{kind}.toml")
         again = load_scenario(tmp_path / f"{kind}.toml")
         assert again == sc
-        assert 150 <= len(sc.walls) <= 250  # about the number of walls asked for
-        assert 10_000 <= len(sc.poses) <= 30_000  # and of poses
+        assert 150 <= len(mo.site_of(sc).walls) <= 250  # about the number of walls asked for
+        assert 10_000 <= len(mo.site_of(sc).poses) <= 30_000  # and of poses
     big = scenario_from_dict(office(2000, 1000, seed=0))  # poses are made at load: keep them few here
-    assert 1800 <= len(big.walls) <= 2200
+    assert 1800 <= len(mo.site_of(big).walls) <= 2200
 
 
 # --------------------------------------------------------------------------------- kernel
@@ -71,7 +73,7 @@ def test_culled_kernel_is_identical_for_unlimited_range_and_disc(small_sites):
 def test_small_blocks_give_the_same_intervals(small_sites, monkeypatch):
     sc = small_sites[1]
     ref = V.seen_intervals(sc)
-    monkeypatch.setattr(V, "CHUNK_ELEMENTS", 500)  # many blocks per cell, many tasks
+    monkeypatch.setattr(C, "CHUNK_ELEMENTS", 500)  # many blocks per cell, many tasks
     assert _same(V.seen_intervals(sc), ref)
 
 
@@ -81,7 +83,7 @@ def test_wall_cells_lists_every_wall_within_the_radius():
     a = rng.uniform(0, 50, size=(300, 2))
     b = a + rng.normal(0, 4, size=(300, 2))
     radius = 5.0
-    cells = V.wall_cells(P, a, b, radius)
+    cells = C.wall_cells(P, a, b, radius)
     assert sorted(np.concatenate([ids for ids, _ in cells]).tolist()) == list(range(len(P)))
     listed = np.zeros((len(P), len(a)), dtype=bool)
     for ids, walls in cells:
@@ -89,12 +91,12 @@ def test_wall_cells_lists_every_wall_within_the_radius():
     dist = np.column_stack([point_segment_distance(P, a[j], b[j]) for j in range(len(a))])
     assert listed[dist <= radius].all()  # never misses a wall within reach
     assert listed.mean() < 0.2  # and culls most of the others
-    assert len(V.wall_cells(P, a, b, math.inf)) == 1  # unlimited range: one cell, every wall
+    assert len(C.wall_cells(P, a, b, math.inf)) == 1  # unlimited range: one cell, every wall
 
 
 def test_free_space_mask_with_the_grid_equals_testing_every_wall(small_sites):
-    from markeropt.geometry import TOL, points_in_polygon
-    from markeropt.poses import free_space_mask
+    from markeropt.model.geometry import TOL, points_in_polygon
+    from markeropt.site.poses import free_space_mask
 
     rng = np.random.default_rng(3)
     for sc in small_sites:
@@ -104,7 +106,7 @@ def test_free_space_mask_with_the_grid_equals_testing_every_wall(small_sites):
             ref = points_in_polygon(xy, sc.boundary.points)
             for obs in sc.obstacles:
                 ref &= ~points_in_polygon(xy, obs.points)
-            for a, b in zip(sc.walls.start, sc.walls.end):  # every wall against every point
+            for a, b in zip(mo.site_of(sc).walls.start, mo.site_of(sc).walls.end):  # every wall against every point
                 d = point_segment_distance(xy, a, b)
                 ref &= (d >= clearance - TOL) & (d > TOL)
             got = free_space_mask(sc, xy, clearance)
@@ -128,17 +130,18 @@ def test_executor_must_be_an_executor_and_tasks_keep_their_order():
         assert map_ordered(pow, [(2, k) for k in range(20)], ex) == [2**k for k in range(20)]
 
 
-def test_lean_copies_are_equal_cheap_and_resident_once(small_sites):
+def test_scenarios_pickle_as_file_content_and_resident_once(small_sites):
+    """The derived arrays belong to the site, not the scenario: a task is sent the file's content only."""
+    import copy
     import pickle
 
     sc = small_sites[0]
-    sc.visibility  # noqa: B018 — a big cache on the original
-    thin = lean(sc)
-    assert thin == sc and "visibility" not in thin.__dict__
-    assert len(pickle.dumps(thin)) < len(pickle.dumps(sc)) / 10
+    mo.site_of(sc).visibility  # noqa: B018 — a big site for the original
+    thin = pickle.loads(pickle.dumps(sc))
+    assert thin == sc and len(pickle.dumps(sc)) < len(pickle.dumps(mo.site_of(sc).visibility)) / 10
     held = resident(thin)
-    assert resident(lean(sc)) is held  # a second copy of the same site reuses the first
-    assert resident(sc) is sc  # the caller's own scenario, caches and all, is used as it is
+    assert resident(copy.deepcopy(sc)) is held  # a second copy of the same scenario reuses the first
+    assert resident(sc) is sc  # the caller's own scenario, site and all, is used as it is
 
 
 # ------------------------------------------------------------------------------ on Dask
@@ -156,8 +159,8 @@ def dask_client():
 def test_visibility_on_dask_equals_serial(small_sites, dask_client, monkeypatch):
     sc = small_sites[1]
     ref = V.seen_intervals(sc)
-    monkeypatch.setattr(V, "CHUNK_ELEMENTS", 20_000)  # enough tasks for both workers
-    assert len(V._tasks(sc, sc.poses, True, 2)) >= 4
+    monkeypatch.setattr(C, "CHUNK_ELEMENTS", 20_000)  # enough tasks for both workers
+    assert len(C.kernel_tasks(mo.site_of(sc).kernel_site, mo.site_of(sc).poses, True, 2)) >= 4
     assert _same(V.seen_intervals(sc, executor=dask_client.get_executor()), ref)
 
 
@@ -173,7 +176,7 @@ def test_curve_and_sa_restarts_on_dask_equal_serial(dask_client):
     assert [(r.covered_weight, r.face.tolist(), r.offset.tolist()) for r in runs1] == \
            [(r.covered_weight, r.face.tolist(), r.offset.tolist()) for r in runs2]
     a = mo.solve_placement(sc, 3, method="sa", restarts=3, iterations=300, seed=1)
-    b = mo.solve_placement(lean(sc), 3, method="sa", restarts=3, iterations=300, seed=1, executor=ex)
+    b = mo.solve_placement(sc, 3, method="sa", restarts=3, iterations=300, seed=1, executor=ex)
     assert (a.markers, a.coverage, a.info["run_coverage"]) == (b.markers, b.coverage, b.info["run_coverage"])
 
 

@@ -1,4 +1,4 @@
-"""Scenario files: loading, numbering of walls and faces, saving back, and every bad input of SPEC §4."""
+"""Scenario files: loading, numbering of walls and faces, saving back, and every bad input of docs/reference/scenario_file.md."""
 from __future__ import annotations
 
 import json
@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import markeropt as mo
-from markeropt.cli import main
-from markeropt.scenario_file import save_scenario, scenario_from_dict
+from markeropt.cli.main import main
+from markeropt.io.scenario_file import save_scenario, scenario_from_dict
 
 from _factory import BOX, scenario
 
@@ -19,7 +19,7 @@ MODELS = Path(__file__).resolve().parent.parent / "models"
 
 def test_wall_numbering_boundary_then_obstacles_then_thin_walls():
     sc = scenario(obstacle=[{"points": [[2, 1], [3, 1], [3, 2], [2, 2]]}], wall=[{"from": [4, 0], "to": [4, 2]}])
-    w = sc.walls
+    w = mo.site_of(sc).walls
     assert len(w) == 4 + 4 + 1
     assert w.label[0] == "boundary edge 0" and w.label[4] == "obstacle[0] edge 0" and w.label[8] == "wall[0]"
     np.testing.assert_allclose(w.start[1], [6, 0])
@@ -29,7 +29,7 @@ def test_wall_numbering_boundary_then_obstacles_then_thin_walls():
 
 def test_face_normals_point_into_room_out_of_obstacles_and_both_ways_on_thin_walls():
     sc = scenario(obstacle=[{"points": [[2, 1], [3, 1], [3, 2], [2, 2]]}], wall=[{"from": [4, 0], "to": [4, 2]}])
-    f = sc.faces
+    f = mo.site_of(sc).faces
     n = {(int(j), s): tuple(np.round(v, 12)) for j, s, v in zip(f.wall, f.side, f.normal)}
     assert n[(0, "left")] == (0, 1)  # south wall of a CCW room faces north
     assert n[(4, "right")] == (0, -1)  # south edge of a CCW obstacle faces south
@@ -38,7 +38,7 @@ def test_face_normals_point_into_room_out_of_obstacles_and_both_ways_on_thin_wal
 
 def test_clockwise_outline_faces_still_point_inside():
     sc = scenario(boundary=[{"points": [[0, 0], [0, 4], [6, 4], [6, 0]]}])
-    f = sc.faces
+    f = mo.site_of(sc).faces
     assert set(f.side) == {"right"}
     centre = np.array([3.0, 2.0])
     mid = f.start + 0.5 * f.length[:, None] * f.direction
@@ -47,13 +47,13 @@ def test_clockwise_outline_faces_still_point_inside():
 
 def test_unmountable_edges_take_no_face_but_remain_walls():
     sc = scenario(boundary=[{"points": [[0, 0], [6, 0], [6, 4], [0, 4]], "unmountable_edges": [1, 3]}])
-    assert len(sc.walls) == 4 and list(sc.faces.wall) == [0, 2]
+    assert len(mo.site_of(sc).walls) == 4 and list(mo.site_of(sc).faces.wall) == [0, 2]
     sc2 = scenario(wall=[{"from": [3, 0], "to": [3, 2], "mountable": False}])
-    assert 4 not in set(sc2.faces.wall)
+    assert 4 not in set(mo.site_of(sc2).faces.wall)
 
 
 def test_slot_count_rule_and_exact_multiples():
-    from markeropt.slots import slot_offsets
+    from markeropt.site.slots import slot_offsets
 
     assert len(slot_offsets(4.2, 0.1, 0.25)) == 17  # (4.2 - 0.2)/0.25 + 1 exactly
     np.testing.assert_allclose(slot_offsets(0.2, 0.1, 0.25), [0.1])  # W = 2m: one slot at W/2
@@ -65,22 +65,22 @@ def test_slot_count_rule_and_exact_multiples():
 def test_grid_poses_follow_spec():
     sc = scenario(poses={"grid_m": 1.0, "headings": 4, "clearance_m": 0.6})
     # x = 0.5 + i, y = 0.5 + j; 0.5 is closer than 0.6 to the walls, so 1.5..4.5 × 1.5..2.5 remain
-    xs = sorted(set(sc.poses.xy[:, 0]))
-    ys = sorted(set(sc.poses.xy[:, 1]))
+    xs = sorted(set(mo.site_of(sc).poses.xy[:, 0]))
+    ys = sorted(set(mo.site_of(sc).poses.xy[:, 1]))
     assert xs == [1.5, 2.5, 3.5, 4.5] and ys == [1.5, 2.5]
-    assert len(sc.poses) == 8 * 4
-    np.testing.assert_allclose(sorted(set(np.round(np.degrees(sc.poses.yaw), 9))), [0, 90, 180, 270])
+    assert len(mo.site_of(sc).poses) == 8 * 4
+    np.testing.assert_allclose(sorted(set(np.round(np.degrees(mo.site_of(sc).poses.yaw), 9))), [0, 90, 180, 270])
 
 
 def test_random_poses_are_seeded_and_in_free_space():
     a = scenario(poses={"random": 200, "seed": 3})
     b = scenario(poses={"random": 200, "seed": 3})
     c = scenario(poses={"random": 200, "seed": 4})
-    np.testing.assert_array_equal(a.poses.xy, b.poses.xy)
-    assert not np.array_equal(a.poses.xy, c.poses.xy)
-    from markeropt.poses import free_space_mask
+    np.testing.assert_array_equal(mo.site_of(a).poses.xy, mo.site_of(b).poses.xy)
+    assert not np.array_equal(mo.site_of(a).poses.xy, mo.site_of(c).poses.xy)
+    from markeropt.site.poses import free_space_mask
 
-    assert free_space_mask(a, a.poses.xy, 0.3).all()
+    assert free_space_mask(a, mo.site_of(a).poses.xy, 0.3).all()
 
 
 def test_pose_file_with_weights(tmp_path):
@@ -90,8 +90,8 @@ def test_pose_file_with_weights(tmp_path):
     path = tmp_path / "s.json"
     path.write_text(json.dumps(d))
     sc = mo.load_scenario(path)
-    np.testing.assert_allclose(sc.poses.weight, [2, 1])
-    np.testing.assert_allclose(sc.poses.yaw, [0, math.pi / 2])
+    np.testing.assert_allclose(mo.site_of(sc).poses.weight, [2, 1])
+    np.testing.assert_allclose(mo.site_of(sc).poses.yaw, [0, math.pi / 2])
 
 
 def test_interest_weights_multiply():
@@ -101,7 +101,7 @@ def test_interest_weights_multiply():
             {"points": [[0, 0], [6, 0], [6, 2], [0, 2]], "weight": 3.0},
         ]
     )
-    xy, w = sc.poses.xy, sc.poses.weight
+    xy, w = mo.site_of(sc).poses.xy, mo.site_of(sc).poses.weight
     expect = np.where(xy[:, 0] < 3, 2.0, 1.0) * np.where(xy[:, 1] < 2, 3.0, 1.0)
     np.testing.assert_allclose(w, expect)
 
@@ -113,7 +113,7 @@ def test_save_then_load_gives_an_equal_scenario(tmp_path, suffix):
     save_scenario(sc, out)
     back = mo.load_scenario(out)
     assert back == sc
-    np.testing.assert_array_equal(back.poses.xy, sc.poses.xy)
+    np.testing.assert_array_equal(mo.site_of(back).poses.xy, mo.site_of(sc).poses.xy)
 
 
 def test_inf_range_round_trips(tmp_path):
@@ -181,7 +181,7 @@ def test_bad_toml_syntax_and_missing_file(tmp_path, capsys):
 
 def test_more_markers_than_slots_is_refused(capsys, tmp_path):
     sc = scenario(markers={"slot_spacing_m": 2.0})
-    n = len(sc.slots)
+    n = len(mo.site_of(sc).slots)
     with pytest.raises(mo.SolverError, match=f"M = {n + 1} is larger than the number of placeable positions \\({n} slots"):
         mo.solve_placement(sc, n + 1)
     path = tmp_path / "s.json"
@@ -195,4 +195,4 @@ def test_more_markers_than_slots_is_refused(capsys, tmp_path):
 def test_all_bundled_models_load():
     for p in sorted(MODELS.glob("*.toml")):
         sc = mo.load_scenario(p)
-        assert len(sc.poses) > 0 and len(sc.slots) > 0, p.name
+        assert len(mo.site_of(sc).poses) > 0 and len(mo.site_of(sc).slots) > 0, p.name

@@ -110,7 +110,7 @@ def test_twin_draws_must_be_a_whole_number(room1, greedy, bad):
 
 
 def test_cli_simulate_twin_writes_the_test_and_refuses_bad_values(tmp_path, capsys, greedy):
-    from markeropt.cli import main
+    from markeropt.cli.main import main
 
     scen, lay, out = str(MODELS / "room1.toml"), tmp_path / "lay.json", tmp_path / "sim.json"
     lay.write_text(greedy.to_json())

@@ -1,4 +1,4 @@
-"""The interval kernel against the literal point test of SPEC §3, and one hand-made case per rule."""
+"""The interval kernel against the literal point test of docs/reference/visibility.md, and one hand-made case per rule."""
 from __future__ import annotations
 
 import math
@@ -9,9 +9,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import markeropt as mo
-from markeropt.coverage import coverage_matrix, marker_views
-from markeropt.poses import Poses
-from markeropt.visibility import seen_intervals, sees
+from markeropt.coverage.evaluate import coverage_matrix, marker_views
+from markeropt.site.poses import Poses
+from markeropt.site.visibility import seen_intervals, sees
 
 from _factory import scenario
 
@@ -59,7 +59,7 @@ def test_interval_kernel_agrees_with_point_test(seed, range_model, finite, incid
     sc = _random_scenario(seed, range_model, finite, incidence)
     iv = seen_intervals(sc)
     rng = np.random.default_rng(seed + 1)
-    faces = sc.faces
+    faces = mo.site_of(sc).faces
     for f in range(len(faces)):
         m = sc.markers.edge_margin_m
         offs = rng.uniform(m, faces.length[f] - m, size=12)
@@ -68,11 +68,11 @@ def test_interval_kernel_agrees_with_point_test(seed, range_model, finite, incid
         sel = iv.face == f
         for i, o in enumerate(offs):
             inside = sel & (iv.lo <= o) & (iv.hi >= o)
-            got = np.zeros(len(sc.poses), dtype=bool)
+            got = np.zeros(len(mo.site_of(sc).poses), dtype=bool)
             got[iv.pose[inside]] = True
             # Points within 1e-6 m of an interval end sit on a boundary of the rules: not compared.
             near = sel & ((np.abs(iv.lo - o) < 1e-6) | (np.abs(iv.hi - o) < 1e-6))
-            ok = np.ones(len(sc.poses), dtype=bool)
+            ok = np.ones(len(mo.site_of(sc).poses), dtype=bool)
             ok[iv.pose[near]] = False
             assert np.array_equal(got[ok], ref[ok, i]), (seed, f, o, np.flatnonzero(got != ref[:, i]))
 
@@ -82,7 +82,7 @@ def test_interval_kernel_agrees_with_point_test(seed, range_model, finite, incid
 def test_sparse_matrix_agrees_with_evaluate_coverage_of_single_markers(seed):
     sc = _random_scenario(seed, "triangle", True, 90.0)
     A = coverage_matrix(sc).toarray().astype(bool)
-    slots = sc.slots
+    slots = mo.site_of(sc).slots
     for s in range(0, len(slots), max(1, len(slots) // 25)):
         views = marker_views(sc, [(int(slots.face[s]), float(slots.offset[s]))])
         assert np.array_equal(views > 0, A[:, s])
@@ -95,9 +95,9 @@ def _one_pose(sc, x, y, yaw_deg):
 
 
 def _seen(sc, poses, wall, side, offset):
-    f = sc.faces.index(wall, side)
-    X = sc.faces.point(f, offset)
-    ref = bool(sees(sc, X[None], sc.faces.normal[f][None], [wall], poses=poses)[0, 0])
+    f = mo.site_of(sc).faces.index(wall, side)
+    X = mo.site_of(sc).faces.point(f, offset)
+    ref = bool(sees(sc, X[None], mo.site_of(sc).faces.normal[f][None], [wall], poses=poses)[0, 0])
     iv = seen_intervals(sc, poses)
     hit = bool(np.any((iv.face == f) & (iv.lo <= offset + 1e-12) & (iv.hi >= offset - 1e-12)))
     assert hit == ref
@@ -154,7 +154,7 @@ def test_sight_line_within_corner_clearance_of_a_wall_end_is_blocked():
 
 def test_unmountable_wall_blocks_sight_and_takes_no_marker():
     sc = scenario(wall=[{"from": [1.0, 2.0], "to": [5.0, 2.0], "mountable": False}])
-    assert 4 not in set(sc.faces.wall)
+    assert 4 not in set(mo.site_of(sc).faces.wall)
     pose = _one_pose(sc, 3.0, 1.0, 90.0)
     assert _seen(sc, pose, 2, "left", 3.0) is False  # the glass wall at y = 2 hides the north wall
     assert _seen(sc, _one_pose(sc, 3.0, 3.0, 90.0), 2, "left", 3.0) is True
@@ -175,9 +175,9 @@ def test_clockwise_outline_markers_are_seen_from_inside():
 
 def test_weighted_coverage_counts_weights():
     sc = scenario(interest=[{"points": [[0, 0], [3, 0], [3, 4], [0, 4]], "weight": 5.0}])
-    f = sc.faces.index(3, "left")  # the west wall
+    f = mo.site_of(sc).faces.index(3, "left")  # the west wall
     ev = mo.evaluate_coverage(sc, [(f, 2.0)], detail=True)
-    w = sc.poses.weight
+    w = mo.site_of(sc).poses.weight
     assert ev.covered_weight == pytest.approx(float(w[ev.views > 0].sum()))
     assert ev.total_weight == pytest.approx(float(w.sum()))
     # markers on the west wall are mostly seen from the weighted west half
@@ -191,5 +191,5 @@ def test_marker_at_a_t_junction_is_hidden_from_both_sides():
     assert _seen(sc, west, 0, "left", 3.0) is False and _seen(sc, east, 0, "left", 3.0) is False
     assert _seen(sc, west, 0, "left", 2.9) is True and _seen(sc, east, 0, "left", 2.9) is False
     assert _seen(sc, east, 0, "left", 3.1) is True and _seen(sc, west, 0, "left", 3.1) is False
-    f = sc.faces.index(0, "left")
+    f = mo.site_of(sc).faces.index(0, "left")
     assert mo.evaluate_coverage(sc, [(f, 3.0)]) == 0.0

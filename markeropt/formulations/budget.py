@@ -20,8 +20,8 @@ from dataclasses import replace
 import numpy as np
 import scipy.sparse as sp
 
-from ..candidates import Candidates
-from .cover import CoverModel, _aggregate_rows, _csr_to_runs, reduce_cover
+from markeropt.candidates.candidates import Candidates
+from markeropt.formulations.cover import CoverModel, _aggregate_rows, _csr_to_runs, reduce_cover
 
 __all__ = ["reduce_budget", "budget_dominated", "budget_rows"]
 

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
-from ..candidates import Candidates
+from markeropt.candidates.candidates import Candidates
 
 __all__ = ["CoverModel", "reduce_cover", "build_highs", "build_pyomo", "new_highs"]
 

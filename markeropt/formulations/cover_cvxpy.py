@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .cover import CoverModel
+from markeropt.formulations.cover import CoverModel
 
 __all__ = ["solve_cover_cvxpy", "slot_values", "SlotValues"]
 

@@ -3,7 +3,7 @@
 Every marker i chooses one slot, ``y[i, s] ∈ {0, 1}``, Σ_s y[i, s] = 1. Then the paper's G_ij
 (eq. 2), λ_i and X_i (eq. 3) and the weights γA, γB (eq. 6), γP, γW (eq. 8) are *linear* in the
 slot binaries, because each is a fixed number at each slot. Those numbers are computed here once,
-in numpy (:func:`literal_data`), with the kernel's conventions of :func:`markeropt.visibility.sees`;
+in numpy (:func:`literal_data`), with the kernel's conventions of :func:`markeropt.site.visibility.sees`;
 the Pyomo model (:func:`build_literal`) only indexes them.
 
 Every product of a flag and a continuous quantity (eqs. 7 and 9) becomes a big-M row whose M is the
@@ -19,11 +19,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..errors import SolverError
-from ..geometry import TOL, cross2
+from markeropt.errors import SolverError
+from markeropt.model.geometry import TOL, cross2
+from markeropt.site.site import site_of
 
 if TYPE_CHECKING:
-    from ..scenario import Scenario
+    from markeropt.model.scenario import Scenario
 
 __all__ = ["LiteralData", "literal_data", "sight_flags", "build_literal", "model_size"]
 
@@ -40,7 +41,7 @@ class LiteralData:
     ----------
     A, B : (K, 2) corners of the visibility triangles (eqs. 4–5; R = 1 when the range is infinite).
     gamma_a, gamma_b : (S, K) the weights of eq. 6 at each slot.
-    front : (S, K) SPEC §3 rule 1 (front face, incidence limit), which the paper leaves implicit.
+    front : (S, K) docs/reference/visibility.md rule 1 (front face, incidence limit), which the paper leaves implicit.
     in_range : (S, K) |X − P| ≤ R, used by flag c only when ``range_kind == "disc"``.
     gamma_p, gamma_w : (S, L, K) the weights of eq. 8, snapped to the thresholds of eq. 9 within the
         kernel's TOL and clipped (see :data:`GAMMA_P_CLIP`); γP = 1 on the marker's own wall and for
@@ -89,9 +90,9 @@ def literal_data(sc: "Scenario", slots=None, poses=None) -> LiteralData:
     ``slots`` (an object with ``xy, normal, wall, offset``) and ``poses`` default to the scenario's.
     Memory is O(S·L·K).
     """
-    slots = sc.slots if slots is None else slots
-    poses = sc.poses if poses is None else poses
-    cam, walls, eps = sc.camera, sc.walls, float(sc.los.corner_clearance_m)
+    slots = site_of(sc).slots if slots is None else slots
+    poses = site_of(sc).poses if poses is None else poses
+    cam, walls, eps = sc.camera, site_of(sc).walls, float(sc.los.corner_clearance_m)
     P, psi = poses.xy, poses.yaw
     R = cam.range_m
     finite = bool(np.isfinite(R))
@@ -110,7 +111,7 @@ def literal_data(sc: "Scenario", slots=None, poses=None) -> LiteralData:
     det = cross2(a, b)
     gamma_a = cross2(D, b[None]) / det
     gamma_b = cross2(a[None], D) / det
-    # SPEC §3 rule 1: (P − X)·n > 0, and (P − X)·n ≥ |P − X| cos θ under an incidence limit
+    # docs/reference/visibility.md rule 1: (P − X)·n > 0, and (P − X)·n ≥ |P − X| cos θ under an incidence limit
     h = -np.einsum("skd,sd->sk", D, normal)
     front = h > TOL
     if cam.max_incidence_deg < 90.0:
@@ -169,7 +170,7 @@ def sight_flags(data: LiteralData) -> dict:
 
     Returns a dict of arrays: ``r, s, t, u, term`` (S, L, K) with term = r + s + t + u − (r+s)(t+u)
     (eq. 11's summand, 1 when wall j does not block), ``v`` (S, K) (eq. 11: all L terms are 1),
-    ``a, b, c, front`` (S, K) (eq. 7, SPEC §3 rule 1) and ``seen`` (S, K) = a·b·c·front·v (eq. 12).
+    ``a, b, c, front`` (S, K) (eq. 7, docs/reference/visibility.md rule 1) and ``seen`` (S, K) = a·b·c·front·v (eq. 12).
     """
     S, L, K = data.shape
     fl = _los_flags(data.raw_gamma_p, data.raw_gamma_w, data.dist[:, None, :], data.wall_length[None, :, None],
@@ -219,7 +220,7 @@ def build_literal(sc: "Scenario", M: int, data: LiteralData | None = None, *, sy
     """The slot-linearised MINLP of the paper as a Pyomo ``ConcreteModel`` (a MILP).
 
     Component names follow the paper: ``G`` (eq. 2), ``lam``, ``X`` (eq. 3), ``gamma_A``, ``gamma_B``
-    (eq. 6), ``a, b, c`` (eq. 7), ``phi`` (front face, SPEC §3 rule 1), ``gamma_P``, ``gamma_W``
+    (eq. 6), ``a, b, c`` (eq. 7), ``phi`` (front face, docs/reference/visibility.md rule 1), ``gamma_P``, ``gamma_W``
     (eq. 8), ``r, s, t, u`` (eq. 9), ``v`` (eq. 11), ``z`` (eq. 12), ``coverage`` (eq. 13). The slot
     choice is ``y``; every component's ``doc`` names its equation. ``symmetry`` orders the markers by
     slot index (exact: markers are interchangeable).
@@ -240,7 +241,7 @@ def build_literal(sc: "Scenario", M: int, data: LiteralData | None = None, *, sy
     slot_of_wall = [np.flatnonzero(d.slot_wall == j) for j in range(L)]
     m = pyo.ConcreteModel(name="paper eqs. 2-13, slot-linearised")
     m.I = pyo.RangeSet(0, M - 1, doc="markers i")
-    m.J = pyo.RangeSet(0, L - 1, doc="walls j (SPEC §2 numbering)")
+    m.J = pyo.RangeSet(0, L - 1, doc="walls j (docs/reference/scenario.md numbering)")
     m.K = pyo.RangeSet(0, K - 1, doc="poses k")
     m.S = pyo.RangeSet(0, S - 1, doc="slots s")
     m.D = pyo.Set(initialize=[0, 1], doc="coordinates 1, 2 of the paper")
@@ -289,12 +290,12 @@ def build_literal(sc: "Scenario", M: int, data: LiteralData | None = None, *, sy
     def eq7_c(m, i, k):
         if d.range_kind == "triangle":
             return m.gamma_A[i, k] + m.gamma_B[i, k] - 1 <= float(BM["c"][k]) * (1 - m.c[i, k])
-        if d.range_kind == "disc":  # the disc |X - P| <= R replaces the triangle's far edge (SPEC §3)
+        if d.range_kind == "disc":  # the disc |X - P| <= R replaces the triangle's far edge (docs/reference/visibility.md)
             return m.c[i, k] <= sum(m.y[i, int(s)] for s in np.flatnonzero(d.in_range[:, k]))
         return m.c[i, k] == 1  # infinite range: the paper's third case, no range condition
 
     m.eq7_c = pyo.Constraint(m.I, m.K, rule=eq7_c, doc="eq. 7: c (gamma_A + gamma_B - 1) <= 0 as big-M, M = max_s gamma_A + gamma_B - 1")
-    m.phi = pyo.Var(m.I, m.K, domain=pyo.Binary, doc="SPEC §3 rule 1 (implicit in the paper): marker i faces pose k")
+    m.phi = pyo.Var(m.I, m.K, domain=pyo.Binary, doc="docs/reference/visibility.md rule 1 (implicit in the paper): marker i faces pose k")
     m.front = pyo.Constraint(m.I, m.K, rule=lambda m, i, k: m.phi[i, k] <= sum(m.y[i, int(s)] for s in np.flatnonzero(d.front[:, k])),
                              doc="front face: phi_ik <= sum of the slots whose face pose k is in front of")
 
@@ -348,10 +349,10 @@ def build_literal(sc: "Scenario", M: int, data: LiteralData | None = None, *, sy
     m.coverage = pyo.Objective(expr=sum(float(d.weight[k]) * m.z[k] for k in m.K), sense=pyo.maximize,
                                doc="eq. 13: max sum_k w_k z_k (the paper's w_k = 1)")
 
-    # --- SPEC §2 rules the paper does not state: min separation; marker order (symmetry) ------------
-    slots = sc.slots
+    # --- docs/reference/scenario.md rules the paper does not state: min separation; marker order (symmetry) ------------
+    slots = site_of(sc).slots
     conflicts = slots.conflicts(sc.markers.min_separation_m) if len(slots) == S else np.empty((0, 2), dtype=int)
-    m.separation = pyo.ConstraintList(doc="SPEC §2: markers on one face at least min_separation_m apart")
+    m.separation = pyo.ConstraintList(doc="docs/reference/scenario.md: markers on one face at least min_separation_m apart")
     for p, q_ in conflicts:
         m.separation.add(sum(m.y[i, int(p)] + m.y[i, int(q_)] for i in m.I) <= 1)
     if sc.markers.min_separation_m > TOL:

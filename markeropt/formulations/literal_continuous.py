@@ -8,7 +8,7 @@ Differences from the paper's text, all forced or exact (docs/formulation.md):
 
 * G is indexed by mountable *faces* (a thin wall has two), not walls; eq. 2 sums over them.
 * λ_i ∈ [m/W_j, 1 − m/W_j] on the chosen wall — the paper's [ε, 1 − ε] with the edge margin m.
-* the front-face rule (SPEC §3 rule 1), implicit in the paper, is the flag φ_ik in eq. 12.
+* the front-face rule (docs/reference/visibility.md rule 1), implicit in the paper, is the flag φ_ik in eq. 12.
 * γP, γW get bounds [−Γ, Γ] (a spatial branch-and-bound needs them). Eq. 8 has no solution when a
   sight line is parallel to a wall, and |γ| → ∞ near that, so positions whose sight lines are within
   about 1/Γ of parallel to some wall are cut off. Γ defaults to twice the largest |γ| at any slot, so
@@ -22,11 +22,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..geometry import TOL, cross2
-from .literal import literal_data
+from markeropt.model.geometry import TOL, cross2
+from markeropt.formulations.literal import literal_data
+from markeropt.site.site import site_of
 
 if TYPE_CHECKING:
-    from ..scenario import Scenario
+    from markeropt.model.scenario import Scenario
 
 __all__ = ["default_gamma_bound", "build_continuous"]
 
@@ -75,7 +76,7 @@ def build_continuous(sc: "Scenario", M: int, *, gamma_bound: float | None = None
     """
     import pyomo.environ as pyo
 
-    faces, walls, poses, cam = sc.faces, sc.walls, sc.poses, sc.camera
+    faces, walls, poses, cam = site_of(sc).faces, site_of(sc).walls, site_of(sc).poses, sc.camera
     F, L, K = len(faces), len(walls), len(poses)
     Gam = default_gamma_bound(sc) if gamma_bound is None else float(gamma_bound)
     d = literal_data(sc)  # A, B (eqs. 4–5) and the range kind, shared with the slot model
@@ -135,10 +136,10 @@ def build_continuous(sc: "Scenario", M: int, *, gamma_bound: float | None = None
 
     m.eq7_c = pyo.Constraint(m.I, m.K, rule=eq7_c, doc="eq. 7: c (gamma_A + gamma_B - 1) <= 0 (disc: c (|X - P|^2 - R^2) <= 0)")
 
-    # SPEC §3 rule 1: (P − X)·n = (P − I_f)·n_f on face f, whatever λ
+    # docs/reference/visibility.md rule 1: (P − X)·n = (P − I_f)·n_f on face f, whatever λ
     h = np.einsum("kfq,fq->kf", P[:, None, :] - If[None, :, :], faces.normal)
     u_along = np.einsum("kfq,fq->kf", P[:, None, :] - If[None, :, :], faces.direction)
-    m.phi = pyo.Var(m.I, m.K, domain=pyo.Binary, doc="SPEC §3 rule 1 (implicit in the paper): marker i faces pose k")
+    m.phi = pyo.Var(m.I, m.K, domain=pyo.Binary, doc="docs/reference/visibility.md rule 1 (implicit in the paper): marker i faces pose k")
     m.front = pyo.Constraint(m.I, m.K, rule=lambda m, i, k: m.phi[i, k] <= sum(m.G[i, f] for f in m.F if h[k, f] > TOL),
                              doc="front face: phi_ik <= sum of the faces pose k is in front of")
     if cam.max_incidence_deg < 90.0:
@@ -182,13 +183,13 @@ def build_continuous(sc: "Scenario", M: int, *, gamma_bound: float | None = None
     m.coverage = pyo.Objective(expr=sum(float(poses.weight[k]) * m.z[k] for k in m.K), sense=pyo.maximize,
                                doc="eq. 13: max sum_k w_k z_k")
 
-    # SPEC §2: min separation on one face (disjunction), markers ordered by face (symmetry, exact)
+    # docs/reference/scenario.md: min separation on one face (disjunction), markers ordered by face (symmetry, exact)
     sep = sc.markers.min_separation_m
     if M > 1:
         pairs = [(i, i2, f) for i in range(M) for i2 in range(i + 1, M) for f in range(F)]
         m.omega = pyo.Var(pairs, domain=pyo.Binary, doc="separation: 1 if marker i lies after marker i' on face f")
         big = {f: float(Wf[f] + sep) for f in range(F)}
-        m.separation = pyo.ConstraintList(doc="SPEC §2: two markers on one face at least min_separation_m apart")
+        m.separation = pyo.ConstraintList(doc="docs/reference/scenario.md: two markers on one face at least min_separation_m apart")
         for i, i2, f in pairs:
             off = big[f] * (2 - m.G[i, f] - m.G[i2, f])
             m.separation.add(float(Wf[f]) * (m.lam[i] - m.lam[i2]) >= sep - big[f] * (1 - m.omega[i, i2, f]) - off)

@@ -39,8 +39,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from ..candidates import Candidates
-from .cover import CoverModel, new_highs, reduce_cover
+from markeropt.candidates.candidates import Candidates
+from markeropt.formulations.cover import CoverModel, new_highs, reduce_cover
 
 __all__ = ["Floor", "multicover_model", "floor_weights", "build_multicover_highs", "views_per_row", "start_values"]
 

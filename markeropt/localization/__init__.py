@@ -1,4 +1,4 @@
-"""Localisation of the drone from the markers (paper §3.2, §4.2; SPEC §6).
+"""Localisation of the drone from the markers (paper §3.2, §4.2; docs/localization.md).
 
 * :mod:`.models` — the constant-velocity and IMU process models and the pixel/bearing measurement
   of one marker (and the pixel's implicit equation), as CasADi functions with CasADi Jacobians;
@@ -9,18 +9,18 @@
 * :mod:`.imu` — the simulated IMU's readings and their preintegration into the IMU model's inputs;
 * :mod:`.first_fix` — the first steps estimated by a batch Gauss–Newton (an option of the flights);
 * :mod:`.trajectory` — ground truth sampled from a scenario's ``[[trajectory]]`` tables;
-* :mod:`.simulate` — one Monte-Carlo flight with simulated measurements (SPEC §3 visibility);
+* :mod:`.simulate` — one Monte-Carlo flight with simulated measurements (docs/reference/visibility.md visibility);
 * :mod:`.study` — the paper's comparison of a given layout with random and evenly spaced ones.
 * :mod:`.twin` — the flights' linear-Gaussian twins: what share of steps a consistent filter keeps
   inside the χ² bands on the same flights (the calibrated consistency test).
 """
-from .ekf import ExtendedKalmanFilter
-from .imu import preintegrate, read_imu
-from .models import constant_velocity, imu_driven, marker_bearing, marker_pixel, marker_pixel_implicit, white_acceleration_Q
-from .particle import MarginalizedParticleFilter
-from .simulate import FilterSettings, Flight, fly, marker_set, visible_markers
-from .study import Study, consistency_bands, even_layout, random_layout, run_study
-from .trajectory import GroundTruth, acceleration_rms, sample_trajectory
+from markeropt.localization.ekf import ExtendedKalmanFilter
+from markeropt.localization.imu import preintegrate, read_imu
+from markeropt.localization.models import constant_velocity, imu_driven, marker_bearing, marker_pixel, marker_pixel_implicit, white_acceleration_Q
+from markeropt.localization.particle import MarginalizedParticleFilter
+from markeropt.localization.simulate import FilterSettings, Flight, fly, marker_set, visible_markers
+from markeropt.localization.study import Study, consistency_bands, even_layout, random_layout, run_study
+from markeropt.localization.trajectory import GroundTruth, acceleration_rms, sample_trajectory
 
 __all__ = [
     "ExtendedKalmanFilter",

@@ -38,7 +38,7 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from .models import DIM_X, MeasurementModel, ProcessModel
+from markeropt.localization.models import DIM_X, MeasurementModel, ProcessModel
 
 __all__ = ["ExtendedKalmanFilter"]
 

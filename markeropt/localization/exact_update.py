@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .models import DIM_X, MeasurementModel
+from markeropt.localization.models import DIM_X, MeasurementModel
 
 __all__ = ["exact_update"]
 

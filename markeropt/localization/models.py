@@ -1,4 +1,4 @@
-"""Process and measurement models of the localisation EKF as CasADi functions (paper §3.2, SPEC §6).
+"""Process and measurement models of the localisation EKF as CasADi functions (paper §3.2, docs/localization.md).
 
 State (eq. 23): s = [x, y, vx, vy, ψ, ω] of the camera in the world frame.
 

@@ -48,8 +48,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .ekf import _Buffered, _predict_function
-from .models import DIM_X, ProcessModel, wrap_angle
+from markeropt.localization.ekf import _Buffered, _predict_function
+from markeropt.localization.models import DIM_X, ProcessModel, wrap_angle
 
 __all__ = ["MarginalizedParticleFilter", "pixel_geometry"]
 

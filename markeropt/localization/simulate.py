@@ -1,7 +1,7 @@
 """Monte-Carlo flights: the EKF run along a ground-truth trajectory with simulated marker measurements.
 
-Per step k (paper §4.2, SPEC §6): the markers the true pose sees — by exactly the rules of SPEC §3,
-:func:`markeropt.visibility.sees`, a typed marker within its type's range — each give one
+Per step k (paper §4.2, docs/localization.md): the markers the true pose sees — by exactly the rules of docs/reference/visibility.md,
+:func:`markeropt.site.visibility.sees`, a typed marker within its type's range — each give one
 measurement z = h(s_k; X) + v, v ~ N(0, R) (R = 1 px² by default, eq. 25); the filter predicts
 (eqs. 18–19) and fuses them (eqs. 20–22). When no marker is in view it only predicts. The initial
 estimate is the true state plus an error drawn from P0.
@@ -14,20 +14,21 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..errors import MarkeroptError
-from ..poses import Poses
-from ..visibility import sees_typed
-from .ekf import ExtendedKalmanFilter
-from .first_fix import batch_fix
-from .imu import preintegrate, read_imu
-from .models import (constant_velocity, imu_driven, marker_bearing, marker_pixel, marker_pixel_implicit,
+from markeropt.errors import MarkeroptError
+from markeropt.site.poses import Poses
+from markeropt.site.visibility import sees_typed
+from markeropt.localization.ekf import ExtendedKalmanFilter
+from markeropt.localization.first_fix import batch_fix
+from markeropt.localization.imu import preintegrate, read_imu
+from markeropt.localization.models import (constant_velocity, imu_driven, marker_bearing, marker_pixel, marker_pixel_implicit,
                      white_acceleration_Q, wrap_angle)
-from .particle import MarginalizedParticleFilter
-from .trajectory import GroundTruth
-from .twin import Linearization
+from markeropt.localization.particle import MarginalizedParticleFilter
+from markeropt.localization.trajectory import GroundTruth
+from markeropt.localization.twin import Linearization
+from markeropt.site.site import site_of
 
 if TYPE_CHECKING:
-    from ..scenario import Scenario
+    from markeropt.model.scenario import Scenario
 
 __all__ = ["FilterSettings", "Flight", "MarkerSet", "marker_set", "visible_markers", "make_filter", "fly"]
 
@@ -38,7 +39,7 @@ MEASUREMENTS = ("pixel", "bearing", "implicit")
 
 @dataclass(frozen=True)
 class FilterSettings:
-    """Everything the filter and the simulated sensors need (defaults: the paper's, SPEC §6).
+    """Everything the filter and the simulated sensors need (defaults: the paper's, docs/localization.md).
 
     Attributes
     ----------
@@ -158,19 +159,19 @@ class MarkerSet:
 
 
 def marker_set(sc: "Scenario", markers) -> MarkerSet:
-    """Markers given as a :class:`~markeropt.result.Placement`, :class:`~markeropt.layout.Marker`
+    """Markers given as a :class:`~markeropt.placement.result.Placement`, :class:`~markeropt.site.markers.Marker`
     objects, layout dicts or (face, offset) pairs."""
-    from ..layout import resolve_markers, resolve_types
+    from markeropt.site.markers import resolve_markers, resolve_types
 
     markers = list(getattr(markers, "markers", markers))  # a Placement, or its markers
     face, offset = resolve_markers(sc, markers)
-    faces = sc.faces
+    faces = site_of(sc).faces
     return MarkerSet(faces.point(face, offset).reshape(-1, 2), faces.normal[face].reshape(-1, 2), faces.wall[face],
                      resolve_types(sc, markers))
 
 
 def visible_markers(sc: "Scenario", ms: MarkerSet, xy, yaw) -> np.ndarray:
-    """(N, n) bool: which markers each pose (xy[k], yaw[k]) sees, by the rules of SPEC §3 (``sees``)."""
+    """(N, n) bool: which markers each pose (xy[k], yaw[k]) sees, by the rules of docs/reference/visibility.md (``sees``)."""
     if len(ms) == 0:
         return np.zeros((len(yaw), 0), dtype=bool)
     kind = np.full(len(ms), -1) if ms.kind is None else ms.kind  # a typed marker: its type's range

@@ -24,13 +24,14 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy import stats
 
-from ..layout import Marker, marker_on_face, resolve_markers, resolve_types
-from .simulate import FilterSettings, fly, make_filter, marker_set, visible_markers
-from .trajectory import GroundTruth, sample_trajectory
-from .twin import twin_draws
+from markeropt.site.markers import Marker, marker_on_face, resolve_markers, resolve_types
+from markeropt.localization.simulate import FilterSettings, fly, make_filter, marker_set, visible_markers
+from markeropt.localization.trajectory import GroundTruth, sample_trajectory
+from markeropt.localization.twin import twin_draws
+from markeropt.site.site import site_of
 
 if TYPE_CHECKING:
-    from ..scenario import Scenario
+    from markeropt.model.scenario import Scenario
 
 __all__ = ["random_layout", "even_layout", "LayoutRuns", "Study", "run_study", "consistency_bands"]
 
@@ -38,7 +39,7 @@ __all__ = ["random_layout", "even_layout", "LayoutRuns", "Study", "run_study", "
 def random_layout(sc: "Scenario", M: int, rng: np.random.Generator, types=None) -> list[Marker]:
     """M distinct slots drawn uniformly at random (slots are ≥ slot spacing apart on a face); marker
     i of type ``types[i]`` when given (a typed layout's types, so only the placement differs)."""
-    slots = sc.slots
+    slots = site_of(sc).slots
     pick = np.sort(rng.choice(len(slots), size=M, replace=False))
     types = [None] * M if types is None else types
     return [marker_on_face(sc, int(slots.face[i]), float(slots.offset[i]), t) for i, t in zip(pick, types)]
@@ -51,7 +52,7 @@ def even_layout(sc: "Scenario", M: int, types=None) -> list[Marker]:
     The faces' usable stretches [m, W − m] are laid end to end in face order; marker i sits at
     (i + ½)·total/M along that line.
     """
-    faces, m = sc.faces, sc.markers.edge_margin_m
+    faces, m = site_of(sc).faces, sc.markers.edge_margin_m
     usable = np.maximum(faces.length - 2.0 * m, 0.0)
     ends = np.cumsum(usable)
     at = (np.arange(M) + 0.5) * ends[-1] / M
@@ -145,7 +146,7 @@ class LayoutRuns:
         more than the filter (one-sided: consistency is rejected at 5 % when p < 0.05; it resolves to
         1/``draws``, so 0 means "none of the twins scored as low"); ``draws``.
         """
-        from ..errors import MarkeroptError
+        from markeropt.errors import MarkeroptError
 
         if self.twin_nees is None:
             raise MarkeroptError("the study kept no twins: run it with twin_draws > 0", key="twin_draws")
@@ -285,7 +286,7 @@ def _fly_runs(sc: "Scenario", name: str, runs, M: int, fixed, seed: int, setting
     """Monte-Carlo runs ``runs`` of layout ``name`` over every trajectory: per trajectory, per run, the
     errors, views, NEES and NIS; with ``twin`` = B > 0 also B twins of every flight, their NEES and
     NIS summed over the runs. A pure function of its arguments (one task of :func:`run_study`)."""
-    from ..parallel import resident
+    from markeropt.site.site import resident
 
     sc = resident(sc)
     acc = {k: [[] for _ in truths] for k in ("pos", "yaw", "n", "nees", "nis")}
@@ -323,8 +324,8 @@ def run_study(sc: "Scenario", markers, *, runs: int = 50, seed: int = 0, setting
               twin_draws: int = 0) -> Study:
     """Fly every trajectory ``runs`` times with the given, random and even layouts of M = len(markers).
 
-    ``markers``: a :class:`~markeropt.result.Placement`, :class:`~markeropt.layout.Marker` objects,
-    layout dicts (SPEC §5) or (face, offset) pairs.
+    ``markers``: a :class:`~markeropt.placement.result.Placement`, :class:`~markeropt.site.markers.Marker` objects,
+    layout dicts (docs/reference/layout_file.md) or (face, offset) pairs.
 
     Seeds: run r draws its noise from ``default_rng([seed, r, trajectory])`` for every layout; the
     random layout of run r from ``default_rng([seed, r, 2**31 - 1])``. Every flight depends on its
@@ -337,8 +338,8 @@ def run_study(sc: "Scenario", markers, *, runs: int = 50, seed: int = 0, setting
     2**31 − 2]``), for ``LayoutRuns.consistency_test``: what share of steps a consistent filter
     keeps inside the χ² bands on these flights (needs ``iterations = 1``, no batch first fix).
     """
-    from ..errors import MarkeroptError
-    from ..parallel import executor_workers, map_ordered, ship
+    from markeropt.errors import MarkeroptError
+    from markeropt.parallel import executor_workers, map_ordered
 
     settings = settings or FilterSettings()
     if truths is None:
@@ -359,7 +360,7 @@ def run_study(sc: "Scenario", markers, *, runs: int = 50, seed: int = 0, setting
     spans = [range(a, b) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
     if isinstance(twin_draws, bool) or not isinstance(twin_draws, (int, np.integer)) or twin_draws < 0:
         raise MarkeroptError(f"must be a whole number ≥ 0, not {twin_draws!r}", key="twin_draws")
-    tasks = [(ship(sc, executor), name, rs, M, fixed.get(name), seed, settings, truths, types, int(twin_draws))
+    tasks = [(sc, name, rs, M, fixed.get(name), seed, settings, truths, types, int(twin_draws))
              for name in layouts for rs in spans]
     parts = map_ordered(_fly_runs, tasks, executor)
     out = {}

@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
-    from ..scenario import Trajectory
+    from markeropt.model.scenario import Trajectory
 
 __all__ = ["GroundTruth", "sample_trajectory", "flown_path", "acceleration_rms", "TURN_WINDOW_S", "IMU_RATE_HZ"]
 

@@ -25,7 +25,7 @@ from typing import Callable
 
 import numpy as np
 
-from ..formulations.cover import CoverModel, new_highs
+from markeropt.formulations.cover import CoverModel, new_highs
 
 __all__ = ["BranchAndCutResult", "branch_and_cut"]
 

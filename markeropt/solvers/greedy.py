@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from ..formulations.cover import CoverModel
+from markeropt.formulations.cover import CoverModel
 
 __all__ = ["greedy", "swap_search", "greedy_swap", "budget_greedy", "budget_rounding"]
 

@@ -13,7 +13,7 @@ from typing import Callable
 
 import numpy as np
 
-from ..formulations.cover import CoverModel, build_highs
+from markeropt.formulations.cover import CoverModel, build_highs
 
 __all__ = ["HighsOutcome", "solve_cover_highs", "map_status", "attach_progress", "configure_highs", "run_highs", "highs_solution"]
 

@@ -1,8 +1,8 @@
 """Solving the paper's literal model: the slot-linearised MILP with HiGHS, the continuous MINLP with SCIP.
 
 Both go through Pyomo (``pyomo.contrib.solver``: ``highs``, ``scip_direct``). Each result is a
-:class:`~markeropt.result.Placement` whose coverage is re-evaluated with
-:func:`~markeropt.coverage.evaluate_coverage`, independently of the model that chose the layout.
+:class:`~markeropt.placement.result.Placement` whose coverage is re-evaluated with
+:func:`~markeropt.coverage.evaluate.evaluate_coverage`, independently of the model that chose the layout.
 ``status`` is "optimal" only when the solver proved it *and* the evaluation agrees with the model.
 """
 from __future__ import annotations
@@ -12,13 +12,14 @@ from typing import Callable
 
 import numpy as np
 
-from ..coverage import evaluate_coverage, marker_views
-from ..errors import SolverError
-from ..formulations.literal import build_literal, literal_data, model_size, sight_flags
-from ..geometry import TOL
-from ..layout import marker_on_face
-from ..result import Placement
-from .highs import attach_progress, map_status
+from markeropt.coverage.evaluate import evaluate_coverage, marker_views
+from markeropt.errors import SolverError
+from markeropt.formulations.literal import build_literal, literal_data, model_size, sight_flags
+from markeropt.model.geometry import TOL
+from markeropt.site.markers import marker_on_face
+from markeropt.placement.result import Placement
+from markeropt.solvers.highs import attach_progress, map_status
+from markeropt.site.site import site_of
 
 __all__ = ["solve_literal", "solve_literal_continuous", "literal_start"]
 
@@ -37,9 +38,9 @@ def literal_start(sc, M: int, data=None) -> dict:
 
     Returns {component name: {index: value}} for the variables of :func:`build_literal`.
     """
-    from ..candidates import slot_candidates
-    from ..formulations.cover import reduce_cover
-    from .greedy import greedy_swap
+    from markeropt.candidates.candidates import slot_candidates
+    from markeropt.formulations.cover import reduce_cover
+    from markeropt.solvers.greedy import greedy_swap
 
     d = literal_data(sc) if data is None else data
     cand = slot_candidates(sc)
@@ -47,7 +48,7 @@ def literal_start(sc, M: int, data=None) -> dict:
     chosen = sorted(int(model.columns[c]) for c in greedy_swap(model, M))
     if len(chosen) < M:  # too few useful slots: pad with the lowest free slots (separation is checked by HiGHS)
         used = set(chosen)
-        chosen = sorted(chosen + [s for s in range(len(sc.slots)) if s not in used][: M - len(chosen)])
+        chosen = sorted(chosen + [s for s in range(len(site_of(sc).slots)) if s not in used][: M - len(chosen)])
     fl = sight_flags(d)
     S, L, K = d.shape
     E = d.wall_end - d.wall_start
@@ -161,8 +162,8 @@ def solve_literal(sc, M: int, *, time_limit: float | None = None, threads: int |
                          runtime_s=time.perf_counter() - t0, scenario=sc.name, M=M, message=f"HiGHS: {status_name}",
                          info={"formulation": "literal", "strength": strength, "model": size})
     res.solution_loader.load_vars()
-    chosen = [next(s for s in range(len(sc.slots)) if m.y[i, s].value > 0.5) for i in range(M)]
-    markers = tuple(marker_on_face(sc, int(sc.slots.face[s]), float(sc.slots.offset[s])) for s in chosen)
+    chosen = [next(s for s in range(len(site_of(sc).slots)) if m.y[i, s].value > 0.5) for i in range(M)]
+    markers = tuple(marker_on_face(sc, int(site_of(sc).slots.face[s]), float(site_of(sc).slots.offset[s])) for s in chosen)
     ev = evaluate_coverage(sc, markers, detail=True)
     claimed = float(info.objective_function_value)
     message = f"HiGHS: {status_name}"
@@ -181,7 +182,7 @@ def solve_literal(sc, M: int, *, time_limit: float | None = None, threads: int |
 def _polish(sc, face: int, offset: float, poses: np.ndarray) -> float | None:
     """The offset on ``face`` nearest ``offset`` that every pose in ``poses`` sees exactly (the
     interval kernel), or None. Repairs a solver's answer that sits within its tolerance of an edge."""
-    iv = sc.visibility.on_face(face)
+    iv = site_of(sc).visibility.on_face(face)
     keep = np.isin(iv.pose, poses)
     cand = np.concatenate([[offset], iv.lo[keep], iv.hi[keep]])
     cand = cand[np.argsort(np.abs(cand - offset), kind="stable")]
@@ -212,7 +213,7 @@ def solve_literal_continuous(sc, M: int, *, time_limit: float | None = None, gam
     from which every pose the model counts for it sees it exactly (SCIP works to a feasibility
     tolerance of 1e-6). ``bound`` is SCIP's dual bound; ``method`` is "minlp".
     """
-    from ..formulations.literal_continuous import build_continuous
+    from markeropt.formulations.literal_continuous import build_continuous
 
     t0 = time.perf_counter()
     m = build_continuous(sc, M, gamma_bound=gamma_bound)
@@ -221,7 +222,7 @@ def solve_literal_continuous(sc, M: int, *, time_limit: float | None = None, gam
                     raise_exception_on_nonoptimal_result=False)
     tc = res.termination_condition.name
     status = _SCIP_STATUS.get(tc, "error")
-    total = float(sc.poses.weight.sum())
+    total = float(site_of(sc).poses.weight.sum())
     bound = None if res.objective_bound is None or not np.isfinite(res.objective_bound) else min(1.0, res.objective_bound / total)
     if res.incumbent_objective is None:
         return Placement(markers=(), coverage=0.0, covered_weight=0.0, total_weight=total, bound=bound, gap=None,
@@ -229,12 +230,12 @@ def solve_literal_continuous(sc, M: int, *, time_limit: float | None = None, gam
                          runtime_s=time.perf_counter() - t0, scenario=sc.name, M=M, message=f"SCIP: {tc}",
                          info={"formulation": "literal_continuous"})
     res.solution_loader.load_vars()
-    faces = sc.faces
+    faces = site_of(sc).faces
     markers, raw, polished = [], [], True
     for i in range(M):
         f = max(range(len(faces)), key=lambda f: m.G[i, f].value)
         o = float(m.lam[i].value) * float(faces.length[f])
-        claims = np.array([k for k in range(len(sc.poses)) if m.z[k].value > 0.5 and
+        claims = np.array([k for k in range(len(site_of(sc).poses)) if m.z[k].value > 0.5 and
                            min(m.a[i, k].value, m.b[i, k].value, m.c[i, k].value, m.phi[i, k].value, m.v[i, k].value) > 0.5])
         o2 = _polish(sc, f, o, claims) if len(claims) else o
         polished &= o2 is not None

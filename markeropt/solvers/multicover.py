@@ -10,9 +10,9 @@ from __future__ import annotations
 import math
 import time
 
-from ..formulations.cover import CoverModel
-from ..formulations.multicover import Floor, build_multicover_highs, start_values
-from .highs import HighsOutcome, configure_highs, highs_solution, run_highs
+from markeropt.formulations.cover import CoverModel
+from markeropt.formulations.multicover import Floor, build_multicover_highs, start_values
+from markeropt.solvers.highs import HighsOutcome, configure_highs, highs_solution, run_highs
 
 __all__ = ["solve_multicover_highs"]
 

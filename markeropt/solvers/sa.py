@@ -12,7 +12,7 @@ Cooling follows Bertsimas & Tsitsiklis (1993): the logarithmic schedule T_t = T0
 of their convergence theorem, and the geometric schedule T_t = T0·α^t they describe as the one used
 in practice. ``restarts`` independent runs (the paper: ten) are made, and the best layout is kept.
 
-The objective is updated incrementally on the exact interval kernel (:mod:`markeropt.visibility`):
+The objective is updated incrementally on the exact interval kernel (:mod:`markeropt.site.visibility`):
 a move recounts only the poses whose seen intervals contain the marker's old or new position, found by
 a stabbing query in the face's intervals sorted by their lower end.
 
@@ -31,16 +31,18 @@ from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
-from ..coverage import evaluate_coverage
-from ..errors import SolverError
-from ..geometry import TOL
-from ..layout import marker_on_face
-from ..parallel import check_executor, map_ordered, resident, ship
-from ..result import Placement
+from markeropt.coverage.evaluate import evaluate_coverage
+from markeropt.errors import SolverError
+from markeropt.model.geometry import TOL
+from markeropt.site.markers import marker_on_face
+from markeropt.parallel import check_executor, map_ordered
+from markeropt.site.site import resident
+from markeropt.placement.result import Placement
+from markeropt.site.site import site_of
 
 if TYPE_CHECKING:
-    from ..scenario import Scenario
-    from ..visibility import SeenIntervals
+    from markeropt.model.scenario import Scenario
+    from markeropt.site.visibility import SeenIntervals
 
 __all__ = ["SCHEDULES", "POSITIONS", "Stabber", "AnnealRun", "anneal", "simulated_annealing", "solve_sa", "temperature"]
 
@@ -52,7 +54,7 @@ class Stabber:
     """Which poses see a marker at offset o on face f: a stabbing query on the seen intervals.
 
     Intervals are sorted by (face, lo). Those containing o (within ``TOL``, as
-    :func:`markeropt.coverage.marker_views` counts) have lo ≤ o + TOL and lo ≥ o − TOL − span_f, with
+    :func:`markeropt.coverage.evaluate.marker_views` counts) have lo ≤ o + TOL and lo ≥ o − TOL − span_f, with
     span_f the face's longest interval, so a query scans only that window. Cost O(log n + window).
     """
 
@@ -113,7 +115,7 @@ class _Moves:
     """Proposals for one scenario: positions continuous on the faces, or restricted to the slots."""
 
     def __init__(self, sc: "Scenario", positions: str, step: float):
-        faces = sc.faces
+        faces = site_of(sc).faces
         self.m = sc.markers.edge_margin_m
         self.sep = sc.markers.min_separation_m
         self.length = faces.length
@@ -123,7 +125,7 @@ class _Moves:
         span = np.maximum(self.hi - self.lo, 0.0)
         self.slots = positions == "slots"
         if self.slots:
-            sl = sc.slots
+            sl = site_of(sc).slots
             self.ptr, self.off = sl.face_ptr, sl.offset
             counts = np.diff(sl.face_ptr)
             self.pick = counts / counts.sum()  # a jump lands on a uniformly random slot
@@ -193,7 +195,7 @@ def anneal(sc: "Scenario", M: int, rng: np.random.Generator, *, stab: Stabber, m
     ``stab`` answers which poses see a position, ``moves`` proposes positions; ``jump`` is the share of
     jumps among the moves; the run stops early after ``deadline`` (a ``time.perf_counter()`` value).
     """
-    w = sc.poses.weight
+    w = site_of(sc).poses.weight
     total = float(w.sum())
     face, offset = _initial(moves, M, rng)
     seen = [stab(int(f), float(o)) for f, o in zip(face, offset)]
@@ -298,7 +300,7 @@ def simulated_annealing(
     time_limit : seconds for all runs together; runs stop early when it strikes.
     progress : called after each run with {"restart", "covered_weight", "best", "time"}.
     executor : a :class:`concurrent.futures.Executor` (e.g. Dask's) running the restarts as tasks,
-        each sent a lean copy of the scenario and its own seed: the same runs as serially. There,
+        each sent the scenario (its file content only) and its own seed: the same runs as serially. There,
         every run stops at the time limit counted from the call (runs are not cut short in order).
 
     Notes
@@ -325,7 +327,7 @@ def simulated_annealing(
     runs: list[AnnealRun] = []
     if check_executor(executor) is not None:
         wall_deadline = math.inf if time_limit is None else time.time() + float(time_limit)  # comparable across hosts
-        tasks = [(ship(sc, executor), M, child, r, int(iterations), schedule, positions, float(step), float(jump), wall_deadline)
+        tasks = [(sc, M, child, r, int(iterations), schedule, positions, float(step), float(jump), wall_deadline)
                  for r, child in enumerate(children)]
         for run in map_ordered(_anneal_task, tasks, executor):
             runs.append(run)
@@ -333,7 +335,7 @@ def simulated_annealing(
                 progress({"restart": run.run, "covered_weight": run.covered_weight,
                           "best": max(x.covered_weight for x in runs), "time": time.perf_counter() - t0})
         return max(runs, key=lambda x: x.covered_weight), runs
-    stab = Stabber(sc.visibility)
+    stab = Stabber(site_of(sc).visibility)
     moves = _Moves(sc, positions, float(step))
     for r, child in enumerate(children):
         run = anneal(sc, M, np.random.default_rng(child), stab=stab, moves=moves, iterations=int(iterations),
@@ -352,7 +354,7 @@ def _anneal_task(sc, M, child, r, iterations, schedule, positions, step, jump, w
     """One restart, as a task: the run ``simulated_annealing`` makes serially with seed ``child``."""
     sc = resident(sc)
     deadline = time.perf_counter() + (wall_deadline - time.time()) if math.isfinite(wall_deadline) else math.inf
-    return anneal(sc, M, np.random.default_rng(child), stab=Stabber(sc.visibility), moves=_Moves(sc, positions, step),
+    return anneal(sc, M, np.random.default_rng(child), stab=Stabber(site_of(sc).visibility), moves=_Moves(sc, positions, step),
                   iterations=iterations, schedule=schedule, jump=jump, deadline=deadline, run=r)
 
 

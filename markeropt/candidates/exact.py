@@ -1,0 +1,201 @@
+"""Exact candidates over continuous wall positions: the maximal cells of the interval arrangement.
+
+On a face, each pose sees a union of closed intervals of offsets (the exact kernel of
+:mod:`markeropt.site.visibility`). Clipped to the placeable range [m, W − m], their endpoints cut the
+face into cells — each endpoint (a degenerate cell) and each open stretch between consecutive
+endpoints — and every point of a cell is seen by the same pose set S. Only the *maximal* sets
+matter for eq. 13: a marker whose set is contained in another cell's set can move there without
+losing coverage. The argument (docs/exact.md):
+
+* an open cell's set is contained in both its endpoints' sets (closed intervals contain their ends),
+  so only endpoints are needed;
+* intervals are convex, so S(e_i) ⊆ S(e_j) for some j > i implies S(e_i) ⊆ S(e_{i+1}); domination
+  is a local check. Moving right from e_{i-1} to e_i removes the intervals ending at e_{i-1} and adds
+  those starting at e_i; so S(e_i) ⊆ S(e_{i+1}) iff no interval ends at e_i, and S(e_i) ⊆ S(e_{i-1})
+  iff none starts at e_i;
+* the maximal sets are therefore the constant stretches [e_l, e_i] that begin where an interval
+  starts (with no interval ending in between) and end where one ends: kept once each, represented
+  by the centre of the stretch.
+
+:func:`polish_layout` moves the markers of any layout one at a time to their best point of their
+face, computed exactly from the same intervals, never lowering coverage.
+"""
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Iterable
+
+import numpy as np
+
+from markeropt.candidates.candidates import Candidates
+from markeropt.coverage.evaluate import SlotRuns, evaluate_coverage, marker_views
+from markeropt.model.geometry import TOL
+from markeropt.site.markers import Marker, marker_on_face, resolve_markers
+from markeropt.site.site import site_of
+
+if TYPE_CHECKING:
+    from markeropt.model.scenario import Scenario
+
+__all__ = ["maximal_cells", "exact_candidates", "polish_layout"]
+
+
+def _clipped(sc: "Scenario"):
+    """Seen intervals clipped to the placeable range [m, W − m] of their face (empty ones dropped)."""
+    iv = site_of(sc).visibility
+    m = sc.markers.edge_margin_m
+    W = site_of(sc).faces.length[iv.face]
+    lo = np.maximum(iv.lo, np.minimum(m, W / 2.0))  # W = 2m: the one placeable point W/2
+    hi = np.minimum(iv.hi, np.maximum(W - m, W / 2.0))
+    keep = lo <= hi
+    return iv.pose[keep], iv.face[keep], lo[keep], hi[keep]
+
+
+def maximal_cells(sc: "Scenario") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The maximal constant stretches of every face: (face, start, end), sorted by (face, start).
+
+    Every point of [start, end] is seen by the same pose set, and no point of the same face is seen
+    by a strict superset of it (module docstring). Vectorised over all faces at once.
+    """
+    _, face, lo, hi = _clipped(sc)
+    if not len(face):
+        return np.empty(0, dtype=np.int64), np.empty(0), np.empty(0)
+    pf = np.concatenate([face, face])
+    pv = np.concatenate([lo, hi])
+    kind = np.concatenate([np.zeros(len(lo), bool), np.ones(len(hi), bool)])  # False: start, True: end
+    order = np.lexsort((pv, pf))
+    pf, pv, kind = pf[order], pv[order], kind[order]
+    new = np.ones(len(pf), dtype=bool)
+    new[1:] = (pf[1:] != pf[:-1]) | (pv[1:] != pv[:-1])
+    pid = np.cumsum(new) - 1  # index of the distinct endpoint (face, value)
+    n = int(pid[-1]) + 1
+    ef, ev = pf[new], pv[new]
+    has_start = np.zeros(n, dtype=bool)
+    has_end = np.zeros(n, dtype=bool)
+    has_start[pid[~kind]] = True
+    has_end[pid[kind]] = True
+    idx = np.arange(n)
+    last_start = np.maximum.accumulate(np.where(has_start, idx, -1))  # latest start at or before i
+    ends = np.maximum.accumulate(np.where(has_end, idx, -1))
+    prev_end = np.concatenate([[-1], ends[:-1]])  # latest end strictly before i
+    ok = has_end & (last_start >= 0) & (last_start > prev_end)
+    ok &= ef[np.maximum(last_start, 0)] == ef  # the start lies on the same face
+    i = np.flatnonzero(ok)
+    return ef[i].astype(np.int64), ev[last_start[i]], ev[i]
+
+
+def _runs(sc: "Scenario", face: np.ndarray, offset: np.ndarray, until: np.ndarray | None = None) -> SlotRuns:
+    """Each seen interval as the run of candidates (sorted by face, offset) inside it, docs/reference/visibility.md tolerance.
+
+    With ``until``: candidates are stretches [offset, until] (sorted, disjoint but for shared ends),
+    and the run is of the stretches the interval meets (lo ≤ until and hi ≥ offset).
+    """
+    until = offset if until is None else until
+    iv = site_of(sc).visibility
+    ptr = np.searchsorted(face, np.arange(iv.n_faces + 1))
+    first = np.zeros(len(iv), dtype=np.int64)
+    stop = np.zeros(len(iv), dtype=np.int64)
+    order = np.argsort(iv.face, kind="stable")
+    bounds = np.searchsorted(iv.face[order], np.arange(iv.n_faces + 1))
+    for f in range(iv.n_faces):  # one vectorised searchsorted per face, as coverage.slot_runs
+        j = order[bounds[f] : bounds[f + 1]]
+        first[j] = ptr[f] + np.searchsorted(until[ptr[f] : ptr[f + 1]], iv.lo[j] - TOL, side="left")
+        stop[j] = ptr[f] + np.searchsorted(offset[ptr[f] : ptr[f + 1]], iv.hi[j] + TOL, side="right")
+    keep = stop > first
+    return SlotRuns(iv.pose[keep], first[keep], stop[keep], iv.n_poses, len(face))
+
+
+def _conflicts(face: np.ndarray, offset: np.ndarray, sep: float, until: np.ndarray | None = None) -> np.ndarray:
+    """Pairs (a, b), a < b, on one face closer than ``sep`` (inputs sorted by face, offset).
+
+    With ``until`` (the ends of stretches [offset, until], sorted the same way): pairs whose points
+    are *all* closer than ``sep``, i.e. until[b] − offset[a] < sep.
+    """
+    until = offset if until is None else until
+    span = (float(until.max()) if len(until) else 0.0) + sep + 1.0
+    key = face * span + offset  # one sorted key: a face's block never reaches the next face's
+    end = np.searchsorted(face * span + until, key + sep - TOL, side="left")
+    count = np.maximum(end - np.arange(len(face)) - 1, 0)
+    a = np.repeat(np.arange(len(face)), count)
+    b = a + 1 + (np.arange(len(a)) - np.repeat(np.cumsum(count) - count, count))
+    return np.stack([a, b], axis=1).astype(np.int64).reshape(-1, 2)
+
+
+def exact_candidates(sc: "Scenario") -> Candidates:
+    """One candidate per maximal cell (its centre): the exact candidate set of the continuous problem.
+
+    With no conflicts among the candidates (or ``min_separation_m = 0``), the covering MILP over
+    them has the optimum of eq. 13 over all continuous positions: every continuous layout moves,
+    marker by marker, into maximal cells without losing coverage, and distinct cells' centres are
+    then never too close. With conflicts the MILP is still a valid lower bound (its layouts are
+    feasible), see docs/exact.md.
+    """
+    face, start, end = maximal_cells(sc)
+    offset = (start + end) / 2.0
+    return Candidates(
+        face=face,
+        offset=offset,
+        runs=_runs(sc, face, offset),
+        weight=site_of(sc).poses.weight,
+        conflicts=_conflicts(face, offset, sc.markers.min_separation_m),
+        kind="exact",
+    )
+
+
+def _best_point(sc: "Scenario", f: int, free: np.ndarray, others: np.ndarray,
+                within: tuple[float, float] | None = None) -> tuple[float, float]:
+    """(offset, gain) of the point of face f (of the stretch ``within`` of it, if given) maximising
+    the weight of ``free`` poses seen, at least ``sep`` from every offset in ``others``; (nan, -1)
+    when no point is allowed."""
+    iv = site_of(sc).visibility
+    m, sep = sc.markers.edge_margin_m, sc.markers.min_separation_m
+    W = float(site_of(sc).faces.length[f])
+    a, b = min(m, W / 2.0), max(W - m, W / 2.0)
+    if within is not None:
+        a, b = max(a, within[0]), min(b, within[1])
+    sel = (iv.face == f) & free[iv.pose]
+    lo, hi, w = iv.lo[sel], iv.hi[sel], site_of(sc).poses.weight[iv.pose[sel]]
+    # gain is piecewise constant and upper semicontinuous, so its maximum over a closed feasible set
+    # is at an interval endpoint or at a boundary of the feasible set (docs/exact.md)
+    pts = np.concatenate([lo, hi, [a, b], others - sep, others + sep])
+    pts = pts[(pts >= a - TOL) & (pts <= b + TOL)]
+    pts = np.clip(pts, a, b)
+    if len(others):
+        pts = pts[np.all(np.abs(pts[:, None] - others[None, :]) >= sep - TOL, axis=1)]
+    if not len(pts):
+        return float("nan"), -1.0
+    ol, oh = np.argsort(lo), np.argsort(hi)
+    cl = np.concatenate([[0.0], np.cumsum(w[ol])])
+    ch = np.concatenate([[0.0], np.cumsum(w[oh])])
+    # Σ w over intervals with lo − TOL ≤ x minus those with hi + TOL < x (the docs/reference/visibility.md tolerance)
+    gain = cl[np.searchsorted(lo[ol], pts + TOL, side="right")] - ch[np.searchsorted(hi[oh], pts - TOL, side="left")]
+    k = int(np.argmax(gain))
+    return float(pts[k]), float(gain[k])
+
+
+def polish_layout(sc: "Scenario", markers: Iterable, *, rounds: int = 3) -> list[Marker]:
+    """Move each marker, the others fixed, to the best point of its face; never lowers coverage.
+
+    The best point is exact: among all offsets in [m, W − m] at least ``min_separation_m`` from the
+    other markers on that face, the one seeing the most weight of poses no other marker covers. A
+    move is kept only when the re-evaluated coverage (eq. 13) strictly rises, so ties keep the old
+    position. Up to ``rounds`` passes over the markers, stopping early when nothing moves.
+    """
+    face, offset = resolve_markers(sc, markers)
+    face, offset = face.copy(), offset.copy()
+    current = evaluate_coverage(sc, list(zip(face, offset)), detail=True).covered_weight
+    for _ in range(rounds):
+        moved = False
+        for i in range(len(face)):
+            rest = np.arange(len(face)) != i
+            free = marker_views(sc, list(zip(face[rest], offset[rest]))) == 0
+            others = offset[rest & (face == face[i])]
+            x, _ = _best_point(sc, int(face[i]), free, others)
+            if not np.isfinite(x) or abs(x - offset[i]) <= TOL:
+                continue
+            trial = offset.copy()
+            trial[i] = x
+            cw = evaluate_coverage(sc, list(zip(face, trial)), detail=True).covered_weight
+            if cw > current + 1e-9 * max(1.0, current):
+                offset, current, moved = trial, cw, True
+        if not moved:
+            break
+    return [marker_on_face(sc, int(f), float(o)) for f, o in zip(face, offset)]

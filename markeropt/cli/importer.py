@@ -1,0 +1,79 @@
+"""``markeropt import``: a DXF drawing or a ROS map_server map becomes a scenario file."""
+from __future__ import annotations
+
+import sys
+
+from markeropt.errors import MarkeroptError
+from markeropt.site.site import site_of
+
+__all__ = ["register", "cmd_import"]
+
+
+def _names(text):
+    return None if text is None else [s.strip() for s in text.split(",") if s.strip()]
+
+
+def cmd_import(args) -> int:
+    from markeropt.cli.main import _out_path
+    from markeropt.io.importers import read_plan, write_plan
+    from markeropt.cli.progress import emit_json, step
+
+    out = _out_path(args.output, "-o")
+    if args.json not in (None, "-"):
+        _out_path(args.json, "--json")
+    kind = args.plan.lower().rsplit(".", 1)[-1]
+    if kind == "dxf":
+        opts = {"layers": _names(args.layers), "unmountable_layers": _names(args.unmountable_layers) or (), "units": args.units}
+        if args.snap is not None:
+            opts["snap_m"] = args.snap
+        if args.tolerance is not None:
+            opts["arc_tolerance_m"] = args.tolerance
+    else:
+        for flag, v in (("--layers", args.layers), ("--unmountable-layers", args.unmountable_layers), ("--units", args.units)):
+            if v is not None:
+                raise MarkeroptError("applies to DXF drawings only", key=flag)
+        opts = {"tolerance_m": args.tolerance, "min_obstacle_m2": args.min_obstacle, "seed_xy": args.seed}
+    with step(args, f"reading {args.plan}"):
+        plan = read_plan(args.plan, **opts)
+    with step(args, "validating the scenario and generating its poses"):
+        sc = write_plan(plan, out, name=args.name, description=f"imported from {args.plan}", template=args.template)
+    summary = {
+        "scenario": str(out), "name": sc.name, "walls": len(site_of(sc).walls), "boundary_edges": len(sc.boundary.points),
+        "obstacles": len(sc.obstacles), "thin_walls": len(sc.thin_walls), "unmountable_walls": int((~site_of(sc).walls.mountable).sum()),
+        "poses": len(site_of(sc).poses), "slots": len(site_of(sc).slots), "notes": list(plan.notes),
+    }
+    emit_json(args.json, summary)
+    if args.json != "-":
+        print(f"{out}: {len(sc.boundary.points)} boundary edges, {len(sc.obstacles)} obstacles, {len(sc.thin_walls)} thin walls, "
+              f"{summary['unmountable_walls']} unmountable walls; {len(site_of(sc).poses)} poses, {len(site_of(sc).slots)} slots")
+        if not args.quiet:
+            for n in plan.notes:
+                print(f"  note: {n}", file=sys.stderr)
+    return 0
+
+
+def register(sub) -> None:
+    s = sub.add_parser(
+        "import", help="make a scenario from a DXF drawing or a ROS map",
+        description="Import a floor plan: a DXF drawing (LINE, LWPOLYLINE, POLYLINE; units from $INSUNITS) or a ROS "
+                    "map_server map.yaml with its PGM/PNG image. The largest closed outline becomes the boundary, closed "
+                    "shapes inside it obstacles, other segments thin walls (DXF); free space is traced into a boundary "
+                    "and obstacles (maps).",
+        epilog="examples:\n  markeropt import plan.dxf -o scenario.toml --layers WALLS --unmountable-layers WINDOWS\n"
+               "  markeropt import map.yaml -o scenario.toml --tolerance 0.05 --template models/room1.toml",
+        formatter_class=__import__("argparse").RawDescriptionHelpFormatter,
+    )
+    s.add_argument("plan", help="plan.dxf or map.yaml")
+    s.add_argument("-o", "--output", required=True, metavar="SCENARIO", help="scenario file to write (.toml or .json)")
+    s.add_argument("--name", help="scenario name (default: the output file's stem)")
+    s.add_argument("--template", metavar="SCENARIO", help="copy camera, markers, los and poses settings from this scenario")
+    s.add_argument("--layers", metavar="A,B", help="DXF: read only these layers (default: all)")
+    s.add_argument("--unmountable-layers", metavar="A,B", help="DXF: layers that block sight but take no marker (windows, glass)")
+    s.add_argument("--units", help="DXF: drawing unit (mm, cm, m, in, ft), overrides $INSUNITS")
+    s.add_argument("--snap", type=float, metavar="M", help="DXF: ends closer than M metres join (default 0.001)")
+    s.add_argument("--tolerance", type=float, metavar="M",
+                   help="map: Douglas-Peucker tolerance in metres (default: one cell); DXF: arc flattening tolerance (default 0.01)")
+    s.add_argument("--min-obstacle", type=float, metavar="M2", help="map: holes smaller than this many m² are free (default: 4 cells)")
+    s.add_argument("--seed", type=float, nargs=2, metavar=("X", "Y"), help="map: import the free region containing this point")
+    s.add_argument("--json", metavar="FILE", help="write a summary as JSON ('-' for stdout)")
+    s.set_defaults(func=cmd_import)

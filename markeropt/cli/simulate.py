@@ -1,0 +1,143 @@
+"""``markeropt simulate``: fly the scenario's trajectories with a layout, random and even layouts."""
+from __future__ import annotations
+
+import json
+import sys
+
+__all__ = ["register", "cmd_simulate"]
+
+EPILOG = """example:
+  markeropt solve models/room1.toml -M 10 --json layout.json
+  markeropt simulate models/room1.toml --layout layout.json --runs 100 --json flights.json --plot flights.png
+
+--json writes {"layouts": {"given"|"random"|"even": {"mean_position_error_m", "mean_yaw_error_deg",
+"blind_fraction", "lost_fraction", "runs", ... confidence intervals ...}}}; with --twin B also
+"consistency_test": {"nees"|"nis": {"in_band_fraction", "twin_mean", "twin_q05", "p_value"}, "draws"}."""
+
+
+def _g(v) -> str:
+    """A number for the table; ``None`` (an overflowed filter's mean, null in JSON) prints as inf."""
+    return "inf" if v is None else f"{v:.3g}"
+
+
+def register(subparsers) -> None:
+    s = subparsers.add_parser(
+        "simulate", help="EKF flights with a layout vs random and even layouts",
+        description="Fly every [[trajectory]] of the scenario with the EKF (paper §4.2): the --layout markers, "
+                    "random layouts of the same M and evenly spaced markers, over Monte-Carlo noise seeds.",
+        epilog=EPILOG, formatter_class=__import__("argparse").RawDescriptionHelpFormatter,
+    )
+    s.add_argument("scenario")
+    s.add_argument("--layout", required=True, metavar="JSON", help="layout file (markeropt solve --json)")
+    s.add_argument("--runs", type=int, default=50, help="Monte-Carlo runs per layout (default 50)")
+    s.add_argument("--seed", type=int, default=0, help="seed of noise and random layouts (default 0)")
+    s.add_argument("--imu", action="store_true", help="predict with IMU acceleration and gyro inputs (beyond the paper)")
+    s.add_argument("--dt", type=float, default=1.0, metavar="S", help="sampling period Δt (default: the paper's 1 s)")
+    s.add_argument("--iterations", type=int, default=1, metavar="K",
+                   help="linearisations per update: 1 = the paper's EKF (default), K > 1 the iterated EKF")
+    s.add_argument("--second-order", action="store_true",
+                   help="the Gaussian second-order update: the bearing's curvature under the prior joins S (with K = 1)")
+    s.add_argument("--implicit", action="store_true",
+                   help="fuse each pixel through its implicit equation f·x_C − z·z_C = 0 (linear in the position) "
+                        "instead of z − h(s)")
+    s.add_argument("--twin", type=int, default=0, metavar="B",
+                   help="test consistency against B linear-Gaussian twins of every flight (what share of the in-view "
+                        "steps a consistent filter keeps inside the χ² bands; needs --iterations 1)")
+    s.add_argument("--particles", type=int, default=0, metavar="N",
+                   help="fly the marginalised particle filter with N particles instead of the EKF (the pixels' exact "
+                        "likelihood; docs/localization.md, Consistency)")
+    s.add_argument("--lost-m", type=float, default=1.0, metavar="M", help="position error at which a flight has lost track (default 1 m)")
+    s.add_argument("--json", metavar="FILE", help="write the numbers as JSON")
+    s.add_argument("--plot", metavar="PNG", help="draw trajectories, layouts and errors")
+    from markeropt.cli.main import add_dask_option
+
+    add_dask_option(s)
+    s.set_defaults(func=cmd_simulate)
+
+
+def cmd_simulate(args) -> int:
+    from markeropt.cli.main import EXIT_OK, _out_path, _write_json
+    from markeropt.errors import MarkeroptError
+    from markeropt.site.markers import read_layout, resolve_markers
+    from markeropt.io.scenario_file import load_scenario
+    from markeropt.localization.simulate import FilterSettings
+    from markeropt.localization.study import run_study
+
+    json_path = _out_path(args.json, "--json")
+    plot_path = _out_path(args.plot, "--plot")
+    if args.runs < 1:
+        raise MarkeroptError(f"must be a whole number ≥ 1, not {args.runs}", key="--runs")
+    if not args.dt > 0:
+        raise MarkeroptError(f"must be > 0, not {args.dt}", key="--dt")
+    if args.iterations < 1:
+        raise MarkeroptError(f"must be a whole number ≥ 1 (1: the paper's EKF), not {args.iterations}", key="--iterations")
+    if args.second_order and args.iterations != 1:
+        raise MarkeroptError(f"the second-order update is not iterated: needs --iterations 1, not {args.iterations}",
+                             key="--second-order")
+    if args.twin < 0:
+        raise MarkeroptError(f"must be a whole number ≥ 0, not {args.twin}", key="--twin")
+    if args.twin and args.iterations != 1:
+        raise MarkeroptError(f"the iterated update's P is not its innovation's: needs --iterations 1, not {args.iterations}",
+                             key="--twin")
+    if args.particles < 0:
+        raise MarkeroptError(f"must be a whole number ≥ 0 (0: the EKF), not {args.particles}", key="--particles")
+    if args.particles:
+        ekf_only = [flag for flag, on in (("--iterations", args.iterations != 1), ("--second-order", args.second_order),
+                                          ("--twin", args.twin)) if on]
+        if ekf_only:
+            raise MarkeroptError(f"flies the particle filter, and {', '.join(ekf_only)} belongs to the EKF", key="--particles")
+    if not args.lost_m > 0:
+        raise MarkeroptError(f"must be > 0, not {args.lost_m}", key="--lost-m")
+    sc = load_scenario(args.scenario)
+    markers = read_layout(args.layout)
+    resolve_markers(sc, markers, where=args.layout)  # errors name the layout file
+    if not markers:
+        raise MarkeroptError("the layout has no marker", path=args.layout, key="markers")
+    if not sc.trajectories:
+        raise MarkeroptError("the scenario has no [[trajectory]] table to fly", path=sc.source, key="trajectory")
+    settings = FilterSettings(dt=args.dt, imu=args.imu, lost_m=args.lost_m, iterations=args.iterations,
+                              second_order=args.second_order, measurement="implicit" if args.implicit else "pixel",
+                              particles=args.particles)
+    if not args.quiet:
+        print(f"markeropt: {len(sc.trajectories)} trajectories × {args.runs} runs × 3 layouts, M = {len(markers)}", file=sys.stderr)
+    from markeropt.parallel import dask_executor
+
+    with dask_executor(args.dask) as executor:  # the Monte-Carlo runs as tasks
+        study = run_study(sc, markers, runs=args.runs, seed=args.seed, settings=settings, executor=executor,
+                          twin_draws=args.twin)
+    doc = study.to_dict()
+    doc["layout_file"] = str(args.layout)
+    if json_path:
+        _write_json(json_path, json.dumps(doc, indent=2))
+    if plot_path:
+        from markeropt.reports.plotting import save_figure
+        from markeropt.reports.figures_flight import plot_study
+
+        save_figure(plot_study(sc, study), plot_path)
+    mode = "IMU-driven prediction" if args.imu else "constant-velocity model (paper)"
+    if args.iterations > 1:
+        mode += f", iterated EKF ({args.iterations} iterations)"
+    if args.implicit:
+        mode += ", implicit pixel equation"
+    if args.second_order:
+        mode += ", second-order update"
+    if args.particles:
+        mode += f", marginalised particle filter ({args.particles} particles)"
+    print(f"{sc.name}: M = {len(markers)}, {args.runs} runs, {mode}, Δt = {args.dt:g} s, lost = position error > {args.lost_m:g} m")
+    print(f"  {'layout':<7} {'pos. error m (95% CI)':>24} {'median':>7} {'yaw error ° (95% CI)':>24} {'blind':>6} {'≥2 seen':>7} {'lost':>6}")
+    for name, s in doc["layouts"].items():
+        lo, hi = s["mean_position_error_ci95_m"]
+        ylo, yhi = s["mean_yaw_error_ci95_deg"]
+        pos = f"{_g(s['mean_position_error_m'])} [{_g(lo)}, {_g(hi)}]"
+        yaw = f"{_g(s['mean_yaw_error_deg'])} [{_g(ylo)}, {_g(yhi)}]"
+        print(f"  {name:<7} {pos:>24} {_g(s['median_position_error_m']):>7} {yaw:>24} {s['blind_fraction']:6.3f}"
+              f" {s['two_or_more_in_view_fraction']:7.3f} {s['lost_fraction']:6.3f}")
+    if args.twin:
+        print(f"  consistency (in-view steps inside the 95 % χ² band; a consistent filter: mean and 5 % quantile of "
+              f"{args.twin} twins; p one-sided)")
+        for name, s in doc["layouts"].items():
+            c = s["consistency_test"]
+            cells = [f"{q.upper()} {_g(c[q]['in_band_fraction'])} vs {_g(c[q]['twin_mean'])} (5 %: {_g(c[q]['twin_q05'])}),"
+                     f" p = {_g(c[q]['p_value'])}" for q in ("nees", "nis") if c[q] is not None]
+            print(f"  {name:<7} " + ";  ".join(cells))
+    return EXIT_OK

@@ -1,0 +1,1 @@
+"""Files: scenario files (TOML/JSON), layout files, atomic output, and floor-plan importers."""

@@ -1,0 +1,447 @@
+"""Scenario files: TOML or JSON with the keys of docs/reference/scenario_file.md, read with full validation, written back.
+
+Every problem is raised as one :class:`~markeropt.errors.ScenarioError` naming the file, the key
+(``obstacle[1].points``) and what is wrong.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import tomllib
+from dataclasses import fields
+from pathlib import Path
+
+import numpy as np
+
+from markeropt.errors import ScenarioError
+from markeropt.io.atomic import write_atomic
+from markeropt.model.geometry import TOL, point_segment_distance, points_in_polygon, polygon_is_simple, segments_intersect, signed_area
+from markeropt.model.scenario import (
+    Camera,
+    Interest,
+    MarkerSettings,
+    MarkerType,
+    PoseSettings,
+    Polygon,
+    Scenario,
+    SightSettings,
+    ThinWall,
+    Trajectory,
+    Zone,
+    ZONE_KINDS,
+)
+from markeropt.model.geometry import path_enters_polygon
+from markeropt.site.site import site_of
+
+__all__ = ["load_scenario", "save_scenario", "scenario_from_dict", "scenario_to_dict"]
+
+_TOP_KEYS = {"name", "description", "camera", "markers", "los", "poses", "boundary", "obstacle", "wall", "interest", "trajectory", "zone",
+             "marker_type"}
+
+#: Ranges of the paper's marker kinds (ref. [6]); a ``[[marker_type]]`` with one of these names may omit range_m.
+BUILTIN_RANGES_M = {"aruco": 4.4, "whycon": 13.181}
+
+
+class _Table:
+    """Reads one table of the file; every error names ``path`` and ``prefix.key``."""
+
+    def __init__(self, data, path, prefix: str):
+        self.path, self.prefix = path, prefix
+        if not isinstance(data, dict):
+            self.fail(None, f"must be a table, not {type(data).__name__}")
+        self.data = data
+
+    def key(self, k):
+        return f"{self.prefix}.{k}" if self.prefix and k else (k or self.prefix)
+
+    def fail(self, k, problem):
+        raise ScenarioError(problem, path=self.path, key=self.key(k))
+
+    def check_keys(self, allowed):
+        for k in self.data:
+            if k not in allowed:
+                self.fail(k, f"unknown key (allowed: {', '.join(sorted(allowed))})")
+
+    def number(self, k, default, *, positive=False, nonneg=False, allow_inf=False, integer=False):
+        if k not in self.data:
+            return default
+        v = self.data[k]
+        if allow_inf and isinstance(v, str) and v.strip().lower() in ("inf", "infinity"):
+            return math.inf
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            self.fail(k, f"must be a number, not {v!r}")
+        if integer and (not float(v).is_integer()):
+            self.fail(k, f"must be a whole number, not {v!r}")
+        v = int(v) if integer else float(v)
+        if not math.isfinite(v) and not (allow_inf and v == math.inf):
+            self.fail(k, f"must be finite, not {v!r}")
+        if positive and not v > 0:
+            self.fail(k, f"must be > 0, not {v!r}")
+        if nonneg and v < 0:
+            self.fail(k, f"must be ≥ 0, not {v!r}")
+        return v
+
+    def string(self, k, default, choices=None):
+        if k not in self.data:
+            return default
+        v = self.data[k]
+        if not isinstance(v, str):
+            self.fail(k, f"must be a string, not {v!r}")
+        if choices and v not in choices:
+            self.fail(k, f"must be one of {', '.join(map(repr, choices))}, not {v!r}")
+        return v
+
+    def boolean(self, k, default):
+        if k not in self.data:
+            return default
+        v = self.data[k]
+        if not isinstance(v, bool):
+            self.fail(k, f"must be true or false, not {v!r}")
+        return v
+
+    def point(self, k, required=True):
+        if k not in self.data:
+            if required:
+                self.fail(k, "is required")
+            return None
+        v = self.data[k]
+        if not (isinstance(v, (list, tuple)) and len(v) == 2 and all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in v)):
+            self.fail(k, f"must be a point [x, y], not {v!r}")
+        if not all(math.isfinite(c) for c in v):
+            self.fail(k, "coordinates must be finite")
+        return (float(v[0]), float(v[1]))
+
+    def points(self, k, min_count=1):
+        if k not in self.data:
+            self.fail(k, "is required")
+        v = self.data[k]
+        if not isinstance(v, (list, tuple)):
+            self.fail(k, f"must be a list of points [[x, y], ...], not {v!r}")
+        sub = _Table({str(i): p for i, p in enumerate(v)}, self.path, self.key(k))
+        pts = tuple(sub.point(str(i)) for i in range(len(v)))
+        if len(pts) < min_count:
+            self.fail(k, f"needs at least {min_count} points, has {len(pts)}")
+        return pts
+
+
+def _array_of_tables(data, key, path) -> list[_Table]:
+    v = data.get(key, [])
+    if isinstance(v, dict):
+        v = [v]
+    if not isinstance(v, list):
+        raise ScenarioError("must be an array of tables ([[...]])", path=path, key=key)
+    return [_Table(item, path, f"{key}[{i}]") for i, item in enumerate(v)]
+
+
+#: Keys of the polygon tables that are regions of the floor (not walls).
+_POLYGON_KEYS = {"interest": {"points", "weight"}, "zone": {"points", "kind", "name", "min_coverage", "min_views"}}
+
+
+def _polygon(t: _Table, kind: str) -> Polygon:
+    t.check_keys(_POLYGON_KEYS.get(kind, {"points", "unmountable_edges", "mountable"}))
+    pts = t.points("points", min_count=3)
+    arr = np.array(pts)
+    edge = np.hypot(*(np.roll(arr, -1, axis=0) - arr).T)
+    if np.any(edge <= TOL):
+        i = int(np.flatnonzero(edge <= TOL)[0])
+        t.fail("points", f"edge {i} has zero length (repeated point)")
+    scale = max(1.0, float(np.ptp(arr, axis=0).max()))
+    degenerate = abs(signed_area(pts)) <= 1e-9 * scale**2
+    if not polygon_is_simple(pts):
+        # all points on one line fold back on themselves too: call that degenerate, not crossing
+        t.fail("points", "polygon is degenerate (zero area)" if degenerate and np.linalg.matrix_rank(arr - arr[0], tol=1e-9) < 2 else "polygon is self-intersecting")
+    if degenerate:
+        t.fail("points", "polygon is degenerate (zero area)")
+    if kind in _POLYGON_KEYS:
+        return Polygon(points=pts)
+    bad = t.data.get("unmountable_edges", [])
+    if not isinstance(bad, list) or not all(isinstance(i, int) and not isinstance(i, bool) for i in bad):
+        t.fail("unmountable_edges", f"must be a list of edge indices, not {bad!r}")
+    for i in bad:
+        if not 0 <= i < len(pts):
+            t.fail("unmountable_edges", f"edge {i} does not exist (the polygon has edges 0..{len(pts) - 1})")
+    return Polygon(points=pts, unmountable_edges=tuple(sorted(set(bad))), mountable=t.boolean("mountable", True))
+
+
+def _inside_boundary(boundary: Polygon, pts, t: _Table, what: str):
+    """Raise unless every point is inside (or on) the boundary and no edge crosses it."""
+    b = boundary.array
+    inside = points_in_polygon(pts, b)
+    a_b, b_b = b, np.roll(b, -1, axis=0)
+    on_edge = np.zeros(len(pts), dtype=bool)
+    for p, q in zip(a_b, b_b):
+        on_edge |= point_segment_distance(pts, p, q) <= 1e-7
+    if not np.all(inside | on_edge):
+        i = int(np.flatnonzero(~(inside | on_edge))[0])
+        t.fail("points" if what == "obstacle" else ("from" if i == 0 else "to"), f"{what} is outside the boundary (point {list(pts[i])})")
+
+
+def _zone(t: _Table, i: int) -> Zone:
+    """A ``[[zone]]``: ``kind`` (required), a polygon, and for must-cover zones how much of it."""
+    if "kind" not in t.data:
+        t.fail("kind", f"is required: one of {', '.join(map(repr, ZONE_KINDS))}")
+    kind = t.string("kind", None, ZONE_KINDS)
+    poly = _polygon(t, "zone")
+    if kind != "must_cover":
+        for k in ("min_coverage", "min_views"):
+            if k in t.data:
+                t.fail(k, "applies to kind = 'must_cover' zones only")
+    share = t.number("min_coverage", 1.0, positive=True)
+    if share > 1:
+        t.fail("min_coverage", f"is a share of the zone's pose weight, in (0, 1], not {share!r}")
+    return Zone(points=poly.points, kind=kind, min_coverage=share, name=t.string("name", f"zone {i + 1}"),
+                min_views=t.number("min_views", 1, positive=True, integer=True))
+
+
+def scenario_from_dict(data: dict, path=None) -> Scenario:
+    """Build and validate a :class:`Scenario` from the parsed file contents."""
+    top = _Table(data, path, "")
+    top.check_keys(_TOP_KEYS)
+
+    cam_t = _Table(data.get("camera", {}), path, "camera")
+    cam_t.check_keys({f.name for f in fields(Camera)})
+    fov = cam_t.number("fov_deg", Camera.fov_deg)
+    if not 0 < fov < 180:
+        cam_t.fail("fov_deg", f"must be in (0, 180) degrees, not {fov!r}")
+    inc = cam_t.number("max_incidence_deg", Camera.max_incidence_deg)
+    if not 0 < inc <= 90:
+        cam_t.fail("max_incidence_deg", f"must be in (0, 90] degrees, not {inc!r}")
+    camera = Camera(
+        fov_deg=fov,
+        range_m=cam_t.number("range_m", Camera.range_m, positive=True, allow_inf=True),
+        range_model=cam_t.string("range_model", Camera.range_model, ("triangle", "disc")),
+        image_width_px=cam_t.number("image_width_px", Camera.image_width_px, positive=True, integer=True),
+        max_incidence_deg=inc,
+    )
+
+    mk_t = _Table(data.get("markers", {}), path, "markers")
+    mk_t.check_keys({f.name for f in fields(MarkerSettings)})
+    markers = MarkerSettings(
+        edge_margin_m=mk_t.number("edge_margin_m", MarkerSettings.edge_margin_m, nonneg=True),
+        min_separation_m=mk_t.number("min_separation_m", MarkerSettings.min_separation_m, nonneg=True),
+        slot_spacing_m=mk_t.number("slot_spacing_m", MarkerSettings.slot_spacing_m, positive=True),
+        height_m=mk_t.number("height_m", MarkerSettings.height_m, nonneg=True),
+    )
+
+    los_t = _Table(data.get("los", {}), path, "los")
+    los_t.check_keys({f.name for f in fields(SightSettings)})
+    los = SightSettings(corner_clearance_m=los_t.number("corner_clearance_m", SightSettings.corner_clearance_m, nonneg=True))
+
+    ps_t = _Table(data.get("poses", {}), path, "poses")
+    ps_t.check_keys({f.name for f in fields(PoseSettings)})
+    if "random" in ps_t.data and "file" in ps_t.data:
+        ps_t.fail("random", "give either poses.random or poses.file, not both")
+    pose_settings = PoseSettings(
+        grid_m=ps_t.number("grid_m", PoseSettings.grid_m, positive=True),
+        headings=ps_t.number("headings", PoseSettings.headings, positive=True, integer=True),
+        clearance_m=ps_t.number("clearance_m", PoseSettings.clearance_m, nonneg=True),
+        random=ps_t.number("random", None, positive=True, integer=True),
+        seed=ps_t.number("seed", PoseSettings.seed, nonneg=True, integer=True),
+        file=ps_t.string("file", None),
+    )
+
+    bounds = _array_of_tables(data, "boundary", path)
+    if len(bounds) != 1:
+        raise ScenarioError(f"exactly one boundary polygon is required, found {len(bounds)}", path=path, key="boundary")
+    boundary = _polygon(bounds[0], "boundary")
+
+    obstacles = []
+    for t in _array_of_tables(data, "obstacle", path):
+        poly = _polygon(t, "obstacle")
+        arr = poly.array
+        if not np.all(points_in_polygon(arr, boundary.array)):
+            t.fail("points", "obstacle is outside the boundary (every vertex must be strictly inside)")
+        ba, bb = boundary.array, np.roll(boundary.array, -1, axis=0)
+        oa, ob = arr, np.roll(arr, -1, axis=0)
+        if any(segments_intersect(p, q, r, s) for p, q in zip(oa, ob) for r, s in zip(ba, bb)):
+            t.fail("points", "obstacle crosses the boundary")
+        obstacles.append(poly)
+
+    thin = []
+    for t in _array_of_tables(data, "wall", path):
+        t.check_keys({"from", "to", "mountable"})
+        a, b = t.point("from"), t.point("to")
+        if math.hypot(b[0] - a[0], b[1] - a[1]) <= TOL:
+            t.fail("to", "wall has zero length (from == to)")
+        _inside_boundary(boundary, np.array([a, b]), t, "wall")
+        thin.append(ThinWall(start=a, end=b, mountable=t.boolean("mountable", True)))
+
+    interest = []
+    for t in _array_of_tables(data, "interest", path):
+        poly = _polygon(t, "interest")
+        interest.append(Interest(points=poly.points, weight=t.number("weight", 1.0, positive=True)))
+
+    trajectories = []
+    for i, t in enumerate(_array_of_tables(data, "trajectory", path)):
+        t.check_keys({f.name for f in fields(Trajectory)})
+        tr = Trajectory(
+            name=t.string("name", f"trajectory {i + 1}"),
+            waypoints=t.points("waypoints", min_count=2),
+            speed_m_s=t.number("speed_m_s", Trajectory.speed_m_s, positive=True),
+            yaw=t.string("yaw", Trajectory.yaw, ("tangent", "fixed", "rotate")),
+            yaw_deg=t.number("yaw_deg", Trajectory.yaw_deg),
+            yaw_rate_deg_s=t.number("yaw_rate_deg_s", Trajectory.yaw_rate_deg_s),
+        )
+        _inside_boundary(boundary, np.array(tr.waypoints), t, "trajectory")
+        trajectories.append(tr)
+
+    zones = [_zone(t, i) for i, t in enumerate(_array_of_tables(data, "zone", path))]
+    _trajectories_avoid(trajectories, zones, path)
+    marker_types = _marker_types(data, path)
+
+    sc = Scenario(
+        boundary=boundary,
+        name=top.string("name", Path(path).stem if path else "scenario"),
+        description=top.string("description", ""),
+        camera=camera,
+        markers=markers,
+        los=los,
+        pose_settings=pose_settings,
+        obstacles=tuple(obstacles),
+        thin_walls=tuple(thin),
+        interest=tuple(interest),
+        trajectories=tuple(trajectories),
+        zones=tuple(zones),
+        marker_types=marker_types,
+        source=Path(path) if path else None,
+    )
+    site_of(sc).poses  # noqa: B018 — generate now, so that "no pose left" or a bad pose file fails at load
+    return sc
+
+
+def _trajectories_avoid(trajectories, zones, path) -> None:
+    """A trajectory must not fly into a never-fly zone: no waypoint inside, no straight leg through it."""
+    for i, tr in enumerate(trajectories):
+        for j, z in enumerate(zones):
+            if z.kind != "never_fly" or (hit := path_enters_polygon(tr.waypoints, z.points)) is None:
+                continue
+            k, what = hit
+            pt = lambda n: "({:g}, {:g})".format(*tr.waypoints[n])  # noqa: E731
+            where = f"waypoint {k} {pt(k)}" if what == "waypoint" else f"the leg from waypoint {k} {pt(k)} to {k + 1} {pt(k + 1)}"
+            raise ScenarioError(f"{where} is inside never-fly zone[{j}] ({z.name})", path=path, key=f"trajectory[{i}].waypoints")
+
+
+def _marker_types(data, path) -> tuple[MarkerType, ...]:
+    """The ``[[marker_type]]`` tables: unique names, ranges > 0 (or "inf"), costs > 0."""
+    out, seen = [], {}
+    for t in _array_of_tables(data, "marker_type", path):
+        t.check_keys({"name", "range_m", "cost"})
+        if "name" not in t.data:
+            t.fail("name", "is required")
+        name = t.string("name", None).strip()
+        if not name:
+            t.fail("name", "must not be empty")
+        if name.lower() in seen:
+            t.fail("name", f"duplicate marker type {name!r} (also {seen[name.lower()]})")
+        seen[name.lower()] = t.prefix
+        if "range_m" not in t.data and name.lower() not in BUILTIN_RANGES_M:
+            t.fail("range_m", f"is required (only {', '.join(sorted(BUILTIN_RANGES_M))} have a default range)")
+        rng = t.number("range_m", BUILTIN_RANGES_M.get(name.lower()), positive=True, allow_inf=True)
+        out.append(MarkerType(name=name, range_m=rng, cost=t.number("cost", 1.0, positive=True)))
+    return tuple(out)
+
+
+def load_scenario(path) -> Scenario:
+    """Read a scenario from a ``.toml`` or ``.json`` file (docs/reference/scenario_file.md) and validate it.
+
+    Raises
+    ------
+    ScenarioError
+        The file is missing or unreadable, or a key is wrong; the message names file, key and problem.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ScenarioError("file does not exist", path=path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(f"cannot read: {exc}", path=path) from None
+    try:
+        data = json.loads(text) if path.suffix.lower() == ".json" else tomllib.loads(text)
+    except (tomllib.TOMLDecodeError, json.JSONDecodeError) as exc:
+        raise ScenarioError(f"not valid {'JSON' if path.suffix.lower() == '.json' else 'TOML'}: {exc}", path=path) from None
+    return scenario_from_dict(data, path)
+
+
+def scenario_to_dict(sc: Scenario, relative_to: Path | None = None) -> dict:
+    """The scenario as the nested dict of the file format (docs/reference/scenario_file.md), every key written out."""
+    cam = sc.camera
+    ps = sc.pose_settings
+    poses = {"grid_m": ps.grid_m, "headings": ps.headings, "clearance_m": ps.clearance_m, "seed": ps.seed}
+    if ps.random is not None:
+        poses["random"] = ps.random
+    if ps.file is not None:
+        f = Path(ps.file)
+        if not f.is_absolute() and relative_to is not None:
+            f = Path(os.path.relpath(sc.base_dir / f, relative_to))
+        poses["file"] = f.as_posix()
+
+    def poly(p: Polygon):
+        d = {"points": [list(q) for q in p.points]}
+        if p.unmountable_edges:
+            d["unmountable_edges"] = list(p.unmountable_edges)
+        if not p.mountable:
+            d["mountable"] = False
+        return d
+
+    out = {
+        "name": sc.name,
+        "description": sc.description,
+        "camera": {
+            "fov_deg": cam.fov_deg,
+            "range_m": "inf" if math.isinf(cam.range_m) else cam.range_m,
+            "range_model": cam.range_model,
+            "image_width_px": cam.image_width_px,
+            "max_incidence_deg": cam.max_incidence_deg,
+        },
+        "markers": {f.name: getattr(sc.markers, f.name) for f in fields(MarkerSettings)},
+        "los": {"corner_clearance_m": sc.los.corner_clearance_m},
+        "poses": poses,
+        "boundary": [poly(sc.boundary)],
+        "obstacle": [poly(o) for o in sc.obstacles],
+        "wall": [{"from": list(w.start), "to": list(w.end), "mountable": w.mountable} for w in sc.thin_walls],
+        "interest": [{"points": [list(q) for q in r.points], "weight": r.weight} for r in sc.interest],
+        "zone": [
+            {"name": z.name, "kind": z.kind, "points": [list(q) for q in z.points]}
+            | ({"min_coverage": z.min_coverage, "min_views": z.min_views} if z.kind == "must_cover" else {})
+            for z in sc.zones
+        ],
+        "trajectory": [
+            {f.name: ([list(p) for p in getattr(tr, f.name)] if f.name == "waypoints" else getattr(tr, f.name)) for f in fields(Trajectory)}
+            for tr in sc.trajectories
+        ],
+        "marker_type": [{"name": t.name, "range_m": "inf" if math.isinf(t.range_m) else t.range_m, "cost": t.cost}
+                        for t in sc.marker_types],
+    }
+    return {k: v for k, v in out.items() if v != []}
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v, ensure_ascii=False)  # a JSON string is a valid TOML basic string
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(f"cannot write {v!r} to TOML")
+
+
+def _to_toml(d: dict) -> str:
+    lines = [f"{k} = {_toml_value(v)}" for k, v in d.items() if not isinstance(v, (dict, list)) or (isinstance(v, list) and v and not isinstance(v[0], dict))]
+    for k, v in d.items():
+        if isinstance(v, dict):
+            lines += ["", f"[{k}]"] + [f"{kk} = {_toml_value(vv)}" for kk, vv in v.items()]
+        elif isinstance(v, list) and v and isinstance(v[0], dict):
+            for item in v:
+                lines += ["", f"[[{k}]]"] + [f"{kk} = {_toml_value(vv)}" for kk, vv in item.items()]
+    return "\n".join(lines) + "\n"
+
+
+def save_scenario(sc: Scenario, path) -> None:
+    """Write the scenario as TOML (or JSON for a ``.json`` path); it loads back equal."""
+    path = Path(path)
+    d = scenario_to_dict(sc, relative_to=path.parent.resolve())
+    write_atomic(path, json.dumps(d, indent=2) + "\n" if path.suffix.lower() == ".json" else _to_toml(d))

@@ -1,0 +1,1 @@
+"""Placement: the ``solve_placement`` front door, its methods, the :class:`Placement` result, sweeps."""

@@ -1,0 +1,46 @@
+"""The coverage curve: the best layout for every number of markers M (paper Figs. 8–9).
+
+Each M is an independent solve, so the sweep splits cleanly: with an ``executor`` every M is one
+task (sent the scenario, its file content only; a worker computes the visibility once for all its tasks).
+"""
+from __future__ import annotations
+
+from typing import Callable, Iterable, Iterator
+
+from markeropt.parallel import imap_ordered
+from markeropt.site.site import resident
+from markeropt.placement.solve import solve_placement
+from markeropt.placement.result import Placement
+
+__all__ = ["coverage_curve", "iter_coverage_curve"]
+
+
+def _solve_task(sc, M: int, method: str, options: dict) -> Placement:
+    return solve_placement(resident(sc), M, method=method, **options)
+
+
+def iter_coverage_curve(sc, Ms: Iterable[int], *, method: str = "milp", executor=None, **options) -> Iterator[Placement]:
+    """:func:`coverage_curve`, yielding each Placement (in the order of ``Ms``) as soon as it is known."""
+    return imap_ordered(_solve_task, [(sc, int(M), method, options) for M in Ms], executor)
+
+
+def coverage_curve(sc, Ms: Iterable[int], *, method: str = "milp", executor=None,
+                   on_result: Callable[[Placement], None] | None = None, **options) -> list[Placement]:
+    """``solve_placement(sc, M, method=method, **options)`` for every M in ``Ms``, in order.
+
+    With ``executor`` (any :class:`concurrent.futures.Executor`, e.g. Dask's) the solves run as
+    tasks; without a time limit every result equals the serial one (the MILP's layout, bound and
+    status; SA's seeded runs) — only ``runtime_s`` differs. ``on_result`` is called with each
+    Placement in order. Options are those of :func:`~markeropt.solve_placement`; a ``progress``
+    callback cannot be sent to workers and is refused with an executor.
+    """
+    if executor is not None and options.get("progress") is not None:
+        from markeropt.errors import SolverError
+
+        raise SolverError("a `progress` callback runs in the caller's process only; drop it or the executor", key="progress")
+    out = []
+    for res in iter_coverage_curve(sc, Ms, method=method, executor=executor, **options):
+        out.append(res)
+        if on_result is not None:
+            on_result(res)
+    return out

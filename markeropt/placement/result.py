@@ -1,0 +1,122 @@
+"""The result of one placement solve, in the manner of ``scipy.optimize.OptimizeResult``."""
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+
+from markeropt.site.markers import Marker
+
+__all__ = ["Placement", "STATUSES"]
+
+#: Every status a solve can end with, and what it promises.
+STATUSES = {
+    "optimal": "the layout is optimal: the solver proved its coverage equals the bound within the gap tolerance",
+    "time_limit": "the time limit stopped the solver: the layout is the best found, `bound` is proven",
+    "interrupted": "the user interrupted the solver: the layout is the best found, `bound` is proven",
+    "node_limit": "a node or iteration limit stopped the solver: the layout is the best found, `bound` is proven",
+    "heuristic": "a heuristic found the layout: no bound is known",
+    "infeasible": "no layout satisfies the constraints",
+    "error": "the solver failed; see `message`",
+}
+
+
+@dataclass(frozen=True)
+class Placement:
+    """A layout of M markers and what is known of its quality.
+
+    Attributes
+    ----------
+    markers : tuple of :class:`~markeropt.site.markers.Marker`.
+    coverage : weight share of the poses that see at least one marker (paper eq. 13, normalised).
+    covered_weight, total_weight : the numerator and denominator of ``coverage``.
+    bound : a proven upper bound on the coverage of any layout of the same problem, or None.
+    gap : (bound − coverage) / coverage as HiGHS reports it (relative), or None.
+    status : one of :data:`STATUSES`.
+    method : "milp", "sa", "greedy", ...
+    runtime_s : wall time of the solve, seconds.
+    scenario, M : the scenario's name and the number of markers.
+    message : the solver's own words.
+    nodes : branch-and-bound nodes, when the solver reports them.
+    info : anything else the method reports (model size, reductions, restarts, ...).
+    objective : what was optimised (docs/objectives.md): "coverage" (eq. 13), "coverage>=q",
+        "weighted", "lexicographic" — ``coverage`` and ``bound`` are then that objective's value and
+        proven bound, normalised; ``info["coverage_by_views"]`` has the plain coverages — or
+        "min_markers" (the fewest markers reaching a target): ``M`` markers, ``coverage`` reached,
+        ``bound`` a proven lower bound on the number of markers.
+    """
+
+    markers: tuple[Marker, ...]
+    coverage: float
+    covered_weight: float
+    total_weight: float
+    bound: float | None
+    gap: float | None
+    status: str
+    method: str
+    runtime_s: float
+    scenario: str = ""
+    M: int = 0
+    message: str = ""
+    nodes: int | None = None
+    info: dict = field(default_factory=dict, compare=False)
+    objective: str = "coverage"
+
+    @property
+    def success(self) -> bool:
+        """True when the layout is proven optimal."""
+        return self.status == "optimal"
+
+    def to_dict(self) -> dict:
+        def clean(v):
+            return None if isinstance(v, float) and not math.isfinite(v) else v
+
+        return {
+            "scenario": self.scenario,
+            "M": self.M,
+            "method": self.method,
+            "status": self.status,
+            "coverage": self.coverage,
+            "covered_weight": self.covered_weight,
+            "total_weight": self.total_weight,
+            "bound": clean(self.bound),
+            "gap": clean(self.gap),
+            "runtime_s": self.runtime_s,
+            "nodes": self.nodes,
+            "message": self.message,
+            "markers": [m.to_dict() for m in self.markers],
+            "info": self.info,
+            "objective": self.objective,
+        }
+
+    def to_json(self, indent: int | None = 2) -> str:
+        """The layout file of docs/reference/layout_file.md: the fields above, ``markers`` as a list of objects."""
+        return json.dumps(self.to_dict(), indent=indent, default=_jsonable)
+
+    def __str__(self) -> str:
+        if self.objective == "min_markers":
+            b = "—" if self.bound is None else f"{self.bound:g}"
+            return (f"{self.method} on {self.scenario or 'scenario'}: {self.info.get('objective', 'fewest markers')}: "
+                    f"{self.status}\n  M = {self.M} markers (proven ≥ {b}), coverage {100 * self.coverage:.3f} %"
+                    f"  ({self.runtime_s:.2f} s)")
+        b = "—" if self.bound is None else f"{100 * self.bound:.3f} %"
+        g = "—" if self.gap is None else f"{100 * self.gap:.4f} %"
+        return (
+            f"{self.method} on {self.scenario or 'scenario'}, M = {self.M}: {self.status}\n"
+            f"  {'coverage' if self.objective == 'coverage' else self.objective} {100 * self.coverage:.3f} %"
+            f"  bound {b}  gap {g}  ({self.runtime_s:.2f} s)"
+            + (f"\n  objective: {self.info['objective']}" if self.objective != "coverage" and "objective" in self.info else "")
+        )
+
+
+def _jsonable(v):
+    try:
+        import numpy as np
+
+        if isinstance(v, np.generic):
+            return v.item()
+        if isinstance(v, np.ndarray):
+            return v.tolist()
+    except ImportError:  # pragma: no cover
+        pass
+    raise TypeError(f"not JSON serialisable: {type(v).__name__}")

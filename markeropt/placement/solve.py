@@ -1,0 +1,194 @@
+"""``solve_placement``: the front door. Validates the request, runs one method, returns a Placement.
+
+    maximise  coverage(X_1..X_M) = Σ_k w_k z_k / Σ_k w_k     (paper eq. 13)
+    over      M marker positions on mountable wall faces (eqs. 2–3), at least the minimum
+              separation apart on one face, with z_k = 1 when pose k sees a marker (eqs. 4–12).
+
+Methods: ``"milp"`` (exact over the slots or the exact continuous candidates, with a proven bound;
+or, ``candidates="refine"``, a continuous layout with a proven continuous bound),
+``"sa"`` (the paper's simulated annealing, heuristic), ``"greedy"`` (greedy + swap, heuristic).
+"""
+from __future__ import annotations
+
+import time
+import warnings
+from typing import Callable
+
+import numpy as np
+
+from markeropt.candidates.candidates import slot_candidates
+from markeropt.errors import SolverError
+from markeropt.formulations.cover import reduce_cover
+from markeropt.placement.limits import check_limits
+from markeropt.placement.milp import assemble_placement, solve_milp
+from markeropt.placement.result import Placement
+from markeropt.model.scenario import Scenario
+from markeropt.solvers.greedy import greedy_swap
+from markeropt.solvers.sa import solve_sa
+from markeropt.site.site import site_of
+
+__all__ = ["solve_placement", "METHODS"]
+
+
+def _validate(sc: Scenario, M, method: str, time_limit, threads) -> int:
+    if not isinstance(sc, Scenario):
+        raise SolverError(f"`scenario` must be a Scenario (from load_scenario), not {type(sc).__name__}")
+    if isinstance(M, bool) or not isinstance(M, (int, np.integer)) or M < 1:
+        raise SolverError(f"`M` must be a whole number ≥ 1, not {M!r}", key="M")
+    if method not in METHODS:
+        raise SolverError(f"`method` must be one of {', '.join(map(repr, METHODS))}, not {method!r}", key="method")
+    check_limits(time_limit, threads)
+    n = len(site_of(sc).slots)
+    if M > n:
+        raise SolverError(
+            f"M = {M} is larger than the number of placeable positions ({n} slots on {len(site_of(sc).faces)} mountable faces)",
+            path=sc.source,
+            key="M",
+        )
+    return int(M)
+
+
+def _solve_greedy(sc, M, **_):
+    t0 = time.perf_counter()
+    cand = slot_candidates(sc)
+    model = reduce_cover(cand)
+    cols = greedy_swap(model, M)
+    return assemble_placement(
+        sc, cand, model, cols, M, bound=None, gap=None, status="heuristic", method="greedy",
+        runtime_s=time.perf_counter() - t0, message="greedy + 1-swap local search",
+    )
+
+
+METHODS: dict[str, Callable[..., Placement]] = {"milp": solve_milp, "greedy": _solve_greedy, "sa": solve_sa}
+
+
+def solve_placement(
+    scenario: Scenario,
+    M: int | None = None,
+    *,
+    min_views: int = 1,
+    objective: str = "coverage",
+    target_coverage: float | None = None,
+    budget: float | None = None,
+    method: str = "milp",
+    time_limit: float | None = None,
+    threads: int | None = None,
+    seed: int | None = None,
+    progress: Callable[[dict], None] | None = None,
+    **options,
+) -> Placement:
+    """Place M markers on the walls of ``scenario`` to maximise coverage (paper eq. 13).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        From :func:`markeropt.load_scenario`.
+    M : int
+        Number of markers, 1 ≤ M ≤ number of slots. Omitted with ``target_coverage``; with ``budget``, an
+        optional cap on their count.
+    min_views : int, default 1
+        Maximise the weight of the poses that see at least this many markers (docs/objectives.md).
+    objective : {"coverage", "weighted", "lexicographic"}
+        With ``min_views=q ≥ 2``: ``"weighted"`` maximises coverage + λ·coverage_q (λ =
+        ``redundancy_weight`` option, default 1); ``"lexicographic"`` first certifies the optimal
+        1-coverage C*, then maximises coverage_q among layouts with 1-coverage ≥ C*.
+    target_coverage : float, optional
+        No M: the fewest markers whose coverage (by ≥ ``min_views`` markers) reaches this share
+        (set-cover form); ``status`` "optimal" proves that one marker fewer cannot reach it.
+    budget : float, optional
+        Choose marker types (the scenario's ``[[marker_type]]``, each with a range and a cost) and
+        positions together so that the costs add up to at most ``budget`` (docs/marker_types.md;
+        methods "milp" and "greedy"). Each marker of the result records its ``type``. Not combined
+        with ``min_views``, ``objective`` or ``target_coverage``.
+    method : {"milp", "sa", "greedy"}
+        ``"milp"`` solves the covering MILP over the slots (or, with ``candidates="exact"``, over the
+        maximal cells of the seen-interval arrangement) exactly, by branch-and-Benders-cut with every
+        node LP solved by HiGHS (``solver="branch-and-cut"``, default) or by HiGHS's MIP solver on the
+        whole reduced model (``solver="highs"``); the bound is proven either way. ``"sa"`` is the
+        paper's simulated annealing over continuous positions (best of ``restarts`` runs) and
+        ``"greedy"`` greedy + swap local search; both carry no bound.
+    time_limit : float, optional
+        Seconds; the best layout found so far is returned with its bound and status ``time_limit``.
+    threads : int, optional
+        Solver threads.
+    seed : int, optional
+        Seed of randomised methods.
+    progress : callable, optional
+        Called with a dict {"incumbent", "bound", "gap", "nodes", "time"} during a MILP solve.
+    **options
+        Method options: ``mip_rel_gap`` (default 1e-6), ``solver``, ``n_groups`` (θ's of the
+        multi-cut master, default 512), ``highs_options`` (dict of HiGHS options, with
+        ``solver="highs"``), ``formulation`` ("compact" or "literal"), ``candidates`` ("slots", default,
+        "exact": the maximal cells of the interval arrangement, or "refine": a layout over continuous
+        positions with a proven continuous bound from refined fattened slots, docs/exact.md;
+        ``info["guarantee"]`` says which problem ``bound`` bounds), ``refine_iterations`` (default 50),
+        ``executor`` (a :class:`concurrent.futures.Executor`, e.g. Dask's: the visibility kernel's
+        blocks and SA's restarts run as tasks, same result; docs/scaling.md). Unknown options warn.
+
+    Returns
+    -------
+    Placement
+        ``status`` is "optimal" (the bound is proven within ``mip_rel_gap``), "time_limit" or
+        "interrupted" (best layout found, bound proven), "heuristic" (no bound), or "infeasible"
+        (must-cover zones or the target cannot be met; ``message`` says which). ``objective`` says
+        what ``coverage`` and ``bound`` measure.
+
+    Raises
+    ------
+    SolverError
+        M out of range, unknown method, bad option value.
+    """
+    executor = options.pop("executor", None)
+    if executor is not None and isinstance(scenario, Scenario):
+        # the kernel's blocks as tasks; the intervals stay with the scenario's site for every path below
+        site_of(scenario).ensure_visibility(executor)
+    if budget is not None:
+        if target_coverage is not None or min_views != 1 or objective != "coverage":
+            raise SolverError("`budget` maximises plain coverage: it is not combined with `min_views`, `objective` "
+                              "or `target_coverage`", key="budget")
+        from markeropt.placement.budget import solve_budget  # typed markers under a budget
+
+        return solve_budget(scenario, budget, M=M, method=method, time_limit=time_limit, threads=threads, seed=seed,
+                            progress=progress, **options)
+    if target_coverage is not None or min_views != 1 or objective != "coverage" or _must_cover(scenario):
+        return _solve_objective(scenario, M, method, min_views=min_views, objective=objective,
+                                target_coverage=target_coverage, time_limit=time_limit, threads=threads, seed=seed,
+                                progress=progress, **options)
+    M = _validate(scenario, M, method, time_limit, threads)
+    if executor is not None and method == "sa":
+        options["executor"] = executor  # SA's restarts as tasks
+    known = {"mip_rel_gap", "solver", "n_groups", "highs_options", "formulation", "candidates",  # milp
+             "refine_iterations",  # milp, candidates="refine"
+             "strength", "symmetry",  # milp, formulation="literal"
+             "restarts", "schedule", "iterations", "positions", "step", "jump", "executor"}  # sa
+    for k in options:
+        if k not in known:
+            warnings.warn(f"solve_placement: unknown option {k!r} ignored", stacklevel=2)
+    return METHODS[method](scenario, M, time_limit=time_limit, threads=threads, seed=seed, progress=progress, **options)
+
+
+def _must_cover(sc) -> bool:
+    return any(z.kind == "must_cover" for z in getattr(sc, "zones", ()))
+
+
+def _solve_objective(sc, M, method, *, time_limit, threads, seed, **kw) -> Placement:
+    """Redundancy, weighted, lexicographic, fewest markers, must-cover zones: markeropt/placement/objectives.py."""
+    from markeropt.placement.objectives import solve_objective
+
+    if M is not None or kw.get("target_coverage") is None:
+        M = _validate(sc, M, method, time_limit, threads)
+    else:
+        _validate(sc, 1, method, time_limit, threads)
+    if method != "milp":
+        raise SolverError(f"min_views, objective, target_coverage and must-cover zones are solved by method='milp' only, "
+                          f"not {method!r}", key="method")
+    if kw.get("formulation", "compact") != "compact":
+        raise SolverError("formulation='literal' models the paper's eq. 13 only; min_views, objective, target_coverage "
+                          "and must-cover zones use the compact model", key="formulation")
+    kw.pop("formulation", None)
+    known = {"mip_rel_gap", "highs_options", "candidates", "solver", "redundancy_weight"}
+    for k in list(kw):
+        if k not in known | {"min_views", "objective", "target_coverage", "progress"}:
+            warnings.warn(f"solve_placement: unknown option {k!r} ignored", stacklevel=3)
+            kw.pop(k)
+    return solve_objective(sc, M, time_limit=time_limit, threads=threads, **kw)

@@ -1,0 +1,134 @@
+"""Figures of a scenario and a layout with matplotlib: the plan, poses, slots, markers, coverage heatmap."""
+from __future__ import annotations
+
+import io
+from typing import TYPE_CHECKING, Iterable
+
+import numpy as np
+
+from markeropt.io.atomic import write_atomic
+from markeropt.site.site import site_of
+
+if TYPE_CHECKING:
+    from markeropt.model.scenario import Scenario
+
+__all__ = ["plot_plan", "plot_layout", "save_figure"]
+
+
+def _mpl():
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_plan(sc: "Scenario", ax=None, *, poses: bool = True, slots: bool = True, title: str | None = None):
+    """Draw walls (mountable solid, unmountable dashed), face normals, poses and slots."""
+    plt = _mpl()
+    if ax is None:
+        _, ax = plt.subplots(figsize=(8, 8 * _aspect(sc)))
+    w = site_of(sc).walls
+    for j in range(len(w)):
+        (x0, y0), (x1, y1) = w.start[j], w.end[j]
+        ax.plot([x0, x1], [y0, y1], color="black" if w.mountable[j] else "tab:gray", lw=2.2 if w.mountable[j] else 1.6,
+                ls="-" if w.mountable[j] else "--", solid_capstyle="round", zorder=3)
+    if sc.obstacles:
+        for o in sc.obstacles:
+            ax.fill(*o.array.T, color="0.85", zorder=1)
+    for region in sc.interest:
+        ax.fill(*np.asarray(region.points).T, color="gold", alpha=0.25, zorder=0, label=f"interest ×{region.weight:g}")
+    if poses:
+        p = site_of(sc).poses.positions
+        ax.plot(p[:, 0], p[:, 1], ".", ms=1.5, color="tab:blue", alpha=0.5, zorder=2, label=f"{len(site_of(sc).poses)} poses")
+    if slots and len(site_of(sc).slots):
+        s = site_of(sc).slots
+        ax.plot(s.xy[:, 0], s.xy[:, 1], "|", ms=4, color="tab:green", zorder=4, label=f"{len(s)} slots")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title(title or f"{sc.name}: {len(w)} walls, {len(site_of(sc).faces)} mountable faces")
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="upper right", fontsize=8, framealpha=0.9)
+    return ax
+
+
+def _aspect(sc) -> float:
+    pts = sc.boundary.array
+    span = pts.max(axis=0) - pts.min(axis=0)
+    return float(np.clip(span[1] / span[0], 0.4, 1.6))
+
+
+def coverage_grid(sc: "Scenario", views: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per position: the share of its (weighted) headings that see at least one marker."""
+    poses = site_of(sc).poses
+    w = poses.weight
+    seen = np.bincount(poses.position, weights=w * (views > 0), minlength=len(poses.positions))
+    tot = np.bincount(poses.position, weights=w, minlength=len(poses.positions))
+    return poses.positions[:, 0], poses.positions[:, 1], seen / tot
+
+
+def plot_layout(sc: "Scenario", markers: Iterable, ax=None, *, title: str | None = None, heatmap: bool = True,
+                labels: Iterable | None = None):
+    """Plan, markers (numbered, an arrow for the way each faces) and a heatmap of covered headings.
+
+    ``labels`` replaces the markers' numbers (0, 1, ...) next to them, e.g. by their printed ids.
+    """
+    from markeropt.coverage.evaluate import evaluate_coverage
+
+    plt = _mpl()
+    markers = list(markers)
+    if ax is None:
+        _, ax = plt.subplots(figsize=(8, 8 * _aspect(sc)))
+    ev = evaluate_coverage(sc, markers, detail=True)
+    plot_plan(sc, ax, poses=False, slots=False, title=title)
+    if heatmap:
+        x, y, share = coverage_grid(sc, ev.views)
+        g = sc.pose_settings.grid_m if sc.pose_settings.random is None and sc.pose_settings.file is None else None
+        sc_ = ax.scatter(x, y, c=share, cmap="viridis", vmin=0, vmax=1, s=(g * 40) ** 2 if g else 6, marker="s", zorder=1, linewidths=0)
+        cb = plt.colorbar(sc_, ax=ax, fraction=0.035, pad=0.02)
+        cb.set_label("share of headings that see a marker")
+    labels = [str(i) for i in range(len(markers))] if labels is None else [str(v) for v in labels]
+    for i, m in enumerate(markers):
+        mx, my, nx, ny = (m.x, m.y, m.nx, m.ny) if hasattr(m, "x") else (m["x"], m["y"], m["nx"], m["ny"])
+        ax.plot(mx, my, "s", ms=7, color="tab:red", mec="white", zorder=6)
+        ax.annotate("", xy=(mx + 0.45 * nx, my + 0.45 * ny), xytext=(mx, my), arrowprops=dict(arrowstyle="->", color="tab:red", lw=1.5), zorder=6)
+        ax.text(mx - 0.35 * nx, my - 0.35 * ny, labels[i], fontsize=8, ha="center", va="center", color="tab:red", zorder=7)
+    ax.set_title(title or f"{sc.name}: {len(markers)} markers, coverage {100 * ev.coverage:.1f} %")
+    return ax
+
+
+def save_figure(fig_or_ax, path) -> None:
+    """Save a figure (PNG, SVG or PDF by extension) atomically and close it."""
+    plt = _mpl()
+    fig = fig_or_ax.figure if hasattr(fig_or_ax, "figure") and not hasattr(fig_or_ax, "savefig") else fig_or_ax
+    buf = io.BytesIO()
+    fmt = str(path).rsplit(".", 1)[-1].lower()
+    fig.tight_layout()
+    fig.savefig(buf, format=fmt, dpi=150)
+    plt.close(fig)
+    write_atomic(path, buf.getvalue())
+
+
+def plot_slot_values(sc: "Scenario", values: np.ndarray, markers: Iterable = (), ax=None, *, title: str | None = None):
+    """Each slot coloured by its marginal value (share of pose weight per marker at the LP optimum).
+
+    ``values`` has one entry per slot of ``site_of(sc).slots`` (NaN for slots the reduced model dropped).
+    """
+    plt = _mpl()
+    if ax is None:
+        _, ax = plt.subplots(figsize=(8, 8 * _aspect(sc)))
+    plot_plan(sc, ax, poses=False, slots=False, title=title)
+    s = site_of(sc).slots
+    share = 100 * np.asarray(values, dtype=float) / site_of(sc).poses.total_weight
+    off = s.xy + 0.12 * s.normal  # draw just in front of the face, so both faces of a thin wall show
+    dead = ~np.isfinite(share)
+    ax.scatter(off[dead, 0], off[dead, 1], s=10, color="0.75", marker="o", zorder=4, label="dominated slot")
+    pts = ax.scatter(off[~dead, 0], off[~dead, 1], c=share[~dead], cmap="magma", s=14, zorder=5)
+    cb = plt.colorbar(pts, ax=ax, fraction=0.035, pad=0.02)
+    cb.set_label("LP marginal value of a marker [% of pose weight]")
+    for m in markers:
+        ax.plot(m.x, m.y, "s", ms=7, color="tab:cyan", mec="black", zorder=6)
+    ax.set_title(title or f"{sc.name}: where markers pay (LP duals)")
+    return ax

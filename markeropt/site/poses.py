@@ -1,0 +1,196 @@
+"""The paper's K candidate vehicle poses (P_k, ψ_k) and their weights (docs/reference/scenario.md, "Poses").
+
+Three sources: a grid of positions times evenly spaced headings, a seeded uniform sample of the
+free space, or a CSV file. Poses inside ``[[interest]]`` regions are weighted by the product of the
+regions' weights. Poses inside never-fly ``[[zone]]``s are removed (random poses are drawn
+outside them, so K is kept).
+"""
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from markeropt.errors import ScenarioError
+from markeropt.model.geometry import TOL, point_segment_distance, points_in_polygon
+from markeropt.site.walls import Walls, make_walls
+from markeropt.site.zones import never_fly_mask
+
+if TYPE_CHECKING:
+    from markeropt.model.scenario import Scenario
+
+__all__ = ["Poses", "make_poses", "free_space_mask", "interest_weight"]
+
+
+@dataclass(frozen=True, eq=False)
+class Poses:
+    """K poses. ``position[k]`` indexes ``positions``: poses sharing a position share line of sight.
+
+    Attributes
+    ----------
+    xy : (K, 2) positions P_k.
+    yaw : (K,) headings ψ_k in radians, counter-clockwise from +x.
+    weight : (K,) positive weights.
+    positions : (N, 2) the distinct positions.
+    position : (K,) index of each pose's position in ``positions``.
+    """
+
+    xy: np.ndarray
+    yaw: np.ndarray
+    weight: np.ndarray
+    positions: np.ndarray
+    position: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.yaw)
+
+    @property
+    def total_weight(self) -> float:
+        return float(self.weight.sum())
+
+    @classmethod
+    def from_arrays(cls, xy, yaw, weight=None) -> "Poses":
+        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        yaw = np.asarray(yaw, dtype=float).reshape(-1)
+        weight = np.ones(len(yaw)) if weight is None else np.asarray(weight, dtype=float).reshape(-1)
+        positions, position = np.unique(xy, axis=0, return_inverse=True)
+        return cls(xy, yaw, weight, positions, position.reshape(-1))
+
+
+def free_space_mask(sc: "Scenario", xy, clearance: float, walls: Walls | None = None) -> np.ndarray:
+    """True for points strictly inside the boundary, outside every obstacle, ≥ clearance from every wall
+    (``walls``: the scenario's, when known)."""
+    xy = np.atleast_2d(np.asarray(xy, dtype=float))
+    keep = points_in_polygon(xy, sc.boundary.points)
+    for obs in sc.obstacles:
+        keep &= ~points_in_polygon(xy, obs.points)
+    walls = make_walls(sc) if walls is None else walls
+    idx = np.flatnonzero(keep)
+    if len(idx) == 0 or len(walls) == 0:
+        return keep
+    # Bucket the points in a uniform grid: each wall tests only the points in the cells its box, grown
+    # by the clearance, meets — a point farther from the box passes the test anyway (large sites).
+    pts = xy[idx]
+    size = max(2.0 * clearance, 1.0)
+    origin = pts.min(axis=0)
+    cell = np.floor((pts - origin) / size).astype(np.int64)
+    n_cells = cell.max(axis=0) + 1
+    key = cell[:, 0] * n_cells[1] + cell[:, 1]
+    order = np.argsort(key, kind="stable")
+    skey = key[order]
+    grow = clearance + 1e-6
+    for a, b in zip(walls.start, walls.end):
+        lo = np.maximum(np.floor((np.minimum(a, b) - grow - origin) / size).astype(np.int64), 0)
+        hi = np.minimum(np.floor((np.maximum(a, b) + grow - origin) / size).astype(np.int64), n_cells - 1)
+        if np.any(hi < lo):
+            continue
+        cx = np.arange(lo[0], hi[0] + 1)
+        start = np.searchsorted(skey, cx * n_cells[1] + lo[1], side="left")
+        count = np.searchsorted(skey, cx * n_cells[1] + hi[1], side="right") - start
+        near = order[np.repeat(start - np.cumsum(count) + count, count) + np.arange(count.sum())]
+        near = near[keep[idx[near]]]
+        d = point_segment_distance(pts[near], a, b)
+        # "strictly inside" also excludes points on a wall when the clearance is zero.
+        keep[idx[near]] = (d >= clearance - TOL) & (d > TOL)
+    return keep
+
+
+def _grid_positions(sc: "Scenario", g: float, clearance: float, walls: Walls) -> np.ndarray:
+    pts = sc.boundary.array
+    (x0, y0), (x1, y1) = pts.min(axis=0), pts.max(axis=0)
+    xs = x0 + g / 2 + g * np.arange(int(np.ceil((x1 - x0) / g)) + 1)
+    ys = y0 + g / 2 + g * np.arange(int(np.ceil((y1 - y0) / g)) + 1)
+    xs, ys = xs[xs < x1], ys[ys < y1]
+    X, Y = np.meshgrid(xs, ys, indexing="xy")
+    xy = np.column_stack([X.ravel(), Y.ravel()])
+    return xy[free_space_mask(sc, xy, clearance, walls)]
+
+
+def _random_poses(sc: "Scenario", k: int, seed: int, clearance: float, walls: Walls):
+    rng = np.random.default_rng(seed)
+    pts = sc.boundary.array
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    out = np.empty((0, 2))
+    for _ in range(1000):  # rejection sampling; each round draws enough for the remaining need
+        need = k - len(out)
+        if need <= 0:
+            break
+        cand = rng.uniform(lo, hi, size=(max(2 * need, 64), 2))
+        ok = free_space_mask(sc, cand, clearance, walls) & ~never_fly_mask(sc, cand)
+        out = np.vstack([out, cand[ok][:need]])
+    if len(out) < k:
+        raise ScenarioError("could not draw the random poses: the free space is too small", path=sc.source, key="poses.random")
+    return out, rng.uniform(0.0, 2 * np.pi, size=k)
+
+
+def _file_poses(sc: "Scenario", name: str, walls: Walls):
+    path = Path(name)
+    if not path.is_absolute():
+        path = sc.base_dir / path
+    key = "poses.file"
+    if not path.is_file():
+        raise ScenarioError(f"pose file {str(path)!r} does not exist", path=sc.source, key=key)
+    with open(path, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    if not rows:
+        raise ScenarioError(f"pose file {str(path)!r} has no rows", path=sc.source, key=key)
+    cols = set(rows[0])
+    if not {"x", "y", "yaw_deg"} <= cols:
+        raise ScenarioError(f"pose file {str(path)!r} needs the columns x,y,yaw_deg (has {','.join(sorted(cols))})", path=sc.source, key=key)
+    try:
+        data = np.array([[float(r["x"]), float(r["y"]), float(r["yaw_deg"]), float(r.get("weight") or 1.0)] for r in rows])
+    except (TypeError, ValueError) as exc:
+        raise ScenarioError(f"pose file {str(path)!r}: not a number ({exc})", path=sc.source, key=key) from None
+    if not np.all(np.isfinite(data)):
+        raise ScenarioError(f"pose file {str(path)!r}: values must be finite", path=sc.source, key=key)
+    if np.any(data[:, 3] <= 0):
+        row = int(np.flatnonzero(data[:, 3] <= 0)[0]) + 2
+        raise ScenarioError(f"pose file {str(path)!r} line {row}: weight must be > 0", path=sc.source, key=key)
+    outside = ~free_space_mask(sc, data[:, :2], 0.0, walls)
+    if outside.any():
+        row = int(np.flatnonzero(outside)[0]) + 2
+        raise ScenarioError(f"pose file {str(path)!r} line {row}: pose is not in the free space", path=sc.source, key=key)
+    return data[:, :2], np.radians(data[:, 2]), data[:, 3]
+
+
+def interest_weight(sc: "Scenario", xy: np.ndarray, weight: np.ndarray | None = None) -> np.ndarray:
+    """``weight`` (default 1) of the points ``xy`` times the weight of every ``[[interest]]`` region
+    holding them."""
+    weight = np.ones(len(xy)) if weight is None else weight
+    for region in sc.interest:
+        weight = np.where(points_in_polygon(xy, region.points), weight * region.weight, weight)
+    return weight
+
+
+def make_poses(sc: "Scenario", walls: Walls | None = None) -> Poses:
+    """Generate the scenario's poses (grid, random or file) and weight them by the interest regions
+    (``walls``: the scenario's, when known)."""
+    walls = make_walls(sc) if walls is None else walls
+    ps = sc.pose_settings
+    weight = None
+    if ps.file is not None:
+        xy, yaw, weight = _file_poses(sc, ps.file, walls)
+    elif ps.random is not None:
+        xy, yaw = _random_poses(sc, ps.random, ps.seed, ps.clearance_m, walls)
+    else:
+        pos = _grid_positions(sc, ps.grid_m, ps.clearance_m, walls)
+        h = ps.headings
+        xy = np.repeat(pos, h, axis=0)
+        yaw = np.tile(2 * np.pi * np.arange(h) / h, len(pos))
+    if len(xy) == 0:
+        raise ScenarioError("no pose is left after the clearance rule (lower poses.clearance_m or poses.grid_m)", path=sc.source, key="poses")
+    weight = np.ones(len(xy)) if weight is None else weight
+    if any(z.kind == "never_fly" for z in sc.zones):
+        keep = ~never_fly_mask(sc, xy)  # the drone never flies there: those poses do not exist
+        if not keep.any():
+            raise ScenarioError("no pose is left outside the never-fly zones", path=sc.source, key="zone")
+        xy, yaw, weight = xy[keep], yaw[keep], weight[keep]
+    weight = interest_weight(sc, xy, weight)
+    for i, z in enumerate(sc.zones):
+        if z.kind == "must_cover" and not points_in_polygon(xy, z.points).any():
+            raise ScenarioError("must-cover zone contains no pose (outside the free space or inside a never-fly zone)",
+                                path=sc.source, key=f"zone[{i}]")
+    return Poses.from_arrays(xy, yaw, weight)
