@@ -16,7 +16,9 @@ import numpy as np
 
 from markeropt.errors import ScenarioError
 from markeropt.io.atomic import write_atomic
-from markeropt.model.geometry import TOL, point_segment_distance, points_in_polygon, polygon_is_simple, segments_intersect, signed_area
+from markeropt.io.table import Table, array_of_tables
+from markeropt.model.geometry import (TOL, path_enters_polygon, point_segment_distance, points_in_polygon, polygon_is_simple,
+                                      segments_intersect, signed_area)
 from markeropt.model.scenario import (
     Camera,
     Interest,
@@ -31,7 +33,6 @@ from markeropt.model.scenario import (
     Zone,
     ZONE_KINDS,
 )
-from markeropt.model.geometry import path_enters_polygon
 from markeropt.site.site import site_of
 
 __all__ = ["load_scenario", "save_scenario", "scenario_from_dict", "scenario_to_dict"]
@@ -43,102 +44,11 @@ _TOP_KEYS = {"name", "description", "camera", "markers", "los", "poses", "bounda
 BUILTIN_RANGES_M = {"aruco": 4.4, "whycon": 13.181}
 
 
-class _Table:
-    """Reads one table of the file; every error names ``path`` and ``prefix.key``."""
-
-    def __init__(self, data, path, prefix: str):
-        self.path, self.prefix = path, prefix
-        if not isinstance(data, dict):
-            self.fail(None, f"must be a table, not {type(data).__name__}")
-        self.data = data
-
-    def key(self, k):
-        return f"{self.prefix}.{k}" if self.prefix and k else (k or self.prefix)
-
-    def fail(self, k, problem):
-        raise ScenarioError(problem, path=self.path, key=self.key(k))
-
-    def check_keys(self, allowed):
-        for k in self.data:
-            if k not in allowed:
-                self.fail(k, f"unknown key (allowed: {', '.join(sorted(allowed))})")
-
-    def number(self, k, default, *, positive=False, nonneg=False, allow_inf=False, integer=False):
-        if k not in self.data:
-            return default
-        v = self.data[k]
-        if allow_inf and isinstance(v, str) and v.strip().lower() in ("inf", "infinity"):
-            return math.inf
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            self.fail(k, f"must be a number, not {v!r}")
-        if integer and (not float(v).is_integer()):
-            self.fail(k, f"must be a whole number, not {v!r}")
-        v = int(v) if integer else float(v)
-        if not math.isfinite(v) and not (allow_inf and v == math.inf):
-            self.fail(k, f"must be finite, not {v!r}")
-        if positive and not v > 0:
-            self.fail(k, f"must be > 0, not {v!r}")
-        if nonneg and v < 0:
-            self.fail(k, f"must be ≥ 0, not {v!r}")
-        return v
-
-    def string(self, k, default, choices=None):
-        if k not in self.data:
-            return default
-        v = self.data[k]
-        if not isinstance(v, str):
-            self.fail(k, f"must be a string, not {v!r}")
-        if choices and v not in choices:
-            self.fail(k, f"must be one of {', '.join(map(repr, choices))}, not {v!r}")
-        return v
-
-    def boolean(self, k, default):
-        if k not in self.data:
-            return default
-        v = self.data[k]
-        if not isinstance(v, bool):
-            self.fail(k, f"must be true or false, not {v!r}")
-        return v
-
-    def point(self, k, required=True):
-        if k not in self.data:
-            if required:
-                self.fail(k, "is required")
-            return None
-        v = self.data[k]
-        if not (isinstance(v, (list, tuple)) and len(v) == 2 and all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in v)):
-            self.fail(k, f"must be a point [x, y], not {v!r}")
-        if not all(math.isfinite(c) for c in v):
-            self.fail(k, "coordinates must be finite")
-        return (float(v[0]), float(v[1]))
-
-    def points(self, k, min_count=1):
-        if k not in self.data:
-            self.fail(k, "is required")
-        v = self.data[k]
-        if not isinstance(v, (list, tuple)):
-            self.fail(k, f"must be a list of points [[x, y], ...], not {v!r}")
-        sub = _Table({str(i): p for i, p in enumerate(v)}, self.path, self.key(k))
-        pts = tuple(sub.point(str(i)) for i in range(len(v)))
-        if len(pts) < min_count:
-            self.fail(k, f"needs at least {min_count} points, has {len(pts)}")
-        return pts
-
-
-def _array_of_tables(data, key, path) -> list[_Table]:
-    v = data.get(key, [])
-    if isinstance(v, dict):
-        v = [v]
-    if not isinstance(v, list):
-        raise ScenarioError("must be an array of tables ([[...]])", path=path, key=key)
-    return [_Table(item, path, f"{key}[{i}]") for i, item in enumerate(v)]
-
-
 #: Keys of the polygon tables that are regions of the floor (not walls).
 _POLYGON_KEYS = {"interest": {"points", "weight"}, "zone": {"points", "kind", "name", "min_coverage", "min_views"}}
 
 
-def _polygon(t: _Table, kind: str) -> Polygon:
+def _polygon(t: Table, kind: str) -> Polygon:
     t.check_keys(_POLYGON_KEYS.get(kind, {"points", "unmountable_edges", "mountable"}))
     pts = t.points("points", min_count=3)
     arr = np.array(pts)
@@ -164,7 +74,7 @@ def _polygon(t: _Table, kind: str) -> Polygon:
     return Polygon(points=pts, unmountable_edges=tuple(sorted(set(bad))), mountable=t.boolean("mountable", True))
 
 
-def _inside_boundary(boundary: Polygon, pts, t: _Table, what: str):
+def _inside_boundary(boundary: Polygon, pts, t: Table, what: str):
     """Raise unless every point is inside (or on) the boundary and no edge crosses it."""
     b = boundary.array
     inside = points_in_polygon(pts, b)
@@ -177,7 +87,7 @@ def _inside_boundary(boundary: Polygon, pts, t: _Table, what: str):
         t.fail("points" if what == "obstacle" else ("from" if i == 0 else "to"), f"{what} is outside the boundary (point {list(pts[i])})")
 
 
-def _zone(t: _Table, i: int) -> Zone:
+def _zone(t: Table, i: int) -> Zone:
     """A ``[[zone]]``: ``kind`` (required), a polygon, and for must-cover zones how much of it."""
     if "kind" not in t.data:
         t.fail("kind", f"is required: one of {', '.join(map(repr, ZONE_KINDS))}")
@@ -194,12 +104,9 @@ def _zone(t: _Table, i: int) -> Zone:
                 min_views=t.number("min_views", 1, positive=True, integer=True))
 
 
-def scenario_from_dict(data: dict, path=None) -> Scenario:
-    """Build and validate a :class:`Scenario` from the parsed file contents."""
-    top = _Table(data, path, "")
-    top.check_keys(_TOP_KEYS)
-
-    cam_t = _Table(data.get("camera", {}), path, "camera")
+def _camera(data, path) -> Camera:
+    """``[camera]``: the field of view, range and detector (paper eqs. 4–5)."""
+    cam_t = Table(data.get("camera", {}), path, "camera")
     cam_t.check_keys({f.name for f in fields(Camera)})
     fov = cam_t.number("fov_deg", Camera.fov_deg)
     if not 0 < fov < 180:
@@ -207,7 +114,7 @@ def scenario_from_dict(data: dict, path=None) -> Scenario:
     inc = cam_t.number("max_incidence_deg", Camera.max_incidence_deg)
     if not 0 < inc <= 90:
         cam_t.fail("max_incidence_deg", f"must be in (0, 90] degrees, not {inc!r}")
-    camera = Camera(
+    return Camera(
         fov_deg=fov,
         range_m=cam_t.number("range_m", Camera.range_m, positive=True, allow_inf=True),
         range_model=cam_t.string("range_model", Camera.range_model, ("triangle", "disc")),
@@ -215,24 +122,33 @@ def scenario_from_dict(data: dict, path=None) -> Scenario:
         max_incidence_deg=inc,
     )
 
-    mk_t = _Table(data.get("markers", {}), path, "markers")
+
+def _marker_settings(data, path) -> MarkerSettings:
+    """``[markers]``: edge margin (paper eq. 3's ε), separation, slot spacing, mounting height."""
+    mk_t = Table(data.get("markers", {}), path, "markers")
     mk_t.check_keys({f.name for f in fields(MarkerSettings)})
-    markers = MarkerSettings(
+    return MarkerSettings(
         edge_margin_m=mk_t.number("edge_margin_m", MarkerSettings.edge_margin_m, nonneg=True),
         min_separation_m=mk_t.number("min_separation_m", MarkerSettings.min_separation_m, nonneg=True),
         slot_spacing_m=mk_t.number("slot_spacing_m", MarkerSettings.slot_spacing_m, positive=True),
         height_m=mk_t.number("height_m", MarkerSettings.height_m, nonneg=True),
     )
 
-    los_t = _Table(data.get("los", {}), path, "los")
-    los_t.check_keys({f.name for f in fields(SightSettings)})
-    los = SightSettings(corner_clearance_m=los_t.number("corner_clearance_m", SightSettings.corner_clearance_m, nonneg=True))
 
-    ps_t = _Table(data.get("poses", {}), path, "poses")
+def _sight_settings(data, path) -> SightSettings:
+    """``[los]``: the corner clearance ε of paper eq. 9."""
+    los_t = Table(data.get("los", {}), path, "los")
+    los_t.check_keys({f.name for f in fields(SightSettings)})
+    return SightSettings(corner_clearance_m=los_t.number("corner_clearance_m", SightSettings.corner_clearance_m, nonneg=True))
+
+
+def _pose_settings(data, path) -> PoseSettings:
+    """``[poses]``: grid × headings, K random poses, or a CSV file (the paper's K poses)."""
+    ps_t = Table(data.get("poses", {}), path, "poses")
     ps_t.check_keys({f.name for f in fields(PoseSettings)})
     if "random" in ps_t.data and "file" in ps_t.data:
         ps_t.fail("random", "give either poses.random or poses.file, not both")
-    pose_settings = PoseSettings(
+    return PoseSettings(
         grid_m=ps_t.number("grid_m", PoseSettings.grid_m, positive=True),
         headings=ps_t.number("headings", PoseSettings.headings, positive=True, integer=True),
         clearance_m=ps_t.number("clearance_m", PoseSettings.clearance_m, nonneg=True),
@@ -241,13 +157,19 @@ def scenario_from_dict(data: dict, path=None) -> Scenario:
         file=ps_t.string("file", None),
     )
 
-    bounds = _array_of_tables(data, "boundary", path)
+
+def _boundary(data, path) -> Polygon:
+    """``[[boundary]]``: exactly one outline."""
+    bounds = array_of_tables(data, "boundary", path)
     if len(bounds) != 1:
         raise ScenarioError(f"exactly one boundary polygon is required, found {len(bounds)}", path=path, key="boundary")
-    boundary = _polygon(bounds[0], "boundary")
+    return _polygon(bounds[0], "boundary")
 
+
+def _obstacles(data, path, boundary: Polygon) -> list[Polygon]:
+    """``[[obstacle]]``: polygons strictly inside the outline, crossing none of its edges."""
     obstacles = []
-    for t in _array_of_tables(data, "obstacle", path):
+    for t in array_of_tables(data, "obstacle", path):
         poly = _polygon(t, "obstacle")
         arr = poly.array
         if not np.all(points_in_polygon(arr, boundary.array)):
@@ -257,23 +179,26 @@ def scenario_from_dict(data: dict, path=None) -> Scenario:
         if any(segments_intersect(p, q, r, s) for p, q in zip(oa, ob) for r, s in zip(ba, bb)):
             t.fail("points", "obstacle crosses the boundary")
         obstacles.append(poly)
+    return obstacles
 
+
+def _thin_walls(data, path, boundary: Polygon) -> list[ThinWall]:
+    """``[[wall]]``: free segments (partitions) inside the outline."""
     thin = []
-    for t in _array_of_tables(data, "wall", path):
+    for t in array_of_tables(data, "wall", path):
         t.check_keys({"from", "to", "mountable"})
         a, b = t.point("from"), t.point("to")
         if math.hypot(b[0] - a[0], b[1] - a[1]) <= TOL:
             t.fail("to", "wall has zero length (from == to)")
         _inside_boundary(boundary, np.array([a, b]), t, "wall")
         thin.append(ThinWall(start=a, end=b, mountable=t.boolean("mountable", True)))
+    return thin
 
-    interest = []
-    for t in _array_of_tables(data, "interest", path):
-        poly = _polygon(t, "interest")
-        interest.append(Interest(points=poly.points, weight=t.number("weight", 1.0, positive=True)))
 
+def _trajectories(data, path, boundary: Polygon) -> list[Trajectory]:
+    """``[[trajectory]]``: the flights of the localisation study, inside the outline."""
     trajectories = []
-    for i, t in enumerate(_array_of_tables(data, "trajectory", path)):
+    for i, t in enumerate(array_of_tables(data, "trajectory", path)):
         t.check_keys({f.name for f in fields(Trajectory)})
         tr = Trajectory(
             name=t.string("name", f"trajectory {i + 1}"),
@@ -285,8 +210,21 @@ def scenario_from_dict(data: dict, path=None) -> Scenario:
         )
         _inside_boundary(boundary, np.array(tr.waypoints), t, "trajectory")
         trajectories.append(tr)
+    return trajectories
 
-    zones = [_zone(t, i) for i, t in enumerate(_array_of_tables(data, "zone", path))]
+
+def scenario_from_dict(data: dict, path=None) -> Scenario:
+    """Build and validate a :class:`Scenario` from the parsed file contents (docs/reference/scenario_file.md)."""
+    top = Table(data, path, "")
+    top.check_keys(_TOP_KEYS)
+    camera, markers, los, pose_settings = _camera(data, path), _marker_settings(data, path), _sight_settings(data, path), \
+        _pose_settings(data, path)
+    boundary = _boundary(data, path)
+    obstacles, thin = _obstacles(data, path, boundary), _thin_walls(data, path, boundary)
+    interest = [Interest(points=_polygon(t, "interest").points, weight=t.number("weight", 1.0, positive=True))
+                for t in array_of_tables(data, "interest", path)]
+    trajectories = _trajectories(data, path, boundary)
+    zones = [_zone(t, i) for i, t in enumerate(array_of_tables(data, "zone", path))]
     _trajectories_avoid(trajectories, zones, path)
     marker_types = _marker_types(data, path)
 
@@ -325,7 +263,7 @@ def _trajectories_avoid(trajectories, zones, path) -> None:
 def _marker_types(data, path) -> tuple[MarkerType, ...]:
     """The ``[[marker_type]]`` tables: unique names, ranges > 0 (or "inf"), costs > 0."""
     out, seen = [], {}
-    for t in _array_of_tables(data, "marker_type", path):
+    for t in array_of_tables(data, "marker_type", path):
         t.check_keys({"name", "range_m", "cost"})
         if "name" not in t.data:
             t.fail("name", "is required")

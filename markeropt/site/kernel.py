@@ -20,7 +20,6 @@ The point-wise reference of the same rules is :func:`markeropt.site.visibility.s
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
