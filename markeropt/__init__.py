@@ -8,7 +8,7 @@
 from markeropt.coverage.evaluate import coverage_matrix, evaluate_coverage
 from markeropt.errors import LayoutError, MarkeroptError, ScenarioError, SolverError
 from markeropt.coverage.fine import fine_coverage
-from markeropt.site.markers import Marker
+from markeropt.model.marker import Marker
 from markeropt.placement.solve import solve_placement
 from markeropt.placement.result import Placement
 from markeropt.model.scenario import Scenario

@@ -1,14 +1,15 @@
-"""Markers on walls: the :class:`Marker` record, and reading layouts in the format of docs/reference/layout_file.md."""
+"""Markers on the walls of a site: a marker from a face and an offset, and markers given in a layout
+file's forms (docs/reference/layout_file.md) resolved to faces and offsets, with one clear error each."""
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Iterable
 
 import numpy as np
 
 from markeropt.errors import LayoutError
+from markeropt.model.marker import Marker
 from markeropt.site.site import site_of
 
 if TYPE_CHECKING:
@@ -18,30 +19,6 @@ __all__ = ["Marker", "marker_on_face", "resolve_markers", "resolve_types", "read
 
 #: How far (metres) a marker given by x, y may sit from its wall, and how parallel its normal must be.
 SNAP_M = 1e-6
-
-
-@dataclass(frozen=True)
-class Marker:
-    """One marker: on wall ``wall`` (docs/reference/scenario.md numbering), face ``face``, ``offset_m`` from I_j.
-
-    ``x, y`` is its position X_i (eq. 3) and ``nx, ny`` the unit normal it faces. ``type`` names
-    its ``[[marker_type]]`` (its detection range), None for the camera's own range.
-    """
-
-    wall: int
-    face: str
-    offset_m: float
-    x: float
-    y: float
-    nx: float
-    ny: float
-    type: str | None = None
-
-    def to_dict(self) -> dict:
-        d = asdict(self)
-        if d["type"] is None:  # untyped layouts keep the keys of docs/reference/layout_file.md
-            del d["type"]
-        return d
 
 
 def marker_on_face(sc: "Scenario", f: int, offset: float, type: str | None = None) -> Marker:
