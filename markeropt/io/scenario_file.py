@@ -18,7 +18,7 @@ from markeropt.errors import ScenarioError
 from markeropt.io.atomic import write_atomic
 from markeropt.io.table import Table, array_of_tables
 from markeropt.model.geometry import (TOL, path_enters_polygon, point_segment_distance, points_in_polygon, polygon_is_simple,
-                                      segments_intersect, signed_area)
+                                      any_segments_intersect, signed_area)
 from markeropt.model.scenario import (
     Camera,
     Interest,
@@ -176,7 +176,7 @@ def _obstacles(data, path, boundary: Polygon) -> list[Polygon]:
             t.fail("points", "obstacle is outside the boundary (every vertex must be strictly inside)")
         ba, bb = boundary.array, np.roll(boundary.array, -1, axis=0)
         oa, ob = arr, np.roll(arr, -1, axis=0)
-        if any(segments_intersect(p, q, r, s) for p, q in zip(oa, ob) for r, s in zip(ba, bb)):
+        if any_segments_intersect(oa, ob, ba, bb):
             t.fail("points", "obstacle crosses the boundary")
         obstacles.append(poly)
     return obstacles
@@ -364,7 +364,7 @@ def _toml_value(v) -> str:
         return json.dumps(v, ensure_ascii=False)  # a JSON string is a valid TOML basic string
     if isinstance(v, list):
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    raise TypeError(f"cannot write {v!r} to TOML")
+    raise ScenarioError(f"cannot write {v!r} to TOML")
 
 
 def _to_toml(d: dict) -> str:

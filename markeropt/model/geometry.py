@@ -14,6 +14,8 @@ __all__ = [
     "points_in_polygon",
     "point_segment_distance",
     "segments_intersect",
+    "segments_intersect_matrix",
+    "any_segments_intersect",
     "polygon_is_simple",
     "rotate",
     "path_enters_polygon",
@@ -95,23 +97,54 @@ def segments_intersect(p1, p2, q1, q2, tol: float = TOL) -> bool:
     )
 
 
+def segments_intersect_matrix(p1, p2, q1, q2, tol: float = TOL) -> np.ndarray:
+    """(n, m) bool: closed segment ``p1[i]–p2[i]`` shares a point with ``q1[j]–q2[j]`` (touching counts).
+
+    The test of :func:`segments_intersect` for every pair at once, vectorised (same tolerances).
+    """
+    p1, p2, q1, q2 = (np.atleast_2d(np.asarray(v, dtype=float)) for v in (p1, p2, q1, q2))
+    P1, P2 = p1[:, None, :], p2[:, None, :]
+    Q1, Q2 = q1[None, :, :], q2[None, :, :]
+    d1 = cross2(Q2 - Q1, P1 - Q1)
+    d2 = cross2(Q2 - Q1, P2 - Q1)
+    d3 = cross2(P2 - P1, Q1 - P1)
+    d4 = cross2(P2 - P1, Q2 - P1)
+    proper = (((d1 > tol) & (d2 < -tol)) | ((d1 < -tol) & (d2 > tol))) & (((d3 > tol) & (d4 < -tol)) | ((d3 < -tol) & (d4 > tol)))
+
+    def on_segment(a, b, c, d):  # c collinear with a–b (|d| small) and within its box
+        return (np.abs(d) <= tol) & np.all((np.minimum(a, b) - tol <= c) & (c <= np.maximum(a, b) + tol), axis=-1)
+
+    return proper | on_segment(Q1, Q2, P1, d1) | on_segment(Q1, Q2, P2, d2) | on_segment(P1, P2, Q1, d3) | on_segment(P1, P2, Q2, d4)
+
+
+def any_segments_intersect(p1, p2, q1, q2, tol: float = TOL, *, chunk: int = 2_000_000) -> bool:
+    """True when some segment ``p1[i]–p2[i]`` meets some ``q1[j]–q2[j]``: :func:`segments_intersect_matrix`
+    in row blocks of about ``chunk`` pairs, so large plans (thousands of walls) are checked in seconds."""
+    p1, p2 = np.atleast_2d(np.asarray(p1, dtype=float)), np.atleast_2d(np.asarray(p2, dtype=float))
+    m = len(np.atleast_2d(q1))
+    if len(p1) == 0 or m == 0:
+        return False
+    step = max(1, chunk // m)
+    return any(segments_intersect_matrix(p1[i:i + step], p2[i:i + step], q1, q2, tol).any() for i in range(0, len(p1), step))
+
+
 def polygon_is_simple(points) -> bool:
-    """True when no two non-adjacent edges of the closed polygon touch (O(n²) edge pairs)."""
+    """True when no two non-adjacent edges of the closed polygon touch (all edge pairs, vectorised)."""
     a, b = polygon_edges(points)
     n = len(a)
-    for i in range(n):
-        for j in range(i + 1, n):
-            if j == i + 1 or (i == 0 and j == n - 1):
-                continue  # adjacent edges share a vertex by construction
-            if segments_intersect(a[i], b[i], a[j], b[j]):
-                return False
-    # Adjacent edges folding back onto each other (a spike) also make the outline non-simple.
-    for i in range(n):
-        u = b[i] - a[i]
-        v = b[(i + 1) % n] - a[(i + 1) % n]
-        if abs(float(cross2(u, v))) <= TOL * max(1.0, np.hypot(*u) * np.hypot(*v)) and float(u @ v) < 0:
+    step = max(1, 2_000_000 // max(n, 1))
+    j = np.arange(n)
+    for i0 in range(0, n, step):
+        i = np.arange(i0, min(n, i0 + step))
+        hit = segments_intersect_matrix(a[i], b[i], a, b)
+        # an edge with itself or its neighbours shares a vertex by construction
+        adjacent = (np.abs(i[:, None] - j[None, :]) <= 1) | (np.abs(i[:, None] - j[None, :]) == n - 1)
+        if (hit & ~adjacent).any():
             return False
-    return True
+    # Adjacent edges folding back onto each other (a spike) also make the outline non-simple.
+    u, v = b - a, np.roll(b - a, -1, axis=0)
+    fold = (np.abs(cross2(u, v)) <= TOL * np.maximum(1.0, np.hypot(*u.T) * np.hypot(*v.T))) & (np.einsum("ij,ij->i", u, v) < 0)
+    return not fold.any()
 
 
 def rotate(v, angle):
