@@ -13,7 +13,8 @@ from markeropt.coverage.evaluate import coverage_matrix, evaluate_coverage
 from markeropt.formulations.literal import big_m, build_literal, literal_data, sight_flags
 from markeropt.site.poses import Poses
 from markeropt.io.scenario_file import scenario_from_dict
-from markeropt.solvers.literal import literal_start, solve_literal
+from markeropt.placement.literal import solve_literal
+from markeropt.solvers.literal import literal_start
 from markeropt.site.visibility import sees
 
 

@@ -180,7 +180,7 @@ def test_solve_refuses_bad_arguments():
         mo.solve_placement(sc, 0)
     with pytest.raises(mo.SolverError, match="`method` must be one of"):
         mo.solve_placement(sc, 1, method="magic")
-    with pytest.warns(UserWarning, match="unknown option 'colour'"):
+    with pytest.raises(mo.SolverError, match="option 'colour' does not apply to method 'milp'"):
         mo.solve_placement(sc, 1, colour="red")
 
 

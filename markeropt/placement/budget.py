@@ -14,15 +14,14 @@ from __future__ import annotations
 
 import math
 import time
-import warnings
 
 import numpy as np
 
-from markeropt.coverage.evaluate import evaluate_coverage
 from markeropt.errors import SolverError
 from markeropt.formulations.budget import budget_rows, reduce_budget
-from markeropt.placement.limits import check_limits
+from markeropt.placement.options import check_limits, check_number, check_whole
 from markeropt.candidates.typed import typed_candidates
+from markeropt.placement.assemble import assemble
 from markeropt.placement.result import Placement
 from markeropt.model.scenario import Scenario
 from markeropt.solvers.benders import branch_and_cut
@@ -35,13 +34,11 @@ __all__ = ["solve_budget"]
 def _validate(sc, budget, M, method, time_limit=None, threads=None):
     if not isinstance(sc, Scenario):
         raise SolverError(f"`scenario` must be a Scenario (from load_scenario), not {type(sc).__name__}")
-    if isinstance(budget, bool) or not isinstance(budget, (int, float, np.integer, np.floating)) or not math.isfinite(budget) or budget <= 0:
-        raise SolverError(f"`budget` must be a finite number > 0, not {budget!r}", key="budget")
+    check_number(budget, "budget", what="a finite number", finite=True)
     if not sc.marker_types:
         raise SolverError("a budget needs marker types with costs: the scenario declares no [[marker_type]]",
                           path=sc.source, key="budget")
-    if M is not None and (isinstance(M, bool) or not isinstance(M, (int, np.integer)) or M < 1):
-        raise SolverError(f"`M` (the cap on the number of markers) must be a whole number ≥ 1 or None, not {M!r}", key="M")
+    check_whole(M, "M", 1, label="`M` (the cap on the number of markers)", none_ok=True)
     cheapest = min(sc.marker_types, key=lambda t: t.cost)
     if budget < cheapest.cost:
         raise SolverError(f"budget {budget:g} buys no marker: the cheapest type, {cheapest.name!r}, costs {cheapest.cost:g}",
@@ -58,7 +55,7 @@ def _validate(sc, budget, M, method, time_limit=None, threads=None):
 
 def solve_budget(sc: Scenario, budget: float, *, M: int | None = None, method: str = "milp", time_limit=None,
                  threads=None, progress=None, mip_rel_gap: float = 1e-6, solver: str = "branch-and-cut",
-                 highs_options: dict | None = None, n_groups: int = 512, hull: bool = True, **ignored) -> Placement:
+                 highs_options: dict | None = None, n_groups: int = 512, hull: bool = True, seed=None) -> Placement:
     """Best layout of typed markers costing at most ``budget`` (and at most ``M`` markers, if given).
 
     Called by :func:`markeropt.solve_placement` with ``budget=...``. ``method="milp"`` proves its
@@ -71,9 +68,6 @@ def solve_budget(sc: Scenario, budget: float, *, M: int | None = None, method: s
     _validate(sc, budget, M, method, time_limit, threads)
     if solver not in ("branch-and-cut", "highs"):
         raise SolverError(f"`solver` must be 'branch-and-cut' or 'highs', not {solver!r}", key="solver")
-    for k in ignored:
-        if k not in ("seed",):
-            warnings.warn(f"solve_placement: option {k!r} is ignored with a budget", stacklevel=3)
     t0 = time.perf_counter()
     budget = float(budget)
     cand = typed_candidates(sc)
@@ -101,9 +95,9 @@ def solve_budget(sc: Scenario, budget: float, *, M: int | None = None, method: s
             bc = branch_and_cut(model, cap, start=start, time_limit=time_limit, mip_rel_gap=mip_rel_gap, progress=progress,
                                 n_groups=n_groups, side_rows=rows,
                                 heuristic=lambda x: budget_rounding(model, cost, budget, M, x))
-            cols, objective, bound, status, nodes = bc.columns, bc.objective, bc.bound, bc.status, bc.nodes
-            message = f"branch-and-Benders-cut: {bc.nodes} nodes, {bc.cuts} cuts, {bc.lp_solves} HiGHS LP solves"
-            info.update(cuts=bc.cuts, lp_solves=bc.lp_solves, root_bound=bc.root_bound / model.total_weight)
+            cols, objective, bound, status, nodes, message = bc.columns, bc.objective, bc.bound, bc.status, bc.nodes, bc.message
+            info.update(cuts=bc.info["cuts"], lp_solves=bc.info["lp_solves"],
+                        root_bound=bc.info["root_bound"] / model.total_weight)
         else:
             out = solve_cover_highs(model, cap, start=start, time_limit=time_limit, threads=threads, mip_rel_gap=mip_rel_gap,
                                     progress=progress, options=highs_options, side_rows=rows)
@@ -113,17 +107,14 @@ def solve_budget(sc: Scenario, budget: float, *, M: int | None = None, method: s
     cols = np.asarray(cols, dtype=np.int64)
     spent = float(cost[cols].sum())
     if spent > budget * (1 + 1e-9) or (M is not None and len(cols) > M):
-        raise RuntimeError(f"internal error: the layout costs {spent} of {budget} with {len(cols)} markers (cap {M})")
+        raise SolverError(f"internal error: the layout costs {spent} of {budget} with {len(cols)} markers (cap {M})")
     markers = tuple(cand.marker(sc, int(c)) for c in model.columns[cols])
-    ev = evaluate_coverage(sc, markers, detail=True)
-    # The model and the independent, per-type evaluation must agree on the layout.
-    if abs(ev.covered_weight - objective) > 1e-6 * max(1.0, ev.total_weight):
-        raise RuntimeError(f"internal error: the model counts {objective} covered weight, evaluation {ev.covered_weight}")
     info.update(cost=spent, types={t.name: sum(m.type == t.name for m in markers) for t in sc.marker_types})
-    return Placement(
-        markers=markers, coverage=ev.coverage, covered_weight=ev.covered_weight, total_weight=ev.total_weight,
+    # the model and the independent, per-type evaluation must agree on the layout
+    return assemble(
+        sc, markers, M=len(markers), claimed=objective,
         bound=None if bound is None else min(1.0, bound / model.total_weight),
         gap=None if bound is None else max(0.0, (bound - objective) / max(objective, 1e-12)),
-        status=status, method=method, runtime_s=time.perf_counter() - t0, scenario=sc.name, M=len(markers),
-        message=message, nodes=nodes, info=info,
+        status=status, method=method, runtime_s=time.perf_counter() - t0, message=message, nodes=nodes, info=info,
+        guarantee=None if bound is None else cand.kind,
     )

@@ -26,7 +26,9 @@ from markeropt.coverage.evaluate import evaluate_coverage
 from markeropt.errors import SolverError
 from markeropt.formulations.multicover import Floor, floor_weights, multicover_model, views_per_row
 from markeropt.site.markers import resolve_markers
-from markeropt.placement.milp import layout_markers, solve_milp
+from markeropt.placement.assemble import assemble, assemble_empty, layout_markers
+from markeropt.placement.milp import solve_milp
+from markeropt.placement.options import check_number, check_whole
 from markeropt.placement.result import Placement
 from markeropt.solvers.greedy import greedy, greedy_swap
 from markeropt.solvers.multicover import solve_multicover_highs
@@ -42,15 +44,13 @@ LEXICOGRAPHIC_TOL = 1e-9
 
 
 def _check(min_views, objective, redundancy_weight, target_coverage, M):
-    if isinstance(min_views, bool) or not isinstance(min_views, (int, np.integer)) or min_views < 1:
-        raise SolverError(f"`min_views` must be a whole number ≥ 1, not {min_views!r}", key="min_views")
+    check_whole(min_views, "min_views", 1)
     if objective not in OBJECTIVES:
         raise SolverError(f"`objective` must be one of {', '.join(map(repr, OBJECTIVES))}, not {objective!r}", key="objective")
     if objective != "coverage" and min_views < 2:
         raise SolverError(f"objective={objective!r} combines 1-coverage with coverage by ≥ q markers: give min_views ≥ 2",
                           key="min_views")
-    if isinstance(redundancy_weight, bool) or not isinstance(redundancy_weight, (int, float)) or not redundancy_weight > 0:
-        raise SolverError(f"`redundancy_weight` must be a number > 0, not {redundancy_weight!r}", key="redundancy_weight")
+    check_number(redundancy_weight, "redundancy_weight", numpy_ok=False)
     if target_coverage is not None:
         if isinstance(target_coverage, bool) or not isinstance(target_coverage, (int, float)) or not 0 < target_coverage <= 1:
             raise SolverError(f"`target_coverage` must be a share in (0, 1], not {target_coverage!r}", key="target_coverage")
@@ -62,10 +62,8 @@ def _check(min_views, objective, redundancy_weight, target_coverage, M):
 
 def _infeasible(sc, M, message, t0, objective, info, status="infeasible", bound=None) -> Placement:
     """A result without a layout: none exists (``infeasible``), or a limit came before the first one."""
-    total = float(site_of(sc).poses.weight.sum())
-    return Placement(markers=(), coverage=0.0, covered_weight=0.0, total_weight=total, bound=bound, gap=None,
-                     status=status, method="milp", runtime_s=time.perf_counter() - t0, scenario=sc.name, M=M or 0,
-                     message=message, info=info, objective=objective)
+    return assemble_empty(sc, M or 0, status=status, method="milp", runtime_s=time.perf_counter() - t0,
+                          message=message, bound=bound, info=info, objective=objective)
 
 
 def _floors(sc, model, target=None, q=1):
@@ -184,17 +182,17 @@ def solve_objective(sc, M, *, min_views=1, objective="coverage", redundancy_weig
         return _no_layout(sc, M, out, t0, name, info, min(1.0, out.bound / norm))
     markers = layout_markers(sc, cand, model, cols, M)
     ev, W, value, total = _evaluate(sc, markers, q, objective, lam)
-    if value < (out.objective if len(out.columns) else 0.0) - 1e-6 * max(1.0, total):
-        raise RuntimeError(f"internal error: the model counts {out.objective}, the evaluation {value}")
     coverage = value / norm
     bound = min(1.0, max(out.bound / norm, coverage))
     status = status_cap or out.status
     _check_zones(sc, ev, status)
     info.update(coverage_by_views={k: v / total for k, v in W.items()}, zones=zone_report(sc, ev.views))
-    return Placement(markers=markers, coverage=coverage, covered_weight=value, total_weight=norm, bound=bound,
-                     gap=max(0.0, (bound - coverage) / max(coverage, 1e-12)), status=status, method="milp",
-                     runtime_s=time.perf_counter() - t0, scenario=sc.name, M=M, message=message + out.message,
-                     nodes=out.nodes, info=info, objective=name)
+    # the model's value must not exceed the independent evaluation's
+    return assemble(sc, markers, M=M, evaluation=ev, value=value, norm=norm,
+                    claimed=out.objective if len(out.columns) else 0.0, agree="at_least", bound=bound,
+                    gap=max(0.0, (bound - coverage) / max(coverage, 1e-12)), status=status, method="milp",
+                    runtime_s=time.perf_counter() - t0, message=message + out.message, nodes=out.nodes, info=info,
+                    objective=name)
 
 
 def _no_layout(sc, M, out, t0, name, info, bound) -> Placement:
@@ -207,7 +205,7 @@ def _check_zones(sc, ev, status):
     if status != "infeasible":
         bad = [z for z in zone_report(sc, ev.views) if not z["satisfied"]]
         if bad:
-            raise RuntimeError(f"internal error: the layout misses the must-cover zone(s) {bad}")
+            raise SolverError(f"internal error: the layout misses the must-cover zone(s) {bad}")
 
 
 def _stage_one(sc, cand, model, M, floors, start, remaining, threads, progress, mip_rel_gap, highs_options, candidates,
@@ -292,12 +290,12 @@ def _min_markers(sc, cand, model, q, target, t0, remaining, threads, progress, h
     markers = layout_markers(sc, cand, model, cols, n)
     ev, W, value, total = _evaluate(sc, markers, q, "coverage", 0.0)
     if value < target * total - 2 * LEXICOGRAPHIC_TOL * total:
-        raise RuntimeError(f"internal error: the layout of {n} markers covers {value / total} < target {target}")
+        raise SolverError(f"internal error: the layout of {n} markers covers {value / total} < target {target}")
     _check_zones(sc, ev, status)
     if status == "optimal":
         info["minimal"] = f"proven: no layout of {n - 1} markers reaches the target (MILP bound ⌈{out.bound:g}⌉ = {n})"
     info.update(markers_lower_bound=lower, coverage_by_views={k: v / total for k, v in W.items()},
                 zones=zone_report(sc, ev.views))
-    return Placement(markers=markers, coverage=value / total, covered_weight=value, total_weight=total, bound=lower,
-                     gap=(n - lower) / n, status=status, method="milp", runtime_s=time.perf_counter() - t0,
-                     scenario=sc.name, M=n, message=out.message, nodes=out.nodes, info=info, objective=name)
+    return assemble(sc, markers, M=n, evaluation=ev, value=value, norm=total, bound=lower, gap=(n - lower) / n,
+                    status=status, method="milp", runtime_s=time.perf_counter() - t0, message=out.message,
+                    nodes=out.nodes, info=info, objective=name)

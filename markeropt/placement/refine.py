@@ -31,6 +31,8 @@ from markeropt.coverage.evaluate import evaluate_coverage, marker_views
 from markeropt.errors import SolverError
 from markeropt.formulations.cover import reduce_cover
 from markeropt.site.markers import marker_on_face
+from markeropt.placement.assemble import assemble, evaluate_layout
+from markeropt.placement.options import check_whole
 from markeropt.placement.result import Placement
 from markeropt.solvers.greedy import greedy_swap
 from markeropt.site.site import site_of
@@ -187,18 +189,16 @@ def solve_refined(sc: "Scenario", M: int, *, solve_model: Callable, time_limit=N
     (status "optimal", over the continuous problem), on the time limit ("time_limit") or after
     ``refine_iterations`` rounds or when no stretch can carry the gap ("node_limit").
     """
-    if isinstance(refine_iterations, bool) or not isinstance(refine_iterations, int) or refine_iterations < 1:
-        raise SolverError(f"`refine_iterations` must be a whole number ≥ 1, not {refine_iterations!r}",
-                          key="refine_iterations")
+    check_whole(refine_iterations, "refine_iterations", 1, numpy_ok=False)
     t0 = time.perf_counter()
     total = float(site_of(sc).poses.weight.sum())
     # the first lower bound: the slot MILP (a share of the time), polished; also the first start
     slots = slot_candidates(sc)
     m0 = reduce_cover(slots)
     left = None if time_limit is None else SLOT_SHARE * time_limit
-    cols0, _, _, slot_status, _, _, _ = solve_model(m0, M, greedy_swap(m0, M), time_limit=left,
-                                                    mip_rel_gap=mip_rel_gap, progress=None)
-    cols0 = m0.columns[np.asarray(cols0, dtype=np.int64)]
+    first = solve_model(m0, M, greedy_swap(m0, M), time_limit=left, mip_rel_gap=mip_rel_gap, progress=None)
+    slot_status = first.status
+    cols0 = m0.columns[np.asarray(first.columns, dtype=np.int64)]
     layout = _complete(sc, [(int(slots.face[c]), float(slots.offset[c])) for c in cols0], M)
     lb = evaluate_coverage(sc, layout, detail=True).covered_weight
     slot_start = {"status": slot_status, "coverage_polished": lb / total, "time_s": round(time.perf_counter() - t0, 3)}
@@ -215,8 +215,9 @@ def solve_refined(sc: "Scenario", M: int, *, solve_model: Callable, time_limit=N
         inner_gap = mip_rel_gap if not np.isfinite(ub) or tight else max(mip_rel_gap,
                                                                          0.25 * (ub - lb) / max(lb, 1e-12))
         tight = False
-        cols, objective, bound, inner, n, _, _ = solve_model(model, M, _start(model, M, face, start, end, layout),
-                                                             time_limit=left, mip_rel_gap=inner_gap, progress=None)
+        out = solve_model(model, M, _start(model, M, face, start, end, layout), time_limit=left,
+                          mip_rel_gap=inner_gap, progress=None)
+        cols, objective, bound, inner, n = out.columns, out.objective, out.bound, out.status, out.nodes
         nodes += int(n or 0)
         ub = min(ub, float(bound))
         fat_all = cand.matrix().T @ site_of(sc).poses.weight  # fattened weight of each stretch
@@ -261,23 +262,15 @@ def solve_refined(sc: "Scenario", M: int, *, solve_model: Callable, time_limit=N
                 break
             carriers = np.asarray(near, dtype=np.int64)
         face, start, end = split_stretches(sc, face, start, end, carriers, pieces)
-    ev = evaluate_coverage(sc, layout, detail=True)
+    markers = tuple(marker_on_face(sc, f, o) for f, o in layout)
+    ev = evaluate_layout(sc, markers)
     if ub < ev.covered_weight - 1e-6 * max(1.0, total):
-        raise RuntimeError(f"internal error: the continuous bound {ub} is below a real layout's {ev.covered_weight}")
+        raise SolverError(f"internal error: the continuous bound {ub} is below a real layout's {ev.covered_weight}")
     ub = max(ub, ev.covered_weight)  # within the tolerance of the inner MILP
     gap = max(0.0, (ub - ev.covered_weight) / max(ev.covered_weight, 1e-12))
-    return Placement(
-        markers=tuple(marker_on_face(sc, f, o) for f, o in layout),
-        coverage=ev.coverage,
-        covered_weight=ev.covered_weight,
-        total_weight=ev.total_weight,
-        bound=min(1.0, ub / total),
-        gap=gap,
-        status=status,
-        method="milp",
-        runtime_s=time.perf_counter() - t0,
-        scenario=sc.name,
-        M=M,
+    return assemble(
+        sc, markers, M=M, evaluation=ev, claimed=lb, bound=min(1.0, ub / total), gap=gap, status=status,
+        method="milp", runtime_s=time.perf_counter() - t0,
         message=(f"continuous bound from {len(history)} rounds of fattened slots, {len(face)} stretches; "
                  f"gap {100 * gap:.4f} %"),
         nodes=nodes,

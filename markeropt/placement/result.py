@@ -44,6 +44,11 @@ class Placement:
         proven bound, normalised; ``info["coverage_by_views"]`` has the plain coverages — or
         "min_markers" (the fewest markers reaching a target): ``M`` markers, ``coverage`` reached,
         ``bound`` a proven lower bound on the number of markers.
+    guarantee : what ``bound`` proves, the same as ``info["guarantee"]`` where a path reports that:
+        "slots" (a bound over layouts on the slots), "exact" (over the exact candidates, the maximal
+        cells of the seen-interval arrangement), "continuous" (over every continuous layout on the
+        mountable faces, docs/exact.md), "typed slots" (layouts of typed markers on the slots, under
+        the budget), or None when nothing is proven (heuristics).
     """
 
     markers: tuple[Marker, ...]
@@ -61,6 +66,7 @@ class Placement:
     nodes: int | None = None
     info: dict = field(default_factory=dict, compare=False)
     objective: str = "coverage"
+    guarantee: str | None = None
 
     @property
     def success(self) -> bool:
@@ -87,6 +93,7 @@ class Placement:
             "markers": [m.to_dict() for m in self.markers],
             "info": self.info,
             "objective": self.objective,
+            "guarantee": self.guarantee,
         }
 
     def to_json(self, indent: int | None = 2) -> str:

@@ -11,7 +11,6 @@ or, ``candidates="refine"``, a continuous layout with a proven continuous bound)
 from __future__ import annotations
 
 import time
-import warnings
 from typing import Callable
 
 import numpy as np
@@ -19,8 +18,9 @@ import numpy as np
 from markeropt.candidates.candidates import slot_candidates
 from markeropt.errors import SolverError
 from markeropt.formulations.cover import reduce_cover
-from markeropt.placement.limits import check_limits
-from markeropt.placement.milp import assemble_placement, solve_milp
+from markeropt.placement.assemble import assemble, assemble_columns, evaluate_layout, outcome_markers
+from markeropt.placement.milp import solve_milp
+from markeropt.placement.options import check_limits, check_options, check_whole, milp_path
 from markeropt.placement.result import Placement
 from markeropt.model.scenario import Scenario
 from markeropt.solvers.greedy import greedy_swap
@@ -33,8 +33,7 @@ __all__ = ["solve_placement", "METHODS"]
 def _validate(sc: Scenario, M, method: str, time_limit, threads) -> int:
     if not isinstance(sc, Scenario):
         raise SolverError(f"`scenario` must be a Scenario (from load_scenario), not {type(sc).__name__}")
-    if isinstance(M, bool) or not isinstance(M, (int, np.integer)) or M < 1:
-        raise SolverError(f"`M` must be a whole number ≥ 1, not {M!r}", key="M")
+    check_whole(M, "M", 1)
     if method not in METHODS:
         raise SolverError(f"`method` must be one of {', '.join(map(repr, METHODS))}, not {method!r}", key="method")
     check_limits(time_limit, threads)
@@ -53,13 +52,27 @@ def _solve_greedy(sc, M, **_):
     cand = slot_candidates(sc)
     model = reduce_cover(cand)
     cols = greedy_swap(model, M)
-    return assemble_placement(
-        sc, cand, model, cols, M, bound=None, gap=None, status="heuristic", method="greedy",
-        runtime_s=time.perf_counter() - t0, message="greedy + 1-swap local search",
+    return assemble_columns(
+        sc, cand, model, cols, M, claimed=model.covered_weight(cols), bound=None, gap=None, status="heuristic",
+        method="greedy", runtime_s=time.perf_counter() - t0, message="greedy + 1-swap local search", guarantee=None,
     )
 
 
-METHODS: dict[str, Callable[..., Placement]] = {"milp": solve_milp, "greedy": _solve_greedy, "sa": solve_sa}
+def _solve_sa(sc, M, *, time_limit=None, threads=None, seed=None, progress=None, **opts):
+    """The best of the annealing runs (:func:`markeropt.solvers.sa.solve_sa`), re-evaluated: the
+    incremental count and the evaluation must agree. ``threads`` is unused."""
+    t0 = time.perf_counter()
+    out = solve_sa(sc, M, time_limit=time_limit, seed=seed, progress=progress, **opts)
+    markers = outcome_markers(sc, out)
+    ev = evaluate_layout(sc, markers)
+    info = {k: ([w / ev.total_weight for w in v] if k == "run_covered_weight" else v) for k, v in out.info.items()}
+    info = {("run_coverage" if k == "run_covered_weight" else k): v for k, v in info.items()}
+    return assemble(sc, markers, M=M, evaluation=ev, claimed=out.objective, tol=1e-9, bound=None, gap=None,
+                    status="heuristic", method="sa", runtime_s=time.perf_counter() - t0, message=out.message,
+                    info=info, guarantee=None)
+
+
+METHODS: dict[str, Callable[..., Placement]] = {"milp": solve_milp, "greedy": _solve_greedy, "sa": _solve_sa}
 
 
 def solve_placement(
@@ -123,7 +136,8 @@ def solve_placement(
         positions with a proven continuous bound from refined fattened slots, docs/exact.md;
         ``info["guarantee"]`` says which problem ``bound`` bounds), ``refine_iterations`` (default 50),
         ``executor`` (a :class:`concurrent.futures.Executor`, e.g. Dask's: the visibility kernel's
-        blocks and SA's restarts run as tasks, same result; docs/scaling.md). Unknown options warn.
+        blocks and SA's restarts run as tasks, same result; docs/scaling.md). An option the chosen method
+        does not use raises :class:`SolverError` naming it (markeropt/placement/options.py).
 
     Returns
     -------
@@ -136,7 +150,7 @@ def solve_placement(
     Raises
     ------
     SolverError
-        M out of range, unknown method, bad option value.
+        M out of range, unknown method, bad option value, an option the method does not use.
     """
     executor = options.pop("executor", None)
     if executor is not None and isinstance(scenario, Scenario):
@@ -148,6 +162,8 @@ def solve_placement(
                               "or `target_coverage`", key="budget")
         from markeropt.placement.budget import solve_budget  # typed markers under a budget
 
+        if method in ("milp", "greedy"):  # any other method: solve_budget says which it takes
+            check_options(f"budget {method}", method, options)
         return solve_budget(scenario, budget, M=M, method=method, time_limit=time_limit, threads=threads, seed=seed,
                             progress=progress, **options)
     if target_coverage is not None or min_views != 1 or objective != "coverage" or _must_cover(scenario):
@@ -157,13 +173,7 @@ def solve_placement(
     M = _validate(scenario, M, method, time_limit, threads)
     if executor is not None and method == "sa":
         options["executor"] = executor  # SA's restarts as tasks
-    known = {"mip_rel_gap", "solver", "n_groups", "highs_options", "formulation", "candidates",  # milp
-             "refine_iterations",  # milp, candidates="refine"
-             "strength", "symmetry",  # milp, formulation="literal"
-             "restarts", "schedule", "iterations", "positions", "step", "jump", "executor"}  # sa
-    for k in options:
-        if k not in known:
-            warnings.warn(f"solve_placement: unknown option {k!r} ignored", stacklevel=2)
+    check_options(milp_path(options) if method == "milp" else method, method, options)
     return METHODS[method](scenario, M, time_limit=time_limit, threads=threads, seed=seed, progress=progress, **options)
 
 
@@ -185,10 +195,7 @@ def _solve_objective(sc, M, method, *, time_limit, threads, seed, **kw) -> Place
     if kw.get("formulation", "compact") != "compact":
         raise SolverError("formulation='literal' models the paper's eq. 13 only; min_views, objective, target_coverage "
                           "and must-cover zones use the compact model", key="formulation")
+    check_options("objectives", method, [k for k in kw if k not in ("min_views", "objective", "target_coverage",
+                                                                     "progress")])
     kw.pop("formulation", None)
-    known = {"mip_rel_gap", "highs_options", "candidates", "solver", "redundancy_weight"}
-    for k in list(kw):
-        if k not in known | {"min_views", "objective", "target_coverage", "progress"}:
-            warnings.warn(f"solve_placement: unknown option {k!r} ignored", stacklevel=3)
-            kw.pop(k)
     return solve_objective(sc, M, time_limit=time_limit, threads=threads, **kw)

@@ -20,27 +20,18 @@ from __future__ import annotations
 
 import heapq
 import time
-from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
 
 from markeropt.formulations.cover import CoverModel, new_highs
+from markeropt.solvers.outcome import SolveOutcome
 
 __all__ = ["BranchAndCutResult", "branch_and_cut"]
 
 
-@dataclass(frozen=True)
-class BranchAndCutResult:
-    columns: np.ndarray
-    objective: float  # covered weight of the incumbent
-    bound: float  # proven upper bound on covered weight
-    status: str  # optimal | time_limit | node_limit | interrupted
-    nodes: int
-    cuts: int
-    lp_solves: int
-    root_bound: float
-    runtime_s: float
+#: What :func:`branch_and_cut` returns; ``info`` holds ``cuts``, ``lp_solves`` and ``root_bound`` (covered weight).
+BranchAndCutResult = SolveOutcome
 
 
 class _Master:
@@ -158,7 +149,7 @@ def branch_and_cut(
     purge_age: int = 5,
     rc_fixing: bool = True,
     side_rows: tuple[np.ndarray, np.ndarray] | None = None,
-) -> BranchAndCutResult:
+) -> SolveOutcome:
     """Maximise covered weight over layouts of at most M columns; returns the incumbent and proof.
 
     Parameters
@@ -308,8 +299,9 @@ def branch_and_cut(
             heapq.heappush(heap, current)
         status = "interrupted"
     ub = max(best, pruned, -heap[0][0] if heap else best)
-    return BranchAndCutResult(
+    return SolveOutcome(
         columns=np.sort(best_cols), objective=best, bound=ub, status=status if heap else "optimal", nodes=nodes,
-        cuts=master.cuts, lp_solves=lp_solves, root_bound=root_bound if root_bound is not None else best,
+        message=f"branch-and-Benders-cut: {nodes} nodes, {master.cuts} cuts, {lp_solves} HiGHS LP solves",
+        info={"cuts": master.cuts, "lp_solves": lp_solves, "root_bound": root_bound if root_bound is not None else best},
         runtime_s=time.perf_counter() - t0,
     )

@@ -1,4 +1,4 @@
-"""Solving the covering MILP with HiGHS, and turning what HiGHS proves into a :class:`Placement`.
+"""Solving the covering MILP with HiGHS; what HiGHS proves comes back as a :class:`~markeropt.solvers.outcome.SolveOutcome`.
 
 HiGHS gets the model as arrays (:func:`markeropt.formulations.cover.build_highs`), a greedy + swap
 start, a time limit, and callbacks for progress and Ctrl-C. The result carries the incumbent and
@@ -8,28 +8,18 @@ within ``mip_rel_gap``.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
 
 from markeropt.formulations.cover import CoverModel, build_highs
+from markeropt.solvers.outcome import SolveOutcome
 
 __all__ = ["HighsOutcome", "solve_cover_highs", "map_status", "attach_progress", "configure_highs", "run_highs", "highs_solution"]
 
 
-@dataclass(frozen=True)
-class HighsOutcome:
-    """What one HiGHS run established, in covered weight (not yet coverage)."""
-
-    columns: np.ndarray  # chosen model columns
-    objective: float  # covered weight of the incumbent, as HiGHS computed it
-    bound: float  # proven upper bound on covered weight
-    gap: float
-    status: str
-    message: str
-    nodes: int
-    runtime_s: float
+#: The outcome of a HiGHS run (covered weight, not yet coverage): the one outcome type of every back end.
+HighsOutcome = SolveOutcome
 
 
 def map_status(model_status_name: str, gap: float, tol: float) -> str:
@@ -59,7 +49,7 @@ def solve_cover_highs(
     progress: Callable[[dict], None] | None = None,
     options: dict | None = None,
     side_rows: tuple[np.ndarray, np.ndarray] | None = None,
-) -> HighsOutcome:
+) -> SolveOutcome:
     """Solve max Σ w z s.t. the covering rows, with HiGHS; returns the incumbent and the proven bound.
 
     Parameters
@@ -112,7 +102,7 @@ def configure_highs(h, *, time_limit=None, threads=None, mip_rel_gap=1e-6, mip_a
         h.setOptionValue(k, v)
 
 
-def run_highs(h, x0: int, C: int, *, mip_rel_gap: float, progress=None, t0: float | None = None) -> HighsOutcome:
+def run_highs(h, x0: int, C: int, *, mip_rel_gap: float, progress=None, t0: float | None = None) -> SolveOutcome:
     """Solve the configured model ``h``; the chosen columns are those of x_{x0}..x_{x0+C−1}."""
     t0 = time.perf_counter() if t0 is None else t0
     if progress is not None:
@@ -126,7 +116,7 @@ def run_highs(h, x0: int, C: int, *, mip_rel_gap: float, progress=None, t0: floa
     obj = float(info.objective_function_value) if info.primal_solution_status else 0.0
     bound = float(info.mip_dual_bound)
     gap = float(info.mip_gap) if np.isfinite(info.mip_gap) else float("inf")
-    return HighsOutcome(
+    return SolveOutcome(
         columns=cols,
         objective=obj,
         bound=bound,

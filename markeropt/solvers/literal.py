@@ -1,9 +1,9 @@
 """Solving the paper's literal model: the slot-linearised MILP with HiGHS, the continuous MINLP with SCIP.
 
-Both go through Pyomo (``pyomo.contrib.solver``: ``highs``, ``scip_direct``). Each result is a
-:class:`~markeropt.placement.result.Placement` whose coverage is re-evaluated with
-:func:`~markeropt.coverage.evaluate.evaluate_coverage`, independently of the model that chose the layout.
-``status`` is "optimal" only when the solver proved it *and* the evaluation agrees with the model.
+Both go through Pyomo (``pyomo.contrib.solver``: ``highs``, ``scip_direct``). Each returns a
+:class:`~markeropt.solvers.outcome.SolveOutcome` holding the layout as (face, offset) arrays and the
+covered weight the model claims; :mod:`markeropt.placement.literal` re-evaluates it independently
+(``status`` is "optimal" only when the solver proved it *and* the evaluation agrees with the model).
 """
 from __future__ import annotations
 
@@ -12,16 +12,14 @@ from typing import Callable
 
 import numpy as np
 
-from markeropt.coverage.evaluate import evaluate_coverage, marker_views
 from markeropt.errors import SolverError
 from markeropt.formulations.literal import build_literal, literal_data, model_size, sight_flags
 from markeropt.model.geometry import TOL
-from markeropt.site.markers import marker_on_face
-from markeropt.placement.result import Placement
+from markeropt.solvers.outcome import SolveOutcome
 from markeropt.solvers.highs import attach_progress, map_status
 from markeropt.site.site import site_of
 
-__all__ = ["solve_literal", "solve_literal_continuous", "literal_start"]
+__all__ = ["run_literal", "run_literal_continuous", "literal_start"]
 
 
 def _factory(name: str):
@@ -84,10 +82,10 @@ def literal_start(sc, M: int, data=None) -> dict:
     return val
 
 
-def solve_literal(sc, M: int, *, time_limit: float | None = None, threads: int | None = None,
-                  progress: Callable[[dict], None] | None = None, mip_rel_gap: float = 1e-6,
-                  highs_options: dict | None = None, start: bool = True, symmetry: bool = True,
-                  strength: str = "flags", **opts) -> Placement:
+def run_literal(sc, M: int, *, time_limit: float | None = None, threads: int | None = None,
+                progress: Callable[[dict], None] | None = None, mip_rel_gap: float = 1e-6,
+                highs_options: dict | None = None, start: bool = True, symmetry: bool = True,
+                strength: str = "flags") -> SolveOutcome:
     """Solve the paper's eqs. 2–13, slot-linearised (:func:`~markeropt.formulations.literal.build_literal`), with HiGHS.
 
     maximise Σ_k w_k z_k  subject to eqs. 2–12 over the slots, one slot per marker.
@@ -107,19 +105,14 @@ def solve_literal(sc, M: int, *, time_limit: float | None = None, threads: int |
 
     Returns
     -------
-    Placement
-        ``method`` "milp"; ``bound`` HiGHS's dual bound as coverage; ``info`` the formulation, the
-        model's size and the covered weight the model claims.
+    SolveOutcome
+        The slots' (face, offset); ``objective`` the covered weight the model claims, ``bound`` HiGHS's
+        dual bound (weight); ``info`` the formulation, the model's size and the chosen slots.
     """
     import highspy
     import pyomo.environ as pyo
 
     t0 = time.perf_counter()
-    for k in opts:
-        if k not in ("seed",):
-            import warnings
-
-            warnings.warn(f"solve_literal: unknown option {k!r} ignored", stacklevel=2)
     data = literal_data(sc)
     m = build_literal(sc, M, data, symmetry=symmetry, strength=strength)
     t_build = time.perf_counter() - t0
@@ -157,25 +150,20 @@ def solve_literal(sc, M: int, *, time_limit: float | None = None, threads: int |
     gap = float(info.mip_gap) if np.isfinite(info.mip_gap) else float("inf")
     status = map_status(status_name, gap, mip_rel_gap)
     if info.primal_solution_status != 2:
-        return Placement(markers=(), coverage=0.0, covered_weight=0.0, total_weight=float(data.weight.sum()),
-                         bound=None, gap=None, status=status if status != "optimal" else "error", method="milp",
-                         runtime_s=time.perf_counter() - t0, scenario=sc.name, M=M, message=f"HiGHS: {status_name}",
-                         info={"formulation": "literal", "strength": strength, "model": size})
+        return SolveOutcome(status=status if status != "optimal" else "error", message=f"HiGHS: {status_name}",
+                            runtime_s=time.perf_counter() - t0,
+                            info={"formulation": "literal", "strength": strength, "model": size})
     res.solution_loader.load_vars()
-    chosen = [next(s for s in range(len(site_of(sc).slots)) if m.y[i, s].value > 0.5) for i in range(M)]
-    markers = tuple(marker_on_face(sc, int(site_of(sc).slots.face[s]), float(site_of(sc).slots.offset[s])) for s in chosen)
-    ev = evaluate_coverage(sc, markers, detail=True)
+    slots = site_of(sc).slots
+    chosen = [next(s for s in range(len(slots)) if m.y[i, s].value > 0.5) for i in range(M)]
     claimed = float(info.objective_function_value)
-    message = f"HiGHS: {status_name}"
-    if abs(claimed - ev.covered_weight) > 1e-6 * max(1.0, ev.total_weight):
-        status = "error" if status == "optimal" else status
-        message += f"; the model claims covered weight {claimed:g}, the evaluation finds {ev.covered_weight:g} (solver tolerance)"
-    return Placement(
-        markers=markers, coverage=ev.coverage, covered_weight=ev.covered_weight, total_weight=ev.total_weight,
-        bound=min(1.0, float(info.mip_dual_bound) / ev.total_weight), gap=gap, status=status, method="milp",
-        runtime_s=time.perf_counter() - t0, scenario=sc.name, M=M, message=message, nodes=int(info.mip_node_count),
-        info={"formulation": "literal", "strength": strength, "model": size, "build_s": t_build, "model_covered_weight": claimed,
-              "slots": chosen, "tolerance": mip_rel_gap},
+    return SolveOutcome(
+        faces=np.array([int(slots.face[s]) for s in chosen], dtype=np.int64),
+        offsets=np.array([float(slots.offset[s]) for s in chosen]),
+        objective=claimed, bound=float(info.mip_dual_bound), gap=gap, status=status, nodes=int(info.mip_node_count),
+        message=f"HiGHS: {status_name}", runtime_s=time.perf_counter() - t0,
+        info={"formulation": "literal", "strength": strength, "model": size, "build_s": t_build,
+              "model_covered_weight": claimed, "slots": chosen, "tolerance": mip_rel_gap},
     )
 
 
@@ -204,14 +192,15 @@ _SCIP_STATUS = {"convergenceCriteriaSatisfied": "optimal", "maxTimeLimit": "time
                 "iterationLimit": "node_limit", "provenInfeasible": "infeasible"}
 
 
-def solve_literal_continuous(sc, M: int, *, time_limit: float | None = None, gamma_bound: float | None = None,
-                             scip_options: dict | None = None) -> Placement:
+def run_literal_continuous(sc, M: int, *, time_limit: float | None = None, gamma_bound: float | None = None,
+                           scip_options: dict | None = None) -> SolveOutcome:
     """Solve the paper's MINLP with continuous λ (:func:`~markeropt.formulations.literal_continuous.build_continuous`)
     with SCIP, globally. For tiny instances only (M ≤ 2, a few walls, tens of poses).
 
     SCIP's layout is polished onto the exact interval kernel: each marker moves to the nearest offset
     from which every pose the model counts for it sees it exactly (SCIP works to a feasibility
-    tolerance of 1e-6). ``bound`` is SCIP's dual bound; ``method`` is "minlp".
+    tolerance of 1e-6). ``objective`` is SCIP's incumbent and ``bound`` its dual bound (covered weight,
+    None when not finite).
     """
     from markeropt.formulations.literal_continuous import build_continuous
 
@@ -222,16 +211,13 @@ def solve_literal_continuous(sc, M: int, *, time_limit: float | None = None, gam
                     raise_exception_on_nonoptimal_result=False)
     tc = res.termination_condition.name
     status = _SCIP_STATUS.get(tc, "error")
-    total = float(site_of(sc).poses.weight.sum())
-    bound = None if res.objective_bound is None or not np.isfinite(res.objective_bound) else min(1.0, res.objective_bound / total)
+    bound = None if res.objective_bound is None or not np.isfinite(res.objective_bound) else float(res.objective_bound)
     if res.incumbent_objective is None:
-        return Placement(markers=(), coverage=0.0, covered_weight=0.0, total_weight=total, bound=bound, gap=None,
-                         status=status if status != "optimal" else "error", method="minlp",
-                         runtime_s=time.perf_counter() - t0, scenario=sc.name, M=M, message=f"SCIP: {tc}",
-                         info={"formulation": "literal_continuous"})
+        return SolveOutcome(bound=bound, status=status if status != "optimal" else "error", message=f"SCIP: {tc}",
+                            runtime_s=time.perf_counter() - t0, info={"formulation": "literal_continuous"})
     res.solution_loader.load_vars()
     faces = site_of(sc).faces
-    markers, raw, polished = [], [], True
+    out_f, out_o, raw, polished = [], [], [], True
     for i in range(M):
         f = max(range(len(faces)), key=lambda f: m.G[i, f].value)
         o = float(m.lam[i].value) * float(faces.length[f])
@@ -240,18 +226,13 @@ def solve_literal_continuous(sc, M: int, *, time_limit: float | None = None, gam
         o2 = _polish(sc, f, o, claims) if len(claims) else o
         polished &= o2 is not None
         raw.append((f, o))
-        markers.append(marker_on_face(sc, f, o if o2 is None else o2))
+        out_f.append(f)
+        out_o.append(o if o2 is None else o2)
     claimed = float(res.incumbent_objective)
-    ev = evaluate_coverage(sc, markers, detail=True)
-    message = f"SCIP: {tc}"
-    if ev.covered_weight < claimed - 1e-6 * max(1.0, total):
-        status = "error" if status == "optimal" else status
-        message += f"; SCIP claims covered weight {claimed:g}, the evaluation finds {ev.covered_weight:g}"
-    gap = None if bound is None else (bound - ev.coverage) / max(ev.coverage, 1e-12)
-    return Placement(
-        markers=tuple(markers), coverage=ev.coverage, covered_weight=ev.covered_weight, total_weight=ev.total_weight,
-        bound=bound, gap=gap, status=status, method="minlp", runtime_s=time.perf_counter() - t0, scenario=sc.name,
-        M=M, message=message, nodes=_int_or_none(res.extra_info.get("NNodes")),
+    return SolveOutcome(
+        faces=np.array(out_f, dtype=np.int64), offsets=np.array(out_o, dtype=float), objective=claimed, bound=bound,
+        status=status, nodes=_int_or_none(res.extra_info.get("NNodes")), message=f"SCIP: {tc}",
+        runtime_s=time.perf_counter() - t0,
         info={"formulation": "literal_continuous", "model_covered_weight": claimed, "polished": bool(polished),
-              "raw_offsets": raw, "gamma_bound": float(m.gamma_bound), "views": marker_views(sc, markers).tolist()},
+              "raw_offsets": raw, "gamma_bound": float(m.gamma_bound)},
     )

@@ -9,10 +9,12 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import replace
 
 from markeropt.formulations.cover import CoverModel
 from markeropt.formulations.multicover import Floor, build_multicover_highs, start_values
-from markeropt.solvers.highs import HighsOutcome, configure_highs, highs_solution, run_highs
+from markeropt.solvers.highs import configure_highs, highs_solution, run_highs
+from markeropt.solvers.outcome import SolveOutcome
 
 __all__ = ["solve_multicover_highs"]
 
@@ -29,7 +31,7 @@ def solve_multicover_highs(
     mip_rel_gap: float = 1e-6,
     progress=None,
     options: dict | None = None,
-) -> HighsOutcome:
+) -> SolveOutcome:
     """Solve one model of :mod:`markeropt.formulations.multicover`; objective and bound in its units
     (weight, or number of markers when ``objective`` is None).
 
@@ -53,4 +55,4 @@ def solve_multicover_highs(
     # zero markers cover nothing, so at least one is needed whatever HiGHS proved so far
     proven = max(1, math.ceil(out.bound - 1e-6)) if math.isfinite(out.bound) else 1
     status = "optimal" if proven >= n else ("time_limit" if out.status == "optimal" else out.status)
-    return HighsOutcome(out.columns, float(n), float(proven), (n - proven) / n, status, out.message, out.nodes, out.runtime_s)
+    return replace(out, objective=float(n), bound=float(proven), gap=(n - proven) / n, status=status)

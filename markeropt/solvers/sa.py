@@ -25,19 +25,16 @@ from __future__ import annotations
 
 import math
 import time
-import warnings
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
-from markeropt.coverage.evaluate import evaluate_coverage
 from markeropt.errors import SolverError
 from markeropt.model.geometry import TOL
-from markeropt.site.markers import marker_on_face
 from markeropt.parallel import check_executor, map_ordered
 from markeropt.site.site import resident
-from markeropt.placement.result import Placement
+from markeropt.solvers.outcome import SolveOutcome
 from markeropt.site.site import site_of
 
 if TYPE_CHECKING:
@@ -368,51 +365,40 @@ def _check(value, name: str, kind, minimum) -> None:
         raise SolverError(f"`{name}` must be a whole number ≥ {minimum}, not {value!r}", key=name)
 
 
-def solve_sa(sc: "Scenario", M: int, *, time_limit=None, threads=None, seed=None, progress=None,
-             restarts: int = 10, schedule: str = "geometric", iterations: int | None = None,
-             positions: str = "continuous", step: float = 0.1, jump: float = 0.2, executor=None, **other) -> Placement:
-    """``solve_placement(..., method="sa")``: the best of ``restarts`` annealing runs as a Placement.
+def solve_sa(sc: "Scenario", M: int, *, time_limit=None, seed=None, progress=None, restarts: int = 10,
+             schedule: str = "geometric", iterations: int | None = None, positions: str = "continuous",
+             step: float = 0.1, jump: float = 0.2, executor=None) -> SolveOutcome:
+    """``solve_placement(..., method="sa")``: the best of ``restarts`` annealing runs.
 
-    The layout's coverage is re-evaluated with :func:`markeropt.evaluate_coverage`, independently of
-    the incremental count, and the two must agree. ``bound`` and ``gap`` are None and the status is
-    "heuristic": annealing proves nothing. ``threads`` is accepted for a uniform signature and unused.
+    The outcome holds the best layout as (face, offset) arrays, sorted by face then offset, and its
+    covered weight by the incremental count (``markeropt.placement.assemble`` re-evaluates it
+    independently; the two must agree). ``bound`` is None and the status is "heuristic": annealing
+    proves nothing.
     """
-    for k in other:
-        warnings.warn(f"solve_placement: option {k!r} does not apply to method 'sa'; ignored", stacklevel=3)
     t0 = time.perf_counter()
     best, runs = simulated_annealing(sc, M, restarts=restarts, schedule=schedule, iterations=iterations,
                                      positions=positions, step=step, jump=jump, seed=seed,
                                      time_limit=time_limit, progress=progress, executor=executor)
     order = np.lexsort((best.offset, best.face))
-    markers = tuple(marker_on_face(sc, int(best.face[i]), float(best.offset[i])) for i in order)
-    ev = evaluate_coverage(sc, markers, detail=True)
-    if abs(ev.covered_weight - best.covered_weight) > 1e-9 * max(1.0, ev.total_weight):
-        raise RuntimeError(f"internal error: annealing counted {best.covered_weight} covered weight, "
-                           f"evaluation {ev.covered_weight}")
     done = sum(r.iterations for r in runs)
     stopped = done < restarts * default_iterations(M, iterations)
     message = f"simulated annealing ({schedule}, {positions}): best of {len(runs)} runs"
     if stopped:
         message += f"; the time limit stopped it after {done} iterations"
-    return Placement(
-        markers=markers,
-        coverage=ev.coverage,
-        covered_weight=ev.covered_weight,
-        total_weight=ev.total_weight,
+    return SolveOutcome(
+        faces=np.asarray(best.face)[order].astype(np.int64),
+        offsets=np.asarray(best.offset, dtype=float)[order],
+        objective=float(best.covered_weight),
         bound=None,
-        gap=None,
         status="heuristic",
-        method="sa",
-        runtime_s=time.perf_counter() - t0,
-        scenario=sc.name,
-        M=M,
         message=message,
+        runtime_s=time.perf_counter() - t0,
         info={
             "restarts": len(runs),
             "schedule": schedule,
             "positions": positions,
             "iterations": [r.iterations for r in runs],
-            "run_coverage": [r.covered_weight / ev.total_weight for r in runs],
+            "run_covered_weight": [r.covered_weight for r in runs],
             "best_run": best.run,
             "T0": [r.T0 for r in runs],
             "accepted": [r.accepted for r in runs],
