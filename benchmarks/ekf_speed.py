@@ -1,6 +1,6 @@
 """Per-step time of markeropt's EKF against filterpy's ExtendedKalmanFilter on the same model and data.
 
-    /work/venv/bin/python benchmarks/ekf_speed.py [--runs 5] [--repeat 7]
+    python -m benchmarks.ekf_speed [--runs 5] [--repeat 7]
 
 The paper's model (constant velocity, one horizontal pixel per marker in view, R = 1 px², Δt = 1 s)
 on room 1's five trajectories with a greedy M = 10 layout. Measurements are simulated once (docs/reference/visibility.md

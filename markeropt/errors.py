@@ -1,7 +1,7 @@
 """Exception types: every bad input is reported as one line naming the file, the key and the problem."""
 from __future__ import annotations
 
-__all__ = ["MarkeroptError", "ScenarioError", "LayoutError", "SolverError"]
+__all__ = ["MarkeroptError", "ScenarioError", "LayoutError", "SolverError", "LocalizationError"]
 
 
 class MarkeroptError(ValueError):
@@ -25,3 +25,7 @@ class LayoutError(MarkeroptError):
 
 class SolverError(MarkeroptError):
     """A solve was asked something it cannot do (e.g. more markers than placeable slots)."""
+
+
+class LocalizationError(MarkeroptError):
+    """A filter or a flight was asked something it cannot do (e.g. an iterated second-order update)."""

@@ -1,6 +1,6 @@
 """NEES/NIS consistency of the EKF on the study's own flights, and what makes it fail.
 
-    /work/venv/bin/python benchmarks/consistency.py [--runs 50] [--per-flight] [--only ROW ...]
+    python -m research.consistency [--runs 50] [--per-flight] [--only ROW ...]
 
 For each room: the five [[trajectory]] flights of models/ROOM.toml with the layout the study flew
 (docs/img/layout_ROOM.json), N Monte-Carlo runs, the run-averaged NEES (6N dof) and NIS (Σn dof)

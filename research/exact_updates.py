@@ -1,13 +1,13 @@
 """The filters' updates against the exact Bayesian update of the same Gaussian prior.
 
-    /work/venv/bin/python benchmarks/exact_updates.py [--runs 400] [--draws 100000] [--seed 9]
-    /work/venv/bin/python benchmarks/exact_updates.py --along room1:2 --steps 21 22 23 24 26 28 30 --runs 200
+    python -m research.exact_updates [--runs 400] [--draws 100000] [--seed 9]
+    python -m research.exact_updates --along room1:2 --steps 21 22 23 24 26 28 30 --runs 200
 
 For each [[trajectory]] of models/room1.toml and room2.toml whose first pose sees a marker of the
 study's layout (docs/img/layout_ROOM.json), ``--runs`` first fixes: the initial estimate drawn
 from the paper's P0 around the true state, the pixels of the markers in view with R = 1 px², then
 
-* ``exact`` — :func:`markeropt.localization.exact_update.exact_update` (importance sampling over the
+* ``exact`` — :func:`research.exact_update.exact_update` (importance sampling over the
   pose, the rest by the prior's regression; its proposal centred on the ``implicit, 2nd`` update);
 * ``implicit, 2nd`` — the library's implicit second-order update (the study's most consistent option);
 * ``EKF`` — the paper's update (z − h(s), one linearisation).
@@ -38,7 +38,7 @@ from scipy import stats
 import markeropt as mo
 from markeropt.site.markers import read_layout
 from markeropt.localization import FilterSettings, sample_trajectory
-from markeropt.localization.exact_update import exact_update
+from research.exact_update import exact_update
 from markeropt.localization.models import marker_pixel, wrap_angle
 from markeropt.localization.simulate import make_filter, marker_set, visible_markers
 
@@ -107,7 +107,7 @@ def along(spec: str, steps, runs: int, draws: int) -> None:
     """NEES means of the filter's prior, its posterior and the exact update of its prior, per step."""
     room, j = spec.split(":")
     j = int(j)
-    from update_prototypes import SETTINGS as st, Updates, _flight_inputs  # the study's flight, draw by draw
+    from research.update_prototypes import SETTINGS as st, Updates, _flight_inputs  # the study's flight, draw by draw
 
     sc = mo.load_scenario(ROOT / "models" / f"{room}.toml")
     ms = marker_set(sc, read_layout(ROOT / "docs" / "img" / f"layout_{room}.json"))

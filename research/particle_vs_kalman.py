@@ -1,6 +1,6 @@
 """The particle filter against the EKF where the EKF is all but exact, and the particles' prediction timed.
 
-    /work/venv/bin/python benchmarks/particle_vs_kalman.py [--particles 2000] [--scale 0.01 0.1] [--flight 0]
+    python -m research.particle_vs_kalman [--particles 2000] [--scale 0.01 0.1] [--flight 0]
 
 Near the linear regime (every uncertainty × ``--scale``, ``FilterSettings.scaled``) the EKF with the
 IMU model is the Kalman filter of an almost linear problem, so the marginalised particle filter
@@ -24,7 +24,7 @@ import numpy as np
 import markeropt as mo
 from markeropt.site.markers import read_layout
 from markeropt.localization import FilterSettings, sample_trajectory
-from markeropt.localization.ekf import _Buffered, _predict_function
+from markeropt.localization.ekf_functions import Buffered, predict_function
 from markeropt.localization.models import imu_driven
 from markeropt.localization.simulate import fly, marker_set
 
@@ -51,7 +51,7 @@ def compare(particles: int, scale: float, flight: int) -> None:
 def time_prediction(particles: int = 20_000, repeat: int = 10) -> None:
     out = {}
     for jit in (False, True):
-        b = _Buffered(_predict_function(imu_driven(1.0), jit).map("p", "serial", particles, [2, 3, 4], []))
+        b = Buffered(predict_function(imu_driven(1.0), jit).map("p", "serial", particles, [2, 3, 4], []))
         b.args[0][:] = np.random.default_rng(0).random(b.args[0].size)
         b.run()
         t = time.perf_counter()

@@ -1,7 +1,7 @@
 """How the choice of Q (the paper gives none) changes the flight study — on layouts that are not the
 one under test (random and even), so that Q is not tuned to the certified layout.
 
-    /work/venv/bin/python benchmarks/q_sensitivity.py [--room room1] [--M 10] [--runs 10]
+    python -m research.q_sensitivity [--room room1] [--M 10] [--runs 10]
 
 Prints, for every (σ_a, σ_α) of the white-acceleration Q, the fraction of flights that lose track
 (> 1 m) and the median position error, for the random and the even layout, constant-velocity model.

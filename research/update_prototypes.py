@@ -1,12 +1,12 @@
 """Prototypes of more exact Gaussian updates than the second-order implicit one, on the study's flights.
 
-    /work/venv/bin/python benchmarks/update_prototypes.py [--runs 50] [--method M ...] [--flights ROOM:J ...]
+    python -m research.update_prototypes [--runs 50] [--method M ...] [--flights ROOM:J ...]
 
 docs/localization.md (Consistency) asks whether what is left of the filter's inconsistency on the
 study's flights — the fixed-yaw ones above all — is the update's algebra or the Gaussian posterior
 itself. Each method below replaces the update of ``FilterSettings(imu=True, measurement="implicit",
 second_order=True)`` (the prediction is the library's, the flights, seeds and layouts those of
-``benchmarks/consistency.py``) and prints, per flight, the share of in-view steps with the
+``research/consistency.py``) and prints, per flight, the share of in-view steps with the
 run-averaged NEES inside / above its 95 % band, the NIS inside, and the RMS normalised error
 eᵢ/√Pᵢᵢ of each state component:
 
@@ -56,7 +56,7 @@ import numpy as np
 import markeropt as mo
 from markeropt.site.markers import read_layout
 from markeropt.localization import FilterSettings, sample_trajectory
-from markeropt.localization.ekf import _hessian, _noise_gain
+from markeropt.localization.ekf_functions import measurement_hessian, noise_gain
 from markeropt.localization.imu import preintegrate, read_imu
 from markeropt.localization.models import wrap_angle
 from markeropt.localization.simulate import fly as sim_fly
@@ -139,8 +139,8 @@ class Updates:
 
     def nonlinearity(self, x, P, z, X):
         """tr T / tr (R a²) of the second-order update, and the whitened Hessian summed over markers."""
-        Hs = [np.array(_hessian(self.meas)(x, m, zi)) for m, zi in zip(X, z)]
-        a2 = sum(float(_noise_gain(self.meas)(x, m, zi)[0]) ** 2 for m, zi in zip(X, z))
+        Hs = [np.array(measurement_hessian(self.meas)(x, m, zi)) for m, zi in zip(X, z)]
+        a2 = sum(float(noise_gain(self.meas)(x, m, zi)[0]) ** 2 for m, zi in zip(X, z))
         T = sum(0.5 * np.trace(A @ P @ A @ P) for A in Hs)
         L = np.linalg.cholesky(P + 1e-15 * np.eye(6))
         return T / (self.R * a2), L, sum(L.T @ A @ L for A in Hs)

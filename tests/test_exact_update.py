@@ -9,7 +9,7 @@ import pytest
 
 import markeropt as mo
 from markeropt.localization import FilterSettings, sample_trajectory
-from markeropt.localization.exact_update import exact_update
+from research.exact_update import exact_update
 from markeropt.localization.models import marker_pixel, wrap_angle
 from markeropt.localization.simulate import make_filter, marker_set, visible_markers
 
@@ -49,7 +49,7 @@ def test_exact_update_is_the_kalman_update_where_the_pixel_is_linear(room1):
 def test_at_the_first_fix_the_exact_posterior_is_not_gaussian_and_the_update_matches_it(room1):
     """Room 1's "west loop" starts with one marker in view; 150 first fixes from the paper's P0
     (20 cm, 1°) and 1 px. The exact posterior's NEES has mean 6 (within 4 standard errors) — as it
-    must — but variance ≥ 18, not χ²(6)'s 12 (measured 26 over 400 runs, benchmarks/exact_updates.py):
+    must — but variance ≥ 18, not χ²(6)'s 12 (measured 26 over 400 runs, research/exact_updates.py):
     the posterior is not Gaussian, and the mean of 50 runs misses the χ² band far more often than
     5 % of the time whatever the filter. The implicit second-order update's NEES matches it (mean
     within 0.3, paired runs); the paper's EKF is off by more than 3× in the mean."""

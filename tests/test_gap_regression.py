@@ -7,15 +7,13 @@ or when SA's (or greedy's) gap to it grows past the recorded gap plus the stated
 """
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import pytest
 
+from benchmarks import baseline
+
 ROOT = Path(__file__).resolve().parents[1]
-_spec = importlib.util.spec_from_file_location("benchmarks_baseline", ROOT / "benchmarks" / "baseline.py")
-baseline = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(baseline)
 
 RECORD = baseline.load_baseline()
 CASES = [(rel, M) for rel, Ms in baseline.INSTANCES for M in Ms]

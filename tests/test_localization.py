@@ -13,6 +13,7 @@ from scipy import stats
 
 from markeropt.localization import (ExtendedKalmanFilter, constant_velocity, imu_driven, marker_bearing, marker_pixel,
                                     marker_pixel_implicit)
+from markeropt.errors import LocalizationError
 from markeropt.localization.imu import preintegrate, read_imu
 from markeropt.localization.models import _measurement, white_acceleration_Q, wrap_angle
 from markeropt.localization.trajectory import sample_trajectory
@@ -440,7 +441,7 @@ def test_iterated_update_is_gauss_newton_on_the_map_cost():
 
 
 def test_iterations_must_be_a_whole_number_of_at_least_one():
-    with pytest.raises(ValueError, match="iterations"):
+    with pytest.raises(LocalizationError, match="iterations"):
         ExtendedKalmanFilter(constant_velocity(1.0), marker_pixel(F_PX), np.zeros(6), P0, np.eye(6), iterations=0)
 
 
@@ -663,8 +664,8 @@ def test_second_order_update_of_a_linear_measurement_is_the_ekf():
 
 def test_second_order_update_is_not_iterated():
     proc, meas = constant_velocity(1.0), marker_pixel(F_PX)
-    with pytest.raises(ValueError, match="iterations=1"):
+    with pytest.raises(LocalizationError, match="iterations=1"):
         ExtendedKalmanFilter(proc, meas, np.zeros(6), P0, np.eye(6), iterations=3, second_order=True)
     ekf = ExtendedKalmanFilter(proc, meas, np.zeros(6), P0, np.eye(6), second_order=True)
-    with pytest.raises(ValueError, match="iterations must be 1"):
+    with pytest.raises(LocalizationError, match="iterations must be 1"):
         ekf.update(np.zeros(1), RING[:1], iterations=2)

@@ -235,11 +235,11 @@ def test_scaled_settings_scale_every_uncertainty_but_the_sensors():
 
 
 def test_second_order_settings_and_cli_refuse_iterations(tmp_path):
-    from markeropt.errors import MarkeroptError
+    from markeropt.errors import LocalizationError
 
-    with pytest.raises(MarkeroptError, match="iterations"):
+    with pytest.raises(LocalizationError, match="iterations"):
         FilterSettings(second_order=True, iterations=3)
-    with pytest.raises(MarkeroptError, match="pixel, bearing, implicit"):
+    with pytest.raises(LocalizationError, match="pixel, bearing, implicit"):
         FilterSettings(measurement="pixels")
     layout = tmp_path / "l.json"
     assert main(["-q", "solve", str(MODELS / "room1.toml"), "-M", "2", "--method", "greedy", "--json", str(layout)]) == 0

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 import markeropt as mo
-from markeropt.errors import MarkeroptError
+from markeropt.errors import LocalizationError
 from markeropt.localization import FilterSettings, sample_trajectory
 from markeropt.localization.ekf import ExtendedKalmanFilter
-from markeropt.localization.exact_update import exact_update
+from research.exact_update import exact_update
 from markeropt.localization.models import constant_velocity, marker_pixel, marker_pixel_implicit
 from markeropt.localization.particle import POSE, MarginalizedParticleFilter, pixel_geometry
 from markeropt.localization.simulate import fly, marker_set, visible_markers
@@ -111,7 +111,7 @@ def test_flights_repeat_and_keep_the_ekfs_noise(room1):
                                      ({"particles": 10, "second_order": True}, "second_order"),
                                      ({"particles": 10, "first_fix_steps": 2}, "first_fix_steps")])
 def test_bad_particle_settings_are_refused(kw, key):
-    with pytest.raises(MarkeroptError) as e:
+    with pytest.raises(LocalizationError) as e:
         FilterSettings(**kw)
     assert e.value.key == key
 
@@ -119,7 +119,7 @@ def test_bad_particle_settings_are_refused(kw, key):
 def test_a_particle_filter_has_no_linearisation_to_record(room1):
     sc, ms = room1
     g = sample_trajectory(sc.trajectories[0], 1.0)
-    with pytest.raises(MarkeroptError) as e:
+    with pytest.raises(LocalizationError) as e:
         fly(sc, ms, g, FilterSettings(particles=10), np.random.default_rng(0), record=True)
     assert e.value.key == "particles"
 

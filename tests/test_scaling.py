@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import sys
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -25,8 +24,7 @@ from markeropt.site import resident
 from markeropt.io.scenario_file import load_scenario, scenario_from_dict
 from markeropt.solvers.sa import simulated_annealing
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from benchmarks.generate import generate, office, warehouse  # noqa: E402
+from benchmarks.generate import generate, office, warehouse
 
 MODELS = Path(__file__).resolve().parents[1] / "models"
 FIELDS = ("pose", "face", "lo", "hi")

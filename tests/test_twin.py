@@ -8,7 +8,7 @@ import pytest
 from scipy import stats
 
 import markeropt as mo
-from markeropt.errors import MarkeroptError
+from markeropt.errors import LocalizationError
 from markeropt.localization import FilterSettings, fly, marker_set, run_study, sample_trajectory
 from markeropt.localization.twin import twin_covariances, twin_draws
 
@@ -89,7 +89,7 @@ def test_twins_leave_the_flights_alone_and_reach_the_summary(room1, greedy):
     np.testing.assert_array_equal(a.nees[0], b.nees[0])
     assert a.twin_nees is None and b.twin_nees[0].shape == (20, len(truths[0]))
     assert "consistency_test" not in a.summary() and b.summary()["consistency_test"] == b.consistency_test()
-    with pytest.raises(MarkeroptError, match="twin_draws"):
+    with pytest.raises(LocalizationError, match="twin_draws"):
         a.consistency_test()
 
 
@@ -97,14 +97,14 @@ def test_twins_leave_the_flights_alone_and_reach_the_summary(room1, greedy):
 def test_recording_is_refused_where_the_step_is_no_kalman_update(room1, greedy, kw, key):
     st = FilterSettings(**kw)
     g = sample_trajectory(room1.trajectories[0], st.dt)
-    with pytest.raises(MarkeroptError) as e:
+    with pytest.raises(LocalizationError) as e:
         fly(room1, marker_set(room1, greedy), g, st, np.random.default_rng(0), record=True)
     assert e.value.key == key
 
 
 @pytest.mark.parametrize("bad", [-1, 2.5, True])
 def test_twin_draws_must_be_a_whole_number(room1, greedy, bad):
-    with pytest.raises(MarkeroptError) as e:
+    with pytest.raises(LocalizationError) as e:
         run_study(room1, greedy, runs=1, layouts=("given",), twin_draws=bad)
     assert e.value.key == "twin_draws"
 

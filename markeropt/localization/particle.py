@@ -48,7 +48,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from markeropt.localization.ekf import _Buffered, _predict_function
+from markeropt.localization.ekf_functions import Buffered, predict_function
 from markeropt.localization.models import DIM_X, ProcessModel, wrap_angle
 
 __all__ = ["MarginalizedParticleFilter", "pixel_geometry"]
@@ -102,7 +102,7 @@ class MarginalizedParticleFilter:
     focal_px : the camera's f (``marker_pixel``'s): the filter uses the pixel's exact likelihood.
     x, P : the Gaussian prior.  Q : (6, 6) process noise.  R : a pixel's noise variance, px².
     U : the IMU input's covariance (IMU model).  particles : how many.  rng : numpy Generator.
-    jit : compile the particles' prediction to machine code (needs a C compiler; `benchmarks/particle_vs_kalman.py` times it).
+    jit : compile the particles' prediction to machine code (needs a C compiler; `research/particle_vs_kalman.py` times it).
 
     Attributes
     ----------
@@ -118,8 +118,8 @@ class MarginalizedParticleFilter:
         self.U = np.zeros((process.n_u, process.n_u)) if U is None else np.asarray(U, float)
         # the EKF's prediction, mapped over the particles: exact for each, whose pose is known (P's pose
         # block 0) and whose model is affine in the velocities; u, Q, U shared by all
-        fn = _predict_function(process, bool(jit)).map("predict_particles", "serial", self.particles, [2, 3, 4], [])
-        self._step = _Buffered(fn)
+        fn = predict_function(process, bool(jit)).map("predict_particles", "serial", self.particles, [2, 3, 4], [])
+        self._step = Buffered(fn)
         self.reset(x, P, rng)
 
     # ------------------------------------------------------------------------------ the state

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from markeropt.errors import MarkeroptError
+from markeropt.errors import LocalizationError
 from markeropt.site.poses import Poses
 from markeropt.site.visibility import sees_typed
 from markeropt.localization.ekf import ExtendedKalmanFilter
@@ -98,20 +98,20 @@ class FilterSettings:
     def __post_init__(self):
         W = self.first_fix_steps
         if isinstance(W, bool) or not isinstance(W, (int, np.integer)) or W < 0:
-            raise MarkeroptError(f"must be a whole number of steps ≥ 0, not {W!r}", key="first_fix_steps")
+            raise LocalizationError(f"must be a whole number of steps ≥ 0, not {W!r}", key="first_fix_steps")
         if self.measurement not in MEASUREMENTS:
-            raise MarkeroptError(f"must be one of {', '.join(MEASUREMENTS)}, not {self.measurement!r}", key="measurement")
+            raise LocalizationError(f"must be one of {', '.join(MEASUREMENTS)}, not {self.measurement!r}", key="measurement")
         if self.second_order and self.iterations != 1:
-            raise MarkeroptError(f"the second-order update is not iterated: needs iterations = 1, not {self.iterations!r}",
+            raise LocalizationError(f"the second-order update is not iterated: needs iterations = 1, not {self.iterations!r}",
                                  key="second_order")
         n = self.particles
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
-            raise MarkeroptError(f"must be a whole number of particles ≥ 0, not {n!r}", key="particles")
+            raise LocalizationError(f"must be a whole number of particles ≥ 0, not {n!r}", key="particles")
         if n:
             for key, bad in (("measurement", self.measurement == "bearing"), ("iterations", self.iterations != 1),
                              ("second_order", self.second_order), ("first_fix_steps", self.first_fix_steps)):
                 if bad:
-                    raise MarkeroptError(f"is an option of the EKF, not of the particle filter (particles = {n}): "
+                    raise LocalizationError(f"is an option of the EKF, not of the particle filter (particles = {n}): "
                                          f"{getattr(self, key)!r}", key=key)
 
     def scaled(self, k: float) -> "FilterSettings":
@@ -263,12 +263,12 @@ def fly(sc: "Scenario", ms: MarkerSet, truth: GroundTruth, settings: FilterSetti
     which leaves ``rng``'s draws — the flight's noise — as they are for the EKF.
     """
     if record and settings.first_fix_steps:
-        raise MarkeroptError("the batch first fix's steps have no Kalman gain to record: needs first_fix_steps = 0",
+        raise LocalizationError("the batch first fix's steps have no Kalman gain to record: needs first_fix_steps = 0",
                              key="first_fix_steps")
     if record and settings.particles:
-        raise MarkeroptError("a particle filter has no Kalman gain to record: needs particles = 0", key="particles")
+        raise LocalizationError("a particle filter has no Kalman gain to record: needs particles = 0", key="particles")
     if record and settings.iterations != 1:
-        raise MarkeroptError("the iterated update's P is not its innovation's: recording needs iterations = 1",
+        raise LocalizationError("the iterated update's P is not its innovation's: recording needs iterations = 1",
                              key="iterations")
     _, meas = settings.models(sc)
     N = len(truth)

@@ -146,10 +146,10 @@ class LayoutRuns:
         more than the filter (one-sided: consistency is rejected at 5 % when p < 0.05; it resolves to
         1/``draws``, so 0 means "none of the twins scored as low"); ``draws``.
         """
-        from markeropt.errors import MarkeroptError
+        from markeropt.errors import LocalizationError
 
         if self.twin_nees is None:
-            raise MarkeroptError("the study kept no twins: run it with twin_draws > 0", key="twin_draws")
+            raise LocalizationError("the study kept no twins: run it with twin_draws > 0", key="twin_draws")
         mine = consistency_bands(self.nees, self.nis, self.n_seen, level)
         twins = _band_shares(self.twin_nees, self.twin_nis, self.n_seen, level)
         out = {"draws": int(self.twin_nees[0].shape[0])}
@@ -338,13 +338,13 @@ def run_study(sc: "Scenario", markers, *, runs: int = 50, seed: int = 0, setting
     2**31 − 2]``), for ``LayoutRuns.consistency_test``: what share of steps a consistent filter
     keeps inside the χ² bands on these flights (needs ``iterations = 1``, no batch first fix).
     """
-    from markeropt.errors import MarkeroptError
+    from markeropt.errors import LocalizationError
     from markeropt.parallel import executor_workers, map_ordered
 
     settings = settings or FilterSettings()
     if truths is None:
         if not sc.trajectories:
-            raise MarkeroptError("the scenario has no [[trajectory]] table to fly", path=sc.source, key="trajectory")
+            raise LocalizationError("the scenario has no [[trajectory]] table to fly", path=sc.source, key="trajectory")
         truths = [sample_trajectory(tr, settings.dt) for tr in sc.trajectories]
     markers = getattr(markers, "markers", markers)  # a Placement, or its markers
     markers = list(markers)
@@ -359,7 +359,7 @@ def run_study(sc: "Scenario", markers, *, runs: int = 50, seed: int = 0, setting
     bounds = np.linspace(0, runs, pieces + 1).round().astype(int)
     spans = [range(a, b) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
     if isinstance(twin_draws, bool) or not isinstance(twin_draws, (int, np.integer)) or twin_draws < 0:
-        raise MarkeroptError(f"must be a whole number ≥ 0, not {twin_draws!r}", key="twin_draws")
+        raise LocalizationError(f"must be a whole number ≥ 0, not {twin_draws!r}", key="twin_draws")
     tasks = [(sc, name, rs, M, fixed.get(name), seed, settings, truths, types, int(twin_draws))
              for name in layouts for rs in spans]
     parts = map_ordered(_fly_runs, tasks, executor)
