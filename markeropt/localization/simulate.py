@@ -262,14 +262,8 @@ def fly(sc: "Scenario", ms: MarkerSet, truth: GroundTruth, settings: FilterSetti
     The particle filter (``settings.particles``) draws from its own stream, ``rng.spawn(1)[0]``,
     which leaves ``rng``'s draws — the flight's noise — as they are for the EKF.
     """
-    if record and settings.first_fix_steps:
-        raise LocalizationError("the batch first fix's steps have no Kalman gain to record: needs first_fix_steps = 0",
-                             key="first_fix_steps")
-    if record and settings.particles:
-        raise LocalizationError("a particle filter has no Kalman gain to record: needs particles = 0", key="particles")
-    if record and settings.iterations != 1:
-        raise LocalizationError("the iterated update's P is not its innovation's: recording needs iterations = 1",
-                             key="iterations")
+    if record:
+        _check_recordable(settings)
     _, meas = settings.models(sc)
     N = len(truth)
     vis = visible_markers(sc, ms, truth.xy, truth.yaw) if visible is None else visible
@@ -281,13 +275,7 @@ def fly(sc: "Scenario", ms: MarkerSet, truth: GroundTruth, settings: FilterSetti
         ekf.reset(x0, P0, rng=rng.spawn(1)[0])
     else:
         ekf.reset(x0, P0)
-    # noise-free measurements of every (step, marker) in view, with one vectorised CasADi call
-    k_idx, m_idx = np.nonzero(vis)
-    if len(k_idx):
-        h = np.asarray(meas.h.map(len(k_idx))(truth.s[k_idx].T, ms.xy[m_idx].T)).reshape(-1)
-    else:
-        h = np.empty(0)
-    ptr = np.searchsorted(k_idx, np.arange(N + 1))
+    h, m_idx, ptr = _noise_free_measurements(meas, truth, ms, vis)
     if settings.imu:  # the step inputs u_k and their covariances U_k, from the noisy readings
         acc, gyro = read_imu(truth.acc, truth.gyro, settings.dt, settings.acc_noise_density,
                              math.radians(settings.gyro_noise_density_deg), rng)
@@ -297,21 +285,14 @@ def fly(sc: "Scenario", ms: MarkerSet, truth: GroundTruth, settings: FilterSetti
     n_seen, nis = np.diff(ptr), np.full(N, np.nan)
     W = min(settings.first_fix_steps, N)
     window = {"u": [], "U": [], "z": [], "X": [], "theta": None}  # the batch first fix's data so far
-    if record:
-        process, Qf = ekf.process, ekf.Q
-        F, Qk, P_prior = np.zeros((N, 6, 6)), np.zeros((N, 6, 6)), P0
-        gains = {name: [None] * N for name in ("K", "H", "R", "S")}
+    rec = _Recorder(ekf, P0, N) if record else None
     for k in range(N):
         if k > 0:
             u = None
             if settings.imu:
                 u, ekf.U = us[k - 1], Us[k - 1]
-            if record:  # the prediction the filter makes, from its posterior of step k − 1
-                uu = np.zeros(process.n_u) if u is None else u
-                F[k] = np.array(process.F(xs[k - 1], uu))
-                G = np.array(process.G(xs[k - 1], uu)).reshape(6, process.n_u)
-                Qk[k] = Qf + (G @ Us[k - 1] @ G.T if settings.imu else 0.0)
-                P_prior = F[k] @ Ps[k - 1] @ F[k].T + Qk[k]
+            if rec is not None:
+                rec.predict(k, xs[k - 1], Ps[k - 1], u, Us[k - 1] if settings.imu else None)
             ekf.predict(u)
             if k < W:
                 window["u"].append(np.zeros(0) if u is None else u)
@@ -321,11 +302,8 @@ def fly(sc: "Scenario", ms: MarkerSet, truth: GroundTruth, settings: FilterSetti
         if b > a:
             ekf.update(z, ms.xy[m_idx[a:b]])
             nis[k] = ekf.nis  # in the window: the innovation against the batch estimate of step k − 1
-            if record:
-                H, S = ekf.H, ekf.S
-                gains["K"][k], gains["H"][k], gains["S"][k] = ekf.K, H, S
-                Rk = S - H @ P_prior @ H.T  # what the update counted as noise, its extra terms included
-                gains["R"][k] = 0.5 * (Rk + Rk.T)
+            if rec is not None:
+                rec.update(k, ekf)
         if k < W:  # the batch estimate of step k from all measurements of steps 0 … k replaces the filter's
             window["z"].append(z)
             window["X"].append(ms.xy[m_idx[a:b]])
@@ -334,5 +312,55 @@ def fly(sc: "Scenario", ms: MarkerSet, truth: GroundTruth, settings: FilterSetti
                                                      guess=window["theta"])
             ekf.reset(states[-1], P_k)
         xs[k], Ps[k] = ekf.x, ekf.P
-    lin = Linearization(P0, F, Qk, *(tuple(gains[n]) for n in ("K", "H", "R", "S"))) if record else None
-    return Flight(truth, xs, Ps, n_seen, nis, lin)
+    return Flight(truth, xs, Ps, n_seen, nis, rec.linearization() if rec is not None else None)
+
+
+def _check_recordable(settings: FilterSettings) -> None:
+    """Refuse ``record=True`` where a step is no Kalman update with a gain to record."""
+    if settings.first_fix_steps:
+        raise LocalizationError("the batch first fix's steps have no Kalman gain to record: needs first_fix_steps = 0",
+                                key="first_fix_steps")
+    if settings.particles:
+        raise LocalizationError("a particle filter has no Kalman gain to record: needs particles = 0", key="particles")
+    if settings.iterations != 1:
+        raise LocalizationError("the iterated update's P is not its innovation's: recording needs iterations = 1",
+                                key="iterations")
+
+
+def _noise_free_measurements(meas, truth: GroundTruth, ms: MarkerSet, vis: np.ndarray):
+    """The noise-free measurements of every (step, marker) in view, with one vectorised CasADi call:
+    (h, the marker of each, ptr) with step k's in ``h[ptr[k]:ptr[k + 1]]``."""
+    k_idx, m_idx = np.nonzero(vis)
+    if len(k_idx):
+        h = np.asarray(meas.h.map(len(k_idx))(truth.s[k_idx].T, ms.xy[m_idx].T)).reshape(-1)
+    else:
+        h = np.empty(0)
+    return h, m_idx, np.searchsorted(k_idx, np.arange(len(truth) + 1))
+
+
+class _Recorder:
+    """The filter's linearisation along a flight (``fly(record=True)``): F, Q of every prediction,
+    K, H, S and the effective R of every update."""
+
+    def __init__(self, ekf: ExtendedKalmanFilter, P0: np.ndarray, N: int):
+        self.process, self.Qf, self.P0 = ekf.process, ekf.Q, P0
+        self.F, self.Qk, self.P_prior = np.zeros((N, 6, 6)), np.zeros((N, 6, 6)), P0
+        self.gains = {name: [None] * N for name in ("K", "H", "R", "S")}
+
+    def predict(self, k: int, x_prev, P_prev, u, U) -> None:
+        """The prediction the filter makes at step k from its posterior (``x_prev``, ``P_prev``) of step k − 1."""
+        process = self.process
+        uu = np.zeros(process.n_u) if u is None else u
+        self.F[k] = np.array(process.F(x_prev, uu))
+        G = np.array(process.G(x_prev, uu)).reshape(6, process.n_u)
+        self.Qk[k] = self.Qf + (G @ U @ G.T if U is not None else 0.0)
+        self.P_prior = self.F[k] @ P_prev @ self.F[k].T + self.Qk[k]
+
+    def update(self, k: int, ekf: ExtendedKalmanFilter) -> None:
+        H, S = ekf.H, ekf.S
+        self.gains["K"][k], self.gains["H"][k], self.gains["S"][k] = ekf.K, H, S
+        Rk = S - H @ self.P_prior @ H.T  # what the update counted as noise, its extra terms included
+        self.gains["R"][k] = 0.5 * (Rk + Rk.T)
+
+    def linearization(self) -> Linearization:
+        return Linearization(self.P0, self.F, self.Qk, *(tuple(self.gains[n]) for n in ("K", "H", "R", "S")))
