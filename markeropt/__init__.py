@@ -6,7 +6,7 @@
 >>> mo.evaluate_coverage(sc, res.markers)               # doctest: +SKIP
 """
 from markeropt.coverage.evaluate import coverage_matrix, evaluate_coverage
-from markeropt.errors import LayoutError, MarkeroptError, ScenarioError, SolverError
+from markeropt.errors import LayoutError, LocalizationError, MarkeroptError, ScenarioError, SolverError
 from markeropt.coverage.fine import fine_coverage
 from markeropt.model.marker import Marker
 from markeropt.placement.solve import solve_placement
@@ -36,4 +36,5 @@ __all__ = [
     "ScenarioError",
     "LayoutError",
     "SolverError",
+    "LocalizationError",
 ]
