@@ -10,7 +10,8 @@ import pytest
 import markeropt as mo
 from markeropt.candidates.candidates import slot_candidates
 from markeropt.cli.main import main
-from markeropt.formulations.cover import build_pyomo, reduce_cover
+from markeropt.formulations.cover import reduce_cover
+from markeropt.solvers.highs_model import build_pyomo
 from markeropt.formulations.cover_cvxpy import slot_values, solve_cover_cvxpy
 
 from _factory import scenario
@@ -209,7 +210,7 @@ def test_curve_tabulates_certified_coverage(tmp_path, capsys):
 
 
 def test_prefix_sum_model_has_the_same_optimum():
-    from markeropt.formulations.cover import build_highs
+    from markeropt.solvers.highs_model import build_highs
 
     sc = _tiny(markers={"slot_spacing_m": 0.4, "min_separation_m": 0.9})
     model = reduce_cover(slot_candidates(sc))

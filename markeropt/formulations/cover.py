@@ -9,9 +9,10 @@
 S_r is a union of *runs* of consecutive candidates on a face (a pose sees intervals of a wall), so
 with prefix sums Y_c = Σ_{i<c} x_i a run [a, b) costs two non-zeros: Σ_{a≤i<b} x_i = Y_b − Y_a.
 
-This module holds the reductions (:func:`reduce_cover`) — exact, they never change the optimum — and
-two builders of the same model: :func:`build_highs` (arrays straight into highspy) and
-:func:`build_pyomo` (readable, named after the paper; slower to translate).
+This module holds the model data (:class:`CoverModel`) and its reductions (:func:`reduce_cover`) —
+exact, they never change the optimum. The solver objects are built in :mod:`markeropt.solvers.highs_model`
+(:func:`~markeropt.solvers.highs_model.build_highs`, arrays straight into highspy, and
+:func:`~markeropt.solvers.highs_model.build_pyomo`, readable, named after the paper).
 """
 from __future__ import annotations
 
@@ -22,33 +23,7 @@ import scipy.sparse as sp
 
 from markeropt.candidates.candidates import Candidates
 
-__all__ = ["CoverModel", "reduce_cover", "build_highs", "build_pyomo", "new_highs"]
-
-
-def new_highs():
-    """A silent ``highspy.Highs``. HiGHS prints a banner on file descriptor 1 when the first instance
-    of a process is made; it is sent to stderr so that stdout carries results only."""
-    import os
-    import sys
-
-    import highspy
-
-    try:
-        sys.stdout.flush()
-        fd = sys.stdout.fileno()
-    except (AttributeError, OSError, ValueError):  # no real stdout (captured): nothing to protect
-        fd = None
-    saved = os.dup(fd) if fd is not None else None
-    try:
-        if fd is not None:
-            os.dup2(sys.stderr.fileno(), fd)
-        h = highspy.Highs()
-    finally:
-        if saved is not None:
-            os.dup2(saved, fd)
-            os.close(saved)
-    h.setOptionValue("output_flag", False)
-    return h
+__all__ = ["CoverModel", "reduce_cover"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -209,139 +184,3 @@ def reduce_cover(cand: Candidates, *, aggregate: bool = True, dominance: bool = 
     )
 
 
-def build_highs(model: CoverModel, M: int, *, prefix: bool = False):
-    """The model as a ``highspy.Highs`` instance (maximisation), built from arrays in one pass.
-
-    Columns: x_0..x_{C−1} (binary), z_0..z_{R−1} (continuous in [0, 1]), and with ``prefix`` the
-    prefix sums Y_0..Y_C (continuous; Y_0 = 0, Y_C ≤ M). Returns (highs, layout) where ``layout``
-    gives the column offsets of x, z and Y.
-    """
-    import highspy
-
-    C, R = model.n_cols, model.n_rows
-    nY = C + 1 if prefix else 0
-    n = C + R + nY
-    x0, z0, y0 = 0, C, C + R
-    inf = highspy.kHighsInf
-    lb = np.zeros(n)
-    ub = np.ones(n)
-    ub[y0:] = M
-    cost = np.zeros(n)
-    cost[z0 : z0 + R] = model.weight
-    # Cover rows (eq. 12): z_r − Σ_{c∈S_r} x_c ≤ 0, or z_r − Σ_runs (Y_b − Y_a) ≤ 0
-    order = np.argsort(model.run_row, kind="stable")
-    rr, ra, rb = model.run_row[order], model.run_first[order], model.run_stop[order]
-    if prefix:
-        # each row: [z_r, Y_b..., Y_a...] with coefficients [1, −1..., +1...]
-        counts = np.bincount(rr, minlength=R)
-        per = 1 + 2 * counts
-        ptr = np.concatenate([[0], np.cumsum(per)])
-        idx = np.empty(ptr[-1], dtype=np.int32)
-        val = np.empty(ptr[-1])
-        idx[ptr[:-1]] = z0 + np.arange(R)
-        val[ptr[:-1]] = 1.0
-        run_ptr = np.concatenate([[0], np.cumsum(counts)])
-        pos = ptr[rr] + 1 + 2 * (np.arange(len(rr)) - run_ptr[rr])
-        idx[pos], val[pos] = y0 + rb, -1.0
-        idx[pos + 1], val[pos + 1] = y0 + ra, 1.0
-    else:
-        A = model.matrix()
-        per = 1 + np.diff(A.indptr)
-        ptr = np.concatenate([[0], np.cumsum(per)])
-        idx = np.empty(ptr[-1], dtype=np.int32)
-        val = np.full(ptr[-1], -1.0)
-        idx[ptr[:-1]] = z0 + np.arange(R)
-        val[ptr[:-1]] = 1.0
-        mask = np.ones(ptr[-1], dtype=bool)
-        mask[ptr[:-1]] = False
-        idx[mask] = x0 + A.indices
-    cover_lo = np.full(R, -inf)
-    cover_hi = np.zeros(R)
-    # Budget Σx ≤ M (or Y_C ≤ M), linking rows Y_{c+1} − Y_c − x_c = 0, conflicts x_a + x_b ≤ 1:
-    # appended to the cover rows as one CSR
-    all_ptr, all_idx, all_val, lo_parts, hi_parts = [ptr], [idx], [val], [cover_lo], [cover_hi]
-    base = ptr[-1]
-
-    def append(rows_idx, rows_val, lo, hi, per_row):
-        nonlocal base
-        n_rows = len(lo)
-        all_ptr.append(base + per_row * np.arange(1, n_rows + 1))
-        all_idx.append(np.asarray(rows_idx, dtype=np.int32).ravel())
-        all_val.append(np.asarray(rows_val, dtype=float).ravel())
-        lo_parts.append(lo)
-        hi_parts.append(hi)
-        base += per_row * n_rows
-
-    if prefix and C:
-        ub[y0] = 0.0  # Y_0 = 0
-        c = np.arange(C)
-        append(np.column_stack([y0 + c + 1, y0 + c, x0 + c]), np.tile([1.0, -1.0, -1.0], (C, 1)), np.zeros(C), np.zeros(C), 3)
-    budget_idx = np.array([y0 + C], dtype=np.int32) if prefix else np.arange(C, dtype=np.int32)
-    append(budget_idx, np.ones(len(budget_idx)), np.array([-inf]), np.array([float(M)]), len(budget_idx))
-    cf = model.conflicts
-    if len(cf):
-        append(x0 + cf, np.ones(2 * len(cf)), np.full(len(cf), -inf), np.ones(len(cf)), 2)
-    start = np.concatenate(all_ptr)[:-1].astype(np.int32)
-    index = np.concatenate(all_idx).astype(np.int32)
-    value = np.concatenate(all_val)
-    lo_r = np.concatenate(lo_parts)
-    hi_r = np.concatenate(hi_parts)
-
-    lp = highspy.HighsLp()
-    lp.num_col_ = n
-    lp.num_row_ = len(lo_r)
-    lp.col_cost_ = cost
-    lp.col_lower_ = lb
-    lp.col_upper_ = ub
-    lp.row_lower_ = lo_r
-    lp.row_upper_ = hi_r
-    lp.sense_ = highspy.ObjSense.kMaximize
-    lp.a_matrix_.format_ = highspy.MatrixFormat.kRowwise
-    lp.a_matrix_.start_ = np.append(start, len(index)).astype(np.int32)
-    lp.a_matrix_.index_ = index
-    lp.a_matrix_.value_ = value
-    integrality = [highspy.HighsVarType.kContinuous] * n
-    for c in range(C):
-        integrality[x0 + c] = highspy.HighsVarType.kInteger
-    lp.integrality_ = integrality
-    h = new_highs()
-    h.passModel(lp)
-    return h, {"x": x0, "z": z0, "Y": y0 if prefix else None, "n_cols": n, "n_rows": len(lo_r)}
-
-
-def build_pyomo(model: CoverModel, M: int):
-    """The same model in Pyomo, with the paper's names: readable, and a cross-check of the arrays.
-
-    Components: ``x[c]`` marker at candidate c (the slot form of G_ij, λ_i), ``z[r]`` (eq. 12),
-    ``cover[r]`` (eq. 12), ``budget`` (eq. 2 summed over markers), ``separation[p]``, ``coverage``
-    (eq. 13).
-    """
-    import pyomo.environ as pyo
-
-    A = model.matrix().tocsr()
-    m = pyo.ConcreteModel(name="marker placement (paper eqs. 12-13 over candidates)")
-    m.C = pyo.RangeSet(0, model.n_cols - 1)
-    m.R = pyo.RangeSet(0, model.n_rows - 1)
-    m.P = pyo.RangeSet(0, len(model.conflicts) - 1)
-    m.x = pyo.Var(m.C, domain=pyo.Binary, doc="1 if a marker is placed at candidate c")
-    m.z = pyo.Var(m.R, bounds=(0, 1), doc="eq. 12: 1 if the poses of row r see a marker")
-
-    @m.Objective(sense=pyo.maximize, doc="eq. 13: covered pose weight")
-    def coverage(m):
-        return sum(float(model.weight[r]) * m.z[r] for r in m.R)
-
-    @m.Constraint(m.R, doc="eq. 12: a row counts only if one of its candidates holds a marker")
-    def cover(m, r):
-        cols = A.indices[A.indptr[r] : A.indptr[r + 1]]
-        return m.z[r] <= sum(m.x[int(c)] for c in cols)
-
-    @m.Constraint(doc="M markers (eq. 2 summed over i); placing fewer never covers more")
-    def budget(m):
-        return sum(m.x[c] for c in m.C) <= M
-
-    @m.Constraint(m.P, doc="min separation: two candidates too close on one face")
-    def separation(m, p):
-        a, b = model.conflicts[p]
-        return m.x[int(a)] + m.x[int(b)] <= 1
-
-    return m

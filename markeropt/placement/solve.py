@@ -13,7 +13,6 @@ from __future__ import annotations
 import time
 from typing import Callable
 
-import numpy as np
 
 from markeropt.candidates.candidates import slot_candidates
 from markeropt.errors import SolverError

@@ -24,7 +24,8 @@ from typing import Callable
 
 import numpy as np
 
-from markeropt.formulations.cover import CoverModel, new_highs
+from markeropt.formulations.cover import CoverModel
+from markeropt.solvers.highs_model import new_highs
 from markeropt.solvers.outcome import SolveOutcome
 
 __all__ = ["BranchAndCutResult", "branch_and_cut"]

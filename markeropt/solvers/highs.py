@@ -1,6 +1,6 @@
 """Solving the covering MILP with HiGHS; what HiGHS proves comes back as a :class:`~markeropt.solvers.outcome.SolveOutcome`.
 
-HiGHS gets the model as arrays (:func:`markeropt.formulations.cover.build_highs`), a greedy + swap
+HiGHS gets the model as arrays (:func:`markeropt.solvers.highs_model.build_highs`), a greedy + swap
 start, a time limit, and callbacks for progress and Ctrl-C. The result carries the incumbent and
 HiGHS's dual bound, converted to coverage; ``status`` is "optimal" only when HiGHS proved the gap
 within ``mip_rel_gap``.
@@ -12,7 +12,8 @@ from typing import Callable
 
 import numpy as np
 
-from markeropt.formulations.cover import CoverModel, build_highs
+from markeropt.formulations.cover import CoverModel
+from markeropt.solvers.highs_model import build_highs
 from markeropt.solvers.outcome import SolveOutcome
 
 __all__ = ["HighsOutcome", "solve_cover_highs", "map_status", "attach_progress", "configure_highs", "run_highs", "highs_solution"]

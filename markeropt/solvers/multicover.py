@@ -2,7 +2,7 @@
 
 The custom branch-and-Benders-cut (:mod:`.benders`) is specialised to 1-coverage under a marker
 budget; these models (binary y^q, coverage floors, a count objective) go to HiGHS as arrays
-(:func:`markeropt.formulations.multicover.build_multicover_highs`), with the same status mapping
+(:func:`markeropt.solvers.highs_model.build_multicover_highs`), with the same status mapping
 and the same proven dual bound as :func:`.highs.solve_cover_highs`.
 """
 from __future__ import annotations
@@ -12,7 +12,8 @@ import time
 from dataclasses import replace
 
 from markeropt.formulations.cover import CoverModel
-from markeropt.formulations.multicover import Floor, build_multicover_highs, start_values
+from markeropt.formulations.multicover import Floor, start_values
+from markeropt.solvers.highs_model import build_multicover_highs
 from markeropt.solvers.highs import configure_highs, highs_solution, run_highs
 from markeropt.solvers.outcome import SolveOutcome
 
