@@ -269,7 +269,7 @@ def read_dxf(path, *, layers=None, unmountable_layers=(), units=None, snap_m: fl
         return PlanPolygon(tuple(pts), bad, desc)
 
     boundary = polygon(outline, mount_outline, outline_desc)
-    obstacles, dropped = [], 0
+    obstacles = []
     for p, mount, desc in cleaned[1:]:
         if not np.all(points_in_polygon(p, outline)):
             raise ScenarioError(f"{desc}: a closed polygon that is not inside the outline ({outline_desc})", path=path)
@@ -277,9 +277,18 @@ def read_dxf(path, *, layers=None, unmountable_layers=(), units=None, snap_m: fl
             notes.append(f"{desc}: inside another obstacle, ignored")
             continue
         obstacles.append(polygon(p, mount, desc))
+    walls, dropped = _thin_walls(rest, stretches, (boundary, *obstacles), outline, snap_m)
+    if dropped:
+        notes.append(f"{dropped} segment(s) outside the outline ignored")
+    for n in notes[1:]:
+        log.warning(n)
+    return Plan(boundary, tuple(obstacles), tuple(walls), tuple(notes))
 
-    # thin walls: open segments (mountable) and unmountable stretches not on a polygon edge
-    edges = [(np.array(poly.points[i]), np.array(poly.points[(i + 1) % len(poly.points)])) for poly in (boundary, *obstacles)
+
+def _thin_walls(rest, stretches, polygons, outline, snap_m) -> tuple[list, int]:
+    """Thin walls: the open segments (mountable) and unmountable stretches that lie on no edge of the
+    outline or an obstacle, and inside the outline; with the count of segments dropped outside it."""
+    edges = [(np.array(poly.points[i]), np.array(poly.points[(i + 1) % len(poly.points)])) for poly in polygons
              for i in range(len(poly.points))]
 
     def on_edge(a, b):
@@ -290,7 +299,7 @@ def read_dxf(path, *, layers=None, unmountable_layers=(), units=None, snap_m: fl
                 return True
         return False
 
-    walls = []
+    walls, dropped = [], 0
     for a, b, desc in [(a, b, d) for a, b, d in rest] + [(a, b, "unmountable") for a, b in stretches]:
         if on_edge(a, b):
             continue
@@ -299,11 +308,7 @@ def read_dxf(path, *, layers=None, unmountable_layers=(), units=None, snap_m: fl
             dropped += 1
             continue
         walls.append(PlanWall(tuple(map(float, a)), tuple(map(float, b)), desc != "unmountable", desc))
-    if dropped:
-        notes.append(f"{dropped} segment(s) outside the outline ignored")
-    for n in notes[1:]:
-        log.warning(n)
-    return Plan(boundary, tuple(obstacles), tuple(walls), tuple(notes))
+    return walls, dropped
 
 
 def _near_outline(r, outline, tol) -> bool:
