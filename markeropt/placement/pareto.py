@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from markeropt.errors import SolverError
 from markeropt.placement.solve import solve_placement
 from markeropt.placement.result import Placement
 
@@ -98,10 +99,10 @@ def pareto_front(sc, Ms=(), targets=(), *, min_views: int = 1, time_limit=None, 
                                  on_front=True if r.status == "optimal" else None))
         below = curve.get(r.M - 1)
         if r.status == "optimal" and below is not None and below.status == "optimal" and below.coverage >= t - 1e-9:
-            raise RuntimeError(f"internal error: {r.M} markers proven minimal for {t}, but {r.M - 1} reach {below.coverage}")
+            raise SolverError(f"internal error: {r.M} markers proven minimal for {t}, but {r.M - 1} reach {below.coverage}")
         hit = curve.get(r.M)
         if r.status == "optimal" and hit is not None and hit.bound is not None and hit.bound < t - 1e-9:
-            raise RuntimeError(f"internal error: {r.M} markers reach {r.coverage} ≥ {t}, but the bound of M = {r.M} is {hit.bound}")
+            raise SolverError(f"internal error: {r.M} markers reach {r.coverage} ≥ {t}, but the bound of M = {r.M} is {hit.bound}")
     return ParetoFront(sc.name, int(min_views), tuple(points), tuple(results))
 
 
