@@ -162,147 +162,187 @@ def branch_and_cut(
     rc_fixing : fix columns by their LP reduced costs in the subtree of each node.
     side_rows : (G, h), dense G of shape (n, C): the master gets the rows G x ≤ h as well (a budget).
     """
-    import scipy.sparse as sp
-
     t0 = time.perf_counter()
-    A = model.matrix().tocsr()
-    At = A.T.tocsr()
-    w = model.weight
-    W = float(w.sum())
-    C = model.n_cols
-    tol = 1e-9 * max(1.0, W)
-    group = _row_groups(model, max(1, min(n_groups, model.n_rows)))
-    G = int(group.max()) + 1 if len(group) else 1
-    S = sp.csr_matrix((np.ones(len(group)), (group, np.arange(len(group)))), shape=(G, len(group)))  # G × R
-    master = _Master(model, M, np.bincount(group, weights=w, minlength=G), side_rows)
-
-    def value(cols) -> float:
-        x = np.zeros(C)
-        x[np.asarray(cols, dtype=np.int64)] = 1.0
-        return float(w[A @ x >= 0.5].sum())
-
-    def cuts_at(x, level=1.0):
-        """Per group g: θ_g ≤ Σ_{r∈g} (w_r − λ_r) + Σ_{r∈g} λ_r A_r x with λ_r = w_r·1[A_r x < level]."""
-        lam = w * ((A @ x) < level - 1e-9)
-        return (S.multiply(lam[None, :]) @ A).tocsr(), S @ (w - lam)
-
-    def add_violated(x, theta, level=1.0):
-        coef, const = cuts_at(x, level)
-        viol = np.flatnonzero(theta > const + coef @ x + tol / G)
-        master.add_cuts(viol, coef, const)
-        return len(viol)
-
-    all_groups = np.arange(G)
-    best_cols = np.asarray(start, dtype=np.int64)
-    best = value(best_cols)
-    x_best = np.zeros(C)
-    x_best[best_cols] = 1.0
-    for level in (1.0, 2.0):  # tight at the incumbent, and tight for removing one of its markers
-        master.add_cuts(all_groups, *cuts_at(x_best, level))
-
-    lp_solves = 0
-    nodes = 0
-    counter = 0
-    heap: list = [(-W, 0, 0, np.zeros(C), np.ones(C))]  # (−bound, −depth, id, lo, hi)
-    root_bound = None
+    tree = _Search(model, M, start, mip_rel_gap=mip_rel_gap, n_groups=n_groups, side_rows=side_rows)
+    deadline = None if time_limit is None else (t0, time_limit)
     status = "optimal"
-    pruned = best  # largest bound of a node closed only by the gap tolerance
-
-    def closed(b):
-        nonlocal pruned
-        if b <= best + max(tol, mip_rel_gap * best):
-            if b > best + tol:
-                pruned = max(pruned, min(b, W))
-            return True
-        return False
-
-    def out_of_time():
-        return time_limit is not None and time.perf_counter() - t0 > time_limit
-
+    current = None
     try:
-        current = None
-        while heap:
-            current = heapq.heappop(heap)
+        while tree.heap:
+            current = heapq.heappop(tree.heap)
             neg_bound, neg_depth, _, lo, hi = current
-            if closed(-neg_bound):
+            if tree.closed(-neg_bound):
                 continue
-            if out_of_time() or (node_limit is not None and nodes >= node_limit):
-                heapq.heappush(heap, (neg_bound, neg_depth, counter := counter + 1, lo, hi))
-                status = "time_limit" if out_of_time() else "node_limit"
+            if _out_of_time(deadline) or (node_limit is not None and tree.nodes >= node_limit):
+                tree.push(-neg_bound, neg_depth, lo, hi)
+                status = "time_limit" if _out_of_time(deadline) else "node_limit"
                 break
-            nodes += 1
-            master.set_bounds(lo, hi)
-            bound = -neg_bound
-            sol = None
-            for _ in range(200):  # separate until the master is exact at x̄
-                if out_of_time():
-                    break  # θ̄ so far is still a valid bound for this node
-                sol = master.solve()
-                lp_solves += 1
-                if sol is None:
-                    break
-                x, theta = sol
-                bound = min(bound, float(theta.sum()))
-                if bound <= best + tol:
-                    break
-                if add_violated(x, theta) == 0:
-                    break
-            if nodes % 10 == 0:
-                master.purge(purge_age)
+            tree.nodes += 1
+            sol, bound = tree.separate(lo, hi, -neg_bound, deadline, purge_age)
             if sol is None:
                 continue  # infeasible node (or out of time before its first LP)
-            if root_bound is None:
-                root_bound = bound
-            if closed(bound):
+            if tree.root_bound is None:
+                tree.root_bound = bound
+            if tree.closed(bound):
                 continue
+            x, theta = sol
             frac = np.minimum(x, 1.0 - x)
             if frac.max() <= 1e-6:
-                xr = np.round(x)
-                cols = np.flatnonzero(xr > 0.5)
-                v = value(cols)
-                if v > best:
-                    best, best_cols, x_best = v, cols, xr
-                add_violated(xr, theta, 2.0)
-                if v < bound - tol:  # θ̄ overestimated this integer point: the cuts now fix it; look again
-                    heapq.heappush(heap, (-bound, neg_depth, counter := counter + 1, lo, hi))
+                tree.integer_point(x, theta, bound, neg_depth, lo, hi)
                 continue
-            if heuristic is not None and (nodes <= 20 or nodes % 50 == 0):
-                cols = np.asarray(heuristic(x), dtype=np.int64)
-                v = value(cols)
-                if v > best:
-                    best, best_cols = v, cols
-                    x_best = np.zeros(C)
-                    x_best[cols] = 1.0
-            # reduced-cost fixing: a column at 0 whose reduced cost exceeds bound − best can take no
-            # marker anywhere below this node (and one at 1 must keep it): LP duality
+            if heuristic is not None and (tree.nodes <= 20 or tree.nodes % 50 == 0):
+                tree.offer(np.asarray(heuristic(x), dtype=np.int64))
             if rc_fixing:
-                d, at_lower, at_upper = master.reduced_costs()
-                slack = bound - best + 1e-7 * W  # a margin for the LP tolerances: fix only when clearly out
-                free = lo < hi
-                lo, hi = lo.copy(), hi.copy()
-                hi[free & at_lower & (d > slack)] = 0.0
-                lo[free & at_upper & (d > slack)] = 1.0
-            # branch on the most fractional column, weighted by what it covers
-            c = int(np.argmax(frac * (At @ w)))
-            for val in (1.0, 0.0):
-                l2, h2 = lo.copy(), hi.copy()
-                l2[c] = h2[c] = val
-                if val == 1.0 and (l2.sum() > M or (side_rows is not None and np.any(side_rows[0] @ l2 > side_rows[1]))):
-                    continue
-                heapq.heappush(heap, (-bound, neg_depth - 1, counter := counter + 1, l2, h2))
-            if progress is not None and (nodes == 1 or nodes % 25 == 0):
-                ub = max(best, -heap[0][0]) if heap else best
-                progress({"incumbent": best, "bound": ub, "gap": (ub - best) / max(best, tol), "nodes": nodes,
-                          "time": time.perf_counter() - t0})
+                lo, hi = tree.fix_by_reduced_costs(bound, lo, hi)
+            tree.branch(frac, bound, neg_depth, lo, hi)
+            if progress is not None and (tree.nodes == 1 or tree.nodes % 25 == 0):
+                tree.report(progress, t0)
     except KeyboardInterrupt:
         # Ctrl-C: keep the node being worked on open, so that the bound stays proven
         if current is not None:
-            heapq.heappush(heap, current)
+            heapq.heappush(tree.heap, current)
         status = "interrupted"
-    ub = max(best, pruned, -heap[0][0] if heap else best)
-    return SolveOutcome(
-        columns=np.sort(best_cols), objective=best, bound=ub, status=status if heap else "optimal", nodes=nodes,
-        message=f"branch-and-Benders-cut: {nodes} nodes, {master.cuts} cuts, {lp_solves} HiGHS LP solves",
-        info={"cuts": master.cuts, "lp_solves": lp_solves, "root_bound": root_bound if root_bound is not None else best},
-        runtime_s=time.perf_counter() - t0,
-    )
+    return tree.outcome(status, t0)
+
+
+def _out_of_time(deadline) -> bool:
+    return deadline is not None and time.perf_counter() - deadline[0] > deadline[1]
+
+
+class _Search:
+    """The state of one branch-and-Benders-cut: the master LP, the incumbent, the open nodes
+    (a heap of (−bound, −depth, id, lo, hi), best bound first, deepest among ties) and the counts."""
+
+    def __init__(self, model: CoverModel, M: int, start, *, mip_rel_gap: float, n_groups: int, side_rows):
+        import scipy.sparse as sp
+
+        self.M, self.side_rows, self.mip_rel_gap = M, side_rows, mip_rel_gap
+        self.A = model.matrix().tocsr()
+        self.At = self.A.T.tocsr()
+        self.w = w = model.weight
+        self.W = W = float(w.sum())
+        self.C = C = model.n_cols
+        self.tol = 1e-9 * max(1.0, W)
+        group = _row_groups(model, max(1, min(n_groups, model.n_rows)))
+        self.G = G = int(group.max()) + 1 if len(group) else 1
+        self.S = sp.csr_matrix((np.ones(len(group)), (group, np.arange(len(group)))), shape=(G, len(group)))  # G × R
+        self.master = _Master(model, M, np.bincount(group, weights=w, minlength=G), side_rows)
+        self.best_cols = np.asarray(start, dtype=np.int64)
+        self.best = self.value(self.best_cols)
+        self.x_best = np.zeros(C)
+        self.x_best[self.best_cols] = 1.0
+        all_groups = np.arange(G)
+        for level in (1.0, 2.0):  # tight at the incumbent, and tight for removing one of its markers
+            self.master.add_cuts(all_groups, *self.cuts_at(self.x_best, level))
+        self.lp_solves = self.nodes = self.counter = 0
+        self.heap: list = [(-W, 0, 0, np.zeros(C), np.ones(C))]
+        self.root_bound = None
+        self.pruned = self.best  # largest bound of a node closed only by the gap tolerance
+
+    def value(self, cols) -> float:
+        """Covered weight of the layout ``cols``."""
+        x = np.zeros(self.C)
+        x[np.asarray(cols, dtype=np.int64)] = 1.0
+        return float(self.w[self.A @ x >= 0.5].sum())
+
+    def cuts_at(self, x, level=1.0):
+        """Per group g: θ_g ≤ Σ_{r∈g} (w_r − λ_r) + Σ_{r∈g} λ_r A_r x with λ_r = w_r·1[A_r x < level]."""
+        lam = self.w * ((self.A @ x) < level - 1e-9)
+        return (self.S.multiply(lam[None, :]) @ self.A).tocsr(), self.S @ (self.w - lam)
+
+    def add_violated(self, x, theta, level=1.0) -> int:
+        coef, const = self.cuts_at(x, level)
+        viol = np.flatnonzero(theta > const + coef @ x + self.tol / self.G)
+        self.master.add_cuts(viol, coef, const)
+        return len(viol)
+
+    def closed(self, b) -> bool:
+        """Can a node of bound ``b`` be closed (within the gap tolerance of the incumbent)?"""
+        if b <= self.best + max(self.tol, self.mip_rel_gap * self.best):
+            if b > self.best + self.tol:
+                self.pruned = max(self.pruned, min(b, self.W))
+            return True
+        return False
+
+    def push(self, bound, neg_depth, lo, hi) -> None:
+        self.counter += 1
+        heapq.heappush(self.heap, (-bound, neg_depth, self.counter, lo, hi))
+
+    def separate(self, lo, hi, bound, deadline, purge_age):
+        """Solve the node's master LP, adding violated cuts until it is exact at x̄: ((x̄, θ̄) or None, bound)."""
+        self.master.set_bounds(lo, hi)
+        sol = None
+        for _ in range(200):
+            if _out_of_time(deadline):
+                break  # θ̄ so far is still a valid bound for this node
+            sol = self.master.solve()
+            self.lp_solves += 1
+            if sol is None:
+                break
+            x, theta = sol
+            bound = min(bound, float(theta.sum()))
+            if bound <= self.best + self.tol:
+                break
+            if self.add_violated(x, theta) == 0:
+                break
+        if self.nodes % 10 == 0:
+            self.master.purge(purge_age)
+        return sol, bound
+
+    def integer_point(self, x, theta, bound, neg_depth, lo, hi) -> None:
+        """An integral x̄: a layout (maybe a new incumbent); reopen the node if θ̄ overestimated it."""
+        xr = np.round(x)
+        cols = np.flatnonzero(xr > 0.5)
+        v = self.value(cols)
+        if v > self.best:
+            self.best, self.best_cols, self.x_best = v, cols, xr
+        self.add_violated(xr, theta, 2.0)
+        if v < bound - self.tol:  # θ̄ overestimated this integer point: the cuts now fix it; look again
+            self.push(bound, neg_depth, lo, hi)
+
+    def offer(self, cols) -> None:
+        """A heuristic's layout: the incumbent if it covers more."""
+        v = self.value(cols)
+        if v > self.best:
+            self.best, self.best_cols = v, cols
+            self.x_best = np.zeros(self.C)
+            self.x_best[cols] = 1.0
+
+    def fix_by_reduced_costs(self, bound, lo, hi):
+        """A column at 0 whose reduced cost exceeds bound − best can take no marker anywhere below
+        this node (and one at 1 must keep it): LP duality."""
+        d, at_lower, at_upper = self.master.reduced_costs()
+        slack = bound - self.best + 1e-7 * self.W  # a margin for the LP tolerances: fix only when clearly out
+        free = lo < hi
+        lo, hi = lo.copy(), hi.copy()
+        hi[free & at_lower & (d > slack)] = 0.0
+        lo[free & at_upper & (d > slack)] = 1.0
+        return lo, hi
+
+    def branch(self, frac, bound, neg_depth, lo, hi) -> None:
+        """Branch on the most fractional column, weighted by what it covers."""
+        c = int(np.argmax(frac * (self.At @ self.w)))
+        side = self.side_rows
+        for val in (1.0, 0.0):
+            l2, h2 = lo.copy(), hi.copy()
+            l2[c] = h2[c] = val
+            if val == 1.0 and (l2.sum() > self.M or (side is not None and np.any(side[0] @ l2 > side[1]))):
+                continue
+            self.push(bound, neg_depth - 1, l2, h2)
+
+    def report(self, progress, t0) -> None:
+        ub = max(self.best, -self.heap[0][0]) if self.heap else self.best
+        progress({"incumbent": self.best, "bound": ub, "gap": (ub - self.best) / max(self.best, self.tol),
+                  "nodes": self.nodes, "time": time.perf_counter() - t0})
+
+    def outcome(self, status: str, t0: float) -> SolveOutcome:
+        best, heap = self.best, self.heap
+        ub = max(best, self.pruned, -heap[0][0] if heap else best)
+        cuts = self.master.cuts
+        return SolveOutcome(
+            columns=np.sort(self.best_cols), objective=best, bound=ub, status=status if heap else "optimal",
+            nodes=self.nodes, message=f"branch-and-Benders-cut: {self.nodes} nodes, {cuts} cuts, {self.lp_solves} HiGHS LP solves",
+            info={"cuts": cuts, "lp_solves": self.lp_solves,
+                  "root_bound": self.root_bound if self.root_bound is not None else best},
+            runtime_s=time.perf_counter() - t0,
+        )
