@@ -192,16 +192,7 @@ def solve_refined(sc: "Scenario", M: int, *, solve_model: Callable, time_limit=N
     check_whole(refine_iterations, "refine_iterations", 1, numpy_ok=False)
     t0 = time.perf_counter()
     total = float(site_of(sc).poses.weight.sum())
-    # the first lower bound: the slot MILP (a share of the time), polished; also the first start
-    slots = slot_candidates(sc)
-    m0 = reduce_cover(slots)
-    left = None if time_limit is None else SLOT_SHARE * time_limit
-    first = solve_model(m0, M, greedy_swap(m0, M), time_limit=left, mip_rel_gap=mip_rel_gap, progress=None)
-    slot_status = first.status
-    cols0 = m0.columns[np.asarray(first.columns, dtype=np.int64)]
-    layout = _complete(sc, [(int(slots.face[c]), float(slots.offset[c])) for c in cols0], M)
-    lb = evaluate_coverage(sc, layout, detail=True).covered_weight
-    slot_start = {"status": slot_status, "coverage_polished": lb / total, "time_s": round(time.perf_counter() - t0, 3)}
+    layout, lb, slot_start = _slot_start(sc, M, solve_model, time_limit, mip_rel_gap, t0, total)
     face, start, end = slot_stretches(sc)
     ub = np.inf
     history, status, nodes, tight = [], "node_limit", 0, False
@@ -227,15 +218,7 @@ def solve_refined(sc: "Scenario", M: int, *, solve_model: Callable, time_limit=N
         value = evaluate_coverage(sc, trial, detail=True).covered_weight
         if value > lb:
             lb, layout = value, trial
-        # the chosen stretches, and those heavy enough to replace the lightest chosen one in a layout
-        # above the lower bound, heaviest first and at most POOL: the ones whose best point sees
-        # less than their fattened set
-        wide = end - start > MIN_WIDTH_M
-        heavy = np.flatnonzero(wide & (fat_all > (fat_all[chosen].min() if len(chosen) else 0.0) - (ub - lb)))
-        pool = np.r_[chosen[wide[chosen]], heavy[np.argsort(-fat_all[heavy], kind="stable")]]
-        pool = pool[np.sort(np.unique(pool, return_index=True)[1])][: POOL[0] * M + POOL[1]]
-        point = _single_point_weight(sc, face, start, end, pool)
-        carriers = pool[fat_all[pool] > point + 1e-9 * total]
+        carriers = _carriers(sc, M, face, start, end, chosen, fat_all, ub - lb, total)
         history.append({"round": it, "stretches": len(face), "conflicts": len(cand.conflicts),
                         "fattened_objective": objective / total, "bound": ub / total, "coverage": lb / total,
                         "milp_status": inner, "split": len(carriers), "time_s": round(time.perf_counter() - t0, 3)})
@@ -251,9 +234,7 @@ def solve_refined(sc: "Scenario", M: int, *, solve_model: Callable, time_limit=N
         if not len(carriers):
             # every chosen stretch is exact: what is left is the separation of their points or the
             # inner MILP's own gap; split chosen stretches close to another chosen one, if any
-            sep = sc.markers.min_separation_m
-            near = [s for s in chosen if end[s] - start[s] > MIN_WIDTH_M and any(
-                t != s and face[t] == face[s] and start[t] - end[s] < sep and start[s] - end[t] < sep for t in chosen)]
+            near = _near_chosen(sc, face, start, end, chosen)
             if not near and inner_gap > mip_rel_gap:
                 tight = True  # the inner MILP was left open by its loose tolerance: close it, same stretches
                 continue
@@ -262,6 +243,46 @@ def solve_refined(sc: "Scenario", M: int, *, solve_model: Callable, time_limit=N
                 break
             carriers = np.asarray(near, dtype=np.int64)
         face, start, end = split_stretches(sc, face, start, end, carriers, pieces)
+    return _refined_placement(sc, M, layout, lb, ub, total, status, nodes, history, len(face), slot_start,
+                              mip_rel_gap, t0)
+
+
+def _slot_start(sc, M, solve_model, time_limit, mip_rel_gap, t0, total):
+    """The first lower bound: the slot MILP (a share of the time), polished; also the first start.
+    Returns (layout, its covered weight, info["slot_start"])."""
+    slots = slot_candidates(sc)
+    m0 = reduce_cover(slots)
+    left = None if time_limit is None else SLOT_SHARE * time_limit
+    first = solve_model(m0, M, greedy_swap(m0, M), time_limit=left, mip_rel_gap=mip_rel_gap, progress=None)
+    cols0 = m0.columns[np.asarray(first.columns, dtype=np.int64)]
+    layout = _complete(sc, [(int(slots.face[c]), float(slots.offset[c])) for c in cols0], M)
+    lb = evaluate_coverage(sc, layout, detail=True).covered_weight
+    return layout, lb, {"status": first.status, "coverage_polished": lb / total,
+                        "time_s": round(time.perf_counter() - t0, 3)}
+
+
+def _carriers(sc, M, face, start, end, chosen, fat_all, gap_weight, total) -> np.ndarray:
+    """The stretches that carry the gap: among the chosen stretches, and those heavy enough to replace
+    the lightest chosen one in a layout above the lower bound (heaviest first, at most POOL), the ones
+    whose best point sees less than their fattened set."""
+    wide = end - start > MIN_WIDTH_M
+    heavy = np.flatnonzero(wide & (fat_all > (fat_all[chosen].min() if len(chosen) else 0.0) - gap_weight))
+    pool = np.r_[chosen[wide[chosen]], heavy[np.argsort(-fat_all[heavy], kind="stable")]]
+    pool = pool[np.sort(np.unique(pool, return_index=True)[1])][: POOL[0] * M + POOL[1]]
+    point = _single_point_weight(sc, face, start, end, pool)
+    return pool[fat_all[pool] > point + 1e-9 * total]
+
+
+def _near_chosen(sc, face, start, end, chosen) -> list:
+    """The wide chosen stretches closer than the minimum separation to another chosen one on their face."""
+    sep = sc.markers.min_separation_m
+    return [s for s in chosen if end[s] - start[s] > MIN_WIDTH_M and any(
+        t != s and face[t] == face[s] and start[t] - end[s] < sep and start[s] - end[t] < sep for t in chosen)]
+
+
+def _refined_placement(sc, M, layout, lb, ub, total, status, nodes, history, n_stretches, slot_start, mip_rel_gap,
+                       t0) -> Placement:
+    """The best layout and the least continuous bound as a Placement (re-evaluated independently)."""
     markers = tuple(marker_on_face(sc, f, o) for f, o in layout)
     ev = evaluate_layout(sc, markers)
     if ub < ev.covered_weight - 1e-6 * max(1.0, total):
@@ -271,9 +292,9 @@ def solve_refined(sc: "Scenario", M: int, *, solve_model: Callable, time_limit=N
     return assemble(
         sc, markers, M=M, evaluation=ev, claimed=lb, bound=min(1.0, ub / total), gap=gap, status=status,
         method="milp", runtime_s=time.perf_counter() - t0,
-        message=(f"continuous bound from {len(history)} rounds of fattened slots, {len(face)} stretches; "
+        message=(f"continuous bound from {len(history)} rounds of fattened slots, {n_stretches} stretches; "
                  f"gap {100 * gap:.4f} %"),
         nodes=nodes,
         info={"guarantee": "continuous", "tolerance": mip_rel_gap, "slot_start": slot_start, "rounds": history,
-              "candidates": {"kind": "refine", "count": len(face), "slots": len(site_of(sc).slots)}},
+              "candidates": {"kind": "refine", "count": n_stretches, "slots": len(site_of(sc).slots)}},
     )
