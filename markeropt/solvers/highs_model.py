@@ -21,7 +21,7 @@ import scipy.sparse as sp
 from markeropt.formulations.cover import CoverModel
 from markeropt.formulations.multicover import Floor
 
-__all__ = ["new_highs", "build_highs", "build_pyomo", "build_multicover_highs"]
+__all__ = ["new_highs", "pass_model", "build_highs", "build_pyomo", "build_multicover_highs"]
 
 
 def new_highs():
@@ -70,32 +70,7 @@ def build_highs(model: CoverModel, M: int, *, prefix: bool = False):
     cost = np.zeros(n)
     cost[z0 : z0 + R] = model.weight
     # Cover rows (eq. 12): z_r − Σ_{c∈S_r} x_c ≤ 0, or z_r − Σ_runs (Y_b − Y_a) ≤ 0
-    order = np.argsort(model.run_row, kind="stable")
-    rr, ra, rb = model.run_row[order], model.run_first[order], model.run_stop[order]
-    if prefix:
-        # each row: [z_r, Y_b..., Y_a...] with coefficients [1, −1..., +1...]
-        counts = np.bincount(rr, minlength=R)
-        per = 1 + 2 * counts
-        ptr = np.concatenate([[0], np.cumsum(per)])
-        idx = np.empty(ptr[-1], dtype=np.int32)
-        val = np.empty(ptr[-1])
-        idx[ptr[:-1]] = z0 + np.arange(R)
-        val[ptr[:-1]] = 1.0
-        run_ptr = np.concatenate([[0], np.cumsum(counts)])
-        pos = ptr[rr] + 1 + 2 * (np.arange(len(rr)) - run_ptr[rr])
-        idx[pos], val[pos] = y0 + rb, -1.0
-        idx[pos + 1], val[pos + 1] = y0 + ra, 1.0
-    else:
-        A = model.matrix()
-        per = 1 + np.diff(A.indptr)
-        ptr = np.concatenate([[0], np.cumsum(per)])
-        idx = np.empty(ptr[-1], dtype=np.int32)
-        val = np.full(ptr[-1], -1.0)
-        idx[ptr[:-1]] = z0 + np.arange(R)
-        val[ptr[:-1]] = 1.0
-        mask = np.ones(ptr[-1], dtype=bool)
-        mask[ptr[:-1]] = False
-        idx[mask] = x0 + A.indices
+    ptr, idx, val = _cover_rows_prefix(model, z0, y0) if prefix else _cover_rows(model, x0, z0)
     cover_lo = np.full(R, -inf)
     cover_hi = np.zeros(R)
     # Budget Σx ≤ M (or Y_C ≤ M), linking rows Y_{c+1} − Y_c − x_c = 0, conflicts x_a + x_b ≤ 1:
@@ -128,26 +103,70 @@ def build_highs(model: CoverModel, M: int, *, prefix: bool = False):
     lo_r = np.concatenate(lo_parts)
     hi_r = np.concatenate(hi_parts)
 
+    integer = np.zeros(n, dtype=bool)
+    integer[x0 : x0 + C] = True
+    h = pass_model(cost, lb, ub, np.append(start, len(index)), index, value, lo_r, hi_r, maximise=True,
+                   integer=integer)
+    return h, {"x": x0, "z": z0, "Y": y0 if prefix else None, "n_cols": n, "n_rows": len(lo_r)}
+
+
+def _cover_rows_prefix(model: CoverModel, z0: int, y0: int):
+    """Rows z_r − Σ_runs (Y_b − Y_a) ≤ 0 as CSR parts (ptr, idx, val): [z_r, Y_b..., Y_a...], [1, −1..., +1...]."""
+    R = model.n_rows
+    order = np.argsort(model.run_row, kind="stable")
+    rr, ra, rb = model.run_row[order], model.run_first[order], model.run_stop[order]
+    counts = np.bincount(rr, minlength=R)
+    per = 1 + 2 * counts
+    ptr = np.concatenate([[0], np.cumsum(per)])
+    idx = np.empty(ptr[-1], dtype=np.int32)
+    val = np.empty(ptr[-1])
+    idx[ptr[:-1]] = z0 + np.arange(R)
+    val[ptr[:-1]] = 1.0
+    run_ptr = np.concatenate([[0], np.cumsum(counts)])
+    pos = ptr[rr] + 1 + 2 * (np.arange(len(rr)) - run_ptr[rr])
+    idx[pos], val[pos] = y0 + rb, -1.0
+    idx[pos + 1], val[pos + 1] = y0 + ra, 1.0
+    return ptr, idx, val
+
+
+def _cover_rows(model: CoverModel, x0: int, z0: int):
+    """Rows z_r − Σ_{c∈S_r} x_c ≤ 0 as CSR parts (ptr, idx, val)."""
+    R = model.n_rows
+    A = model.matrix()
+    per = 1 + np.diff(A.indptr)
+    ptr = np.concatenate([[0], np.cumsum(per)])
+    idx = np.empty(ptr[-1], dtype=np.int32)
+    val = np.full(ptr[-1], -1.0)
+    idx[ptr[:-1]] = z0 + np.arange(R)
+    val[ptr[:-1]] = 1.0
+    mask = np.ones(ptr[-1], dtype=bool)
+    mask[ptr[:-1]] = False
+    idx[mask] = x0 + A.indices
+    return ptr, idx, val
+
+
+def pass_model(cost, col_lower, col_upper, starts, index, value, row_lower, row_upper, *, maximise: bool, integer):
+    """A silent ``highspy.Highs`` holding the MIP given row-wise: ``starts`` (with the final entry),
+    ``index``, ``value``; ``integer`` marks the integer columns."""
+    import highspy
+
     lp = highspy.HighsLp()
-    lp.num_col_ = n
-    lp.num_row_ = len(lo_r)
+    lp.num_col_ = len(cost)
+    lp.num_row_ = len(row_lower)
     lp.col_cost_ = cost
-    lp.col_lower_ = lb
-    lp.col_upper_ = ub
-    lp.row_lower_ = lo_r
-    lp.row_upper_ = hi_r
-    lp.sense_ = highspy.ObjSense.kMaximize
+    lp.col_lower_ = col_lower
+    lp.col_upper_ = col_upper
+    lp.row_lower_ = row_lower
+    lp.row_upper_ = row_upper
+    lp.sense_ = highspy.ObjSense.kMaximize if maximise else highspy.ObjSense.kMinimize
     lp.a_matrix_.format_ = highspy.MatrixFormat.kRowwise
-    lp.a_matrix_.start_ = np.append(start, len(index)).astype(np.int32)
-    lp.a_matrix_.index_ = index
-    lp.a_matrix_.value_ = value
-    integrality = [highspy.HighsVarType.kContinuous] * n
-    for c in range(C):
-        integrality[x0 + c] = highspy.HighsVarType.kInteger
-    lp.integrality_ = integrality
+    lp.a_matrix_.start_ = np.asarray(starts).astype(np.int32)
+    lp.a_matrix_.index_ = np.asarray(index).astype(np.int32)
+    lp.a_matrix_.value_ = np.asarray(value).astype(float)
+    lp.integrality_ = [highspy.HighsVarType.kInteger if b else highspy.HighsVarType.kContinuous for b in integer]
     h = new_highs()
     h.passModel(lp)
-    return h, {"x": x0, "z": z0, "Y": y0 if prefix else None, "n_cols": n, "n_rows": len(lo_r)}
+    return h
 
 
 def build_pyomo(model: CoverModel, M: int):
@@ -271,20 +290,8 @@ def build_multicover_highs(model: CoverModel, *, objective: dict[int, float] | N
     Mat = sp.vstack(blocks, format="csr") if blocks else sp.csr_matrix((0, n))
     Mat.sort_indices()
 
-    lp = highspy.HighsLp()
-    lp.num_col_ = n
-    lp.num_row_ = Mat.shape[0]
-    lp.col_cost_ = cost
-    lp.col_lower_ = np.zeros(n)
-    lp.col_upper_ = np.ones(n)
-    lp.row_lower_ = np.concatenate([np.asarray(v, float) for v in lo]) if lo else np.zeros(0)
-    lp.row_upper_ = np.concatenate([np.asarray(v, float) for v in hi]) if hi else np.zeros(0)
-    lp.sense_ = highspy.ObjSense.kMinimize if objective is None else highspy.ObjSense.kMaximize
-    lp.a_matrix_.format_ = highspy.MatrixFormat.kRowwise
-    lp.a_matrix_.start_ = Mat.indptr.astype(np.int32)
-    lp.a_matrix_.index_ = Mat.indices.astype(np.int32)
-    lp.a_matrix_.value_ = Mat.data.astype(float)
-    lp.integrality_ = [highspy.HighsVarType.kInteger if b else highspy.HighsVarType.kContinuous for b in integer]
-    h = new_highs()
-    h.passModel(lp)
+    row_lo = np.concatenate([np.asarray(v, float) for v in lo]) if lo else np.zeros(0)
+    row_hi = np.concatenate([np.asarray(v, float) for v in hi]) if hi else np.zeros(0)
+    h = pass_model(cost, np.zeros(n), np.ones(n), Mat.indptr, Mat.indices, Mat.data, row_lo, row_hi,
+                   maximise=objective is not None, integer=integer)
     return h, {"x": 0, "y": ys, "n_cols": n, "n_rows": Mat.shape[0]}
