@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -25,8 +26,9 @@ from markeropt.placement.assemble import assemble
 from markeropt.placement.result import Placement
 from markeropt.model.scenario import Scenario
 from markeropt.solvers.benders import branch_and_cut
-from markeropt.solvers.greedy import budget_greedy, budget_rounding
+from markeropt.solvers.greedy import budget_greedy, budget_rounding, heuristic_outcome
 from markeropt.solvers.highs import solve_cover_highs
+from markeropt.solvers.outcome import SolveOutcome
 
 __all__ = ["solve_budget"]
 
@@ -77,10 +79,10 @@ def solve_budget(sc: Scenario, budget: float, *, M: int | None = None, method: s
             "candidates": {"kind": cand.kind, "count": len(cand), "conflicts": len(cand.conflicts)},
             "greedy_start": float(model.covered_weight(start) / model.total_weight) if len(start) else 0.0}
     if method == "greedy":
-        cols, objective, bound, status, nodes, message = start, model.covered_weight(start), None, "heuristic", None, \
-            "cost-effective greedy under the budget"
+        out = heuristic_outcome(model, start, "cost-effective greedy under the budget")
     elif model.n_cols == 0:  # no affordable marker is seen by any pose: nothing to decide
-        cols, objective, bound, status, nodes, message = start, 0.0, 0.0, "optimal", 0, "no affordable candidate is seen by any pose"
+        out = SolveOutcome(columns=start, objective=0.0, bound=0.0, status="optimal", nodes=0,
+                           message="no affordable candidate is seen by any pose")
     else:
         if time_limit is not None:  # the time spent on visibility and reductions counts
             time_limit = max(0.05, time_limit - (time.perf_counter() - t0))
@@ -92,18 +94,17 @@ def solve_budget(sc: Scenario, budget: float, *, M: int | None = None, method: s
             rows = (cost[None, :], np.array([budget]))
         info["budget_rows"] = len(rows[1])
         if solver == "branch-and-cut":
-            bc = branch_and_cut(model, cap, start=start, time_limit=time_limit, mip_rel_gap=mip_rel_gap, progress=progress,
-                                n_groups=n_groups, side_rows=rows,
-                                heuristic=lambda x: budget_rounding(model, cost, budget, M, x))
-            cols, objective, bound, status, nodes, message = bc.columns, bc.objective, bc.bound, bc.status, bc.nodes, bc.message
-            info.update(cuts=bc.info["cuts"], lp_solves=bc.info["lp_solves"],
-                        root_bound=bc.info["root_bound"] / model.total_weight)
+            out = branch_and_cut(model, cap, start=start, time_limit=time_limit, mip_rel_gap=mip_rel_gap,
+                                 progress=progress, n_groups=n_groups, side_rows=rows,
+                                 heuristic=lambda x: budget_rounding(model, cost, budget, M, x))
+            info.update(cuts=out.info["cuts"], lp_solves=out.info["lp_solves"],
+                        root_bound=out.info["root_bound"] / model.total_weight)
         else:
-            out = solve_cover_highs(model, cap, start=start, time_limit=time_limit, threads=threads, mip_rel_gap=mip_rel_gap,
-                                    progress=progress, options=highs_options, side_rows=rows)
-            cols, objective, bound, status, nodes, message = out.columns, out.objective, out.bound, out.status, out.nodes, out.message
-            if not len(cols):
-                cols, objective = start, model.covered_weight(start)
+            out = solve_cover_highs(model, cap, start=start, time_limit=time_limit, threads=threads,
+                                    mip_rel_gap=mip_rel_gap, progress=progress, options=highs_options, side_rows=rows)
+            if not len(out.columns):
+                out = replace(out, columns=start, objective=model.covered_weight(start))
+    cols, objective, bound = out.columns, out.objective, out.bound
     cols = np.asarray(cols, dtype=np.int64)
     spent = float(cost[cols].sum())
     if spent > budget * (1 + 1e-9) or (M is not None and len(cols) > M):
@@ -115,6 +116,7 @@ def solve_budget(sc: Scenario, budget: float, *, M: int | None = None, method: s
         sc, markers, M=len(markers), claimed=objective,
         bound=None if bound is None else min(1.0, bound / model.total_weight),
         gap=None if bound is None else max(0.0, (bound - objective) / max(objective, 1e-12)),
-        status=status, method=method, runtime_s=time.perf_counter() - t0, message=message, nodes=nodes, info=info,
+        status=out.status, method=method, runtime_s=time.perf_counter() - t0, message=out.message, nodes=out.nodes,
+        info=info,
         guarantee=None if bound is None else cand.kind,
     )

@@ -22,7 +22,7 @@ from markeropt.placement.milp import solve_milp
 from markeropt.placement.options import check_limits, check_options, check_whole, milp_path
 from markeropt.placement.result import Placement
 from markeropt.model.scenario import Scenario
-from markeropt.solvers.greedy import greedy_swap
+from markeropt.solvers.greedy import greedy_swap, heuristic_outcome
 from markeropt.solvers.sa import solve_sa
 from markeropt.site.site import site_of
 
@@ -50,10 +50,10 @@ def _solve_greedy(sc, M, **_):
     t0 = time.perf_counter()
     cand = slot_candidates(sc)
     model = reduce_cover(cand)
-    cols = greedy_swap(model, M)
+    out = heuristic_outcome(model, greedy_swap(model, M), "greedy + 1-swap local search")
     return assemble_columns(
-        sc, cand, model, cols, M, claimed=model.covered_weight(cols), bound=None, gap=None, status="heuristic",
-        method="greedy", runtime_s=time.perf_counter() - t0, message="greedy + 1-swap local search", guarantee=None,
+        sc, cand, model, out.columns, M, claimed=out.objective, bound=None, gap=None, status=out.status,
+        method="greedy", runtime_s=time.perf_counter() - t0, message=out.message, guarantee=None,
     )
 
 

@@ -15,8 +15,9 @@ import numpy as np
 import scipy.sparse as sp
 
 from markeropt.formulations.cover import CoverModel
+from markeropt.solvers.outcome import SolveOutcome
 
-__all__ = ["greedy", "swap_search", "greedy_swap", "budget_greedy", "budget_rounding"]
+__all__ = ["greedy", "swap_search", "greedy_swap", "budget_greedy", "budget_rounding", "heuristic_outcome"]
 
 
 def _conflict_matrix(model: CoverModel) -> sp.csr_matrix:
@@ -152,3 +153,11 @@ def budget_rounding(model: CoverModel, cost: np.ndarray, budget: float, M: int |
             left -= cost[c]
             _block(blocked, B, c)
     return budget_greedy(model, cost, budget, M, start=chosen)
+
+
+def heuristic_outcome(model: CoverModel, cols, message: str) -> SolveOutcome:
+    """A heuristic's layout (columns of ``model``, e.g. :func:`greedy_swap` or :func:`budget_greedy`) as
+    a :class:`~markeropt.solvers.outcome.SolveOutcome`: its covered weight, no bound, status "heuristic"."""
+    cols = np.asarray(cols, dtype=np.int64)
+    return SolveOutcome(columns=cols, objective=model.covered_weight(cols), bound=None, status="heuristic",
+                        message=message)
