@@ -18,6 +18,8 @@ Differences from the paper's text, all forced or exact (docs/formulation.md):
 """
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -91,6 +93,24 @@ def build_continuous(sc: "Scenario", M: int, *, gamma_bound: float | None = None
     m.K = pyo.RangeSet(0, K - 1, doc="poses k")
     m.D = pyo.Set(initialize=[0, 1], doc="coordinates 1, 2")
 
+    g = SimpleNamespace(P=P, A=A, B=B, If=If, Ef=Ef, Wf=Wf, Iw=Iw, Ew=Ew, Ww=Ww, eps=eps, margin=margin,
+                        ends=np.vstack([If, If + Ef]), d=d, faces=faces, walls=walls, poses=poses, cam=cam, F=F, L=L, K=K,
+                        Gam=Gam)  # the geometry every family of constraints reads
+    _positions(m, g, sc, M)
+    _field_of_view(m, g, sc, M)
+    _front_and_incidence(m, g, sc, M)
+    _line_of_sight(m, g, sc, M)
+    _coverage(m, g, sc, M)
+    _separation(m, g, sc, M)
+    m.gamma_bound = Gam
+    return m
+
+
+def _positions(m, g, sc, M: int) -> None:
+    """Marker positions, eqs. 2–3: G, λ within the edge margins, X (bilinear)."""
+    import pyomo.environ as pyo
+
+    If, Ef, Wf, margin, ends = g.If, g.Ef, g.Wf, g.margin, g.ends
     # eqs. 2–3
     m.G = pyo.Var(m.I, m.F, domain=pyo.Binary, doc="eq. 2: G_ij = 1 if marker i is on face j")
     m.eq2 = pyo.Constraint(m.I, rule=lambda m, i: sum(m.G[i, f] for f in m.F) == 1, doc="eq. 2: sum_j G_ij = 1")
@@ -99,7 +119,6 @@ def build_continuous(sc: "Scenario", M: int, *, gamma_bound: float | None = None
                               doc="eq. 3: lambda_i >= eps, the edge margin m / W_j")
     m.lam_hi = pyo.Constraint(m.I, rule=lambda m, i: m.lam[i] <= 1 - sum(float(margin / Wf[f]) * m.G[i, f] for f in m.F),
                               doc="eq. 3: lambda_i <= 1 - eps, the edge margin m / W_j")
-    ends = np.vstack([If, If + Ef])
     lo, hi = ends.min(axis=0), ends.max(axis=0)
     m.X = pyo.Var(m.I, m.D, bounds=lambda m, i, q: (lo[q], hi[q]), doc="eq. 3: X_i, position of marker i")
     m.eq3 = pyo.Constraint(
@@ -108,6 +127,12 @@ def build_continuous(sc: "Scenario", M: int, *, gamma_bound: float | None = None
         + m.lam[i] * sum(float(Ef[f, q]) * m.G[i, f] for f in m.F),
         doc="eq. 3: X_i = sum_j G_ij I_j + lambda_i sum_j G_ij (T_j - I_j)  (bilinear)")
 
+
+def _field_of_view(m, g, sc, M: int) -> None:
+    """Field of view, eqs. 4–7: γA, γB (bounded at the face end points), the flags a, b, c."""
+    import pyomo.environ as pyo
+
+    P, A, B, ends, d, cam = g.P, g.A, g.B, g.ends, g.d, g.cam
     # eqs. 4–7: γ is linear in X, so its extremes over the faces are at face end points
     AP, BP = A - P, B - P
     det = cross2(AP, BP)
@@ -136,6 +161,12 @@ def build_continuous(sc: "Scenario", M: int, *, gamma_bound: float | None = None
 
     m.eq7_c = pyo.Constraint(m.I, m.K, rule=eq7_c, doc="eq. 7: c (gamma_A + gamma_B - 1) <= 0 (disc: c (|X - P|^2 - R^2) <= 0)")
 
+
+def _front_and_incidence(m, g, sc, M: int) -> None:
+    """The front face (docs/reference/visibility.md rule 1) and the incidence limit."""
+    import pyomo.environ as pyo
+
+    P, If, Wf, faces, cam, F, K = g.P, g.If, g.Wf, g.faces, g.cam, g.F, g.K
     # docs/reference/visibility.md rule 1: (P − X)·n = (P − I_f)·n_f on face f, whatever λ
     h = np.einsum("kfq,fq->kf", P[:, None, :] - If[None, :, :], faces.normal)
     u_along = np.einsum("kfq,fq->kf", P[:, None, :] - If[None, :, :], faces.direction)
@@ -149,6 +180,12 @@ def build_continuous(sc: "Scenario", M: int, *, gamma_bound: float | None = None
             rule=lambda m, i, k, f: m.phi[i, k] * m.G[i, f] * ((m.lam[i] * float(Wf[f]) - float(u_along[k, f])) ** 2 - float(h[k, f] * tan_t) ** 2) <= 0,
             doc="incidence limit: |o - u| <= h tan(theta) on the chosen face")
 
+
+def _line_of_sight(m, g, sc, M: int) -> None:
+    """Line of sight, eqs. 8–11: γP, γW (bilinear), the flags r, s, t, u and v."""
+    import pyomo.environ as pyo
+
+    P, Iw, Ew, Ww, eps, margin, faces, walls, L, Gam = g.P, g.Iw, g.Ew, g.Ww, g.eps, g.margin, g.faces, g.walls, g.L, g.Gam
     # eqs. 8–11
     m.IJK = pyo.Set(initialize=m.I * m.J * m.K, dimen=3)
     p_lo, p_hi, w_lo, w_hi = _gamma_bounds(faces, walls, P, margin, Gam)
@@ -176,6 +213,12 @@ def build_continuous(sc: "Scenario", M: int, *, gamma_bound: float | None = None
 
     m.eq11 = pyo.Constraint(m.I, m.K, rule=eq11, doc="eq. 11: v <= (1/L) sum_j (r + s + t + u - (r + s)(t + u))")
 
+
+def _coverage(m, g, sc, M: int) -> None:
+    """Coverage, eqs. 12–13: z and the objective."""
+    import pyomo.environ as pyo
+
+    poses = g.poses
     # eqs. 12–13
     m.z = pyo.Var(m.K, domain=pyo.Binary, doc="eq. 12: z_k = 1 if pose k sees at least one marker")
     m.eq12 = pyo.Constraint(m.K, rule=lambda m, k: m.z[k] <= sum(m.a[i, k] * m.b[i, k] * m.c[i, k] * m.phi[i, k] * m.v[i, k] for i in m.I),
@@ -183,6 +226,12 @@ def build_continuous(sc: "Scenario", M: int, *, gamma_bound: float | None = None
     m.coverage = pyo.Objective(expr=sum(float(poses.weight[k]) * m.z[k] for k in m.K), sense=pyo.maximize,
                                doc="eq. 13: max sum_k w_k z_k")
 
+
+def _separation(m, g, sc, M: int) -> None:
+    """docs/reference/scenario.md: the min separation on one face (a disjunction) and the marker order (symmetry, exact)."""
+    import pyomo.environ as pyo
+
+    Wf, F = g.Wf, g.F
     # docs/reference/scenario.md: min separation on one face (disjunction), markers ordered by face (symmetry, exact)
     sep = sc.markers.min_separation_m
     if M > 1:
@@ -196,5 +245,3 @@ def build_continuous(sc: "Scenario", M: int, *, gamma_bound: float | None = None
             m.separation.add(float(Wf[f]) * (m.lam[i2] - m.lam[i]) >= sep - big[f] * m.omega[i, i2, f] - off)
         m.order = pyo.Constraint(pyo.RangeSet(0, M - 2), rule=lambda m, i: sum(f * m.G[i, f] for f in m.F) <= sum(f * m.G[i + 1, f] for f in m.F),
                                  doc="markers are interchangeable: marker i's face index <= marker i+1's (exact)")
-    m.gamma_bound = Gam
-    return m
