@@ -21,10 +21,11 @@ from pathlib import Path
 import markeropt as mo
 from markeropt.io.atomic import write_atomic
 from markeropt.candidates.candidates import slot_candidates
-from markeropt.formulations.cover import build_highs, reduce_cover
+from markeropt.formulations.cover import reduce_cover
+from markeropt.solvers.highs_model import build_highs
 from markeropt.io.scenario_file import scenario_from_dict
 from markeropt.solvers.highs import solve_cover_highs
-from markeropt.solvers.literal import solve_literal
+from markeropt.placement.literal import solve_literal
 
 OBSTACLES = [
     {"points": [[2, 1.2], [2.6, 1.2], [2.6, 1.8], [2, 1.8]]},

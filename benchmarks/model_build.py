@@ -15,7 +15,8 @@ import pyomo.environ as pyo
 
 import markeropt as mo
 from markeropt.candidates.candidates import slot_candidates
-from markeropt.formulations.cover import build_highs, build_pyomo, reduce_cover
+from markeropt.formulations.cover import reduce_cover
+from markeropt.solvers.highs_model import build_highs, build_pyomo
 
 ROOT = Path(__file__).resolve().parent.parent
 

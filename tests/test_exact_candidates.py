@@ -179,7 +179,7 @@ def test_exact_beats_slots_on_micro(M, exact_w, slot_w):
 @pytest.mark.parametrize("M", [1, 2])
 def test_exact_equals_scip_continuous_optimum(M):
     pytest.importorskip("pyscipopt")
-    from markeropt.solvers.literal import solve_literal_continuous
+    from markeropt.placement.literal import solve_literal_continuous
 
     sc = micro()
     cont = solve_literal_continuous(sc, M, time_limit=120, gamma_bound=20.0)  # γ bound as test_literal_continuous

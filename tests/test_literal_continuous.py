@@ -10,7 +10,7 @@ import markeropt as mo
 from markeropt.coverage.evaluate import evaluate_coverage, marker_views
 from markeropt.formulations.literal import literal_data
 from markeropt.formulations.literal_continuous import build_continuous, default_gamma_bound
-from markeropt.solvers.literal import solve_literal, solve_literal_continuous
+from markeropt.placement.literal import solve_literal, solve_literal_continuous
 
 pytest.importorskip("pyscipopt")
 
