@@ -15,6 +15,10 @@ node's LP relaxation of the full model — with a node LP of C + 1 columns inste
 HiGHS re-solves each node LP from the previous basis (dual simplex after bound changes and new cut
 rows); the tree (best-bound first, diving ties) and the cuts are ours. The bound reported is the
 largest node bound still open, so it is proven as soon as the loop stops, whatever stopped it.
+
+When every row weight is integral (within 1e-9), so is the value of every layout: a node of bound b
+cannot improve the incumbent v when b < v + 1 (up to a margin for the LP tolerances), and an open
+bound below v + 1 proves v optimal (docs/placement.md, "Objective integrality").
 """
 from __future__ import annotations
 
@@ -42,7 +46,7 @@ class _Master:
     the columns its rows see, and separating per group converges in far fewer rounds than one θ.
     """
 
-    def __init__(self, model: CoverModel, M: int, group_weight: np.ndarray, side_rows=None):
+    def __init__(self, model: CoverModel, M: int, group_weight: np.ndarray, side_rows=None, threads=None):
         import highspy
 
         self.hp = highspy
@@ -50,6 +54,11 @@ class _Master:
         self.G = G = len(group_weight)
         self.h = h = new_highs()
         h.setOptionValue("presolve", "off")  # every solve is a warm re-solve of a small LP
+        if threads is not None:
+            # one HiGHS thread pool per process: a pool sized by an earlier solve would refuse another
+            # count, so start a fresh one (as solvers.highs.configure_highs does)
+            highspy.Highs.resetGlobalScheduler(True)
+            h.setOptionValue("threads", int(threads))
         inf = highspy.kHighsInf
         h.addCols(C + G, np.r_[np.zeros(C), np.ones(G)], np.zeros(C + G), np.r_[np.ones(C), group_weight],
                   0, np.array([], np.int32), np.array([], np.int32), np.array([]))
@@ -150,6 +159,8 @@ def branch_and_cut(
     purge_age: int = 5,
     rc_fixing: bool = True,
     side_rows: tuple[np.ndarray, np.ndarray] | None = None,
+    integral: bool | None = None,
+    threads: int | None = None,
 ) -> SolveOutcome:
     """Maximise covered weight over layouts of at most M columns; returns the incumbent and proof.
 
@@ -161,9 +172,13 @@ def branch_and_cut(
     purge_age : cuts slack for this many LP solves are dropped (checked every 10 nodes).
     rc_fixing : fix columns by their LP reduced costs in the subtree of each node.
     side_rows : (G, h), dense G of shape (n, C): the master gets the rows G x ≤ h as well (a budget).
+    integral : use that every layout's value is an integer (prune b < incumbent + 1); None: when
+        every row weight is integral within 1e-9, False: the relative gap only.
+    threads : HiGHS's ``threads`` option for the node LPs (None lets HiGHS choose).
     """
     t0 = time.perf_counter()
-    tree = _Search(model, M, start, mip_rel_gap=mip_rel_gap, n_groups=n_groups, side_rows=side_rows)
+    tree = _Search(model, M, start, mip_rel_gap=mip_rel_gap, n_groups=n_groups, side_rows=side_rows,
+                   integral=integral, threads=threads)
     deadline = None if time_limit is None else (t0, time_limit)
     status = "optimal"
     current = None
@@ -178,9 +193,14 @@ def branch_and_cut(
                 status = "time_limit" if _out_of_time(deadline) else "node_limit"
                 break
             tree.nodes += 1
-            sol, bound = tree.separate(lo, hi, -neg_bound, deadline, purge_age)
+            sol, bound, solved = tree.separate(lo, hi, -neg_bound, deadline, purge_age)
+            if not solved:  # out of time before the node's first LP: it stays open, its bound counts
+                tree.nodes -= 1
+                tree.push(-neg_bound, neg_depth, lo, hi)
+                status = "time_limit"
+                break
             if sol is None:
-                continue  # infeasible node (or out of time before its first LP)
+                continue  # infeasible node
             if tree.root_bound is None:
                 tree.root_bound = bound
             if tree.closed(bound):
@@ -193,7 +213,8 @@ def branch_and_cut(
             if heuristic is not None and (tree.nodes <= 20 or tree.nodes % 50 == 0):
                 tree.offer(np.asarray(heuristic(x), dtype=np.int64))
             if rc_fixing:
-                lo, hi = tree.fix_by_reduced_costs(bound, lo, hi)
+                # the LP's own value: duality bounds the LP with a column moved by it (not a parent's bound)
+                lo, hi = tree.fix_by_reduced_costs(max(bound, float(theta.sum())), lo, hi)
             tree.branch(frac, bound, neg_depth, lo, hi)
             if progress is not None and (tree.nodes == 1 or tree.nodes % 25 == 0):
                 tree.report(progress, t0)
@@ -213,7 +234,8 @@ class _Search:
     """The state of one branch-and-Benders-cut: the master LP, the incumbent, the open nodes
     (a heap of (−bound, −depth, id, lo, hi), best bound first, deepest among ties) and the counts."""
 
-    def __init__(self, model: CoverModel, M: int, start, *, mip_rel_gap: float, n_groups: int, side_rows):
+    def __init__(self, model: CoverModel, M: int, start, *, mip_rel_gap: float, n_groups: int, side_rows,
+                 integral=None, threads=None):
         import scipy.sparse as sp
 
         self.M, self.side_rows, self.mip_rel_gap = M, side_rows, mip_rel_gap
@@ -223,10 +245,17 @@ class _Search:
         self.W = W = float(w.sum())
         self.C = C = model.n_cols
         self.tol = 1e-9 * max(1.0, W)
+        if integral is None:
+            integral = bool(np.all(np.abs(w - np.round(w)) <= 1e-9 * np.maximum(1.0, np.abs(w))))
+        self.integral = bool(integral)
+        # a node LP's bound may sit below its exact value by the LP tolerances: prune b only when
+        # b + margin < v + 1 (the margin is far below one weight unit yet far above HiGHS's tolerances)
+        self.int_margin = 1e-6 * max(1.0, W)
+        self.conflicts = np.asarray(model.conflicts, dtype=np.int64).reshape(-1, 2)
         group = _row_groups(model, max(1, min(n_groups, model.n_rows)))
         self.G = G = int(group.max()) + 1 if len(group) else 1
         self.S = sp.csr_matrix((np.ones(len(group)), (group, np.arange(len(group)))), shape=(G, len(group)))  # G × R
-        self.master = _Master(model, M, np.bincount(group, weights=w, minlength=G), side_rows)
+        self.master = _Master(model, M, np.bincount(group, weights=w, minlength=G), side_rows, threads)
         self.best_cols = np.asarray(start, dtype=np.int64)
         self.best = self.value(self.best_cols)
         self.x_best = np.zeros(C)
@@ -256,8 +285,15 @@ class _Search:
         self.master.add_cuts(viol, coef, const)
         return len(viol)
 
+    def int_closed(self, b) -> bool:
+        """Integral weights: no layout of value ≤ b beats the incumbent (its value is an integer ≤ ⌊b⌋)."""
+        return self.integral and np.floor(b + self.int_margin) <= np.round(self.best)
+
     def closed(self, b) -> bool:
-        """Can a node of bound ``b`` be closed (within the gap tolerance of the incumbent)?"""
+        """Can a node of bound ``b`` be closed (proven by integrality, or within the gap tolerance
+        of the incumbent)? Only the gap-tolerance closures raise the reported bound (``pruned``)."""
+        if self.int_closed(b):
+            return True
         if b <= self.best + max(self.tol, self.mip_rel_gap * self.best):
             if b > self.best + self.tol:
                 self.pruned = max(self.pruned, min(b, self.W))
@@ -271,23 +307,24 @@ class _Search:
     def separate(self, lo, hi, bound, deadline, purge_age):
         """Solve the node's master LP, adding violated cuts until it is exact at x̄: ((x̄, θ̄) or None, bound)."""
         self.master.set_bounds(lo, hi)
-        sol = None
+        sol, solved = None, False
         for _ in range(200):
             if _out_of_time(deadline):
                 break  # θ̄ so far is still a valid bound for this node
             sol = self.master.solve()
             self.lp_solves += 1
+            solved = True
             if sol is None:
                 break
             x, theta = sol
             bound = min(bound, float(theta.sum()))
-            if bound <= self.best + self.tol:
+            if bound <= self.best + self.tol or self.int_closed(bound):
                 break
             if self.add_violated(x, theta) == 0:
                 break
         if self.nodes % 10 == 0:
             self.master.purge(purge_age)
-        return sol, bound
+        return sol, bound, solved
 
     def integer_point(self, x, theta, bound, neg_depth, lo, hi) -> None:
         """An integral x̄: a layout (maybe a new incumbent); reopen the node if θ̄ overestimated it."""
@@ -302,17 +339,33 @@ class _Search:
 
     def offer(self, cols) -> None:
         """A heuristic's layout: the incumbent if it covers more."""
+        if not self.feasible(cols):
+            return
         v = self.value(cols)
         if v > self.best:
             self.best, self.best_cols = v, cols
             self.x_best = np.zeros(self.C)
             self.x_best[cols] = 1.0
 
+    def feasible(self, cols) -> bool:
+        """At most M distinct columns, no conflicting pair, the side rows met (a heuristic may round
+        two conflicting halves of x̄ into one layout)."""
+        cols = np.asarray(cols, dtype=np.int64)
+        if len(np.unique(cols)) != len(cols) or len(cols) > self.M:
+            return False
+        x = np.zeros(self.C)
+        x[cols] = 1.0
+        if len(self.conflicts) and np.any(x[self.conflicts].sum(axis=1) > 1.5):
+            return False
+        return self.side_rows is None or bool(np.all(self.side_rows[0] @ x <= self.side_rows[1] + 1e-9))
+
     def fix_by_reduced_costs(self, bound, lo, hi):
         """A column at 0 whose reduced cost exceeds bound − best can take no marker anywhere below
         this node (and one at 1 must keep it): LP duality."""
         d, at_lower, at_upper = self.master.reduced_costs()
         slack = bound - self.best + 1e-7 * self.W  # a margin for the LP tolerances: fix only when clearly out
+        if self.integral:  # integral weights: a better layout must reach v + 1
+            slack = bound - (np.round(self.best) + 1.0) + self.int_margin
         free = lo < hi
         lo, hi = lo.copy(), hi.copy()
         hi[free & at_lower & (d > slack)] = 0.0
@@ -337,6 +390,8 @@ class _Search:
 
     def outcome(self, status: str, t0: float) -> SolveOutcome:
         best, heap = self.best, self.heap
+        if heap and self.int_closed(-heap[0][0]):
+            heap = []  # the largest open bound rounds down to the incumbent: proven optimal
         ub = max(best, self.pruned, -heap[0][0] if heap else best)
         cuts = self.master.cuts
         return SolveOutcome(

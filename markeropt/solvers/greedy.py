@@ -17,7 +17,7 @@ import scipy.sparse as sp
 from markeropt.formulations.cover import CoverModel
 from markeropt.solvers.outcome import SolveOutcome
 
-__all__ = ["greedy", "swap_search", "greedy_swap", "budget_greedy", "budget_rounding", "heuristic_outcome"]
+__all__ = ["greedy", "swap_search", "greedy_swap", "multi_start_swap", "budget_greedy", "budget_rounding", "heuristic_outcome"]
 
 
 def _conflict_matrix(model: CoverModel) -> sp.csr_matrix:
@@ -96,6 +96,32 @@ def greedy_swap(model: CoverModel, M: int, q: int = 1) -> np.ndarray:
     """Greedy, then swap local search: a strong start for the MILP and the ``greedy`` method."""
     A = model.matrix()
     return swap_search(model, greedy(model, M, A=A, q=q), A=A, q=q)
+
+
+def multi_start_swap(model: CoverModel, M: int, *, starts: int = 24, seed: int = 0, start=None,
+                     A: sp.csr_matrix | None = None) -> np.ndarray:
+    """The best of ``start`` (default :func:`greedy_swap`) and ``starts`` swap searches from random
+    conflict-free layouts of M columns (seeded: deterministic); ties keep the earlier layout."""
+    A = model.matrix() if A is None else A
+    best = greedy_swap(model, M) if start is None else np.sort(np.asarray(start, dtype=np.int64))
+    best_v = model.covered_weight(best)
+    if M < 2 or model.n_cols <= M:
+        return best
+    B = _conflict_matrix(model)
+    rng = np.random.default_rng(seed)
+    for _ in range(starts):
+        chosen, blocked = [], np.zeros(model.n_cols, dtype=bool)
+        for c in rng.permutation(model.n_cols):
+            if len(chosen) == M:
+                break
+            if not blocked[c]:
+                chosen.append(int(c))
+                _block(blocked, B, int(c))
+        cols = swap_search(model, chosen, A=A)
+        v = model.covered_weight(cols)
+        if v > best_v:
+            best, best_v = cols, v
+    return best
 
 
 def _block(blocked: np.ndarray, B: sp.csr_matrix, c: int) -> None:

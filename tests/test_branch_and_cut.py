@@ -1,0 +1,161 @@
+"""branch_and_cut on tiny covering models against brute force: the time limit before a node's first
+LP, the integrality prune (on for integral weights, off for fractional ones), the multi-start
+start, and the ``threads`` option of the node LPs."""
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from markeropt.formulations.cover import CoverModel, _csr_to_runs
+from markeropt.solvers import benders
+from markeropt.solvers.benders import branch_and_cut
+from markeropt.solvers.greedy import greedy_swap, multi_start_swap
+
+
+def _model(R=40, C=12, density=0.25, seed=0, weights=None, conflicts=()):
+    rng = np.random.default_rng(seed)
+    D = rng.random((R, C)) < density
+    D[np.arange(R), rng.integers(0, C, R)] = True  # every row sees some column
+    w = rng.integers(1, 6, R).astype(float) if weights is None else np.asarray(weights(rng, R), dtype=float)
+    row, first, stop = _csr_to_runs(sp.csr_matrix(D.astype(float)))
+    return CoverModel(weight=w, run_row=row, run_first=first, run_stop=stop, columns=np.arange(C),
+                      conflicts=np.asarray(conflicts, dtype=np.int64).reshape(-1, 2),
+                      row_of_pose=np.arange(R), total_weight=float(w.sum()))
+
+
+def _brute(model, M):
+    bad = {tuple(sorted(p)) for p in model.conflicts.tolist()}
+    best = 0.0
+    for S in itertools.combinations(range(model.n_cols), M):
+        if any(tuple(sorted(p)) in bad for p in itertools.combinations(S, 2)):
+            continue
+        best = max(best, model.covered_weight(S))
+    return best
+
+
+def _frac(rng, R):  # weights 1.5 and 1.0 mixed: layout values are multiples of 0.5
+    return np.where(rng.random(R) < 0.5, 1.5, 1.0)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("M", [2, 3, 4])
+def test_integral_weights_prune_and_match_brute_force(seed, M):
+    model = _model(seed=seed, conflicts=[(0, 1), (2, 5)])
+    opt = _brute(model, M)
+    start = greedy_swap(model, M)
+    for integral in (None, False):
+        out = branch_and_cut(model, M, start=start, integral=integral)
+        assert out.status == "optimal"
+        assert out.objective == pytest.approx(opt, abs=1e-9)
+        assert opt - 1e-9 <= out.bound <= opt * (1 + 1e-6) + 1e-9
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+@pytest.mark.parametrize("M", [2, 3, 4])
+def test_fractional_weights_keep_the_relative_gap(seed, M):
+    model = _model(seed=seed, weights=_frac)
+    tree = benders._Search(model, M, greedy_swap(model, M), mip_rel_gap=1e-6, n_groups=512, side_rows=None)
+    assert not tree.integral  # auto-detection: the integrality prune is off
+    assert not tree.int_closed(tree.best + 0.4)  # a half-unit improvement is still possible
+    opt = _brute(model, M)
+    out = branch_and_cut(model, M, start=greedy_swap(model, M))
+    assert out.status == "optimal" and out.objective == pytest.approx(opt, abs=1e-9)
+    assert out.bound >= opt - 1e-9
+
+
+def test_fractional_weights_are_not_pruned_as_if_integral():
+    """Forcing the prune on fractional weights can lose the optimum: auto-detection must not."""
+    # a start worth 1.0 less than the optimum by 0.5: the integral rule would stop at once
+    w = np.array([1.5, 1.0, 1.0])
+    D = sp.csr_matrix(np.array([[1, 0], [0, 1], [0, 1]], dtype=float))  # col 0 → 1.5, col 1 → 2.0
+    row, first, stop = _csr_to_runs(D)
+    model = CoverModel(weight=w, run_row=row, run_first=first, run_stop=stop, columns=np.arange(2),
+                       conflicts=np.zeros((0, 2), np.int64), row_of_pose=np.arange(3), total_weight=3.5)
+    out = branch_and_cut(model, 1, start=np.array([0]))
+    assert out.status == "optimal" and out.objective == pytest.approx(2.0)
+    # forced on, the prune would stop at 1.5 (⌊2.0⌋ ≤ round(1.5)): why it must stay off here
+    forced = branch_and_cut(model, 1, start=np.array([0]), integral=True)
+    assert forced.objective == pytest.approx(1.5)
+
+
+def test_integral_stop_reports_the_incumbent_as_bound():
+    model = _model(seed=4)
+    out = branch_and_cut(model, 3, start=greedy_swap(model, 3))
+    assert out.status == "optimal" and out.bound == out.objective == _brute(model, 3)
+
+
+def test_time_limit_before_the_first_lp_keeps_the_node_open(monkeypatch):
+    """The limit strikes between the check at the top of the node loop and the node's first LP:
+    the node must go back to the queue — status time_limit, bound ≥ the true optimum (before the
+    fix the root was dropped, the queue was empty and the run claimed "optimal")."""
+    model = _model(seed=5, R=60, C=14)
+    M = 4
+    opt = _brute(model, M)
+    start = np.arange(M)  # a poor start, so the root cannot be closed at once
+    assert model.covered_weight(start) < opt
+    answers = iter([False])  # the top-of-loop check passes; the one inside separate() fires
+    monkeypatch.setattr(benders, "_out_of_time", lambda deadline: next(answers, True))
+    lp = {"n": 0}
+    real_solve = benders._Master.solve
+
+    def solve(self):
+        lp["n"] += 1
+        return real_solve(self)
+
+    monkeypatch.setattr(benders._Master, "solve", solve)
+    out = branch_and_cut(model, M, start=start, time_limit=1e9, heuristic=None)
+    assert lp["n"] == 0  # the node's LP never ran
+    assert out.status == "time_limit"
+    assert out.bound >= opt - 1e-9
+    assert out.objective == model.covered_weight(start)
+
+
+@pytest.mark.parametrize("k", range(1, 16))
+def test_time_limit_mid_tree_keeps_a_valid_bound(monkeypatch, k):
+    """The limit at the k-th clock check, wherever in the loop that falls."""
+    model = _model(seed=6, R=80, C=16)
+    M = 5
+    opt = _brute(model, M)
+    n = {"k": 0}
+
+    def fake(deadline):  # run out after some checks, at whatever point of the loop that falls
+        n["k"] += 1
+        return n["k"] > k
+
+    monkeypatch.setattr(benders, "_out_of_time", fake)
+    out = branch_and_cut(model, M, start=np.arange(M), time_limit=1e9, heuristic=None)
+    assert out.status in ("time_limit", "optimal")
+    assert out.bound >= opt - 1e-9
+    if out.status == "optimal":
+        assert out.objective == pytest.approx(opt)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_multi_start_is_feasible_deterministic_and_no_worse(seed):
+    model = _model(seed=seed, R=60, C=14, conflicts=[(0, 1), (3, 4), (4, 5)])
+    M = 4
+    a = multi_start_swap(model, M, starts=10, seed=seed)
+    b = multi_start_swap(model, M, starts=10, seed=seed)
+    assert np.array_equal(a, b) and len(a) == M
+    bad = {tuple(p) for p in model.conflicts.tolist()}
+    assert not any(tuple(sorted(p)) in bad for p in itertools.combinations(a.tolist(), 2))
+    assert model.covered_weight(a) >= model.covered_weight(greedy_swap(model, M))
+    assert model.covered_weight(a) <= _brute(model, M)
+
+
+def test_threads_option_reaches_the_node_lps(monkeypatch):
+    seen = []
+    real = benders._Master.__init__
+
+    def init(self, *a, **k):
+        real(self, *a, **k)
+        v = self.h.getOptionValue("threads")
+        seen.append(v[1] if isinstance(v, tuple) else v)  # (status, value) in some highspy versions
+
+    monkeypatch.setattr(benders._Master, "__init__", init)
+    model = _model(seed=7)
+    out = branch_and_cut(model, 3, start=greedy_swap(model, 3), threads=1)
+    assert seen == [1] and out.status == "optimal"
