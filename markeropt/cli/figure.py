@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from markeropt.cli.common import EXIT_OK, parse_range
 from markeropt.errors import MarkeroptError
 from markeropt.site.site import site_of
 
@@ -119,10 +120,9 @@ def cmd_figure(args) -> int:
             except (OSError, ValueError, KeyError, TypeError) as exc:
                 raise MarkeroptError(f"not a `markeropt curve --json` file: {exc}", path=args.from_json) from None
         else:
-            from markeropt.cli.main import _parse_range
             from markeropt.placement.solve import solve_placement
 
-            Ms = _parse_range(args.M or "1:20")
+            Ms = parse_range(args.M or "1:20")
             rows = []
             with bar(args, f"solving M = {Ms[0]}..{Ms[-1]} ({args.method})", total=len(Ms)) as advance, stdout_to_stderr():
                 for M in Ms:
@@ -134,7 +134,7 @@ def cmd_figure(args) -> int:
     emit_json(args.json, data)
     if args.json != "-":
         print(f"{kind} figure of {sc.name}: {', '.join(map(str, targets))}")
-    return 0
+    return EXIT_OK
 
 
 def register(sub) -> None:

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import sys
 
+from markeropt.cli.common import EXIT_OK, out_path, parse_range, write_json
 from markeropt.errors import MarkeroptError
 
 __all__ = ["register", "cmd_front"]
@@ -21,16 +22,15 @@ def _targets(text: str | None) -> list[float]:
 
 
 def cmd_front(args) -> int:
-    from markeropt.cli.main import _out_path, _parse_range, _write_json
     from markeropt.placement.pareto import implied_minimum, pareto_front
     from markeropt.io.scenario_file import load_scenario
 
-    Ms = _parse_range(args.M)
+    Ms = parse_range(args.M)
     targets = _targets(args.targets)
     if args.min_views < 1:
         raise MarkeroptError(f"must be a whole number ≥ 1, not {args.min_views}", key="--min-views")
-    json_path = _out_path(args.json, "--json")
-    plot_path = _out_path(args.plot, "--plot")
+    json_path = out_path(args.json, "--json")
+    plot_path = out_path(args.plot, "--plot")
     sc = load_scenario(args.scenario)
     q = args.min_views
     print(f"{'kind':<13}{'M':>3} {'target %':>9} {'coverage %':>11} {'bound':>9} {'status':<11} {'front':<6} {'time s':>7}")
@@ -62,7 +62,7 @@ def cmd_front(args) -> int:
         if M is not None:
             print(f"from the curve: {100 * t:g} % needs {M} markers ({'proven' if proven else 'not proven'})")
     if json_path:
-        _write_json(json_path, front.to_dict())
+        write_json(json_path, front.to_dict())
     if plot_path:
         from markeropt.reports.plotting import _mpl, save_figure
 
@@ -86,7 +86,7 @@ def cmd_front(args) -> int:
         save_figure(fig, plot_path)
     if any(p.status == "infeasible" for p in front.points):
         print("markeropt: some points are infeasible (the must-cover zones or the target cannot be met)", file=sys.stderr)
-    return 0
+    return EXIT_OK
 
 
 def register(sub) -> None:

@@ -1,8 +1,10 @@
 """``markeropt import``: a DXF drawing or a ROS map_server map becomes a scenario file."""
 from __future__ import annotations
 
+import argparse
 import sys
 
+from markeropt.cli.common import EXIT_OK, out_path
 from markeropt.errors import MarkeroptError
 from markeropt.site.site import site_of
 
@@ -14,13 +16,12 @@ def _names(text):
 
 
 def cmd_import(args) -> int:
-    from markeropt.cli.main import _out_path
     from markeropt.io.importers import read_plan, write_plan
     from markeropt.cli.progress import emit_json, step
 
-    out = _out_path(args.output, "-o")
+    out = out_path(args.output, "-o")
     if args.json not in (None, "-"):
-        _out_path(args.json, "--json")
+        out_path(args.json, "--json")
     kind = args.plan.lower().rsplit(".", 1)[-1]
     if kind == "dxf":
         opts = {"layers": _names(args.layers), "unmountable_layers": _names(args.unmountable_layers) or (), "units": args.units}
@@ -49,7 +50,7 @@ def cmd_import(args) -> int:
         if not args.quiet:
             for n in plan.notes:
                 print(f"  note: {n}", file=sys.stderr)
-    return 0
+    return EXIT_OK
 
 
 def register(sub) -> None:
@@ -61,7 +62,7 @@ def register(sub) -> None:
                     "and obstacles (maps).",
         epilog="examples:\n  markeropt import plan.dxf -o scenario.toml --layers WALLS --unmountable-layers WINDOWS\n"
                "  markeropt import map.yaml -o scenario.toml --tolerance 0.05 --template models/room1.toml",
-        formatter_class=__import__("argparse").RawDescriptionHelpFormatter,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     s.add_argument("plan", help="plan.dxf or map.yaml")
     s.add_argument("-o", "--output", required=True, metavar="SCENARIO", help="scenario file to write (.toml or .json)")

@@ -1,8 +1,10 @@
 """``markeropt kit``: the printable marker kit of a saved layout."""
 from __future__ import annotations
-from markeropt.site.site import site_of
 
 import argparse
+
+from markeropt.cli.common import EXIT_OK, out_path
+from markeropt.site.site import site_of
 
 __all__ = ["register", "cmd_kit"]
 
@@ -15,9 +17,7 @@ def cmd_kit(args) -> int:
     from markeropt.io.scenario_file import load_scenario
 
     if args.json not in (None, "-"):
-        from markeropt.cli.main import _out_path
-
-        _out_path(args.json, "--json")
+        out_path(args.json, "--json")
     markers = read_layout(args.layout)
     with step(args, f"loading {args.scenario} and its visibility"):
         sc = load_scenario(args.scenario)
@@ -36,7 +36,7 @@ def cmd_kit(args) -> int:
               f"{kit.markers[0].id}..{kit.markers[-1].id}), coverage {100 * kit.coverage:.3f} %")
         for kind, path in kit.files.items():
             print(f"  {kind:<10} {path}")
-    return 0
+    return EXIT_OK
 
 
 def register(sub) -> None:

@@ -1,8 +1,12 @@
 """``markeropt simulate``: fly the scenario's trajectories with a layout, random and even layouts."""
 from __future__ import annotations
 
+import argparse
 import json
 import sys
+
+from markeropt.cli.common import EXIT_OK, add_dask_option, out_path, write_json
+from markeropt.errors import MarkeroptError
 
 __all__ = ["register", "cmd_simulate"]
 
@@ -25,7 +29,7 @@ def register(subparsers) -> None:
         "simulate", help="EKF flights with a layout vs random and even layouts",
         description="Fly every [[trajectory]] of the scenario with the EKF (paper §4.2): the --layout markers, "
                     "random layouts of the same M and evenly spaced markers, over Monte-Carlo noise seeds.",
-        epilog=EPILOG, formatter_class=__import__("argparse").RawDescriptionHelpFormatter,
+        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     s.add_argument("scenario")
     s.add_argument("--layout", required=True, metavar="JSON", help="layout file (markeropt solve --json)")
@@ -49,22 +53,12 @@ def register(subparsers) -> None:
     s.add_argument("--lost-m", type=float, default=1.0, metavar="M", help="position error at which a flight has lost track (default 1 m)")
     s.add_argument("--json", metavar="FILE", help="write the numbers as JSON")
     s.add_argument("--plot", metavar="PNG", help="draw trajectories, layouts and errors")
-    from markeropt.cli.main import add_dask_option
-
     add_dask_option(s)
     s.set_defaults(func=cmd_simulate)
 
 
-def cmd_simulate(args) -> int:
-    from markeropt.cli.main import EXIT_OK, _out_path, _write_json
-    from markeropt.errors import MarkeroptError
-    from markeropt.site.markers import read_layout, resolve_markers
-    from markeropt.io.scenario_file import load_scenario
-    from markeropt.localization.simulate import FilterSettings
-    from markeropt.localization.study import run_study
-
-    json_path = _out_path(args.json, "--json")
-    plot_path = _out_path(args.plot, "--plot")
+def _check_args(args) -> None:
+    """Refuse out-of-range or contradictory filter options before the scenario is loaded."""
     if args.runs < 1:
         raise MarkeroptError(f"must be a whole number ≥ 1, not {args.runs}", key="--runs")
     if not args.dt > 0:
@@ -88,6 +82,13 @@ def cmd_simulate(args) -> int:
             raise MarkeroptError(f"flies the particle filter, and {', '.join(ekf_only)} belongs to the EKF", key="--particles")
     if not args.lost_m > 0:
         raise MarkeroptError(f"must be > 0, not {args.lost_m}", key="--lost-m")
+
+
+def _load(args):
+    """The scenario and the layout's markers; the layout must have a marker and the scenario a trajectory."""
+    from markeropt.io.scenario_file import load_scenario
+    from markeropt.site.markers import read_layout, resolve_markers
+
     sc = load_scenario(args.scenario)
     markers = read_layout(args.layout)
     resolve_markers(sc, markers, where=args.layout)  # errors name the layout file
@@ -95,25 +96,20 @@ def cmd_simulate(args) -> int:
         raise MarkeroptError("the layout has no marker", path=args.layout, key="markers")
     if not sc.trajectories:
         raise MarkeroptError("the scenario has no [[trajectory]] table to fly", path=sc.source, key="trajectory")
-    settings = FilterSettings(dt=args.dt, imu=args.imu, lost_m=args.lost_m, iterations=args.iterations,
-                              second_order=args.second_order, measurement="implicit" if args.implicit else "pixel",
-                              particles=args.particles)
-    if not args.quiet:
-        print(f"markeropt: {len(sc.trajectories)} trajectories × {args.runs} runs × 3 layouts, M = {len(markers)}", file=sys.stderr)
-    from markeropt.parallel import dask_executor
+    return sc, markers
 
-    with dask_executor(args.dask) as executor:  # the Monte-Carlo runs as tasks
-        study = run_study(sc, markers, runs=args.runs, seed=args.seed, settings=settings, executor=executor,
-                          twin_draws=args.twin)
-    doc = study.to_dict()
-    doc["layout_file"] = str(args.layout)
-    if json_path:
-        _write_json(json_path, json.dumps(doc, indent=2))
-    if plot_path:
-        from markeropt.reports.plotting import save_figure
-        from markeropt.reports.figures_flight import plot_study
 
-        save_figure(plot_study(sc, study), plot_path)
+def _settings(args):
+    """The filter the options ask for."""
+    from markeropt.localization.simulate import FilterSettings
+
+    return FilterSettings(dt=args.dt, imu=args.imu, lost_m=args.lost_m, iterations=args.iterations,
+                          second_order=args.second_order, measurement="implicit" if args.implicit else "pixel",
+                          particles=args.particles)
+
+
+def _mode(args) -> str:
+    """The filter flown, in words, for the header line."""
     mode = "IMU-driven prediction" if args.imu else "constant-velocity model (paper)"
     if args.iterations > 1:
         mode += f", iterated EKF ({args.iterations} iterations)"
@@ -123,7 +119,12 @@ def cmd_simulate(args) -> int:
         mode += ", second-order update"
     if args.particles:
         mode += f", marginalised particle filter ({args.particles} particles)"
-    print(f"{sc.name}: M = {len(markers)}, {args.runs} runs, {mode}, Δt = {args.dt:g} s, lost = position error > {args.lost_m:g} m")
+    return mode
+
+
+def _print_table(args, sc, markers, doc) -> None:
+    """The header line, one row per layout and, with ``--twin``, one consistency row per layout, on stdout."""
+    print(f"{sc.name}: M = {len(markers)}, {args.runs} runs, {_mode(args)}, Δt = {args.dt:g} s, lost = position error > {args.lost_m:g} m")
     print(f"  {'layout':<7} {'pos. error m (95% CI)':>24} {'median':>7} {'yaw error ° (95% CI)':>24} {'blind':>6} {'≥2 seen':>7} {'lost':>6}")
     for name, s in doc["layouts"].items():
         lo, hi = s["mean_position_error_ci95_m"]
@@ -140,4 +141,30 @@ def cmd_simulate(args) -> int:
             cells = [f"{q.upper()} {_g(c[q]['in_band_fraction'])} vs {_g(c[q]['twin_mean'])} (5 %: {_g(c[q]['twin_q05'])}),"
                      f" p = {_g(c[q]['p_value'])}" for q in ("nees", "nis") if c[q] is not None]
             print(f"  {name:<7} " + ";  ".join(cells))
+
+
+def cmd_simulate(args) -> int:
+    from markeropt.localization.study import run_study
+    from markeropt.parallel import dask_executor
+
+    json_path = out_path(args.json, "--json")
+    plot_path = out_path(args.plot, "--plot")
+    _check_args(args)
+    sc, markers = _load(args)
+    settings = _settings(args)
+    if not args.quiet:
+        print(f"markeropt: {len(sc.trajectories)} trajectories × {args.runs} runs × 3 layouts, M = {len(markers)}", file=sys.stderr)
+    with dask_executor(args.dask) as executor:  # the Monte-Carlo runs as tasks
+        study = run_study(sc, markers, runs=args.runs, seed=args.seed, settings=settings, executor=executor,
+                          twin_draws=args.twin)
+    doc = study.to_dict()
+    doc["layout_file"] = str(args.layout)
+    if json_path:
+        write_json(json_path, json.dumps(doc, indent=2))
+    if plot_path:
+        from markeropt.reports.figures_flight import plot_study
+        from markeropt.reports.plotting import save_figure
+
+        save_figure(plot_study(sc, study), plot_path)
+    _print_table(args, sc, markers, doc)
     return EXIT_OK

@@ -1,0 +1,65 @@
+"""``markeropt evaluate``: coverage of a saved layout, by zone and views, optionally on fresh random poses."""
+from __future__ import annotations
+
+from markeropt.cli.common import EXIT_OK, out_path, write_json
+from markeropt.errors import MarkeroptError
+from markeropt.site.site import site_of
+
+__all__ = ["register", "cmd_evaluate"]
+
+
+def cmd_evaluate(args) -> int:
+    from markeropt.coverage.evaluate import evaluate_coverage
+    from markeropt.site.markers import read_layout, resolve_markers, resolve_types
+    from markeropt.io.scenario_file import load_scenario
+
+    json_path = out_path(args.json, "--json")
+    sc = load_scenario(args.scenario)
+    markers = read_layout(args.layout)
+    resolve_markers(sc, markers, where=args.layout)  # errors name the layout file
+    resolve_types(sc, markers, where=args.layout)
+    if args.min_views < 1:
+        raise MarkeroptError(f"must be a whole number ≥ 1, not {args.min_views}", key="--min-views")
+    if args.fine is not None and args.fine < 1:
+        raise MarkeroptError(f"must be a number of poses ≥ 1, not {args.fine}", key="--fine")
+    if not 0 < args.confidence < 1:
+        raise MarkeroptError(f"must be in (0, 1), not {args.confidence}", key="--confidence")
+    ev = evaluate_coverage(sc, markers, min_views=args.min_views, detail=True)
+    out = {"coverage": ev.coverage, "covered_weight": ev.covered_weight, "total_weight": ev.total_weight}
+    if args.min_views != 1 or sc.zones:
+        from markeropt.coverage.zones import zone_report
+
+        w = site_of(sc).poses.weight
+        out.update(min_views=args.min_views, zones=zone_report(sc, ev.views),
+                   coverage_by_views={k: float(w[ev.views >= k].sum()) / ev.total_weight for k in range(1, max(3, args.min_views) + 1)})
+    fine = None
+    if args.fine is not None:
+        from markeropt.coverage.fine import fine_coverage
+
+        fine = fine_coverage(sc, markers, args.fine, seed=args.seed, min_views=args.min_views, confidence=args.confidence)
+        out["fine"] = fine.to_dict()
+    if json_path:
+        write_json(json_path, out)
+    views = "" if args.min_views == 1 else f" with ≥ {args.min_views} markers each"
+    print(f"{sc.name}: {len(markers)} markers cover {100 * ev.coverage:.3f} %{views} ({ev.covered_weight:g} of {ev.total_weight:g})")
+    for z in out.get("zones", []):
+        print(f"  must-cover {z['zone']} ({z['name']}): {100 * z['coverage']:.3f} % sees ≥ {z['min_views']}, "
+              f"required {100 * z['min_coverage']:g} %: {'met' if z['satisfied'] else 'NOT met'}")
+    if fine is not None:
+        print(f"  on {fine.n} random poses (seed {fine.seed}): {100 * fine.coverage:.3f} %, {100 * fine.confidence:g} % CI "
+              f"[{100 * fine.low:.3f}, {100 * fine.high:.3f}] %; grid − fine = {100 * (ev.coverage - fine.coverage):+.3f} points")
+    return EXIT_OK
+
+
+def register(subparsers) -> None:
+    s = subparsers.add_parser("evaluate", help="coverage of a saved layout", description="Coverage of the markers in a layout JSON file.",
+                              epilog="example: markeropt evaluate models/room1.toml layout.json --fine 100000 --json out.json")
+    s.add_argument("scenario")
+    s.add_argument("layout")
+    s.add_argument("--json", metavar="FILE", help='write {"coverage", "covered_weight", "total_weight"[, "fine"]}')
+    s.add_argument("--min-views", type=int, default=1, metavar="Q", help="count the poses that see at least Q markers (default 1)")
+    s.add_argument("--fine", type=int, default=None, metavar="N",
+                   help="also evaluate on N fresh random poses and report that coverage with a confidence interval")
+    s.add_argument("--seed", type=int, default=0, help="seed of the --fine sample (default 0)")
+    s.add_argument("--confidence", type=float, default=0.95, help="level of the --fine interval (default 0.95)")
+    s.set_defaults(func=cmd_evaluate)

@@ -1,0 +1,177 @@
+"""``markeropt solve``: place M markers (or the fewest for a target, or typed markers within a budget) and print the layout."""
+from __future__ import annotations
+
+import math
+import sys
+
+import numpy as np
+
+from markeropt.cli.common import EXIT_ERROR, EXIT_INTERRUPTED, EXIT_OK, add_dask_option, out_path, write_json
+from markeropt.errors import MarkeroptError
+from markeropt.site.site import site_of
+
+__all__ = ["register", "cmd_solve", "progress_printer"]
+
+
+def progress_printer(args):
+    """A progress callback that prints incumbent, bound and gap to stderr (rich when available)."""
+    if args.quiet:
+        return None
+    try:
+        from rich.console import Console
+
+        console = Console(stderr=True, highlight=False)
+        emit = console.print
+    except ImportError:  # pragma: no cover - rich is a dependency
+        def emit(s):
+            print(s, file=sys.stderr)
+
+    def progress(d):
+        tw = args._total_weight
+        if getattr(args, "target", None) is not None:  # fewest markers: incumbent and bound are counts
+            lower = math.ceil(d["bound"] - 1e-6) if math.isfinite(d["bound"]) else "—"
+            emit(f"  {d['time']:7.1f} s  markers {d['incumbent']:g}  proven ≥ {lower}  nodes {d['nodes']}")
+            return
+        emit(
+            f"  {d['time']:7.1f} s  incumbent {100 * d['incumbent'] / tw:7.3f} %  bound {100 * min(d['bound'] / tw, 1):7.3f} %"
+            f"  gap {100 * d['gap']:7.3f} %  nodes {d['nodes']}"
+        )
+
+    return progress
+
+
+def _check_args(args, value_path) -> None:
+    """Refuse contradictory or out-of-range options before the scenario is loaded."""
+    if args.budget is not None and args.target is not None:
+        raise MarkeroptError("a budget maximises coverage; --target asks for the fewest markers: give one", key="--budget")
+    if args.M is None and args.target is None and args.budget is None:
+        raise MarkeroptError("give either -M N (maximise coverage), --target SHARE (fewest markers) or --budget B (marker types)", key="-M")
+    if args.M is not None and args.target is not None:
+        raise MarkeroptError("give either -M N (maximise coverage) or --target SHARE (fewest markers)", key="-M")
+    if args.target is not None and not 0 < args.target <= 1:
+        raise MarkeroptError(f"must be a share of the pose weight in (0, 1], not {args.target:g}", key="--target")
+    if args.min_views < 1:
+        raise MarkeroptError(f"must be a whole number ≥ 1, not {args.min_views}", key="--min-views")
+    if args.objective != "coverage" and args.min_views < 2:
+        raise MarkeroptError(f"{args.objective} combines coverage with coverage by ≥ Q markers: give --min-views Q ≥ 2",
+                             key="--objective")
+    if args.budget is not None and (args.min_views != 1 or args.objective != "coverage"):
+        raise MarkeroptError("a budget maximises plain coverage: not combined with --min-views or --objective", key="--budget")
+    if value_path and args.budget is not None:  # before the solve, not after it
+        raise MarkeroptError("the LP slot values are for a fixed M, not a budget", key="--plot-value")
+    if not args.redundancy_weight > 0:
+        raise MarkeroptError(f"must be > 0, not {args.redundancy_weight:g}", key="--redundancy-weight")
+
+
+def _ask(args) -> str:
+    """What is asked, in words: ``M = 10``, ``fewest markers for 80 %`` or ``budget 12``."""
+    if args.budget is not None:
+        return f"budget {args.budget:g}" + (f", at most {args.M} markers" if args.M else "")
+    return f"M = {args.M}" if args.target is None else f"fewest markers for {100 * args.target:g} %"
+
+
+def _solve(args, sc):
+    """Run the placement the options ask for (on Dask with ``--dask``)."""
+    from markeropt.parallel import dask_executor
+    from markeropt.placement.solve import solve_placement
+
+    extra = {"solver": args.solver} if args.method == "milp" else {}
+    if args.objective == "weighted":
+        extra["redundancy_weight"] = args.redundancy_weight
+    with dask_executor(args.dask) as executor:
+        return solve_placement(
+            sc, args.M, budget=args.budget, method=args.method, time_limit=args.time_limit, threads=args.threads,
+            seed=args.seed, progress=progress_printer(args) if args.method == "milp" else None, min_views=args.min_views,
+            objective=args.objective, target_coverage=args.target, executor=executor, **extra,
+        )
+
+
+def _plot_slot_values(sc, res, value_path) -> None:
+    """Draw each slot's LP value (from the relaxation's duals) with the layout."""
+    from markeropt.candidates.candidates import slot_candidates
+    from markeropt.formulations.cover import reduce_cover
+    from markeropt.formulations.cover_cvxpy import slot_values
+    from markeropt.reports.plotting import plot_slot_values, save_figure
+
+    model = reduce_cover(slot_candidates(sc))
+    v = slot_values(model, max(1, res.M))
+    per_slot = np.full(len(site_of(sc).slots), np.nan)
+    per_slot[model.columns] = v.value
+    save_figure(plot_slot_values(sc, per_slot, res.markers, title=f"{sc.name}, M = {res.M}: LP value of each slot "
+                                 f"(LP bound {100 * v.lp_bound / model.total_weight:.2f} %)"), value_path)
+
+
+def _print_result(args, res) -> None:
+    """The result, its coverage by views, spending and one line per marker, on stdout."""
+    print(res)
+    if res.objective != "coverage":
+        cov = ", ".join(f"≥{k}: {100 * v:.3f} %" for k, v in res.info.get("coverage_by_views", {}).items())
+        if cov:
+            print(f"  coverage by views {cov}")
+        if "minimal" in res.info:
+            print(f"  {res.info['minimal']}")
+    if res.status not in ("optimal", "heuristic"):
+        print(f"  note: {res.message}")
+    if args.budget is not None:
+        print(f"  spent {res.info['cost']:g} of the budget {args.budget:g}: " + ", ".join(f"{k} × {v}" for k, v in res.info["types"].items()))
+    for i, m in enumerate(res.markers):
+        kind = f"  {m.type}" if m.type is not None else ""
+        print(f"  marker {i:2d}: wall {m.wall:3d} {m.face:<5} offset {m.offset_m:6.3f} m  at ({m.x:.3f}, {m.y:.3f})  facing ({m.nx:+.2f}, {m.ny:+.2f}){kind}")
+
+
+def cmd_solve(args) -> int:
+    from markeropt.io.scenario_file import load_scenario
+
+    json_path = out_path(args.json, "--json")
+    plot_path = out_path(args.plot, "--plot")
+    value_path = out_path(args.plot_value, "--plot-value")
+    _check_args(args, value_path)
+    sc = load_scenario(args.scenario)
+    args._total_weight = site_of(sc).poses.total_weight * (1 + args.redundancy_weight if args.objective == "weighted" else 1)
+    ask = _ask(args)
+    if not args.quiet:
+        print(f"markeropt: {args.method} on {sc.name}: {len(site_of(sc).poses)} poses, {len(site_of(sc).slots)} slots, {ask}", file=sys.stderr)
+    res = _solve(args, sc)
+    if json_path:
+        write_json(json_path, res.to_json())
+    if plot_path:
+        from markeropt.reports.plotting import plot_layout, save_figure
+
+        what = ask if args.target is None else f"M = {res.M}"
+        save_figure(plot_layout(sc, res.markers, title=f"{sc.name}, {what} ({res.method}, {res.status})"), plot_path)
+    if value_path:
+        _plot_slot_values(sc, res, value_path)
+    _print_result(args, res)
+    if res.status == "interrupted":
+        return EXIT_INTERRUPTED
+    if res.status == "infeasible":
+        print(f"markeropt: infeasible: {res.message}", file=sys.stderr)
+        return EXIT_ERROR
+    return EXIT_OK
+
+
+def register(subparsers) -> None:
+    s = subparsers.add_parser("solve", help="place M markers", description="Place M markers; MILP results carry HiGHS's proven bound.",
+                              epilog="example: markeropt solve models/room1.toml -M 10 --json layout.json --plot layout.png")
+    s.add_argument("scenario")
+    s.add_argument("-M", type=int, default=None, help="number of markers (or --target; with --budget: an optional cap)")
+    s.add_argument("--min-views", type=int, default=1, metavar="Q", help="maximise the weight of poses seeing at least Q markers (default 1)")
+    s.add_argument("--objective", default="coverage", choices=("coverage", "weighted", "lexicographic"),
+                   help="with --min-views Q ≥ 2: coverage≥Q alone (default), coverage + λ·coverage≥Q (weighted), "
+                        "or optimal coverage first, then coverage≥Q (lexicographic)")
+    s.add_argument("--redundancy-weight", type=float, default=1.0, metavar="λ", help="λ of --objective weighted (default 1)")
+    s.add_argument("--target", type=float, default=None, metavar="SHARE",
+                   help="instead of -M: the fewest markers whose coverage (≥ Q views) reaches SHARE, e.g. 0.8 (certified)")
+    s.add_argument("--budget", type=float, default=None, metavar="B",
+                   help="choose marker types ([[marker_type]]) and positions with total cost ≤ B instead of a fixed M")
+    s.add_argument("--method", default="milp", help="milp (exact, default), greedy, sa")
+    s.add_argument("--time-limit", type=float, default=None, metavar="S", help="stop after S seconds with the best layout and its bound")
+    s.add_argument("--threads", type=int, default=None, help="solver threads (HiGHS MIP)")
+    s.add_argument("--solver", default="branch-and-cut", choices=("branch-and-cut", "highs"),
+                   help="exact solver of the milp method: our branch-and-Benders-cut on HiGHS LPs (default) or HiGHS's MIP")
+    s.add_argument("--seed", type=int, default=None, help="seed of randomised methods")
+    s.add_argument("--json", metavar="FILE", help="write the layout (docs/reference/layout_file.md format)")
+    s.add_argument("--plot", metavar="PNG", help="draw the layout with a coverage heatmap")
+    s.add_argument("--plot-value", metavar="PNG", help="draw each slot's marginal value from the LP relaxation's duals (cvxpy)")
+    add_dask_option(s)
+    s.set_defaults(func=cmd_solve)
