@@ -16,7 +16,7 @@ from pathlib import Path
 import markeropt as mo
 from markeropt.io.atomic import write_atomic
 from markeropt.coverage.fine import fine_coverage
-from markeropt.site.markers import read_layout
+from markeropt.io.layout_file import read_layout
 
 ROOT = Path(__file__).resolve().parent.parent
 CASES = [("room1", 5, None), ("room2", 6, None), ("room1", 10, "docs/img/layout_room1.json"), ("room2", 20, "docs/img/layout_room2.json")]

@@ -66,7 +66,7 @@ import numpy as np
 from pathlib import Path
 
 import markeropt as mo
-from markeropt.site.markers import read_layout
+from markeropt.io.layout_file import read_layout
 from markeropt.localization import FilterSettings, even_layout, run_study, sample_trajectory
 from markeropt.localization.simulate import fly, make_filter, marker_set, visible_markers
 from markeropt.localization.study import consistency_bands

@@ -36,7 +36,7 @@ import numpy as np
 from scipy import stats
 
 import markeropt as mo
-from markeropt.site.markers import read_layout
+from markeropt.io.layout_file import read_layout
 from markeropt.localization import FilterSettings, sample_trajectory
 from research.exact_update import exact_update
 from markeropt.localization.models import marker_pixel, wrap_angle

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 import markeropt as mo
-from markeropt.site.markers import read_layout
+from markeropt.io.layout_file import read_layout
 from markeropt.localization import FilterSettings, sample_trajectory
 from markeropt.localization.ekf_functions import Buffered, predict_function
 from markeropt.localization.models import imu_driven

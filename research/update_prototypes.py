@@ -54,7 +54,7 @@ from pathlib import Path
 import numpy as np
 
 import markeropt as mo
-from markeropt.site.markers import read_layout
+from markeropt.io.layout_file import read_layout
 from markeropt.localization import FilterSettings, sample_trajectory
 from markeropt.localization.ekf_functions import measurement_hessian, noise_gain
 from markeropt.localization.imu import preintegrate, read_imu

@@ -303,7 +303,7 @@ def test_cli_simulate_flies_the_filter_its_options_name(tmp_path, flags, setting
     doc = json.loads(out.read_text())
     assert {k: doc["settings"][k] for k in ("iterations", "imu", "measurement", "second_order")} == \
         {k: getattr(settings, k) for k in ("iterations", "imu", "measurement", "second_order")}
-    from markeropt.site.markers import read_layout
+    from markeropt.io.layout_file import read_layout
 
     sc = mo.load_scenario(MODELS / "room1.toml")
     ref = run_study(sc, read_layout(layout), runs=1, settings=settings).to_dict()

@@ -23,7 +23,7 @@ MODELS = Path(__file__).resolve().parents[1] / "models"
 
 @pytest.fixture(scope="module")
 def room1():
-    from markeropt.site.markers import read_layout
+    from markeropt.io.layout_file import read_layout
 
     sc = mo.load_scenario(MODELS / "room1.toml")
     return sc, marker_set(sc, read_layout(MODELS.parent / "docs" / "img" / "layout_room1.json"))

@@ -10,7 +10,8 @@ __all__ = ["register", "cmd_evaluate"]
 
 def cmd_evaluate(args) -> int:
     from markeropt.coverage.evaluate import evaluate_coverage
-    from markeropt.site.markers import read_layout, resolve_markers, resolve_types
+    from markeropt.io.layout_file import read_layout
+    from markeropt.site.markers import resolve_markers, resolve_types
     from markeropt.io.scenario_file import load_scenario
 
     json_path = out_path(args.json, "--json")

@@ -49,7 +49,8 @@ def _save(fig, targets) -> None:
 
 def _layout_markers(args, sc, data):
     """The markers of ``--layout FILE``, or of a fresh solve with ``-M N``; and a figure title."""
-    from markeropt.site.markers import marker_on_face, read_layout, resolve_markers, resolve_types
+    from markeropt.io.layout_file import read_layout
+    from markeropt.site.markers import marker_on_face, resolve_markers, resolve_types
     from markeropt.cli.progress import step, stdout_to_stderr
 
     if args.layout is not None:

@@ -12,7 +12,7 @@ __all__ = ["register", "cmd_kit"]
 def cmd_kit(args) -> int:
     from markeropt.errors import MarkeroptError
     from markeropt.reports.kit import make_kit
-    from markeropt.site.markers import read_layout
+    from markeropt.io.layout_file import read_layout
     from markeropt.cli.progress import bar, emit_json, step
     from markeropt.io.scenario_file import load_scenario
 

@@ -87,7 +87,8 @@ def _check_args(args) -> None:
 def _load(args):
     """The scenario and the layout's markers; the layout must have a marker and the scenario a trajectory."""
     from markeropt.io.scenario_file import load_scenario
-    from markeropt.site.markers import read_layout, resolve_markers
+    from markeropt.io.layout_file import read_layout
+    from markeropt.site.markers import resolve_markers
 
     sc = load_scenario(args.scenario)
     markers = read_layout(args.layout)

@@ -2,8 +2,6 @@
 file's forms (docs/reference/layout_file.md) resolved to faces and offsets, with one clear error each."""
 from __future__ import annotations
 
-import json
-from pathlib import Path
 from typing import TYPE_CHECKING, Iterable
 
 import numpy as np
@@ -15,7 +13,7 @@ from markeropt.site.site import site_of
 if TYPE_CHECKING:
     from markeropt.model.scenario import Scenario
 
-__all__ = ["Marker", "marker_on_face", "resolve_markers", "resolve_types", "read_layout"]
+__all__ = ["Marker", "marker_on_face", "resolve_markers", "resolve_types"]
 
 #: How far (metres) a marker given by x, y may sit from its wall, and how parallel its normal must be.
 SNAP_M = 1e-6
@@ -97,20 +95,3 @@ def resolve_types(sc: "Scenario", markers: Iterable, where: str | None = None) -
             raise LayoutError(f"unknown marker type {name!r} ({known})", path=where, key=f"markers[{i}].type")
         out[i] = names.index(name)
     return out
-
-
-def read_layout(path) -> list[dict]:
-    """The ``markers`` list of a layout JSON file (docs/reference/layout_file.md); other keys are ignored."""
-    path = Path(path)
-    if not path.is_file():
-        raise LayoutError("file does not exist", path=path)
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise LayoutError(f"not a valid JSON layout: {exc}", path=path) from None
-    if not isinstance(data, dict) or not isinstance(data.get("markers"), list):
-        raise LayoutError("must be a JSON object with a list under 'markers'", path=path, key="markers")
-    for i, m in enumerate(data["markers"]):
-        if not isinstance(m, dict):
-            raise LayoutError("each marker must be an object", path=path, key=f"markers[{i}]")
-    return data["markers"]
