@@ -6,11 +6,8 @@ slot binaries, because each is a fixed number at each slot. Those numbers are co
 in numpy (:func:`literal_data`), with the kernel's conventions of :func:`markeropt.site.visibility.sees`;
 the Pyomo model (:func:`build_literal`) only indexes them.
 
-Every product of a flag and a continuous quantity (eqs. 7 and 9) becomes a big-M row whose M is the
-largest violation any slot can produce for that very row (pose k, wall j) — the tightest constant
-valid for that row. The binary products of eq. 11 ((r+s)(t+u)) and eq. 12 (a·b·c·v, with the front
-flag φ the paper leaves implicit) are linearised exactly. docs/formulation.md gives the reading of
-each equation, the big-M values and the proof that the optimum equals the compact model's.
+The big-M constants (:func:`big_m`) are the largest violation any slot can produce for each row;
+how the model uses them: :mod:`markeropt.formulations.literal` and docs/formulation.md.
 """
 from __future__ import annotations
 
