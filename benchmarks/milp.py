@@ -1,6 +1,7 @@
 """Time to certify: markeropt's MILP pipeline vs the textbook model, side by side on the same instance.
 
     python -m benchmarks.milp [--rooms room1,room2] [--M 1:20] [--time-limit 60] [--json out.json]
+    python -m benchmarks.milp --levers [--rooms room1,room2] [--M 6,8,10] [--time-limit 20]
 
 Textbook: the covering model of paper eqs. 12–13 over the slots exactly as written — one row per
 pose, no reductions, no start — handed to HiGHS's MIP solver. markeropt: ``solve_placement``
@@ -8,6 +9,11 @@ pose, no reductions, no start — handed to HiGHS's MIP solver. markeropt: ``sol
 Both get the same time limit and gap tolerance (1e-6) in the same run. Printed per M: status,
 coverage, proven bound, seconds, and the speed ratio where both certify. Targets (issue 3): every
 M = 1..20 certified in ≤ 60 s per solve, ≥ 10× faster than textbook wherever textbook finishes.
+
+``--levers``: branch_and_cut on the same reduced model, old setting (greedy + swap start, relative
+gap only) against new (multi-start swap start, integrality prune), in one run; the new side's time
+includes its multi-start. Printed: start quality, status, gap, seconds, nodes, and the ratios
+new/old of time, nodes and final gap.
 """
 from __future__ import annotations
 
@@ -39,6 +45,53 @@ def ours(sc, M, time_limit):
             "nodes": r.nodes, "certificate": r.info["solver"]}
 
 
+def levers(rooms, Ms, time_limit, threads=None):
+    import time
+
+    import numpy as np
+
+    from markeropt.placement.milp import MULTI_STARTS
+    from markeropt.solvers.benders import branch_and_cut
+    from markeropt.solvers.greedy import greedy_swap, multi_start_swap, swap_search
+
+    print(f"{'room':<6} {'M':>2} | {'greedy':>7} {'multi':>7} {'ms s':>5} | {'old':<10} {'gap %':>7} {'s':>6} {'nodes':>6} | "
+          f"{'new':<10} {'gap %':>7} {'s':>6} {'nodes':>6} | {'t new/old':>9} {'n new/old':>9} {'gap new/old':>11}")
+    rows = []
+    for room in rooms:
+        sc = mo.load_scenario(ROOT / "models" / f"{room}.toml")
+        model = reduce_cover(slot_candidates(sc))
+        W = model.total_weight
+        for M in Ms:
+            def heur(x):
+                return swap_search(model, np.argsort(-x)[:M], max_rounds=20)
+
+            greedy = greedy_swap(model, M)
+            t = time.perf_counter()
+            multi = multi_start_swap(model, M, starts=MULTI_STARTS, start=greedy)
+            t_ms = time.perf_counter() - t
+            res = {}
+            for name, start, integral, extra in (("old", greedy, False, 0.0), ("new", multi, None, t_ms)):
+                out = branch_and_cut(model, M, start=start, time_limit=max(0.05, time_limit - extra), heuristic=heur,
+                                     integral=integral, threads=threads)
+                gap = max(0.0, (out.bound - out.objective) / out.objective)
+                res[name] = {"status": out.status, "coverage": out.objective / W, "bound": out.bound / W, "gap": gap,
+                             "time_s": out.runtime_s + extra, "nodes": out.nodes}
+            o, n = res["old"], res["new"]
+
+            def ratio(a, b):
+                return a / b if b > 0 else (1.0 if a == 0 else float("inf"))
+
+            r = {"room": room, "M": M, "greedy": model.covered_weight(greedy) / W, "multi_start": model.covered_weight(multi) / W,
+                 "multi_start_s": t_ms, **res, "time_ratio": ratio(n["time_s"], o["time_s"]),
+                 "nodes_ratio": ratio(n["nodes"], o["nodes"]), "gap_ratio": ratio(n["gap"], o["gap"])}
+            rows.append(r)
+            print(f"{room:<6} {M:2d} | {100 * r['greedy']:7.3f} {100 * r['multi_start']:7.3f} {t_ms:5.1f} | "
+                  f"{o['status']:<10} {100 * o['gap']:7.3f} {o['time_s']:6.1f} {o['nodes']:6d} | "
+                  f"{n['status']:<10} {100 * n['gap']:7.3f} {n['time_s']:6.1f} {n['nodes']:6d} | "
+                  f"{r['time_ratio']:9.2f} {r['nodes_ratio']:9.2f} {r['gap_ratio']:11.2f}", flush=True)
+    return rows
+
+
 def parse_m(text):
     a, _, b = text.partition(":")
     return list(range(int(a), int(b) + 1)) if b else [int(v) for v in text.split(",")]
@@ -50,7 +103,14 @@ def main(argv=None):
     ap.add_argument("--M", default="1:20")
     ap.add_argument("--time-limit", type=float, default=60.0)
     ap.add_argument("--json")
+    ap.add_argument("--levers", action="store_true", help="old vs new branch-and-cut settings, side by side")
+    ap.add_argument("--threads", type=int, help="HiGHS threads for the node LPs (--levers)")
     args = ap.parse_args(argv)
+    if args.levers:
+        rows = levers(args.rooms.split(","), parse_m(args.M), args.time_limit, args.threads)
+        if args.json:
+            Path(args.json).write_text(json.dumps(rows, indent=2))
+        return
     rows = []
     print(f"{'room':<6} {'M':>2} | {'textbook':<10} {'cov %':>7} {'bound %':>7} {'s':>6} | {'markeropt':<10} {'cov %':>7} "
           f"{'bound %':>7} {'s':>6} {'by':<14} | ratio")

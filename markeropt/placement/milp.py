@@ -17,10 +17,13 @@ from markeropt.formulations.cover import CoverModel, reduce_cover
 from markeropt.placement.assemble import assemble_columns, layout_markers
 from markeropt.placement.result import Placement
 from markeropt.solvers.benders import branch_and_cut
-from markeropt.solvers.greedy import greedy_swap, swap_search
+from markeropt.solvers.greedy import greedy_swap, multi_start_swap, swap_search
 from markeropt.solvers.highs import solve_cover_highs
 
 __all__ = ["solve_milp", "layout_markers", "assemble_placement"]
+
+#: seeded random starts of swap search offered with greedy + swap as the MILP's first incumbent
+MULTI_STARTS = 24
 
 
 def assemble_placement(sc, cand: Candidates, model: CoverModel, cols, M, **fields) -> Placement:
@@ -35,7 +38,7 @@ def solve_model(model: CoverModel, M, start, *, solver, time_limit, threads, mip
     if solver == "branch-and-cut":
         # node LPs of C + G columns, solved by HiGHS; the tree and the Benders cuts are ours
         bc = branch_and_cut(model, M, start=start, time_limit=time_limit, mip_rel_gap=mip_rel_gap, progress=progress,
-                            n_groups=n_groups, heuristic=lambda x: swap_search(model, np.argsort(-x)[:M], max_rounds=20))
+                            n_groups=n_groups, threads=threads, heuristic=lambda x: swap_search(model, np.argsort(-x)[:M], max_rounds=20))
         return replace(bc, info={"cuts": bc.info["cuts"], "lp_solves": bc.info["lp_solves"],
                                  "root_bound": bc.info["root_bound"] / model.total_weight})
     # HiGHS's own branch-and-cut on the full (reduced) model, started from greedy + swap
@@ -70,7 +73,10 @@ def solve_milp(sc, M, *, time_limit, threads, progress, mip_rel_gap=1e-6, solver
     cand = slot_candidates(sc) if candidates == "slots" else exact_candidates(sc)  # exact: docs/exact.md
     model = reduce_cover(cand)
     start = greedy_swap(model, M)
-    info = {"model": dict(model.stats), "greedy_start": float(model.covered_weight(start) / model.total_weight),
+    greedy_cov = float(model.covered_weight(start) / model.total_weight)
+    start = multi_start_swap(model, M, starts=MULTI_STARTS, start=start)  # seeded: deterministic
+    info = {"model": dict(model.stats), "greedy_start": greedy_cov,
+            "multi_start": float(model.covered_weight(start) / model.total_weight),
             "tolerance": mip_rel_gap, "solver": solver,
             "candidates": {"kind": cand.kind, "count": len(cand), "conflicts": len(cand.conflicts),
                            # exact over continuous positions only when no two candidates conflict (docs/exact.md)
