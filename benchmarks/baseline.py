@@ -5,6 +5,12 @@ over the slots, and the coverage and relative gap of SA (best of ten, seed 0) an
 ``tests/test_gap_regression.py`` re-solves them and fails when
 
 * the MILP optimum moves by more than ``OPTIMUM_TOL`` (coverage), or is no longer certified optimal;
+* the MILP's proven bound is below its coverage, differs from it on a record marked optimal (beyond
+  the relative ``mip_rel_gap`` of 1e-6), or is below the brute-force optimum over the slots (computed
+  independently of the MILP from the pose × slot matrix, for M ≤ ``BRUTE_MAX_M``);
+* the MILP becomes much slower: wall time above ``SLOWDOWN`` × the recorded time (at least
+  ``RUNTIME_FLOOR_S``, the machines are noisy), or branch-and-cut nodes above ``SLOWDOWN`` × the
+  recorded count (at least ``NODE_FLOOR``);
 * SA's or greedy's gap grows past the recorded gap plus ``GAP_MARGIN``.
 
 The gap is (optimum − heuristic) / optimum against the *slot* optimum. SA searches continuous
@@ -42,11 +48,54 @@ OPTIMUM_TOL = 1e-9  # coverage: the certified optimum may not move by more
 GAP_MARGIN = 0.01  # relative gap: a heuristic may lose at most one more percent of the optimum
 SA_OPTIONS = {"seed": 0, "restarts": 10}
 MILP_OPTIONS = {"threads": 1, "time_limit": 120.0}
+BOUND_RTOL = 1e-6  # the MILP's mip_rel_gap: an optimal record's bound may exceed its coverage by this
+BRUTE_MAX_M = 3  # brute force over all slot subsets up to this M (C(80, 3) ≈ 82 000 layouts)
+SLOWDOWN = 5.0  # wall time or nodes may grow by this factor before it counts as a regression
+RUNTIME_FLOOR_S = 1.0  # … of at least this many seconds (sub-second runs are mostly noise)
+NODE_FLOOR = 20  # … of at least this many nodes
+
+
+def brute_force_optimum(sc: mo.Scenario, M: int) -> float | None:
+    """The best coverage of any M slots, by enumerating every subset; None when M > BRUTE_MAX_M or
+    some slots conflict (the enumeration knows no spacing rule).
+
+    Independent of the MILP: it reads the pose × slot matrix of :func:`coverage_matrix` (not the
+    reduced covering model) and sums pose weights. For M = 3 it fixes the first slot and takes the
+    best pair over the poses that slot leaves uncovered: w(A_i ∪ A_j ∪ A_k) = w(A_i) + w'(A_j ∪ A_k)
+    with w' = w · [pose not seen by i].
+    """
+    from markeropt.candidates.candidates import slot_candidates
+    from markeropt.coverage.evaluate import coverage_matrix
+
+    if M > BRUTE_MAX_M or len(slot_candidates(sc).conflicts):
+        return None
+    A = coverage_matrix(sc).toarray().astype(bool)
+    w = np.asarray(mo.site_of(sc).poses.weight, dtype=float)
+    total = float(w.sum())
+    n = A.shape[1]
+    if M >= n:
+        return float(w[A.any(axis=1)].sum()) / total
+    Af = A.astype(float)
+
+    def best_pair(wr):  # max over j < k of wr(A_j ∪ A_k), and over single slots
+        single = wr @ Af
+        both = Af.T @ (wr[:, None] * Af)
+        union = single[:, None] + single[None, :] - both
+        iu = np.triu_indices(n, 1)
+        return max(float(union[iu].max()) if len(iu[0]) else 0.0, float(single.max()))
+
+    if M == 1:
+        best = float((w @ Af).max())
+    elif M == 2:
+        best = best_pair(w)
+    else:
+        best = max(float(w @ Af[:, i]) + best_pair(w * ~A[:, i]) for i in range(n))
+    return best / total
 
 
 def solve_instance(sc: mo.Scenario, M: int) -> dict:
     """Solve one instance with the MILP, SA and greedy; the record that baseline.json stores."""
-    milp = mo.solve_placement(sc, M, **MILP_OPTIONS)
+    milp = mo.solve_placement(sc, M, polish=False, **MILP_OPTIONS)  # the certified slot optimum, not polished
     sa = mo.solve_placement(sc, M, method="sa", **SA_OPTIONS)
     greedy = mo.solve_placement(sc, M, method="greedy")
     opt = milp.coverage
@@ -62,6 +111,8 @@ def solve_instance(sc: mo.Scenario, M: int) -> dict:
         "milp_covered_weight": milp.covered_weight,
         "milp_bound": milp.bound,
         "milp_runtime_s": round(milp.runtime_s, 3),
+        "milp_nodes": int(milp.nodes or 0),
+        "brute_force_optimum": brute_force_optimum(sc, M),
         "sa_coverage": sa.coverage,
         "sa_gap": gap(sa),
         "sa_runtime_s": round(sa.runtime_s, 3),
@@ -86,6 +137,30 @@ def compare(new: dict, old: dict) -> list[str]:
         problems.append(f"{where}: the MILP is no longer certified optimal (status {new['milp_status']!r})")
     if abs(new["milp_coverage"] - old["milp_coverage"]) > OPTIMUM_TOL:
         problems.append(f"{where}: the MILP optimum moved from {old['milp_coverage']!r} to {new['milp_coverage']!r}")
+    cov, bound = new["milp_coverage"], new["milp_bound"]
+    if bound is None or not bound >= cov - OPTIMUM_TOL:
+        problems.append(f"{where}: the MILP's bound {bound!r} is below its coverage {cov!r}")
+    elif new["milp_status"] == "optimal" and bound > cov * (1 + BOUND_RTOL) + OPTIMUM_TOL:
+        problems.append(f"{where}: the MILP claims optimal but its bound {bound!r} exceeds its coverage {cov!r} "
+                        f"by more than the relative gap {BOUND_RTOL:g}")
+    for rec, label in ((new, "fresh"), (old, "recorded")):
+        brute = rec.get("brute_force_optimum")
+        if brute is None:
+            continue
+        if bound is not None and bound < brute - OPTIMUM_TOL:
+            problems.append(f"{where}: the MILP's bound {bound!r} is below the {label} brute-force optimum {brute!r}")
+        if new["milp_status"] == "optimal" and abs(cov - brute) > OPTIMUM_TOL:
+            problems.append(f"{where}: the certified optimum {cov!r} is not the {label} brute-force optimum {brute!r}")
+    if "milp_runtime_s" in old:
+        allowed = SLOWDOWN * max(old["milp_runtime_s"], RUNTIME_FLOOR_S)
+        if new["milp_runtime_s"] > allowed:
+            problems.append(f"{where}: the MILP took {new['milp_runtime_s']:.2f} s, recorded {old['milp_runtime_s']:.2f} s "
+                            f"(allowed: {allowed:.2f} s)")
+    if "milp_nodes" in old:
+        allowed = SLOWDOWN * max(old["milp_nodes"], NODE_FLOOR)
+        if new["milp_nodes"] > allowed:
+            problems.append(f"{where}: the MILP needed {new['milp_nodes']} nodes, recorded {old['milp_nodes']} "
+                            f"(allowed: {allowed:.0f})")
     for h in ("sa", "greedy"):
         if new[f"{h}_gap"] > old[f"{h}_gap"] + GAP_MARGIN:
             problems.append(
@@ -130,6 +205,8 @@ def main(argv=None) -> int:
             "generated_by": "python -m benchmarks.baseline --update",
             "optimum_tol": OPTIMUM_TOL,
             "gap_margin": GAP_MARGIN,
+            "bound_rtol": BOUND_RTOL,
+            "slowdown": SLOWDOWN,
             "sa_options": SA_OPTIONS,
             "milp_options": MILP_OPTIONS,
             "environment": {"python": platform.python_version(), "numpy": np.__version__,
