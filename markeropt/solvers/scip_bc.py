@@ -1,0 +1,335 @@
+"""Branch-and-Benders-cut for the covering model with SCIP's tree: the cuts of :mod:`.benders` in a
+SCIP constraint handler (pyscipopt).
+
+The master is that of :mod:`.benders`: the C slot binaries x, one θ_g per row group g (the same
+groups, :func:`markeropt.solvers.benders._row_groups`), Σ x ≤ M and the conflict rows, maximise Σ θ_g.
+The pose rows are enforced by one constraint handler:
+
+- ``conssepalp`` adds, at a fractional LP point x̄, the group cuts θ_g ≤ Σ_{r∈g} w_r min(1, A_r x) that
+  x̄ violates (the cut of :meth:`markeropt.solvers.benders._Search.cuts_at`, tight at x̄);
+- ``consenfolp`` does the same at an LP point integral in x; a violated cut is added and the node
+  re-solved (``SEPARATED``), a cut infeasible for the local bounds cuts the node off (``CUTOFF``);
+- ``consenfops`` (pseudo solutions) asks for the LP; ``conscheck`` rejects any solution whose θ_g
+  exceeds what its x covers in group g;
+- ``conslock``: a cut can be violated by lowering an x or raising a θ, so x is down-locked and θ
+  up-locked (SCIP's dual reductions stay valid).
+
+Presolve is off, so SCIP keeps every variable and the handler sees the model as built. The start is
+the project's multi-start swap layout. When every row weight is an integer, every layout covers an
+integer weight and SCIP stops at an absolute gap of 0.999: the bound then rounds down to the
+incumbent, a proof (docs/placement.md, "Objective integrality"); with fractional weights the relative
+gap ``mip_rel_gap`` is used instead.
+
+Integer window counts n_w = Σ_{s∈w} x_s over windows of ``window`` consecutive columns of one wall
+segment (an exact reformulation: each n_w is a sum of binaries) are branched on before x
+(``chgVarBranchPriority``): a branch n_w ≤ k / n_w ≥ k + 1 moves markers between parts of a wall
+rather than one slot at a time. Wall segments are the maximal chains of columns c, c + 1 of one face
+that some row sees together (:func:`wall_windows`).
+
+Statuses: "optimal" only when SCIP stops proven (status optimal, or the gap limit under the
+integrality argument above); "time_limit" / "node_limit" with SCIP's dual bound otherwise;
+"interrupted" on Ctrl-C (SCIP's ``userinterrupt``). ``bound`` is SCIP's dual bound (never below the
+incumbent), a valid upper bound: every cut is valid for every layout.
+"""
+from __future__ import annotations
+
+import time
+from typing import Callable
+
+import numpy as np
+import scipy.sparse as sp
+
+from pyscipopt import SCIP_PARAMSETTING, SCIP_RESULT, Conshdlr, Model, quicksum
+
+from markeropt.formulations.cover import CoverModel
+from markeropt.solvers.benders import _row_groups, _Search
+from markeropt.solvers.outcome import SolveOutcome
+
+__all__ = ["scip_branch_and_cut", "wall_windows", "SCIP_STATUS"]
+
+#: SCIP's status → markeropt's status, when the stop is not a proof of optimality
+SCIP_STATUS = {"timelimit": "time_limit", "userinterrupt": "interrupted", "nodelimit": "node_limit",
+               "totalnodelimit": "node_limit", "stallnodelimit": "node_limit", "infeasible": "infeasible"}
+
+
+class _Cuts:
+    """The group cuts of the branch-and-cut in :mod:`.benders` (its ``cuts_at``, not a copy)."""
+
+    cuts_at = _Search.cuts_at
+
+    def __init__(self, model: CoverModel, n_groups: int):
+        self.A = model.matrix().tocsr()
+        self.w = model.weight
+        group = _row_groups(model, max(1, min(n_groups, model.n_rows)))
+        self.G = int(group.max()) + 1 if len(group) else 1
+        self.S = sp.csr_matrix((np.ones(len(group)), (group, np.arange(len(group)))), shape=(self.G, len(group)))
+        self.group_weight = np.asarray(self.S @ self.w).ravel()
+
+    def group_value(self, x) -> np.ndarray:
+        """Σ_{r∈g} w_r min(1, A_r x) per group: the most θ_g can be at x (the covered weight, x integral)."""
+        return np.asarray(self.S @ (self.w * np.minimum(1.0, self.A @ x))).ravel()
+
+
+def wall_windows(model: CoverModel, window: int = 8, faces=None) -> list[np.ndarray]:
+    """Windows of ``window`` consecutive columns within each wall segment, the last window of a
+    segment possibly shorter; windows of one column are left out (their count is x itself).
+
+    A segment is a maximal chain of columns c, c + 1 on one face (``faces``: the face of each column)
+    that some row sees together; without ``faces``, chains of columns seen together (a run may go
+    round a corner, so such a window may too)."""
+    C = model.n_cols
+    if C == 0 or window < 2:
+        return []
+    linked = np.zeros(max(C - 1, 0), dtype=bool)  # c and c + 1 lie in one run of some row
+    span = model.run_stop - model.run_first >= 2
+    for a, b in zip(model.run_first[span], model.run_stop[span]):
+        linked[a : b - 1] = True
+    if faces is not None:
+        faces = np.asarray(faces)
+        linked &= faces[1:] == faces[:-1]
+    cuts = np.flatnonzero(~linked) + 1
+    out = []
+    for seg in np.split(np.arange(C), cuts):
+        for i in range(0, len(seg), window):
+            w = seg[i : i + window]
+            if len(w) >= 2:
+                out.append(w)
+    return out
+
+
+def _integral(w: np.ndarray) -> bool:
+    return bool(len(w) == 0 or np.all(np.abs(w - np.round(w)) <= 1e-9 * np.maximum(1.0, np.abs(w))))
+
+
+def scip_branch_and_cut(
+    model: CoverModel,
+    M: int,
+    *,
+    start: np.ndarray,
+    time_limit: float | None = None,
+    threads: int | None = None,
+    mip_rel_gap: float = 1e-6,
+    progress: Callable[[dict], None] | None = None,
+    n_groups: int = 512,
+    window: int | None = 8,
+    integral: bool | None = None,
+    node_limit: int | None = None,
+    faces=None,
+    verbose: bool = False,
+) -> SolveOutcome:
+    """Maximise covered weight over layouts of at most M columns with SCIP's branch-and-cut.
+
+    Parameters
+    ----------
+    start : columns of a feasible layout, handed to SCIP as its first solution.
+    time_limit : seconds (wall clock); None for no limit.
+    threads : SCIP's ``lp/threads`` (the LP solver's threads; SCIP's tree search is sequential).
+    mip_rel_gap : SCIP's relative gap limit, when the weights are not all integers.
+    progress : called with {"incumbent", "bound", "gap", "nodes", "time"} (covered weight), at most
+        every 0.5 s, from the constraint handler.
+    n_groups : number of θ's (row groups).
+    window : length of the window-count variables branched on before x; None or < 2: none.
+    integral : stop at an absolute gap of 0.999 (every layout's value is an integer); None: when every
+        row weight is integral within 1e-9, False: the relative gap only.
+    node_limit : SCIP's node limit; None for none.
+    faces : (C,) face of each column: windows stay on one face (see :func:`wall_windows`).
+    """
+    t0 = time.perf_counter()
+    cuts = _Cuts(model, n_groups)
+    C, G = model.n_cols, cuts.G
+    if integral is None:
+        integral = _integral(model.weight)
+    W = float(model.weight.sum())
+
+    m = Model("markeropt-cover")
+    if not verbose:
+        m.hideOutput()
+    m.setPresolve(SCIP_PARAMSETTING.OFF)  # SCIP keeps every variable: the handler sees the model as built
+    m.setParam("timing/clocktype", 2)  # wall clock
+    m.setParam("misc/catchctrlc", True)
+    if time_limit is not None:
+        m.setParam("limits/time", max(0.01, float(time_limit)))
+    if node_limit is not None:
+        m.setParam("limits/nodes", int(node_limit))
+    if threads is not None:
+        m.setParam("lp/threads", int(threads))
+    if integral:
+        m.setParam("limits/absgap", 0.999)
+        m.setParam("limits/gap", 0.0)
+    else:
+        m.setParam("limits/gap", float(mip_rel_gap))
+
+    x = [m.addVar(f"x{c}", vtype="B", obj=0.0) for c in range(C)]
+    theta = [m.addVar(f"t{g}", vtype="C", lb=0.0, ub=float(cuts.group_weight[g]), obj=1.0) for g in range(G)]
+    m.setMaximize()
+    m.addCons(quicksum(x) <= M, name="budget")
+    for a, b in np.asarray(model.conflicts, dtype=np.int64).reshape(-1, 2):
+        m.addCons(x[int(a)] + x[int(b)] <= 1, name=f"sep{a}_{b}")
+    windows = wall_windows(model, window, faces) if window else []
+    counts = []
+    for i, win in enumerate(windows):
+        counts.append(n := m.addVar(f"n{i}", vtype="I", lb=0.0, ub=float(min(len(win), M)), obj=0.0))
+        m.addCons(n == quicksum(x[int(c)] for c in win), name=f"win{i}")
+        m.chgVarBranchPriority(n, 10)
+
+    hdlr = _BendersHandler(cuts, x, theta, progress, t0, W)
+    m.includeConshdlr(hdlr, "markeropt_cover", "group Benders cuts of the covering rows", sepapriority=100000,
+                      enfopriority=-100, chckpriority=-100, sepafreq=1, propfreq=-1, eagerfreq=-1,
+                      maxprerounds=0, delaysepa=False, needscons=True)
+    m.addPyCons(m.createCons(hdlr, "cover", initial=True, separate=True, enforce=True, check=True,
+                             propagate=False, local=False, modifiable=False, dynamic=False, removable=False))
+
+    start = np.sort(np.asarray(start, dtype=np.int64))
+    xs = np.zeros(C)
+    xs[start] = 1.0
+    sol = m.createSol()
+    for c in range(C):
+        m.setSolVal(sol, x[c], float(xs[c]))
+    for g, v in enumerate(cuts.group_value(xs)):
+        m.setSolVal(sol, theta[g], float(v))
+    for i, win in enumerate(windows):
+        m.setSolVal(sol, counts[i], float(xs[win].sum()))
+    m.addSol(sol)
+
+    try:
+        m.optimize()
+    except KeyboardInterrupt:  # a Ctrl-C that reached Python rather than SCIP's handler
+        hdlr.interrupted = True
+    scip_status = m.getStatus()
+    best_cols, best = start, model.covered_weight(start)
+    if m.getNSols() > 0:
+        xb = np.array([m.getSolVal(m.getBestSol(), v) for v in x])
+        cols = np.flatnonzero(xb > 0.5)
+        v = model.covered_weight(cols)
+        if len(cols) <= M and v > best:
+            best_cols, best = cols, v
+    dual = float(m.getDualbound())
+    if not np.isfinite(dual):
+        dual = W
+    dual = min(dual, W)
+    margin = 1e-6 * max(1.0, W)  # as in benders: far below one weight unit, far above LP tolerances
+    int_proof = integral and np.floor(dual + margin) <= np.round(best)
+    rel_proof = dual <= best + max(1e-9 * max(1.0, W), mip_rel_gap * best)
+    if hdlr.interrupted or scip_status == "userinterrupt":
+        status = "interrupted"
+    elif scip_status in ("optimal", "gaplimit") and (int_proof or rel_proof or scip_status == "optimal"):
+        status = "optimal"
+    else:
+        status = SCIP_STATUS.get(scip_status, "error")
+    bound = max(best, dual)
+    if status == "optimal" and int_proof:
+        bound = best  # every layout covers an integer ≤ ⌊dual⌋ = best
+    root = min(W, hdlr.root) if hdlr.root is not None else bound  # the last root LP value (W when none was solved)
+    root = max(root, best)
+    nodes = int(m.getNNodes())
+    return SolveOutcome(
+        columns=np.sort(best_cols), objective=float(best), bound=float(bound), status=status, nodes=nodes,
+        message=f"SCIP {m.version()} branch-and-Benders-cut: {scip_status}, {nodes} nodes, {hdlr.n_cuts} cuts, "
+                f"{len(windows)} window counts",
+        info={"cuts": hdlr.n_cuts, "lp_solves": int(m.getNLPs()), "lp_iterations": int(m.getNLPIterations()),
+              "root_bound": min(root, W), "scip_status": scip_status, "windows": len(windows),
+              "groups": G, "integral": bool(integral)},
+        gap=max(0.0, (bound - best) / max(best, 1e-12)),
+        runtime_s=time.perf_counter() - t0,
+    )
+
+
+class _BendersHandler(Conshdlr):
+    """The covering rows of the master, as group Benders cuts: separate, enforce, check, lock."""
+
+    def __init__(self, cuts: _Cuts, x, theta, progress, t0, W):
+        super().__init__()
+        self.cuts, self.x, self.theta = cuts, x, theta
+        self.progress, self.t0, self.last = progress, t0, 0.0
+        # violation that counts: SCIP's feasibility tolerance is 1e-6 relative; ask a little more
+        self.tol = 1e-6 * np.maximum(1.0, cuts.group_weight)
+        self.n_cuts = 0
+        self.interrupted = False
+        self.W = W
+        self.root = None  # the smallest root LP value seen (the root bound)
+
+    def _point(self, sol=None):
+        m = self.model
+        xv = np.array([m.getSolVal(sol, v) for v in self.x])
+        tv = np.array([m.getSolVal(sol, v) for v in self.theta])
+        return np.clip(xv, 0.0, 1.0), tv
+
+    def _separate(self, force: bool):
+        """Add the violated group cuts at the current LP point: (number added, infeasible?)."""
+        xv, tv = self._point()
+        coef, const = self.cuts.cuts_at(xv)
+        viol = np.flatnonzero(tv > const + coef @ xv + self.tol)
+        m, infeasible = self.model, False
+        for g in viol:
+            row = m.createEmptyRowUnspec(name=f"bc{self.n_cuts}", lhs=None, rhs=float(const[g]), local=False,
+                                         removable=True)
+            m.cacheRowExtensions(row)
+            m.addVarToRow(row, self.theta[g], 1.0)
+            lo, hi = coef.indptr[g], coef.indptr[g + 1]
+            for c, a in zip(coef.indices[lo:hi], coef.data[lo:hi]):
+                if a != 0.0:
+                    m.addVarToRow(row, self.x[int(c)], -float(a))
+            m.flushRowExtensions(row)
+            infeasible |= bool(m.addCut(row, forcecut=force))
+            m.releaseRow(row)
+            self.n_cuts += 1
+        return len(viol), infeasible
+
+    def _report(self):
+        m = self.model
+        if m.getDepth() == 0 and not m.inProbing() and m.getLPSolstat() == 1:  # LP optimal; the root LP only falls as cuts come in
+            v = float(m.getLPObjVal())
+            self.root = v if self.root is None else min(self.root, v)
+        if self.progress is None:
+            return
+        now = time.perf_counter()
+        if now - self.last < 0.5:
+            return
+        self.last = now
+        inc, ub = float(m.getPrimalbound()), float(min(m.getDualbound(), self.W))
+        self.progress({"incumbent": inc, "bound": ub, "gap": (ub - inc) / max(abs(inc), 1e-12),
+                       "nodes": int(m.getNNodes()), "time": now - self.t0})
+
+    def _interrupt(self):
+        self.interrupted = True
+        self.model.interruptSolve()
+
+    def conssepalp(self, constraints, nusefulconss):
+        try:
+            self._report()
+            n, infeasible = self._separate(force=True)
+        except KeyboardInterrupt:
+            self._interrupt()
+            return {"result": SCIP_RESULT.DIDNOTRUN}
+        if infeasible:
+            return {"result": SCIP_RESULT.CUTOFF}
+        return {"result": SCIP_RESULT.SEPARATED if n else SCIP_RESULT.DIDNOTFIND}
+
+    def consenfolp(self, constraints, nusefulconss, solinfeasible):
+        try:
+            self._report()
+            n, infeasible = self._separate(force=True)
+        except KeyboardInterrupt:
+            self._interrupt()
+            return {"result": SCIP_RESULT.INFEASIBLE}
+        if infeasible:
+            return {"result": SCIP_RESULT.CUTOFF}
+        return {"result": SCIP_RESULT.SEPARATED if n else SCIP_RESULT.FEASIBLE}
+
+    def consenfops(self, constraints, nusefulconss, solinfeasible, objinfeasible):
+        xv, tv = self._point()
+        if np.any(tv > self.cuts.group_value(xv) + self.tol):
+            return {"result": SCIP_RESULT.SOLVELP}
+        return {"result": SCIP_RESULT.FEASIBLE}
+
+    def conscheck(self, constraints, solution, checkintegrality, checklprows, printreason, completely):
+        xv, tv = self._point(solution)
+        ok = not np.any(tv > self.cuts.group_value(xv) + self.tol)
+        return {"result": SCIP_RESULT.FEASIBLE if ok else SCIP_RESULT.INFEASIBLE}
+
+    def conslock(self, constraint, locktype, nlockspos, nlocksneg):
+        m = self.model
+        for v in self.x:  # lowering x can violate θ_g ≤ Σ w min(1, A x): down-lock
+            m.addVarLocksType(v, locktype, nlockspos, nlocksneg)
+        for v in self.theta:  # raising θ can: up-lock
+            m.addVarLocksType(v, locktype, nlocksneg, nlockspos)
