@@ -56,25 +56,189 @@ def _random_scenario(seed: int, range_model: str, finite: bool, incidence: float
     incidence=st.sampled_from([90.0, 75.0, 45.0]),
 )
 def test_interval_kernel_agrees_with_point_test(seed, range_model, finite, incidence):
-    sc = _random_scenario(seed, range_model, finite, incidence)
+    _check_kernel_against_point_test(_random_scenario(seed, range_model, finite, incidence), seed)
+
+
+def _check_kernel_against_point_test(sc, seed, n_offsets=12):
+    """The interval kernel (``seen_intervals``) against the literal point test (``sees``) at random
+    offsets of every face: two independent implementations of docs/reference/visibility.md."""
     iv = seen_intervals(sc)
     rng = np.random.default_rng(seed + 1)
-    faces = mo.site_of(sc).faces
+    site = mo.site_of(sc)
+    faces = site.faces
+    K = len(site.poses)
+    compared = 0
     for f in range(len(faces)):
         m = sc.markers.edge_margin_m
-        offs = rng.uniform(m, faces.length[f] - m, size=12)
+        if faces.length[f] <= 2 * m:
+            continue
+        offs = rng.uniform(m, faces.length[f] - m, size=n_offsets)
         X = faces.point(np.full(len(offs), f), offs)
         ref = sees(sc, X, np.repeat(faces.normal[f][None], len(offs), 0), np.full(len(offs), faces.wall[f]))
         sel = iv.face == f
         for i, o in enumerate(offs):
             inside = sel & (iv.lo <= o) & (iv.hi >= o)
-            got = np.zeros(len(mo.site_of(sc).poses), dtype=bool)
+            got = np.zeros(K, dtype=bool)
             got[iv.pose[inside]] = True
             # Points within 1e-6 m of an interval end sit on a boundary of the rules: not compared.
             near = sel & ((np.abs(iv.lo - o) < 1e-6) | (np.abs(iv.hi - o) < 1e-6))
-            ok = np.ones(len(mo.site_of(sc).poses), dtype=bool)
+            ok = np.ones(K, dtype=bool)
             ok[iv.pose[near]] = False
             assert np.array_equal(got[ok], ref[ok, i]), (seed, f, o, np.flatnonzero(got != ref[:, i]))
+            compared += int(ref[ok, i].sum())
+    return compared
+
+
+def _inside(poly, pts):
+    """Ray casting: which of ``pts`` lie strictly inside the polygon ``poly`` (an (n, 2) array)."""
+    pts = np.atleast_2d(pts)
+    x, y = pts[:, 0][:, None], pts[:, 1][:, None]
+    a, b = poly, np.roll(poly, -1, axis=0)
+    cross = (a[:, 1] > y) != (b[:, 1] > y)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xs = a[:, 0] + (y - a[:, 1]) * (b[:, 0] - a[:, 0]) / (b[:, 1] - a[:, 1])
+    return (cross & (x < xs)).sum(axis=1) % 2 == 1
+
+
+def _outline(rng, shape):
+    """An outline with inward (reflex) corners: an L, a U or a T, with random proportions."""
+    W, H = rng.uniform(5, 9), rng.uniform(4, 7)
+    if shape == "L":
+        a, b = rng.uniform(0.35, 0.65) * W, rng.uniform(0.35, 0.65) * H
+        return [[0, 0], [W, 0], [W, b], [a, b], [a, H], [0, H]]
+    if shape == "U":
+        t, d = rng.uniform(0.25, 0.4) * W, rng.uniform(0.3, 0.6) * H
+        return [[0, 0], [W, 0], [W, H], [W - t, H], [W - t, d], [t, d], [t, H], [0, H]]
+    x1, x2, h = rng.uniform(0.2, 0.4) * W, rng.uniform(0.6, 0.8) * W, rng.uniform(0.4, 0.6) * H
+    return [[x1, 0], [x2, 0], [x2, h], [W, h], [W, H], [0, H], [0, h], [x1, h]]
+
+
+def _nonconvex_scenario(seed: int, shape: str, rotate: bool, kinds: tuple[str, ...], range_model: str):
+    """A non-convex room (L, U or T outline, maybe rotated by a random angle and clockwise) with
+    interior walls of the requested kinds: "thin" (any angle), "tee" (a wall standing on the
+    outline: a T-junction), "collinear" (two walls on one line with a gap), "touching" (two walls
+    sharing an end), "stem" (a wall standing on another wall's middle), and a rotated pillar."""
+    rng = np.random.default_rng(seed)
+    poly = np.array(_outline(rng, shape), dtype=float)
+    if rotate:
+        t = rng.uniform(0, 2 * math.pi)
+        R = np.array([[math.cos(t), -math.sin(t)], [math.sin(t), math.cos(t)]])
+        poly = poly @ R.T + rng.uniform(-3, 3, 2)
+    lo, hi = poly.min(axis=0), poly.max(axis=0)
+    walls, obstacles = [], []
+
+    def fits(a, b, skip_ends=False):  # the segment a→b lies inside the room (ends on the outline allowed)
+        ts = np.linspace(0.03, 0.97, 12) if skip_ends else np.linspace(0.0, 1.0, 12)
+        return bool(np.all(_inside(poly, a + ts[:, None] * (b - a))))
+
+    def direction(angle=None):
+        t = rng.uniform(0, 2 * math.pi) if angle is None else angle
+        return np.array([math.cos(t), math.sin(t)])
+
+    def add(a, b, skip_ends=False):
+        if fits(a, b, skip_ends) and np.linalg.norm(b - a) > 0.3:
+            walls.append({"from": a.tolist(), "to": b.tolist(), "mountable": bool(rng.integers(0, 4) > 0)})
+            return True
+        return False
+
+    for kind in kinds:
+        for _ in range(30):  # tries until a wall of this kind fits
+            a = rng.uniform(lo, hi)
+            if kind == "thin":
+                ok = add(a, a + rng.uniform(0.6, 2.0) * direction())
+            elif kind == "tee":  # from a point inside an outline edge, roughly across the room
+                e = int(rng.integers(0, len(poly)))
+                p, q = poly[e], poly[(e + 1) % len(poly)]
+                a = p + rng.uniform(0.25, 0.75) * (q - p)
+                n = np.array([-(q - p)[1], (q - p)[0]]) / np.linalg.norm(q - p)
+                if not _inside(poly, a + 0.05 * n)[0]:
+                    n = -n
+                ok = add(a, a + rng.uniform(0.6, 1.5) * (n + rng.uniform(-0.5, 0.5) * (q - p) / np.linalg.norm(q - p)),
+                         skip_ends=True)
+            elif kind == "collinear":
+                d = direction()
+                l1, gap, l2 = rng.uniform(0.5, 1.2), rng.uniform(0.3, 0.8), rng.uniform(0.5, 1.2)
+                ok = fits(a, a + (l1 + gap + l2) * d) and add(a, a + l1 * d) and add(a + (l1 + gap) * d, a + (l1 + gap + l2) * d)
+            elif kind == "touching":
+                d1, d2 = direction(), direction()
+                ok = fits(a, a + d1) and fits(a, a + d2) and abs(d1 @ d2) < 0.95 and add(a, a + rng.uniform(0.5, 1.2) * d1) \
+                    and add(a + rng.uniform(0.5, 1.2) * d2, a)  # the second ends where the first starts
+            elif kind == "stem" and walls:
+                w = walls[int(rng.integers(0, len(walls)))]
+                p, q = np.array(w["from"]), np.array(w["to"])
+                a = p + rng.uniform(0.3, 0.7) * (q - p)
+                n = np.array([-(q - p)[1], (q - p)[0]]) / np.linalg.norm(q - p)
+                ok = add(a, a + rng.choice([-1.0, 1.0]) * rng.uniform(0.5, 1.2) * n, skip_ends=True)
+            elif kind == "pillar":
+                s, t = rng.uniform(0.2, 0.5), rng.uniform(0, math.pi / 2)
+                sq = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) * s / 2 @ np.array(
+                    [[math.cos(t), math.sin(t)], [-math.sin(t), math.cos(t)]]) + a
+                ok = bool(np.all(_inside(poly, sq * 1.0))) and bool(np.all(_inside(poly, a + 1.5 * (sq - a))))
+                if ok:
+                    obstacles.append({"points": sq.tolist()})
+            else:
+                ok = False
+            if ok:
+                break
+    boundary = poly.tolist()
+    if rng.integers(0, 2):
+        boundary = boundary[::-1]  # clockwise outline
+    return scenario(
+        camera={"fov_deg": float(rng.uniform(50, 150)), "range_m": float(rng.uniform(2, 7)), "range_model": range_model,
+                "max_incidence_deg": float(rng.choice([90.0, 75.0]))},
+        los={"corner_clearance_m": float(rng.uniform(0, 0.05))},
+        poses={"random": 50, "seed": int(seed), "clearance_m": 0.2},
+        boundary=[{"points": boundary, "unmountable_edges": [int(rng.integers(0, len(boundary)))]}],
+        obstacle=obstacles,
+        wall=walls,
+    )
+
+
+_KINDS = ("thin", "tee", "collinear", "touching", "stem", "pillar")
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    seed=st.integers(0, 10**6),
+    shape=st.sampled_from(["L", "U", "T"]),
+    rotate=st.booleans(),
+    kinds=st.lists(st.sampled_from(_KINDS), min_size=0, max_size=4).map(tuple),
+    range_model=st.sampled_from(["triangle", "disc"]),
+)
+def test_interval_kernel_agrees_with_point_test_in_nonconvex_rooms(seed, shape, rotate, kinds, range_model):
+    """Non-convex rooms: inward corners of the outline occlude, rotated and thin walls, T-junctions
+    on the outline and on walls, collinear walls with a gap, walls touching at their ends.
+
+    Mutations, run in process by wrapping ``site.kernel._candidate_walls`` (25 fixed seeds of each
+    strategy): "outline edges never occlude" (true only in a convex room) — 0/25 convex rooms fail,
+    21/25 of these do; "walls sharing an end with the marker's wall are skipped as its own" — 13/25
+    of these fail. The point test ``sees`` is not touched by either: the two sides stay independent.
+    """
+    sc = _nonconvex_scenario(seed, shape, rotate, kinds, range_model)
+    _check_kernel_against_point_test(sc, seed)
+
+
+def test_nonconvex_generator_builds_what_it_says():
+    """The strategy really produces the features: a reflex corner, and each kind of wall."""
+    sc = _nonconvex_scenario(7, "U", True, _KINDS, "triangle")
+    poly = sc.boundary.array
+    a, b, c = poly, np.roll(poly, -1, axis=0), np.roll(poly, -2, axis=0)
+    u, v = b - a, c - b
+    turn = u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]
+    assert (turn > 0).any() and (turn < 0).any()  # both convex and reflex corners
+    assert len(sc.thin_walls) >= 6 and len(sc.obstacles) == 1
+    ends = [tuple(np.round(p, 9)) for w in sc.thin_walls for p in (w.start, w.end)]
+    assert len(ends) > len(set(ends))  # two walls share an end
+    # a "tee": some wall end lies on an outline edge
+    e = np.array([[w.start, w.end] for w in sc.thin_walls], dtype=float).reshape(-1, 2)
+    on = []
+    for p, q in zip(poly, np.roll(poly, -1, axis=0)):
+        d = q - p
+        t = ((e - p) @ d) / (d @ d)
+        dist = np.abs(d[0] * (e - p)[:, 1] - d[1] * (e - p)[:, 0]) / np.linalg.norm(d)
+        on.append((dist < 1e-9) & (t > 0) & (t < 1))
+    assert np.any(on)
+    assert _check_kernel_against_point_test(sc, 7) > 50  # and the comparison saw many seen pairs
 
 
 @settings(max_examples=15, deadline=None)
@@ -174,14 +338,26 @@ def test_clockwise_outline_markers_are_seen_from_inside():
 
 
 def test_weighted_coverage_counts_weights():
+    """Both sides independent of evaluate_coverage: which poses see the marker comes from the point
+    test ``sees`` (not the interval kernel behind ``views``), and each pose's weight from the interest
+    rectangle's geometry (x < 3 → 5, else 1), not from ``poses.weight``. Catches: coverage counted per
+    pose instead of by weight, the interest weight applied to the wrong poses (e.g. ``x ≤ 3`` read as
+    the east half), and covered weight summed from the kernel's views of a different face."""
     sc = scenario(interest=[{"points": [[0, 0], [3, 0], [3, 4], [0, 4]], "weight": 5.0}])
-    f = mo.site_of(sc).faces.index(3, "left")  # the west wall
+    site = mo.site_of(sc)
+    f = site.faces.index(3, "left")  # the west wall, running (0, 4) → (0, 0): offset 2 is (0, 2)
+    assert np.allclose(site.faces.point(f, 2.0), [0.0, 2.0])
     ev = mo.evaluate_coverage(sc, [(f, 2.0)], detail=True)
-    w = mo.site_of(sc).poses.weight
-    assert ev.covered_weight == pytest.approx(float(w[ev.views > 0].sum()))
-    assert ev.total_weight == pytest.approx(float(w.sum()))
+    x = site.poses.xy[:, 0]
+    weight = np.where(x < 3.0, 5.0, 1.0)  # no pose sits on x = 3 (the grid is at 0.75, 1.25, …)
+    assert np.all(np.abs(x - 3.0) > 0.1)
+    seen = sees(sc, np.array([[0.0, 2.0]]), np.array([[1.0, 0.0]]), [3])[:, 0]
+    assert 0 < seen.sum() < len(seen)
+    assert ev.covered_weight == pytest.approx(float(weight[seen].sum()), abs=1e-9)
+    assert ev.total_weight == pytest.approx(float(weight.sum()), abs=1e-9)
+    assert ev.coverage == pytest.approx(float(weight[seen].sum() / weight.sum()), abs=1e-12)
     # markers on the west wall are mostly seen from the weighted west half
-    assert ev.coverage > (ev.views > 0).mean()
+    assert ev.coverage > seen.mean()
 
 
 def test_marker_at_a_t_junction_is_hidden_from_both_sides():
