@@ -20,8 +20,9 @@ def cmd_import(args) -> int:
     from markeropt.cli.progress import emit_json, step
 
     out = out_path(args.output, "-o")
-    if args.json not in (None, "-"):
-        out_path(args.json, "--json")
+    if out.suffix.lower() not in (".toml", ".json"):
+        raise MarkeroptError(f"the scenario file must end in .toml or .json, not {out.suffix or 'no suffix'!r}", key="-o")
+    out_path(args.json, "--json", stdout=True)
     kind = args.plan.lower().rsplit(".", 1)[-1]
     if kind == "dxf":
         opts = {"layers": _names(args.layers), "unmountable_layers": _names(args.unmountable_layers) or (), "units": args.units}
@@ -29,11 +30,20 @@ def cmd_import(args) -> int:
             opts["snap_m"] = args.snap
         if args.tolerance is not None:
             opts["arc_tolerance_m"] = args.tolerance
+        if args.room is not None:
+            r = args.room.strip()
+            try:
+                opts["room"] = "all" if r.lower() == "all" else int(r) if r.isdigit() else tuple(float(v) for v in r.split(","))
+            except ValueError:
+                raise MarkeroptError(f"must be 'all', a room number or X,Y, not {r!r}", key="--room") from None
     else:
         for flag, v in (("--layers", args.layers), ("--unmountable-layers", args.unmountable_layers), ("--units", args.units)):
             if v is not None:
                 raise MarkeroptError("applies to DXF drawings only", key=flag)
-        opts = {"tolerance_m": args.tolerance, "min_obstacle_m2": args.min_obstacle, "seed_xy": args.seed}
+        if args.room is not None:
+            raise MarkeroptError("applies to DXF drawings only (maps: --seed X Y)", key="--room")
+        opts = {"tolerance_m": args.tolerance, "min_obstacle_m2": args.min_obstacle, "seed_xy": args.seed,
+                "mount_unknown": args.mount_unknown}
     with step(args, f"reading {args.plan}"):
         plan = read_plan(args.plan, **opts)
     with step(args, "validating the scenario and generating its poses"):
@@ -76,5 +86,9 @@ def register(sub) -> None:
                    help="map: Douglas-Peucker tolerance in metres (default: one cell); DXF: arc flattening tolerance (default 0.01)")
     s.add_argument("--min-obstacle", type=float, metavar="M2", help="map: holes smaller than this many m² are free (default: 4 cells)")
     s.add_argument("--seed", type=float, nargs=2, metavar=("X", "Y"), help="map: import the free region containing this point")
+    s.add_argument("--room", metavar="all|K|X,Y",
+                   help="DXF: the room to import: 'all' rooms as one floor (default), the K-th by area, or the one holding X,Y")
+    s.add_argument("--mount-unknown", action="store_true",
+                   help="map: markers also on edges along unknown cells (default: only along occupied cells)")
     s.add_argument("--json", metavar="FILE", help="write a summary as JSON ('-' for stdout)")
     s.set_defaults(func=cmd_import)

@@ -96,6 +96,41 @@ def classify_cells(values: np.ndarray, meta: dict) -> np.ndarray:
     return p < meta["free_thresh"]
 
 
+def occupied_cells(values: np.ndarray, meta: dict) -> np.ndarray:
+    """Occupied-cell mask (p > ``occupied_thresh``), rows bottom-up like :func:`classify_cells`."""
+    v = values[::-1]
+    if meta["mode"] == "raw":
+        p = v / 100.0
+    else:
+        p = v / 255.0 if meta["negate"] else (255.0 - v) / 255.0
+    return p > meta["occupied_thresh"]
+
+
+def _edge_mountable(poly: np.ndarray, region: np.ndarray, occ: np.ndarray) -> list[bool]:
+    """Per edge (cell units): are most of the cells just outside the region along it occupied?"""
+    H, W = region.shape
+    out = []
+    for a, b in zip(poly, np.roll(poly, -1, axis=0)):
+        d = b - a
+        L = float(np.hypot(*d))
+        k = max(2, int(np.ceil(2 * L)))
+        t = (np.arange(k) + 0.5) / k
+        pts = a + t[:, None] * d
+        nrm = np.array([-d[1], d[0]]) / max(L, 1e-12) * 0.5
+        votes = []
+        for q in pts:
+            for side in (q + nrm, q - nrm):
+                c, r = int(np.floor(side[0])), int(np.floor(side[1]))
+                if not (0 <= r < H and 0 <= c < W):
+                    votes.append(False)  # off the map: unknown
+                    break
+                if not region[r, c]:
+                    votes.append(bool(occ[r, c]))
+                    break
+        out.append(bool(votes) and np.mean(votes) >= 0.5)
+    return out
+
+
 def _remove_saddles(free: np.ndarray) -> np.ndarray:
     """Make free cells that touch only diagonally not free, until no 2×2 block is a checkerboard."""
     free = free.copy()
@@ -219,7 +254,8 @@ def _valid(poly, others) -> bool:
     return True
 
 
-def read_rosmap(path, *, tolerance_m: float | None = None, min_obstacle_m2: float | None = None, seed_xy=None) -> Plan:
+def read_rosmap(path, *, tolerance_m: float | None = None, min_obstacle_m2: float | None = None, seed_xy=None,
+                mount_unknown: bool = False) -> Plan:
     """Read ``map.yaml`` and its image into a :class:`~markeropt.io.importers.plan.Plan` (steps above).
 
     Parameters
@@ -228,6 +264,9 @@ def read_rosmap(path, *, tolerance_m: float | None = None, min_obstacle_m2: floa
     tolerance_m : Douglas–Peucker tolerance in metres; default one cell (``resolution``).
     min_obstacle_m2 : holes with a smaller area are free space; default 4 cells.
     seed_xy : (x, y) in metres, optional — a point of the free space to import (default: the largest).
+    mount_unknown : by default only edges along occupied cells take markers; an edge along unknown
+        cells (the edge of a laser streak, the map's border) is an unmountable wall. True: every edge
+        is mountable.
 
     Raises
     ------
@@ -246,7 +285,9 @@ def read_rosmap(path, *, tolerance_m: float | None = None, min_obstacle_m2: floa
     ox, oy, oyaw = meta["origin"]
     cos, sin = math.cos(oyaw), math.sin(oyaw)
 
-    free = _remove_saddles(classify_cells(read_occupancy(meta["image"]), meta))
+    values = read_occupancy(meta["image"])
+    free = _remove_saddles(classify_cells(values, meta))
+    occ = occupied_cells(values, meta)
     labels, n = ndimage.label(free)  # 4-connectivity
     if n == 0:
         raise ScenarioError(f"no free cell (free_thresh = {meta['free_thresh']}, negate = {int(meta['negate'])})", path=path, key="free_thresh")
@@ -292,8 +333,19 @@ def read_rosmap(path, *, tolerance_m: float | None = None, min_obstacle_m2: floa
         x, y = p[:, 0] * res, p[:, 1] * res
         return np.stack([ox + cos * x - sin * y, oy + sin * x + cos * y], axis=1)
 
-    boundary = PlanPolygon(tuple(map(tuple, to_world(done[0]).tolist())), (), f"outline of the free space in {meta['image'].name}")
-    obstacles = tuple(PlanPolygon(tuple(map(tuple, to_world(p[::-1]).tolist())), (), f"hole {k} in the free space")
+    def bad_edges(p):
+        if mount_unknown:
+            return ()
+        return tuple(i for i, ok in enumerate(_edge_mountable(p, region, occ)) if not ok)
+
+    boundary = PlanPolygon(tuple(map(tuple, to_world(done[0]).tolist())), bad_edges(done[0]),
+                           f"outline of the free space in {meta['image'].name}")
+    obstacles = tuple(PlanPolygon(tuple(map(tuple, to_world(p[::-1]).tolist())), bad_edges(p[::-1]), f"hole {k} in the free space")
                       for k, p in enumerate(done[1:]))
-    notes = (f"{len(obstacles)} obstacles, simplified at {tol:g} m", f"holes under {min_area:g} m² treated as free")
+    n_bad = len(boundary.unmountable) + sum(len(o.unmountable) for o in obstacles)
+    n_all = len(boundary.points) + sum(len(o.points) for o in obstacles)
+    notes = (f"{len(obstacles)} obstacles, simplified at {tol:g} m", f"holes under {min_area:g} m² treated as free",
+             f"{n_bad} of {n_all} edges unmountable: along unknown or free cells, not occupied ones"
+             + (" (pass --mount-unknown to mount on every edge)" if n_bad else "") if not mount_unknown
+             else "every edge mountable (--mount-unknown)")
     return Plan(boundary, obstacles, (), notes)
