@@ -7,7 +7,7 @@ import numpy as np
 
 from markeropt.errors import MarkeroptError
 
-__all__ = ["Dictionary", "get_dictionary", "DICTIONARY_NAMES"]
+__all__ = ["Dictionary", "get_dictionary", "DICTIONARY_NAMES", "APRILTAG_ROS_FAMILIES"]
 
 #: The names accepted for ``dictionary`` (with or without the ``DICT_`` prefix, any case).
 DICTIONARY_NAMES = (
@@ -15,6 +15,10 @@ DICTIONARY_NAMES = (
     "6X6_50", "6X6_100", "6X6_250", "6X6_1000", "7X7_50", "7X7_100", "7X7_250", "7X7_1000",
     "ARUCO_ORIGINAL", "APRILTAG_16h5", "APRILTAG_25h9", "APRILTAG_36h10", "APRILTAG_36h11", "ARUCO_MIP_36h12",
 )
+
+
+#: The AprilTag families apriltag_ros detects (its ``tag_family`` parameter), of those OpenCV prints.
+APRILTAG_ROS_FAMILIES = ("tag16h5", "tag25h9", "tag36h11")
 
 
 def _cv2():
@@ -46,10 +50,19 @@ class Dictionary:
         return cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, self.name))
 
     def family(self) -> str | None:
-        """The AprilTag family name apriltag_ros uses (``tag36h11``), or None for ArUco dictionaries."""
+        """The AprilTag family name (``tag36h11``), or None for ArUco dictionaries.
+
+        Not every family is one apriltag_ros detects: see :attr:`apriltag_ros_family`."""
         if self.name.startswith("DICT_APRILTAG_"):
             return "tag" + self.name[len("DICT_APRILTAG_"):].lower()
         return None
+
+    @property
+    def apriltag_ros_family(self) -> str | None:
+        """The family as apriltag_ros names it, or None when apriltag_ros cannot detect these markers
+        (ArUco dictionaries, and OpenCV's ``APRILTAG_36h10``, which apriltag_ros does not have)."""
+        f = self.family()
+        return f if f in APRILTAG_ROS_FAMILIES else None
 
     def cells_of(self, marker_id: int) -> np.ndarray:
         """(cells, cells) bool array, True where the marker is black, row 0 at the top."""

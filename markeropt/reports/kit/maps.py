@@ -16,12 +16,13 @@ from __future__ import annotations
 import csv
 import io
 import math
+import re
 from dataclasses import dataclass
 
 import numpy as np
 
 __all__ = ["KitMarker", "WHYCON_INNER_RATIO", "marker_rotation", "rotation_to_rpy", "rotation_to_quaternion", "facing_name",
-           "fiducial_map_txt", "apriltag_tags_yaml", "installation_csv", "installation_markdown", "kit_json"]
+           "fiducial_map_txt", "apriltag_tags_yaml", "tf_frame_name", "fit_problems", "installation_csv", "installation_markdown", "kit_json"]
 
 #: Inner / outer diameter of a printed WhyCon ring: WhyCon's default 50 mm / 122 mm (Krajník et al. 2014).
 WHYCON_INNER_RATIO = 50.0 / 122.0
@@ -122,11 +123,55 @@ def fiducial_map_txt(markers, variance: float = 0.0, num_obs: int = 1) -> str:
     return "\n".join(lines) + "\n"
 
 
+def tf_frame_name(name: str) -> str:
+    """A valid tf frame / apriltag_ros bundle name from any text: letters, digits and ``_`` only, not
+    starting with a digit (``"Lab (2nd floor)"`` → ``"Lab_2nd_floor"``)."""
+    s = re.sub(r"[^A-Za-z0-9_]+", "_", str(name)).strip("_")
+    if not s:
+        return "markers"
+    return "m_" + s if s[0].isdigit() else s
+
+
+def fit_problems(markers, size_m: float, quiet_m: float) -> list[str]:
+    """What does not fit: a printed marker (with its quiet zone) wider than its wall stretch or
+    hanging over a wall end, and two markers on one wall face whose prints overlap. Empty: all fit."""
+    w = size_m + 2 * quiet_m
+    out = []
+    for m in markers:
+        if w > m.wall_length_m + 1e-9:
+            out.append(f"marker {m.id}: printed {1000 * w:g} mm wide (with the quiet zone) on wall {m.wall} of only "
+                       f"{1000 * m.wall_length_m:g} mm")
+        elif m.offset_m - w / 2 < -1e-9 or m.offset_m + w / 2 > m.wall_length_m + 1e-9:
+            out.append(f"marker {m.id}: its print ({1000 * w:g} mm) hangs over the end of wall {m.wall} "
+                       f"(centre {m.offset_m:.3f} m from the start of a {m.wall_length_m:.3f} m wall)")
+    by_face: dict = {}
+    for m in markers:
+        by_face.setdefault((m.wall, m.face), []).append(m)
+    for (wall, face), ms in by_face.items():
+        ms = sorted(ms, key=lambda m: m.offset_m)
+        for a, b in zip(ms[:-1], ms[1:]):
+            if b.offset_m - a.offset_m < w - 1e-9:
+                out.append(f"markers {a.id} and {b.id}: {1000 * (b.offset_m - a.offset_m):.0f} mm apart on wall {wall} ({face}), "
+                           f"closer than their printed width {1000 * w:g} mm: the prints overlap")
+    return out
+
+
 def apriltag_tags_yaml(markers, size_m: float, bundle: str, family: str | None) -> str:
-    """apriltag_ros config/tags.yaml: standalone tags plus one bundle laid out in the map frame."""
-    head = [f"# apriltag_ros tags for {bundle}, written by markeropt",
-            f"# tag family: {family}" if family else
-            "# NOTE: the printed markers are ArUco, not AprilTag: apriltag_ros detects AprilTag families only",
+    """apriltag_ros config/tags.yaml: standalone tags plus one bundle laid out in the map frame.
+
+    ``bundle`` is made a valid tf frame name (:func:`tf_frame_name`); a ``family`` apriltag_ros does
+    not have (``tag36h10``) is written with a NOTE saying so."""
+    from markeropt.reports.kit.aruco import APRILTAG_ROS_FAMILIES
+
+    title, bundle = bundle, tf_frame_name(bundle)
+    if family and family not in APRILTAG_ROS_FAMILIES:
+        fam_line = (f"# NOTE: tag family {family} is not one apriltag_ros detects ({', '.join(APRILTAG_ROS_FAMILIES)}): "
+                    "print the kit with APRILTAG_36h11 instead")
+    elif family:
+        fam_line = f"# tag family: {family}"
+    else:
+        fam_line = "# NOTE: the printed markers are ArUco, not AprilTag: apriltag_ros detects AprilTag families only"
+    head = [f"# apriltag_ros tags for {title}, written by markeropt", fam_line,
             "# tag frame: z out of the printed face, y up, x to the right; bundle frame = the scenario's frame"]
     if whycon := [str(m.id) for m in markers if m.whycon]:
         head.append(f"# NOTE: marker(s) {', '.join(whycon)} are printed as WhyCon rings, which apriltag_ros does not detect")
@@ -186,6 +231,8 @@ def installation_markdown(markers, *, scenario: str, dictionary: str, size_m: fl
         lines[3:3] = ["", f"Markers of type WhyCon are printed as WhyCon rings of outer diameter {1000 * size_m:g} mm "
                       f"(inner {1000 * size_m * WHYCON_INNER_RATIO:.1f} mm) with the same quiet zone; their id is on the page, "
                       "not in the marker."]
+    if problems := fit_problems(markers, size_m, quiet_m):
+        lines[3:3] = ["", "**Check before printing** — these markers do not fit where they go:", ""] + [f"- {p}" for p in problems]
     for m in markers:
         r = _row(m)
         kind = m.printed_as if m.type is None else (m.type if m.type == m.printed_as else f"{m.type} ({m.printed_as})")
