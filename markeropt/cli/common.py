@@ -5,31 +5,88 @@ Nothing here imports a command module, so every command can import this one (doc
 from __future__ import annotations
 
 import json
+import os
+import sys
 from pathlib import Path
 
 from markeropt.errors import MarkeroptError
 
 __all__ = ["EXIT_OK", "EXIT_ERROR", "EXIT_USAGE", "EXIT_NOT_OPTIMAL", "EXIT_INTERRUPTED",
-           "out_path", "write_json", "parse_range", "add_dask_option"]
+           "out_path", "out_folder", "plot_formats", "write_json", "parse_range", "add_dask_option",
+           "DEFAULT_TIME_LIMIT_S", "add_time_limit_option", "time_limit_of", "check_seed"]
 
 EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_NOT_OPTIMAL, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 
 
-def out_path(p: str | None, flag: str) -> Path | None:
-    """Check an output path before any work is done: its folder must exist."""
+def _writable_folder(folder: Path, flag: str) -> None:
+    """Raise unless a file can be created in ``folder`` (tried for real: root passes every permission test)."""
+    import tempfile
+
+    if not folder.exists():
+        raise MarkeroptError(f"folder {str(folder)!r} does not exist", key=flag)
+    if not folder.is_dir():
+        raise MarkeroptError(f"{str(folder)!r} is not a folder", key=flag)
+    try:
+        fd, tmp = tempfile.mkstemp(dir=folder, prefix=".markeropt-check-")
+    except OSError as exc:
+        raise MarkeroptError(f"cannot write in folder {str(folder)!r}: {exc.strerror or exc}", key=flag) from None
+    os.close(fd)
+    os.unlink(tmp)
+
+
+def plot_formats() -> list[str]:
+    """The file formats matplotlib can write (by suffix)."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    return sorted(FigureCanvasBase.get_supported_filetypes())
+
+
+def out_path(p: str | None, flag: str, *, plot: bool = False, stdout: bool = False) -> Path | None:
+    """Check an output path before any work is done, so that no result is lost at the end.
+
+    The path must not be a folder, its folder must exist and take a new file (tried), and with
+    ``plot`` its suffix must be a format matplotlib writes. ``stdout``: ``-`` means standard output
+    (returned as ``Path("-")``). Each problem is one :class:`MarkeroptError` naming ``flag``.
+    """
     if p is None:
         return None
+    if p == "-" and stdout:
+        return Path("-")
     path = Path(p)
-    if not path.parent.exists() and str(path.parent) != "":
-        raise MarkeroptError(f"folder {str(path.parent)!r} does not exist", key=flag)
+    if path.is_dir() or p.endswith(("/", os.sep)):
+        raise MarkeroptError(f"{p!r} is a folder, not a file", key=flag)
+    if plot:
+        fmt = path.suffix[1:].lower()
+        formats = plot_formats()
+        if fmt not in formats:
+            what = f"unknown plot format {path.suffix!r}" if fmt else "no format suffix"
+            raise MarkeroptError(f"{what} (use one of .{', .'.join(formats)})", key=flag)
+    _writable_folder(path.parent if str(path.parent) else Path("."), flag)
+    return path
+
+
+def out_folder(p: str, flag: str) -> Path:
+    """Check an output folder (``kit -o``): an existing folder that takes files, or a new one whose parent does."""
+    path = Path(p)
+    if path.exists() and not path.is_dir():
+        raise MarkeroptError(f"{p!r} exists and is not a folder", key=flag)
+    _writable_folder(path if path.exists() else (path.parent if str(path.parent) else Path(".")), flag)
     return path
 
 
 def write_json(path: Path, data) -> None:
-    """Write ``data`` (or an already encoded JSON string) to ``path`` atomically, with a final newline."""
+    """Write ``data`` (or an already encoded JSON string) to ``path`` atomically, with a final newline;
+    ``-`` is standard output. A signal meanwhile waits until the file is complete."""
+    from markeropt.cli.signals import holding
     from markeropt.io.atomic import write_atomic
 
-    write_atomic(path, (data if isinstance(data, str) else json.dumps(data, indent=2)) + "\n")
+    text = (data if isinstance(data, str) else json.dumps(data, indent=2)) + "\n"
+    with holding():
+        if str(path) == "-":
+            sys.stdout.write(text)
+            sys.stdout.flush()
+        else:
+            write_atomic(path, text)
 
 
 def parse_range(text: str) -> list[int]:
@@ -51,3 +108,42 @@ def add_dask_option(s) -> None:
     """Add ``--dask ADDRESS`` to the subcommand parser ``s``."""
     s.add_argument("--dask", metavar="ADDRESS", default=None,
                    help="run the parts that split cleanly on the Dask scheduler at ADDRESS (tcp://host:8786); same results")
+
+
+#: The default ``--time-limit`` of ``solve``, ``curve`` and ``front`` (per solve), seconds.
+DEFAULT_TIME_LIMIT_S = 300.0
+
+
+def add_time_limit_option(s, per: str = "") -> None:
+    """``--time-limit S`` with the default :data:`DEFAULT_TIME_LIMIT_S`; ``0`` or ``none``: no limit."""
+    s.add_argument("--time-limit", default=None, metavar="S",
+                   help=f"stop {per}after S seconds with the best layout and its bound (default {DEFAULT_TIME_LIMIT_S:g}; "
+                        "0 or none: no limit)")
+
+
+def time_limit_of(args, quiet_note: bool = False) -> float | None:
+    """The ``--time-limit`` in seconds (None: unlimited); the default is said on stderr."""
+    text = args.time_limit
+    if text is None:
+        if not getattr(args, "quiet", False) and not quiet_note:
+            print(f"markeropt: time limit {DEFAULT_TIME_LIMIT_S:g} s per solve (the default; --time-limit S or none to change)",
+                  file=sys.stderr)
+        return DEFAULT_TIME_LIMIT_S
+    if isinstance(text, (int, float)):
+        value = float(text)
+    elif str(text).strip().lower() in ("none", "inf", "unlimited"):
+        return None
+    else:
+        try:
+            value = float(text)
+        except ValueError:
+            raise MarkeroptError(f"must be a number of seconds, 0 or none, not {text!r}", key="--time-limit") from None
+    if value != value or value < 0:
+        raise MarkeroptError(f"must be ≥ 0 seconds (0 or none: no limit), not {text!r}", key="--time-limit")
+    return None if value == 0 or value == float("inf") else value
+
+
+def check_seed(seed, flag: str = "--seed") -> None:
+    """A seed is a whole number ≥ 0 (numpy's SeedSequence refuses negative ones)."""
+    if seed is not None and seed < 0:
+        raise MarkeroptError(f"must be a whole number ≥ 0, not {seed}", key=flag)

@@ -1,7 +1,11 @@
 """``markeropt curve``: solve for every M of a range and tabulate coverage, bound and gap (paper Figs. 8-9)."""
 from __future__ import annotations
 
-from markeropt.cli.common import EXIT_OK, add_dask_option, out_path, parse_range, write_json
+import sys
+
+from markeropt.cli import signals
+from markeropt.cli.common import (EXIT_OK, add_dask_option, add_time_limit_option, check_seed, out_path, parse_range, time_limit_of,
+                                  write_json)
 
 __all__ = ["register", "cmd_curve"]
 
@@ -29,40 +33,63 @@ def cmd_curve(args) -> int:
     from markeropt.parallel import dask_executor
     from markeropt.io.scenario_file import load_scenario
 
+    from markeropt.cli.progress import heartbeat
+    from markeropt.errors import MarkeroptError
+
     Ms = parse_range(args.M)
-    json_path = out_path(args.json, "--json")
-    plot_path = out_path(args.plot, "--plot")
+    check_seed(args.seed)
+    if args.threads is not None and args.threads < 1:
+        raise MarkeroptError(f"must be a whole number ≥ 1, not {args.threads}", key="--threads")
+    json_path = out_path(args.json, "--json", stdout=True)
+    plot_path = out_path(args.plot, "--plot", plot=True)
+    time_limit = time_limit_of(args)
     sc = load_scenario(args.scenario)
     rows = []
-    print(f"{'M':>3} {'coverage %':>11} {'bound %':>9} {'gap %':>8} {'status':<11} {'time s':>7}")
+    table = sys.stderr if str(json_path) == "-" else sys.stdout  # with --json -, stdout is the JSON alone
+    print(f"{'M':>3} {'coverage %':>11} {'bound %':>9} {'gap %':>8} {'status':<11} {'time s':>7}", file=table)
 
-    def row(r):
-        rows.append(r.to_dict())
-        b = "" if r.bound is None else f"{100 * r.bound:9.3f}"
-        g = "" if r.gap is None else f"{100 * r.gap:8.4f}"
-        print(f"{r.M:3d} {100 * r.coverage:11.3f} {b:>9} {g:>8} {r.status:<11} {r.runtime_s:7.2f}", flush=True)
+    with heartbeat(args, f"solving M = {Ms[0]} ({args.method}), 0 of {len(Ms)} done") as hb:
+        def row(r):
+            rows.append(r.to_dict())
+            b = "" if r.bound is None else f"{100 * r.bound:9.3f}"
+            g = "" if r.gap is None else f"{100 * r.gap:8.4f}"
+            print(f"{r.M:3d} {100 * r.coverage:11.3f} {b:>9} {g:>8} {r.status:<11} {r.runtime_s:7.2f}", file=table, flush=True)
+            hb.touch()
+            if len(rows) < len(Ms):
+                hb.say(f"solving M = {Ms[len(rows)]} ({args.method}), {len(rows)} of {len(Ms)} done")
+            signals.check()  # the first Ctrl-C / SIGTERM ends the sweep after this M, not just this M
 
-    with dask_executor(args.dask) as executor:  # one task per M on Dask
-        coverage_curve(sc, Ms, method=args.method, executor=executor, on_result=row,
-                       time_limit=args.time_limit, threads=args.threads, seed=args.seed)
+        try:
+            with dask_executor(args.dask) as executor:  # one task per M on Dask
+                coverage_curve(sc, Ms, method=args.method, executor=executor, on_result=row,
+                               time_limit=time_limit, threads=args.threads, seed=args.seed)
+        except (KeyboardInterrupt, signals.Interrupted):
+            pass
+    status = "interrupted" if signals.received() is not None else "complete"
     if json_path:
-        write_json(json_path, {"scenario": sc.name, "method": args.method, "results": rows})
-    if plot_path:
-        _plot_curve(args, sc, rows, plot_path)
+        write_json(json_path, {"scenario": sc.name, "method": args.method, "status": status, "results": rows})
+    if plot_path and rows:
+        with signals.holding():
+            _plot_curve(args, sc, rows, plot_path)
+    if status == "interrupted":
+        print(f"markeropt: {signals.name()} after {len(rows)} of {len(Ms)} values of M"
+              + (f"; the partial curve is in {json_path}" if json_path and str(json_path) != "-" else ""), file=sys.stderr)
+        return signals.exit_code()
     return EXIT_OK
 
 
 def register(subparsers) -> None:
     s = subparsers.add_parser("curve", help="coverage vs number of markers",
-                              description="Solve for every M and tabulate coverage and bound (paper Figs. 8-9).",
-                              epilog="example: markeropt curve models/room1.toml --M 1:20 --plot curve.png")
+                              description="Solve for every M and tabulate coverage and bound (paper Figs. 8-9). "
+                                          "Ctrl-C or SIGTERM stops the sweep; the values so far are written.",
+                              epilog="example: markeropt curve models/room1.toml --M 1:20 --time-limit 60 --plot curve.png")
     s.add_argument("scenario")
     s.add_argument("--M", default="1:20", help="A:B or a comma list (default 1:20)")
     s.add_argument("--method", default="milp")
-    s.add_argument("--time-limit", type=float, default=None, metavar="S", help="per M")
+    add_time_limit_option(s, "each M ")
     s.add_argument("--threads", type=int, default=None)
     s.add_argument("--seed", type=int, default=None)
-    s.add_argument("--json", metavar="FILE")
-    s.add_argument("--plot", metavar="PNG")
+    s.add_argument("--json", metavar="FILE", help='write {"scenario", "method", "status", "results"} (\'-\' for stdout)')
+    s.add_argument("--plot", metavar="PNG", help="draw coverage and bound vs M")
     add_dask_option(s)
     s.set_defaults(func=cmd_curve)

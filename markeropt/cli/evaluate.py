@@ -1,7 +1,10 @@
 """``markeropt evaluate``: coverage of a saved layout, by zone and views, optionally on fresh random poses."""
 from __future__ import annotations
 
-from markeropt.cli.common import EXIT_OK, out_path, write_json
+import sys
+
+from markeropt.cli import signals
+from markeropt.cli.common import EXIT_OK, check_seed, out_path, write_json
 from markeropt.errors import MarkeroptError
 from markeropt.site.site import site_of
 
@@ -10,15 +13,19 @@ __all__ = ["register", "cmd_evaluate"]
 
 def cmd_evaluate(args) -> int:
     from markeropt.coverage.evaluate import evaluate_coverage
-    from markeropt.io.layout_file import read_layout
+    from markeropt.io.layout_file import layout_problems, read_layout_file
+    from markeropt.cli.progress import heartbeat
     from markeropt.site.markers import resolve_markers, resolve_types
     from markeropt.io.scenario_file import load_scenario
 
-    json_path = out_path(args.json, "--json")
+    json_path = out_path(args.json, "--json", stdout=True)
+    check_seed(args.seed)
     sc = load_scenario(args.scenario)
-    markers = read_layout(args.layout)
+    markers, doc = read_layout_file(args.layout)
     resolve_markers(sc, markers, where=args.layout)  # errors name the layout file
     resolve_types(sc, markers, where=args.layout)
+    for problem in layout_problems(sc, markers, doc, where=args.layout):
+        print(f"markeropt: warning: {args.layout}: {problem}", file=sys.stderr)
     if args.min_views < 1:
         raise MarkeroptError(f"must be a whole number ≥ 1, not {args.min_views}", key="--min-views")
     if args.fine is not None and args.fine < 1:
@@ -37,18 +44,31 @@ def cmd_evaluate(args) -> int:
     if args.fine is not None:
         from markeropt.coverage.fine import fine_coverage
 
-        fine = fine_coverage(sc, markers, args.fine, seed=args.seed, min_views=args.min_views, confidence=args.confidence)
-        out["fine"] = fine.to_dict()
+        try:
+            with heartbeat(args, f"evaluating on {args.fine} random poses"):
+                fine = fine_coverage(sc, markers, args.fine, seed=args.seed, min_views=args.min_views, confidence=args.confidence)
+            out["fine"] = fine.to_dict()
+        except KeyboardInterrupt:  # keep the grid's coverage, which is done
+            out["fine"] = None
+    interrupted = signals.received() is not None
+    if interrupted:
+        out["status"] = "interrupted"
     if json_path:
         write_json(json_path, out)
+    text = sys.stderr if str(json_path) == "-" else sys.stdout
     views = "" if args.min_views == 1 else f" with ≥ {args.min_views} markers each"
-    print(f"{sc.name}: {len(markers)} markers cover {100 * ev.coverage:.3f} %{views} ({ev.covered_weight:g} of {ev.total_weight:g})")
+    print(f"{sc.name}: {len(markers)} markers cover {100 * ev.coverage:.3f} %{views} ({ev.covered_weight:g} of {ev.total_weight:g})",
+          file=text)
     for z in out.get("zones", []):
         print(f"  must-cover {z['zone']} ({z['name']}): {100 * z['coverage']:.3f} % sees ≥ {z['min_views']}, "
-              f"required {100 * z['min_coverage']:g} %: {'met' if z['satisfied'] else 'NOT met'}")
+              f"required {100 * z['min_coverage']:g} %: {'met' if z['satisfied'] else 'NOT met'}", file=text)
     if fine is not None:
         print(f"  on {fine.n} random poses (seed {fine.seed}): {100 * fine.coverage:.3f} %, {100 * fine.confidence:g} % CI "
-              f"[{100 * fine.low:.3f}, {100 * fine.high:.3f}] %; grid − fine = {100 * (ev.coverage - fine.coverage):+.3f} points")
+              f"[{100 * fine.low:.3f}, {100 * fine.high:.3f}] %; grid − fine = {100 * (ev.coverage - fine.coverage):+.3f} points",
+              file=text)
+    if interrupted:
+        print(f"markeropt: {signals.name()} during --fine: the grid's coverage is written, the fine one is not", file=sys.stderr)
+        return signals.exit_code()
     return EXIT_OK
 
 
@@ -57,7 +77,7 @@ def register(subparsers) -> None:
                               epilog="example: markeropt evaluate models/room1.toml layout.json --fine 100000 --json out.json")
     s.add_argument("scenario")
     s.add_argument("layout")
-    s.add_argument("--json", metavar="FILE", help='write {"coverage", "covered_weight", "total_weight"[, "fine"]}')
+    s.add_argument("--json", metavar="FILE", help='write {"coverage", "covered_weight", "total_weight"[, "fine"]} (\'-\' for stdout)')
     s.add_argument("--min-views", type=int, default=1, metavar="Q", help="count the poses that see at least Q markers (default 1)")
     s.add_argument("--fine", type=int, default=None, metavar="N",
                    help="also evaluate on N fresh random poses and report that coverage with a confidence interval")

@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from markeropt.cli.common import EXIT_OK, parse_range
+from markeropt.cli.common import EXIT_OK, check_seed, out_path, parse_range
 from markeropt.errors import MarkeroptError
 from markeropt.site.site import site_of
 
@@ -26,13 +26,11 @@ FIGURES = {"layout": "layout", "landscape": "landscape", "fig6": "landscape", "f
 def _targets(out: str) -> list[Path]:
     """``-o fig`` writes fig.png and fig.svg; ``-o fig.png`` (or .svg, .pdf) only that file."""
     p = Path(out)
-    if not p.parent.exists() and str(p.parent) not in ("", "."):
-        raise MarkeroptError(f"folder {str(p.parent)!r} does not exist", key="-o")
     if p.suffix.lower() in (".png", ".svg", ".pdf"):
-        return [p]
+        return [out_path(out, "-o")]
     if p.suffix:
         raise MarkeroptError(f"unknown figure format {p.suffix!r} (use .png, .svg, .pdf, or no suffix for PNG and SVG)", key="-o")
-    return [p.with_suffix(".png"), p.with_suffix(".svg")]
+    return [out_path(str(p.with_suffix(ext)), "-o") for ext in (".png", ".svg")]
 
 
 def _save(fig, targets) -> None:
@@ -80,6 +78,8 @@ def cmd_figure(args) -> int:
 
     kind = FIGURES[args.name]
     targets = _targets(args.output)
+    out_path(args.json, "--json", stdout=True)
+    check_seed(args.seed)
     sc = load_scenario(args.scenario)
     with step(args, f"poses and visibility of {sc.name} ({len(site_of(sc).poses)} poses, {len(site_of(sc).slots)} slots)"):
         site_of(sc).visibility  # noqa: B018

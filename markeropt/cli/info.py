@@ -34,12 +34,15 @@ def _summary(sc) -> dict:
 def cmd_info(args) -> int:
     from markeropt.io.scenario_file import load_scenario
 
-    plot = out_path(args.plot, "--plot")
+    plot = out_path(args.plot, "--plot", plot=True)
+    json_path = out_path(args.json, "--json", stdout=True)
     sc = load_scenario(args.scenario)
     w, f, p, s = site_of(sc).walls, site_of(sc).faces, site_of(sc).poses, site_of(sc).slots
     info = _summary(sc)
-    if args.json:
-        write_json(out_path(args.json, "--json"), info)
+    if json_path:
+        write_json(json_path, info)
+        if str(json_path) == "-":
+            return EXIT_OK
     print(f"{sc.name}: {sc.description}".rstrip(": "))
     print(f"  walls {len(w)} ({int(w.mountable.sum())} mountable), faces {len(f)}, slots {len(s)}")
     print(f"  poses {len(p)} at {len(p.positions)} positions, total weight {p.total_weight:g}")
@@ -68,5 +71,5 @@ def register(subparsers) -> None:
     s.add_argument("scenario")
     s.add_argument("--walls", action="store_true", help="list every wall")
     s.add_argument("--plot", metavar="PNG", help="draw the plan with poses and slots")
-    s.add_argument("--json", metavar="FILE", help="write the summary as JSON")
+    s.add_argument("--json", metavar="FILE", help="write the summary as JSON ('-' for stdout)")
     s.set_defaults(func=cmd_info)

@@ -3,7 +3,9 @@ from __future__ import annotations
 
 import argparse
 
-from markeropt.cli.common import EXIT_OK, out_path
+import sys
+
+from markeropt.cli.common import EXIT_OK, out_folder, out_path
 from markeropt.site.site import site_of
 
 __all__ = ["register", "cmd_kit"]
@@ -12,18 +14,24 @@ __all__ = ["register", "cmd_kit"]
 def cmd_kit(args) -> int:
     from markeropt.errors import MarkeroptError
     from markeropt.reports.kit import make_kit
-    from markeropt.io.layout_file import read_layout
+    from markeropt.io.layout_file import layout_problems, read_layout_file
     from markeropt.cli.progress import bar, emit_json, step
     from markeropt.io.scenario_file import load_scenario
 
-    if args.json not in (None, "-"):
-        out_path(args.json, "--json")
-    markers = read_layout(args.layout)
+    out_folder(args.output, "-o")
+    out_path(args.json, "--json", stdout=True)
+    if args.size_mm is None or not args.size_mm > 0:
+        raise MarkeroptError(f"must be > 0, not {args.size_mm:g}", key="--size-mm")
+    markers, doc = read_layout_file(args.layout)
     with step(args, f"loading {args.scenario} and its visibility"):
         sc = load_scenario(args.scenario)
+        problems = layout_problems(sc, markers, doc, where=args.layout)  # before the slow visibility
+        if problems and not args.force:
+            raise MarkeroptError(f"{problems[0]}" + (f" (and {len(problems) - 1} more problems)" if len(problems) > 1 else "")
+                                 + "; --force prints the kit anyway", path=args.layout, key="markers")
+        for problem in problems:
+            print(f"markeropt: warning: {args.layout}: {problem}", file=sys.stderr)
         site_of(sc).visibility  # noqa: B018 - the plan figure's heatmap needs it; timed here
-    if args.size_mm is None or args.size_mm <= 0:
-        raise MarkeroptError(f"must be > 0, not {args.size_mm}", key="--size-mm")
     with bar(args, "writing marker pages", total=len(markers)) as advance:
         kit = make_kit(
             sc, markers, args.output, dictionary=args.dictionary, size_m=args.size_mm / 1000.0,
@@ -60,4 +68,7 @@ def register(sub) -> None:
     s.add_argument("--page", default="a4", choices=["a4", "a3", "letter", "fit"], help="page size (default a4)")
     s.add_argument("--variance", type=float, default=0.0, help="variance written to map.txt (0: surveyed, fixed)")
     s.add_argument("--json", metavar="FILE", help="write a summary of the kit as JSON ('-' for stdout)")
+    s.add_argument("--force", action="store_true",
+                   help="print the kit even when markers are identical, closer than min_separation_m, or the layout "
+                        "names another scenario (warnings instead of an error)")
     s.set_defaults(func=cmd_kit)

@@ -13,7 +13,7 @@ import time
 from contextlib import contextmanager
 from pathlib import Path
 
-__all__ = ["step", "bar", "emit_json", "stdout_to_stderr"]
+__all__ = ["step", "bar", "emit_json", "stdout_to_stderr", "heartbeat", "Heartbeat"]
 
 
 def _console(args):
@@ -81,9 +81,79 @@ def emit_json(target: str | None, data) -> None:
     if target is None:
         return
     text = json.dumps(data, indent=2) + "\n"
-    if target == "-":
-        sys.stdout.write(text)
-        return
-    from markeropt.io.atomic import write_atomic
+    from markeropt.cli.signals import holding
 
-    write_atomic(Path(target), text)
+    with holding():  # a signal meanwhile waits until the output is complete
+        if target == "-":
+            sys.stdout.write(text)
+            sys.stdout.flush()
+            return
+        from markeropt.io.atomic import write_atomic
+
+        write_atomic(Path(target), text)
+
+
+def _interval() -> float:
+    """Seconds between heartbeat lines: ``MARKEROPT_PROGRESS_S`` if set, else 5 on a terminal, 30 otherwise."""
+    import os
+
+    try:
+        v = float(os.environ.get("MARKEROPT_PROGRESS_S", ""))
+        if v > 0:
+            return v
+    except ValueError:
+        pass
+    try:
+        tty = sys.stderr.isatty()
+    except (AttributeError, ValueError):
+        tty = False
+    return 5.0 if tty else 30.0
+
+
+class Heartbeat:
+    """A line on stderr at least every few seconds while a long step runs (a thread; nothing when quiet).
+
+    ``what`` is the step in words, updated with :meth:`say`; :meth:`touch` tells it another progress
+    line was just printed (the next heartbeat waits a full interval again).
+    """
+
+    def __init__(self, args, what: str):
+        import threading
+
+        self.quiet = getattr(args, "quiet", False)
+        self.what, self.t0, self.last = what, time.perf_counter(), time.perf_counter()
+        self.interval = _interval()
+        self._stop = threading.Event()
+        self._thread = None if self.quiet else threading.Thread(target=self._run, name="markeropt-heartbeat", daemon=True)
+
+    def say(self, what: str) -> None:
+        self.what = what
+
+    def touch(self) -> None:
+        self.last = time.perf_counter()
+
+    def _run(self) -> None:
+        while not self._stop.wait(min(self.interval, 0.25)):
+            now = time.perf_counter()
+            if now - self.last >= self.interval:
+                self.last = now
+                try:
+                    print(f"  {now - self.t0:7.1f} s  {self.what} ...", file=sys.stderr, flush=True)
+                except (OSError, ValueError):  # stderr closed: nothing more to say
+                    return
+
+    def __enter__(self):
+        if self._thread is not None:
+            self._thread.start()
+        return self
+
+    def __exit__(self, *exc):
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join()
+        return False
+
+
+def heartbeat(args, what: str) -> Heartbeat:
+    """``with heartbeat(args, "solving M = 5") as hb: ...`` — see :class:`Heartbeat`."""
+    return Heartbeat(args, what)

@@ -5,7 +5,7 @@ import argparse
 import json
 import sys
 
-from markeropt.cli.common import EXIT_OK, add_dask_option, out_path, write_json
+from markeropt.cli.common import EXIT_OK, add_dask_option, check_seed, out_path, write_json
 from markeropt.errors import MarkeroptError
 
 __all__ = ["register", "cmd_simulate"]
@@ -51,7 +51,7 @@ def register(subparsers) -> None:
                    help="fly the marginalised particle filter with N particles instead of the EKF (the pixels' exact "
                         "likelihood; docs/localization.md, Consistency)")
     s.add_argument("--lost-m", type=float, default=1.0, metavar="M", help="position error at which a flight has lost track (default 1 m)")
-    s.add_argument("--json", metavar="FILE", help="write the numbers as JSON")
+    s.add_argument("--json", metavar="FILE", help="write the numbers as JSON ('-' for stdout)")
     s.add_argument("--plot", metavar="PNG", help="draw trajectories, layouts and errors")
     add_dask_option(s)
     s.set_defaults(func=cmd_simulate)
@@ -59,6 +59,7 @@ def register(subparsers) -> None:
 
 def _check_args(args) -> None:
     """Refuse out-of-range or contradictory filter options before the scenario is loaded."""
+    check_seed(args.seed)
     if args.runs < 1:
         raise MarkeroptError(f"must be a whole number ≥ 1, not {args.runs}", key="--runs")
     if not args.dt > 0:
@@ -148,8 +149,8 @@ def cmd_simulate(args) -> int:
     from markeropt.localization.study import run_study
     from markeropt.parallel import dask_executor
 
-    json_path = out_path(args.json, "--json")
-    plot_path = out_path(args.plot, "--plot")
+    json_path = out_path(args.json, "--json", stdout=True)
+    plot_path = out_path(args.plot, "--plot", plot=True)
     _check_args(args)
     sc, markers = _load(args)
     settings = _settings(args)
@@ -163,9 +164,17 @@ def cmd_simulate(args) -> int:
     if json_path:
         write_json(json_path, json.dumps(doc, indent=2))
     if plot_path:
+        from markeropt.cli.signals import holding
         from markeropt.reports.figures_flight import plot_study
         from markeropt.reports.plotting import save_figure
 
-        save_figure(plot_study(sc, study), plot_path)
+        with holding():
+            save_figure(plot_study(sc, study), plot_path)
+    if str(json_path) == "-":  # the JSON is the result on stdout: the table goes to stderr
+        from contextlib import redirect_stdout
+
+        with redirect_stdout(sys.stderr):
+            _print_table(args, sc, markers, doc)
+        return EXIT_OK
     _print_table(args, sc, markers, doc)
     return EXIT_OK

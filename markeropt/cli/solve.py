@@ -6,15 +6,18 @@ import sys
 
 import numpy as np
 
-from markeropt.cli.common import EXIT_ERROR, EXIT_INTERRUPTED, EXIT_OK, add_dask_option, out_path, write_json
+from markeropt.cli import signals
+from markeropt.cli.common import (EXIT_ERROR, EXIT_OK, add_dask_option, add_time_limit_option, check_seed, out_path, time_limit_of,
+                                  write_json)
 from markeropt.errors import MarkeroptError
 from markeropt.site.site import site_of
 
 __all__ = ["register", "cmd_solve", "progress_printer"]
 
 
-def progress_printer(args):
-    """A progress callback that prints incumbent, bound and gap to stderr (rich when available)."""
+def progress_printer(args, hb=None):
+    """A progress callback that prints incumbent, bound and gap to stderr (rich when available);
+    ``hb``, a :class:`~markeropt.cli.progress.Heartbeat`, hears of each line."""
     if args.quiet:
         return None
     try:
@@ -27,6 +30,10 @@ def progress_printer(args):
             print(s, file=sys.stderr)
 
     def progress(d):
+        if hb is not None:
+            hb.touch()
+            hb.say(f"solving ({args.method}): incumbent {100 * d['incumbent'] / args._total_weight:.3f} %, "
+                   f"nodes {d['nodes']}" if getattr(args, "target", None) is None else f"solving ({args.method})")
         tw = args._total_weight
         if getattr(args, "target", None) is not None:  # fewest markers: incumbent and bound are counts
             lower = math.ceil(d["bound"] - 1e-6) if math.isfinite(d["bound"]) else "—"
@@ -52,6 +59,13 @@ def _check_args(args, value_path) -> None:
         raise MarkeroptError(f"must be a share of the pose weight in (0, 1], not {args.target:g}", key="--target")
     if args.min_views < 1:
         raise MarkeroptError(f"must be a whole number ≥ 1, not {args.min_views}", key="--min-views")
+    if args.M is not None and args.M < 1:
+        raise MarkeroptError(f"must be a number of markers ≥ 1, not {args.M}", key="-M")
+    if args.M is not None and args.budget is None and args.min_views > args.M:
+        raise MarkeroptError(f"no pose can see {args.min_views} of {args.M} markers: --min-views must be ≤ -M", key="--min-views")
+    check_seed(args.seed)
+    if args.threads is not None and args.threads < 1:
+        raise MarkeroptError(f"must be a whole number ≥ 1, not {args.threads}", key="--threads")
     if args.objective != "coverage" and args.min_views < 2:
         raise MarkeroptError(f"{args.objective} combines coverage with coverage by ≥ Q markers: give --min-views Q ≥ 2",
                              key="--objective")
@@ -70,7 +84,7 @@ def _ask(args) -> str:
     return f"M = {args.M}" if args.target is None else f"fewest markers for {100 * args.target:g} %"
 
 
-def _solve(args, sc):
+def _solve(args, sc, hb=None):
     """Run the placement the options ask for (on Dask with ``--dask``)."""
     from markeropt.parallel import dask_executor
     from markeropt.placement.solve import solve_placement
@@ -80,8 +94,8 @@ def _solve(args, sc):
         extra["redundancy_weight"] = args.redundancy_weight
     with dask_executor(args.dask) as executor:
         return solve_placement(
-            sc, args.M, budget=args.budget, method=args.method, time_limit=args.time_limit, threads=args.threads,
-            seed=args.seed, progress=progress_printer(args) if args.method == "milp" else None, min_views=args.min_views,
+            sc, args.M, budget=args.budget, method=args.method, time_limit=args._time_limit, threads=args.threads,
+            seed=args.seed, progress=progress_printer(args, hb) if args.method == "milp" else None, min_views=args.min_views,
             objective=args.objective, target_coverage=args.target, executor=executor, **extra,
         )
 
@@ -122,28 +136,45 @@ def _print_result(args, res) -> None:
 def cmd_solve(args) -> int:
     from markeropt.io.scenario_file import load_scenario
 
-    json_path = out_path(args.json, "--json")
-    plot_path = out_path(args.plot, "--plot")
-    value_path = out_path(args.plot_value, "--plot-value")
+    from markeropt.cli.progress import heartbeat
+
+    json_path = out_path(args.json, "--json", stdout=True)
+    plot_path = out_path(args.plot, "--plot", plot=True)
+    value_path = out_path(args.plot_value, "--plot-value", plot=True)
     _check_args(args, value_path)
+    args._time_limit = time_limit_of(args)
     sc = load_scenario(args.scenario)
     args._total_weight = site_of(sc).poses.total_weight * (1 + args.redundancy_weight if args.objective == "weighted" else 1)
     ask = _ask(args)
     if not args.quiet:
         print(f"markeropt: {args.method} on {sc.name}: {len(site_of(sc).poses)} poses, {len(site_of(sc).slots)} slots, {ask}", file=sys.stderr)
-    res = _solve(args, sc)
+    try:
+        with heartbeat(args, f"solving {ask} ({args.method})") as hb:
+            res = _solve(args, sc, hb)
+    except KeyboardInterrupt:  # before the solver had a layout (its start, or a method without one): nothing to keep
+        print(f"markeropt: {signals.name()} before a layout was found: nothing written", file=sys.stderr)
+        return signals.exit_code()
+    interrupted = res.status == "interrupted" or signals.received() is not None
     if json_path:
         write_json(json_path, res.to_json())
-    if plot_path:
-        from markeropt.reports.plotting import plot_layout, save_figure
+    with signals.holding():
+        if plot_path:
+            from markeropt.reports.plotting import plot_layout, save_figure
 
-        what = ask if args.target is None else f"M = {res.M}"
-        save_figure(plot_layout(sc, res.markers, title=f"{sc.name}, {what} ({res.method}, {res.status})"), plot_path)
-    if value_path:
-        _plot_slot_values(sc, res, value_path)
-    _print_result(args, res)
-    if res.status == "interrupted":
-        return EXIT_INTERRUPTED
+            what = ask if args.target is None else f"M = {res.M}"
+            save_figure(plot_layout(sc, res.markers, title=f"{sc.name}, {what} ({res.method}, {res.status})"), plot_path)
+    if value_path and not interrupted:
+        with heartbeat(args, "LP value of every slot (cvxpy)"):
+            _plot_slot_values(sc, res, value_path)
+    if str(json_path) == "-":  # the JSON is the result on stdout: the text goes to stderr
+        from contextlib import redirect_stdout
+
+        with redirect_stdout(sys.stderr):
+            _print_result(args, res)
+    else:
+        _print_result(args, res)
+    if interrupted:
+        return signals.exit_code()
     if res.status == "infeasible":
         print(f"markeropt: infeasible: {res.message}", file=sys.stderr)
         return EXIT_ERROR
@@ -152,7 +183,8 @@ def cmd_solve(args) -> int:
 
 def register(subparsers) -> None:
     s = subparsers.add_parser("solve", help="place M markers", description="Place M markers; MILP results carry HiGHS's proven bound.",
-                              epilog="example: markeropt solve models/room1.toml -M 10 --json layout.json --plot layout.png")
+                              epilog="example: markeropt solve models/room1.toml -M 10 --time-limit 60 --json layout.json --plot layout.png\n"
+                                     "(default time limit 300 s: the best layout so far and its bound; --time-limit none for no limit)")
     s.add_argument("scenario")
     s.add_argument("-M", type=int, default=None, help="number of markers (or --target; with --budget: an optional cap)")
     s.add_argument("--min-views", type=int, default=1, metavar="Q", help="maximise the weight of poses seeing at least Q markers (default 1)")
@@ -165,12 +197,12 @@ def register(subparsers) -> None:
     s.add_argument("--budget", type=float, default=None, metavar="B",
                    help="choose marker types ([[marker_type]]) and positions with total cost ≤ B instead of a fixed M")
     s.add_argument("--method", default="milp", help="milp (exact, default), greedy, sa")
-    s.add_argument("--time-limit", type=float, default=None, metavar="S", help="stop after S seconds with the best layout and its bound")
+    add_time_limit_option(s)
     s.add_argument("--threads", type=int, default=None, help="solver threads (HiGHS MIP)")
     s.add_argument("--solver", default="branch-and-cut", choices=("branch-and-cut", "highs"),
                    help="exact solver of the milp method: our branch-and-Benders-cut on HiGHS LPs (default) or HiGHS's MIP")
     s.add_argument("--seed", type=int, default=None, help="seed of randomised methods")
-    s.add_argument("--json", metavar="FILE", help="write the layout (docs/reference/layout_file.md format)")
+    s.add_argument("--json", metavar="FILE", help="write the layout (docs/reference/layout_file.md format; '-' for stdout)")
     s.add_argument("--plot", metavar="PNG", help="draw the layout with a coverage heatmap")
     s.add_argument("--plot-value", metavar="PNG", help="draw each slot's marginal value from the LP relaxation's duals (cvxpy)")
     add_dask_option(s)

@@ -10,7 +10,25 @@ import math
 
 from markeropt.errors import ScenarioError
 
-__all__ = ["Table", "array_of_tables"]
+__all__ = ["Table", "array_of_tables", "max_coordinate_m", "DEFAULT_MAX_COORDINATE_M"]
+
+#: The largest |coordinate| a scenario may use unless ``MARKEROPT_MAX_COORDINATE_M`` says otherwise:
+#: beyond it the geometry's tolerances (1e-9 m) are below double precision.
+DEFAULT_MAX_COORDINATE_M = 1e6
+
+
+def max_coordinate_m() -> float:
+    """The coordinate limit in metres: ``MARKEROPT_MAX_COORDINATE_M`` or :data:`DEFAULT_MAX_COORDINATE_M`."""
+    import os
+
+    text = os.environ.get("MARKEROPT_MAX_COORDINATE_M", "").strip()
+    try:
+        value = float(text) if text else DEFAULT_MAX_COORDINATE_M
+    except ValueError:
+        raise ScenarioError(f"must be a number of metres, not {text!r}", key="MARKEROPT_MAX_COORDINATE_M") from None
+    if not value > 0:
+        raise ScenarioError(f"must be > 0, not {text!r}", key="MARKEROPT_MAX_COORDINATE_M")
+    return value
 
 
 class Table:
@@ -80,6 +98,10 @@ class Table:
             self.fail(k, f"must be a point [x, y], not {v!r}")
         if not all(math.isfinite(c) for c in v):
             self.fail(k, "coordinates must be finite")
+        limit = max_coordinate_m()
+        if any(abs(c) > limit for c in v):
+            self.fail(k, f"coordinate {max(v, key=abs):g} m is beyond ±{limit:g} m (a drawing in mm read as metres? "
+                         "set MARKEROPT_MAX_COORDINATE_M to allow it)")
         return (float(v[0]), float(v[1]))
 
     def points(self, k, min_count=1):

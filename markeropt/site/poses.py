@@ -22,7 +22,64 @@ from markeropt.site.zones import never_fly_mask
 if TYPE_CHECKING:
     from markeropt.model.scenario import Scenario
 
-__all__ = ["Poses", "make_poses", "free_space_mask", "interest_weight"]
+__all__ = ["Poses", "make_poses", "free_space_mask", "interest_weight", "max_poses", "estimate_poses", "DEFAULT_MAX_POSES"]
+
+#: The most poses a scenario may ask for unless ``MARKEROPT_MAX_POSES`` says otherwise (the paper's
+#: rooms have 12 000–26 000; a million already takes minutes of visibility and gigabytes).
+DEFAULT_MAX_POSES = 1_000_000
+
+
+def max_poses() -> int:
+    """The pose limit: ``MARKEROPT_MAX_POSES`` (a whole number, e.g. ``2e7``) or :data:`DEFAULT_MAX_POSES`."""
+    import os
+
+    text = os.environ.get("MARKEROPT_MAX_POSES", "").strip()
+    if not text:
+        return DEFAULT_MAX_POSES
+    try:
+        value = float(text)
+    except ValueError:
+        raise ScenarioError(f"must be a number of poses, not {text!r}", key="MARKEROPT_MAX_POSES") from None
+    if not value >= 1:
+        raise ScenarioError(f"must be ≥ 1, not {text!r}", key="MARKEROPT_MAX_POSES")
+    return int(min(value, 2**62))
+
+
+def estimate_poses(sc: "Scenario") -> tuple:
+    """The key that sets the number of poses and how many it asks for, before anything is allocated:
+    ``poses.random``; ``poses.headings`` alone; else ``poses.grid_m``: grid cells of the bounding box
+    × the outline's share of it × headings (then also the number of grid cells)."""
+    ps = sc.pose_settings
+    if ps.file is not None:
+        return "poses.file", 0.0
+    if ps.random is not None:
+        return "poses.random", float(ps.random)
+    pts = sc.boundary.array
+    (x0, y0), (x1, y1) = pts.min(axis=0), pts.max(axis=0)
+    cells = np.ceil((x1 - x0) / ps.grid_m) * np.ceil((y1 - y0) / ps.grid_m)
+    if float(ps.headings) > max_poses():
+        return "poses.headings", float(ps.headings)
+    share = abs(_area(pts)) / max((x1 - x0) * (y1 - y0), 1e-300)
+    return "poses.grid_m", float(max(cells * share, min(cells, 1.0))) * float(ps.headings), float(cells)
+
+
+def _area(pts) -> float:
+    x, y = pts[:, 0], pts[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
+
+
+def _check_size(sc: "Scenario") -> None:
+    """Refuse a pose set too large to allocate, with one line naming the key, the size and the override."""
+    key, n, *cells = estimate_poses(sc)
+    limit = max_poses()
+    what = {"poses.random": "random poses", "poses.headings": "headings", "poses.grid_m": "poses (grid cells × headings)"}.get(key)
+    if what is None:
+        return
+    # the grid's candidate points are allocated before the free-space test: bound them too
+    if n > limit or (cells and cells[0] > 20 * limit):
+        n_say = f"{n:.3g}" if n >= 1e6 else f"{int(n)}"
+        raise ScenarioError(f"asks for about {n_say} {what}, more than the limit {limit} (set MARKEROPT_MAX_POSES to raise it)",
+                            path=sc.source, key=key)
 
 
 @dataclass(frozen=True, eq=False)
@@ -168,6 +225,7 @@ def interest_weight(sc: "Scenario", xy: np.ndarray, weight: np.ndarray | None = 
 def make_poses(sc: "Scenario", walls: Walls | None = None) -> Poses:
     """Generate the scenario's poses (grid, random or file) and weight them by the interest regions
     (``walls``: the scenario's, when known)."""
+    _check_size(sc)
     walls = make_walls(sc) if walls is None else walls
     ps = sc.pose_settings
     weight = None
