@@ -51,10 +51,19 @@ def test_landscape_is_the_coverage_of_one_marker_at_each_slot(sc):
 
 
 def test_landscape_finer_spacing_refines_without_changing_coverage_at_shared_offsets(sc):
+    """At the 16 positions both spacings share, the coverage is the same (exactly: the same poses see
+    the same point); the maxima are what this scenario gives, 32/114 and 33/114 (114 poses of weight 1).
+    Catches: the finer landscape computed on a different pose set or face order (shared values
+    differ), ``spacing_m`` ignored (no finer maximum), and the old ``max ≥ max`` that passed when
+    every shared value changed."""
     coarse = single_marker_landscape(sc)
     fine = single_marker_landscape(sc, spacing_m=sc.markers.slot_spacing_m / 2)
     assert len(fine.coverage) > len(coarse.coverage)
-    assert fine.coverage.max() >= coarse.coverage.max() - 1e-12
+    i, j = np.nonzero(np.abs(coarse.along[:, None] - fine.along[None, :]) < 1e-9)
+    assert len(i) == 16  # the faces' ends and the positions where both grids meet
+    assert np.array_equal(coarse.coverage[i], fine.coverage[j])
+    assert coarse.coverage.max() == pytest.approx(32 / 114, abs=1e-12)
+    assert fine.coverage.max() == pytest.approx(33 / 114, abs=1e-12)
 
 
 def test_figures_are_labelled(sc):
@@ -87,9 +96,18 @@ def test_cli_fig6_landscape_png_and_svg(sc, tmp_path, capsys):
     assert main(["-q", "figure", "fig6", str(sc.source), "-o", str(base), "--json", "-"]) == 0
     data = json.loads(capsys.readouterr().out)
     _check_png_svg(base)
-    ls = single_marker_landscape(sc)
-    assert data["best"]["coverage"] == pytest.approx(float(ls.coverage.max()))
+    # independent of single_marker_landscape (which the command calls): the point each JSON row names,
+    # evaluated by evaluate_coverage; and the maximum this scenario gives (32 of 114 poses)
+    # Catches: the command reporting another slot's coverage as "best", or rows off by one slot.
+    faces = mo.site_of(sc).faces
+    assert data["best"]["coverage"] == pytest.approx(32 / 114, abs=1e-12)
+    assert data["best"]["coverage"] == max(r["coverage"] for r in data["slots"])
     assert len(data["slots"]) == len(mo.site_of(sc).slots)
+    # (a row names its wall but not its face: a thin wall's two faces share (wall, offset), so the row
+    # must match one of them)
+    for r in data["slots"][::5] + [data["best"]]:
+        got = [evaluate_coverage(sc, [(int(f), r["offset_m"])]) for f in np.flatnonzero(faces.wall == r["wall"])]
+        assert min(abs(g - r["coverage"]) for g in got) < 1e-12, (r, got)
 
 
 def test_cli_curve_solves_or_reads_a_curve_file(sc, tmp_path, capsys):
