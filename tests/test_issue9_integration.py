@@ -255,6 +255,23 @@ def test_flight_study_keeps_the_layout_types_for_every_baseline():
     truth = study.truths[0]
     seen = visible_markers(sc, marker_set(sc, layout), truth.xy, truth.yaw).sum(axis=1)
     assert np.asarray(given.n_seen[0])[0].tolist() == seen.tolist()
+    # an independent side (visible_markers is what the study itself calls): the literal point test
+    # `sees`, one marker at a time through its type's scenario (its range), on the flown poses.
+    # Catches: the study counting views with the camera's range for every type, or dropping the type
+    # of the given layout (both change the per-step counts of the 'special' marker, range 3 m > 2.5 m).
+    from markeropt.site.poses import Poses
+    from markeropt.site.visibility import sees
+
+    flown = Poses.from_arrays(truth.xy, truth.yaw)
+    per_type = mo.site_of(sc).type_scenarios
+    ref = np.zeros(len(truth.xy), dtype=int)
+    for m, t in zip(layout, types):
+        sct = sc if t is None else per_type[t]
+        ref += sees(sct, [[m["x"], m["y"]]], [[m["nx"], m["ny"]]], [m["wall"]], poses=flown)[:, 0]
+    assert seen.tolist() == ref.tolist()
+    plain = sees(sc, [[m["x"], m["y"]] for m in layout], [[m["nx"], m["ny"]] for m in layout],
+                 [m["wall"] for m in layout], poses=flown).sum(axis=1)
+    assert ref.sum() > plain.sum()  # the typed range matters on this flight
     untyped = visible_markers(sc, marker_set(sc, [{k: v for k, v in m.items() if k != "type"} for m in layout]), truth.xy, truth.yaw)
     assert seen.sum() > untyped.sum(axis=1).sum()  # the WhyCon marker is seen from farther
 
