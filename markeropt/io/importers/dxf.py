@@ -394,7 +394,7 @@ def _rotate_ring(p: np.ndarray) -> np.ndarray:
 
 
 def read_dxf(path, *, layers=None, unmountable_layers=(), units=None, snap_m: float = 1e-3,
-             arc_tolerance_m: float = 0.01, room=None, wall_thickness_m: float = 0.5) -> Plan:
+             arc_tolerance_m: float = 0.01, room=None, wall_thickness_m: float = 0.65) -> Plan:
     """Read a DXF drawing into a :class:`~markeropt.io.importers.plan.Plan` (rules in the module docstring).
 
     Parameters
@@ -553,7 +553,7 @@ def read_dxf(path, *, layers=None, unmountable_layers=(), units=None, snap_m: fl
     seg_len = np.hypot(*(segs[:, 1] - segs[:, 0]).T)
     inside = points_in_polygon(mid, outline) | np.array([_near_outline(m, outline, max(snap_m, 1e-6)) for m in mid])
     frac = float(seg_len[inside].sum() / max(seg_len.sum(), 1e-12))
-    if frac < 0.5:
+    if frac < 0.5 and (room is None or room == "all"):
         raise ScenarioError(
             f"doubtful outline: {outline_desc} ({why}) holds only {100 * frac:.0f} % of the drawing's lines on the chosen "
             "layers; choose the layers with --layers or the room with --room X,Y", path=path, key="--layers")

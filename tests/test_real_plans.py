@@ -1,0 +1,107 @@
+"""Acceptance (issue 22): real plans written by others (tests/data/real/, sources and licences in its
+README.md) import into the right room; a drawing that cannot be read gives one clear message."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("ezdxf")
+pytest.importorskip("yaml")
+
+import markeropt as mo  # noqa: E402
+from markeropt.cli.main import main  # noqa: E402
+from markeropt.errors import ScenarioError  # noqa: E402
+from markeropt.io.importers import import_plan, read_plan  # noqa: E402
+from markeropt.model.geometry import signed_area  # noqa: E402
+
+REAL = __import__("pathlib").Path(__file__).parent / "data" / "real"
+
+
+def _area(plan):
+    return abs(signed_area(plan.boundary.points)) - sum(abs(signed_area(o.points)) for o in plan.obstacles)
+
+
+def test_autoarc_plan_takes_the_building_not_the_plot(tmp_path):
+    # Checked against the drawing: the WALLS LWPOLYLINE runs (10,15)-(60,45) m, 50 x 30 m = 1500 m²; four
+    # WALLS lines are the partitions (y = 31 from x 10.5 to 59.5; x = 23.25, 36.25, 49.25 from y 31 to 44.5),
+    # none touching the outline; the 70 x 50 m PLOT_OUTLINE is the plot, not the building.
+    sc = import_plan(REAL / "autoarc_plan.dxf", tmp_path / "a.toml")
+    plan = read_plan(REAL / "autoarc_plan.dxf")
+    assert _area(plan) == pytest.approx(1500.0)
+    assert len(plan.walls) == 4 and len(plan.obstacles) == 0
+    assert len(mo.site_of(sc).walls) == 8
+    assert any("PLOT_OUTLINE" in n and "not read" in n for n in plan.notes)
+    assert any(n.startswith("outline: LWPOLYLINE") for n in plan.notes)
+
+
+def test_cc0_house_site_outline_and_buildings(tmp_path):
+    # Checked against the drawing (unitless, in metres): the site POLYLINE's 6 vertices give 1044.40 m² by the
+    # shoelace formula; a 0.60 x 36.33 m strip (21.80 m²) stands on its south edge and is wall material, so
+    # the floor outline is 1044.40 - 21.80 = 1022.60 m² with 11 corners; the 6 buildings inside are obstacles
+    # (114.00, 42.77, 41.45, 30.93, 15.76, 8.25 m²: an L of 6 edges and five rectangles), 21 DIMENSIONs skipped.
+    plan = read_plan(REAL / "cc0_house_site.dxf", units="m")
+    assert abs(signed_area(plan.boundary.points)) == pytest.approx(1022.60, abs=0.01)
+    assert len(plan.boundary.points) == 11
+    assert sorted(round(abs(signed_area(o.points)), 2) for o in plan.obstacles) == [8.25, 15.76, 30.93, 41.45, 42.77, 114.0]
+    # Known limitation: the strip touches the outline at one corner only, so the outline passes that corner
+    # twice and the scenario validation refuses it (one clear message naming the loop); with the strip
+    # taken as floor (--wall-thickness below its 0.59 m) the site imports: 6 + 4 boundary... walls as counted.
+    with pytest.raises(ScenarioError, match="self-intersecting .*POLYLINE #3E"):
+        import_plan(REAL / "cc0_house_site.dxf", tmp_path / "h.toml", units="m")
+    sc = import_plan(REAL / "cc0_house_site.dxf", tmp_path / "h.toml", units="m", wall_thickness_m=0.5)
+    assert abs(signed_area(sc.boundary.points)) == pytest.approx(1044.40, abs=0.01)
+    assert len(mo.site_of(sc).walls) == 6 + 6 + 5 * 4 + 4  # outline, the L, five rectangles, the strip's 4 sides
+    assert any("21 DIMENSION" in n for n in plan.notes)
+    one = read_plan(REAL / "cc0_house_site.dxf", units="m", room=(-15.8, 16.0))  # a building chosen by a point
+    assert abs(signed_area(one.boundary.points)) == pytest.approx(15.756, abs=1e-3)
+
+
+def test_barcelona_pavilion_is_one_clear_message(tmp_path, capsys):
+    # Mies' pavilion: free-standing two-line walls on layer Walls enclose no room (the building is open);
+    # the drawing cannot be read as a room without choosing layers: one error line, exit 2, no file.
+    assert main(["import", str(REAL / "barcelona_pavilion_plan.dxf"), "-o", str(tmp_path / "b.toml")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len([e for e in err if e.startswith("markeropt: error:")]) == 1 and "no room" in err[-1]
+    assert not any(e.startswith("markeropt:") and "error" not in e for e in err)  # no ezdxf lines as markeropt: …
+    assert not (tmp_path / "b.toml").exists()
+
+
+@pytest.mark.parametrize("name, area, rel, n_boundary, n_obstacles", [
+    # areas checked by counting the free pixels of the image (p < free_thresh) x resolution²: tb3_world 19.85 m²
+    # (speckle holes count as free, DP at one cell), depot 448.70 m² of which small free islands outside the
+    # largest region make up the 3 % difference, empty_room 20 x 20 m minus the 10 x 10 m box = 300 m².
+    ("tb3_world", 19.85, 0.01, 49, 9),
+    ("depot", 448.70, 0.04, 163, 42),
+    ("empty_room", 300.0, 1e-9, 4, 1),
+])
+def test_ros_maps_import(tmp_path, name, area, rel, n_boundary, n_obstacles):
+    plan = read_plan(REAL / f"{name}.yaml")
+    assert _area(plan) == pytest.approx(area, rel=rel)
+    assert (len(plan.boundary.points), len(plan.obstacles)) == (n_boundary, n_obstacles)
+    import_plan(REAL / f"{name}.yaml", tmp_path / "m.toml")
+
+
+def test_unknown_space_is_unmountable_by_default():
+    # empty_room's free space reaches the image border (unknown beyond): its 4 boundary edges take no marker,
+    # the occupied box's 4 edges do; --mount-unknown mounts on all.
+    plan = read_plan(REAL / "empty_room.yaml")
+    assert plan.boundary.unmountable == (0, 1, 2, 3) and plan.obstacles[0].unmountable == ()
+    assert read_plan(REAL / "empty_room.yaml", mount_unknown=True).boundary.unmountable == ()
+
+
+def test_kit_checks_fit_family_and_frame_name():
+    from markeropt.reports.kit.aruco import get_dictionary
+    from markeropt.reports.kit.maps import KitMarker, apriltag_tags_yaml, fit_problems, tf_frame_name
+
+    def km(i, off, L):
+        return KitMarker(id=i, wall=0, wall_label="w", face="left", offset_m=off, wall_length_m=L, wall_start=(0, 0),
+                         wall_end=(L, 0), x=off, y=0, z=1.5, nx=0, ny=1)
+
+    assert fit_problems([km(0, 0.10, 0.20)], 0.25, 0.02)[0].startswith("marker 0: printed 290 mm wide")
+    assert "prints overlap" in fit_problems([km(0, 1.0, 3.0), km(1, 1.1, 3.0)], 0.15, 0.02)[0]
+    assert fit_problems([km(0, 1.0, 3.0), km(1, 1.5, 3.0)], 0.15, 0.02) == []
+    assert tf_frame_name("Lab (2nd floor)") == "Lab_2nd_floor" and tf_frame_name("3 rooms") == "m_3_rooms"
+    d = get_dictionary("APRILTAG_36h10")
+    assert d.apriltag_ros_family is None and get_dictionary("APRILTAG_36h11").apriltag_ros_family == "tag36h11"
+    text = apriltag_tags_yaml([km(0, 1.0, 3.0)], 0.15, bundle="my lab (v2)", family=d.family())
+    assert "not one apriltag_ros detects" in text and 'name: "my_lab_v2"' in text
