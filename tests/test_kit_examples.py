@@ -21,6 +21,16 @@ OUTPUTS = {
 }
 
 
+#: what each example is for, in its printed output (the numbers its scenario gives): a regex per line
+PURPOSE = {
+    # the MILP proves the optimum (56.25 % = baseline.json's box4x3 M = 2) and greedy gives no bound
+    "quickstart.py": [r"box4x3: 192 poses, 60 slots on 4 mountable faces", r"M = 2: optimal over the slots",
+                      r"coverage 56\.250 %  bound 56\.250 %", r"greedy on room1, M = 10: heuristic \(no bound\)"],
+    # the answer the example exists to give: the smallest M reaching the target
+    "choosing_m.py": [r"smallest M reaching 50 %: 7\b"],
+}
+
+
 def test_every_example_is_tested():
     assert sorted(p.name for p in EXAMPLES.glob("*.py")) == sorted(OUTPUTS)
 
@@ -31,7 +41,14 @@ def test_example_runs(name, tmp_path, monkeypatch, capsys):
     runpy.run_path(str(EXAMPLES / name), run_name="__main__")
     for rel in OUTPUTS[name]:
         assert (tmp_path / rel).is_file(), rel
-    assert capsys.readouterr().out.strip()
+    out = capsys.readouterr().out
+    assert out.strip()
+    # not only "it ran": the lines that say what the example shows. Catches, e.g., quickstart's
+    # MILP losing its certificate (status time_limit), or choosing_m answering a different M.
+    import re
+
+    for pattern in PURPOSE.get(name, []):
+        assert re.search(pattern, out), (pattern, out)
 
 
 def test_imported_dxf_example_has_the_window_unmountable(tmp_path, monkeypatch, capsys):
