@@ -171,9 +171,13 @@ def test_exact_beats_slots_on_micro(M, exact_w, slot_w):
     # M = 2 also covers a Benders cut with no x terms (tiny reduced model), which once crashed
     sc = micro()
     ex = mo.solve_placement(sc, M, candidates="exact")
-    sl = mo.solve_placement(sc, M)
+    sl = mo.solve_placement(sc, M, polish=False)  # the slot optimum itself
     assert ex.status == sl.status == "optimal" and ex.info["candidates"]["continuous_exact"]
     assert (ex.covered_weight, sl.covered_weight) == (pytest.approx(exact_w), pytest.approx(slot_w))
+    assert ex.bound_scope == "continuous" and sl.bound_scope == "slots"
+    polished = mo.solve_placement(sc, M)  # the default: the slot optimum polished, between the two
+    assert slot_w - 1e-9 <= polished.covered_weight <= exact_w + 1e-9
+    assert polished.info["slot_covered_weight"] == pytest.approx(slot_w) and polished.bound_scope == "slots"
 
 
 @pytest.mark.parametrize("M", [1, 2])

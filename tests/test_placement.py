@@ -47,10 +47,16 @@ def test_milp_optimum_equals_brute_force(M):
     sc = _tiny()
     assert len(mo.site_of(sc).slots) <= 60
     res = mo.solve_placement(sc, M)
-    assert res.status == "optimal" and res.success
-    assert res.covered_weight == pytest.approx(_brute_force(sc, M), abs=1e-9)
-    assert res.bound >= res.coverage - 1e-12
-    assert res.bound - res.coverage <= 1e-6 * res.coverage + 1e-12
+    assert res.status == "optimal" and res.success and res.bound_scope == "slots"
+    # the slot optimum is certified; the layout returned is it polished along the walls (never less)
+    slot = res.info["slot_coverage"]
+    assert res.info["slot_covered_weight"] == pytest.approx(_brute_force(sc, M), abs=1e-9)
+    assert res.covered_weight >= res.info["slot_covered_weight"] - 1e-9
+    assert res.bound >= slot - 1e-12
+    assert res.bound - slot <= 1e-6 * slot + 1e-12
+    plain = mo.solve_placement(sc, M, polish=False)
+    assert plain.covered_weight == pytest.approx(_brute_force(sc, M), abs=1e-9)
+    assert plain.bound - plain.coverage <= 1e-6 * plain.coverage + 1e-12
 
 
 def test_min_separation_is_respected_and_optimal_under_conflicts():
@@ -62,8 +68,9 @@ def test_min_separation_is_respected_and_optimal_under_conflicts():
         by_face.setdefault((m.wall, m.face), []).append(m.offset_m)
     for offs in by_face.values():
         offs.sort()
-        assert all(b - a >= 0.9 - 1e-9 for a, b in zip(offs, offs[1:]))
-    assert res.covered_weight == pytest.approx(_brute_force(sc, 3), abs=1e-9)
+        assert all(b - a >= 0.9 - 1e-9 for a, b in zip(offs, offs[1:]))  # polished markers too
+    assert res.info["slot_covered_weight"] == pytest.approx(_brute_force(sc, 3), abs=1e-9)
+    assert res.covered_weight >= res.info["slot_covered_weight"] - 1e-9
 
 
 def test_reported_coverage_is_the_independent_evaluation():
@@ -108,7 +115,7 @@ def test_pyomo_and_cvxpy_models_agree_with_the_highspy_arrays():
     sc = _tiny()
     model = reduce_cover(slot_candidates(sc))
     for M in (2, 4):
-        res = mo.solve_placement(sc, M)
+        res = mo.solve_placement(sc, M, polish=False)  # the slot optimum, as the models
         m = build_pyomo(model, M)
         pyo.SolverFactory("highs").solve(m)
         assert pyo.value(m.coverage) == pytest.approx(res.covered_weight, abs=1e-6)
@@ -133,8 +140,8 @@ def test_lp_slot_values_price_the_lp_bound():
     sc = _tiny()
     model = reduce_cover(slot_candidates(sc))
     v = slot_values(model, 3)
-    res = mo.solve_placement(sc, 3)
-    assert v.lp_bound >= res.covered_weight - 1e-6  # the LP relaxation bounds the optimum
+    res = mo.solve_placement(sc, 3, polish=False)
+    assert v.lp_bound >= res.covered_weight - 1e-6  # the LP relaxation bounds the slot optimum
     assert np.all(v.value >= -1e-9) and v.value.max() > 0
 
 
@@ -206,7 +213,8 @@ def test_curve_tabulates_certified_coverage(tmp_path, capsys):
     cov = [r["coverage"] for r in rows]
     assert [r["M"] for r in rows] == [1, 2, 3] and all(r["status"] == "optimal" for r in rows)
     assert cov == sorted(cov)  # more markers never cover less
-    assert cov[2] * rows[2]["total_weight"] == pytest.approx(_brute_force(_tiny(), 3), abs=1e-9)
+    assert rows[2]["info"]["slot_covered_weight"] == pytest.approx(_brute_force(_tiny(), 3), abs=1e-9)
+    assert all(r["bound_scope"] == "slots" and r["coverage"] >= r["info"]["slot_coverage"] - 1e-12 for r in rows)
 
 
 def test_prefix_sum_model_has_the_same_optimum():

@@ -10,11 +10,11 @@ from dataclasses import replace
 
 import numpy as np
 
-from markeropt.candidates.exact import exact_candidates
+from markeropt.candidates.exact import exact_candidates, polish_layout
 from markeropt.candidates.candidates import Candidates, slot_candidates
 from markeropt.errors import SolverError
 from markeropt.formulations.cover import CoverModel, reduce_cover
-from markeropt.placement.assemble import assemble_columns, layout_markers
+from markeropt.placement.assemble import assemble, assemble_columns, layout_markers
 from markeropt.placement.result import Placement
 from markeropt.solvers.benders import branch_and_cut
 from markeropt.solvers.greedy import greedy_swap, multi_start_swap, swap_search
@@ -50,7 +50,12 @@ def solve_model(model: CoverModel, M, start, *, solver, time_limit, threads, mip
 
 
 def solve_milp(sc, M, *, time_limit, threads, progress, mip_rel_gap=1e-6, solver="branch-and-cut", highs_options=None,
-                formulation="compact", n_groups=512, candidates="slots", **opts):
+                formulation="compact", n_groups=512, candidates="slots", polish=True, **opts):
+    """The covering MILP (compact, literal or refined). Over the slots or the exact candidates the
+    layout the MILP certifies is then polished along the walls (``polish=True``, default:
+    :func:`~markeropt.candidates.exact.polish_layout`, never lowers coverage); ``bound`` stays the
+    MILP's, over its candidates (``bound_scope`` "slots", unless they are continuous-exact), and
+    ``gap`` and ``status`` are those of that problem (:func:`_polished`, docs/exact.md)."""
     if formulation == "literal":
         opts.pop("seed", None)  # the literal model is solved deterministically
         from markeropt.placement.literal import solve_literal  # the paper's eqs. 2–13, linearised (big-M)
@@ -69,6 +74,8 @@ def solve_milp(sc, M, *, time_limit, threads, progress, mip_rel_gap=1e-6, solver
 
         return solve_refined(sc, M, solve_model=solve, time_limit=time_limit, mip_rel_gap=mip_rel_gap,
                              progress=progress, **opts)
+    if polish is not True and polish is not False:
+        raise SolverError(f"`polish` must be True or False, not {polish!r}", key="polish")
     t0 = time.perf_counter()
     cand = slot_candidates(sc) if candidates == "slots" else exact_candidates(sc)  # exact: docs/exact.md
     model = reduce_cover(cand)
@@ -89,8 +96,36 @@ def solve_milp(sc, M, *, time_limit, threads, progress, mip_rel_gap=1e-6, solver
     info.update(out.info)
     gap = max(0.0, (out.bound - out.objective) / max(out.objective, 1e-12))
     # the model and the independent evaluation must agree on the layout the solver returned
-    return assemble_columns(
+    res = assemble_columns(
         sc, cand, model, out.columns, M, claimed=out.objective,
         bound=min(1.0, out.bound / model.total_weight), gap=gap, status=out.status, method="milp",
         runtime_s=time.perf_counter() - t0, message=out.message, nodes=out.nodes, info=info,
     )
+    return _polished(sc, res, t0) if polish else res
+
+
+def _polished(sc, res: Placement, t0: float) -> Placement:
+    """``res`` (the MILP's certified layout over its candidates) polished along the walls.
+
+    The polished layout is re-evaluated independently and may only cover more (``agree="at_least"``).
+    What is proven does not change: ``bound`` is the MILP's bound over its candidates. Its scope
+    (``bound_scope``) says over what: "slots" (the slots or the exact candidates with conflicts) —
+    then ``gap`` and ``status`` stay those of the candidate layout, the best proven over that scope,
+    ``info["slot_coverage"]`` (the polished layout may exceed ``bound``: it is not on the slots) —
+    or "continuous" (exact candidates that are continuous-exact) — then the bound covers the
+    polished layout too and ``gap`` is taken to it.
+    """
+    t1 = time.perf_counter()
+    markers = polish_layout(sc, res.markers)
+    moved = sum(a.wall != b.wall or a.face != b.face or abs(a.offset_m - b.offset_m) > 1e-12
+                for a, b in zip(res.markers, markers))
+    info = dict(res.info)
+    info.update({"slot_coverage": res.coverage, "slot_covered_weight": res.covered_weight,
+                 "polish": {"moved": int(moved), "time_s": round(time.perf_counter() - t1, 4)}})
+    out = assemble(sc, markers, M=res.M, claimed=res.covered_weight, agree="at_least", bound=res.bound, gap=res.gap,
+                   status=res.status, method=res.method, runtime_s=time.perf_counter() - t0, message=res.message,
+                   nodes=res.nodes, info=info, guarantee=res.guarantee)
+    if out.bound_scope == "continuous":  # the bound holds for every layout, the polished one included
+        gap = max(0.0, (out.bound - out.coverage) / max(out.coverage, 1e-12))
+        out = replace(out, gap=gap)
+    return out

@@ -215,7 +215,7 @@ def _stage_one(sc, cand, model, M, floors, start, remaining, threads, progress, 
     total = model.total_weight
     if not floors and solver == "branch-and-cut":
         r = solve_milp(sc, M, time_limit=remaining(0.5), threads=threads, progress=progress, mip_rel_gap=mip_rel_gap,
-                        candidates=candidates)
+                        candidates=candidates, polish=False)  # stage 2 needs the layout's columns
         return ({"coverage": r.coverage, "covered_weight": r.covered_weight, "bound": r.bound, "status": r.status,
                  "message": r.message}, _columns_of(sc, cand, model, r.markers))
     out = solve_multicover_highs(model, objective={1: 1.0}, M=M, floors=floors, start=start, time_limit=remaining(0.5),

@@ -7,11 +7,12 @@ from dataclasses import dataclass, field
 
 from markeropt.site.markers import Marker
 
-__all__ = ["Placement", "STATUSES"]
+__all__ = ["Placement", "STATUSES", "BOUND_SCOPES", "scope_of"]
 
 #: Every status a solve can end with, and what it promises.
 STATUSES = {
-    "optimal": "the layout is optimal: the solver proved its coverage equals the bound within the gap tolerance",
+    "optimal": "the layout is optimal over its `bound_scope`: the solver proved that no layout of that scope covers "
+               "more (the bound is within the gap tolerance of the best layout of the scope)",
     "time_limit": "the time limit stopped the solver: the layout is the best found, `bound` is proven",
     "interrupted": "the user interrupted the solver: the layout is the best found, `bound` is proven",
     "node_limit": "a node or iteration limit stopped the solver: the layout is the best found, `bound` is proven",
@@ -19,6 +20,27 @@ STATUSES = {
     "infeasible": "no layout satisfies the constraints",
     "error": "the solver failed; see `message`",
 }
+
+
+#: What a proven ``bound`` (and a status "optimal") covers, :attr:`Placement.bound_scope`.
+BOUND_SCOPES = {
+    "slots": "layouts on a finite set of candidate positions: the slots, the exact candidates with conflicts, "
+             "the typed slots (`guarantee` names which)",
+    "continuous": "every layout over continuous positions on the mountable faces (the paper's λ)",
+}
+
+
+def scope_of(guarantee: str | None, bound) -> str | None:
+    """The ``bound_scope`` of a ``guarantee``: "continuous" when the bound is proven over continuous
+    positions (``guarantee == "continuous"``), None without a bound or a guarantee, else "slots"."""
+    if bound is None or guarantee is None:
+        return None
+    return "continuous" if guarantee == "continuous" else "slots"
+
+
+#: How the result line names each guarantee ("optimal over the slots", …).
+_OVER = {"slots": "the slots", "exact": "the exact candidates", "typed slots": "the typed slots",
+         "continuous": "continuous positions"}
 
 
 @dataclass(frozen=True)
@@ -30,9 +52,16 @@ class Placement:
     markers : tuple of :class:`~markeropt.site.markers.Marker`.
     coverage : weight share of the poses that see at least one marker (paper eq. 13, normalised).
     covered_weight, total_weight : the numerator and denominator of ``coverage``.
-    bound : a proven upper bound on the coverage of any layout of the same problem, or None.
-    gap : (bound − coverage) / coverage as HiGHS reports it (relative), or None.
-    status : one of :data:`STATUSES`.
+    bound : a proven upper bound on the coverage of any layout of the same problem, or None — the
+        problem being that of ``bound_scope``: with "slots", layouts on the slots only, so a layout
+        that is not on them (the default MILP layout, polished along the walls) can exceed it.
+    gap : (bound − c) / c (relative), or None, where c is the coverage of the best layout *of the
+        scope* found: with ``bound_scope`` "continuous" the layout's own ``coverage``; with "slots"
+        the MILP's layout on its candidates before polishing (``info["slot_coverage"]``, equal to
+        ``coverage`` when nothing was polished, ``polish=False``). So ``gap`` says how far the problem
+        of the scope is from closed, never negative.
+    status : one of :data:`STATUSES`; "optimal" only over ``bound_scope``: a slot-certified layout,
+        polished or not, is "optimal" over the slots, never a continuous optimum.
     method : "milp", "sa", "greedy", ...
     runtime_s : wall time of the solve, seconds.
     scenario, M : the scenario's name and the number of markers.
@@ -49,6 +78,10 @@ class Placement:
         cells of the seen-interval arrangement), "continuous" (over every continuous layout on the
         mountable faces, docs/exact.md), "typed slots" (layouts of typed markers on the slots, under
         the budget), or None when nothing is proven (heuristics).
+    bound_scope : (property) what ``bound`` and a status "optimal" cover, derived from ``guarantee``
+        (:func:`scope_of`): "continuous" when ``guarantee`` is "continuous" (the bound is proven over
+        every continuous layout), "slots" for any other guarantee (a finite candidate set: slots,
+        exact candidates, typed slots), None when there is no bound (heuristics).
     """
 
     markers: tuple[Marker, ...]
@@ -67,6 +100,11 @@ class Placement:
     info: dict = field(default_factory=dict, compare=False)
     objective: str = "coverage"
     guarantee: str | None = None
+
+    @property
+    def bound_scope(self) -> str | None:
+        """"slots", "continuous" or None: what ``bound`` covers (:func:`scope_of` of ``guarantee``)."""
+        return scope_of(self.guarantee, self.bound)
 
     @property
     def success(self) -> bool:
@@ -94,6 +132,7 @@ class Placement:
             "info": self.info,
             "objective": self.objective,
             "guarantee": self.guarantee,
+            "bound_scope": self.bound_scope,
         }
 
     def to_json(self, indent: int | None = 2) -> str:
@@ -108,12 +147,27 @@ class Placement:
                     f"  ({self.runtime_s:.2f} s)")
         b = "—" if self.bound is None else f"{100 * self.bound:.3f} %"
         g = "—" if self.gap is None else f"{100 * self.gap:.4f} %"
+        slot = self.info.get("slot_coverage")
+        over = _OVER.get(self.guarantee, "the candidates")
+        polished = (f"\n  polished along the walls from the {'optimum' if self.status == 'optimal' else 'best layout'} "
+                    f"on {over} ({100 * slot:.3f} %); bound and gap are over {over}"
+                    if slot is not None and self.coverage > slot + 1e-12 and self.bound_scope == "slots" else "")
         return (
-            f"{self.method} on {self.scenario or 'scenario'}, M = {self.M}: {self.status}\n"
+            f"{self.method} on {self.scenario or 'scenario'}, M = {self.M}: {self.status_line()}\n"
             f"  {'coverage' if self.objective == 'coverage' else self.objective} {100 * self.coverage:.3f} %"
-            f"  bound {b}  gap {g}  ({self.runtime_s:.2f} s)"
+            f"  bound {b}  gap {g}  ({self.runtime_s:.2f} s)" + polished
             + (f"\n  objective: {self.info['objective']}" if self.objective != "coverage" and "objective" in self.info else "")
         )
+
+    def status_line(self) -> str:
+        """The status and what it is over: "optimal over the slots", "optimal over continuous
+        positions", "time_limit (bound over the slots)", "heuristic (no bound)"."""
+        if self.status == "heuristic":
+            return "heuristic (no bound)"
+        if self.bound_scope is None or self.status not in ("optimal", "time_limit", "interrupted", "node_limit"):
+            return self.status
+        over = _OVER.get(self.guarantee, self.guarantee)
+        return f"optimal over {over}" if self.status == "optimal" else f"{self.status} (bound over {over})"
 
 
 def _jsonable(v):
