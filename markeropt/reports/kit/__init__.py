@@ -119,6 +119,10 @@ def make_kit(sc: "Scenario", markers: Iterable, folder, *, dictionary: str = "4X
     folder = Path(folder)
     if not folder.parent.exists():
         raise MarkeroptError(f"folder {str(folder.parent)!r} does not exist", key="-o")
+    if folder.exists() and not folder.is_dir():
+        raise MarkeroptError(f"{str(folder)!r} exists and is not a folder", key="-o")
+    if (folder / "png").exists() and not (folder / "png").is_dir():
+        raise MarkeroptError(f"{str(folder / 'png')!r} exists and is not a folder", key="-o")
     folder.mkdir(exist_ok=True)
     (folder / "png").mkdir(exist_ok=True)
 
