@@ -2,6 +2,8 @@
 
     python -m benchmarks.milp [--rooms room1,room2] [--M 1:20] [--time-limit 60] [--json out.json]
     python -m benchmarks.milp --levers [--rooms room1,room2] [--M 6,8,10] [--time-limit 20]
+    python -m benchmarks.milp --engines [--rooms room1,room2] [--M 6,8,10] [--time-limit 60] [--json benchmarks/engines.json]
+    python -m benchmarks.milp --engines --table [--json benchmarks/engines.json]
 
 Textbook: the covering model of paper eqs. 12–13 over the slots exactly as written — one row per
 pose, no reductions, no start — handed to HiGHS's MIP solver. markeropt: ``solve_placement``
@@ -14,6 +16,13 @@ M = 1..20 certified in ≤ 60 s per solve, ≥ 10× faster than textbook whereve
 gap only) against new (multi-start swap start, integrality prune), in one run; the new side's time
 includes its multi-start. Printed: start quality, status, gap, seconds, nodes, and the ratios
 new/old of time, nodes and final gap.
+
+``--engines``: ``solve_placement(sc, M, solver=...)`` with solver="scip" (the Benders cuts in SCIP's
+tree, solvers/scip_bc.py), "branch-and-cut" (our tree, HiGHS node LPs) and "highs" (HiGHS's MIP), one
+after the other on each instance, same limit, in one run. Printed per engine: status, seconds (time
+to certify when optimal), nodes, final proven gap over the slots. With ``--json`` the rows are
+merged into that file by (room, M), so the instances can be run in chunks; ``--table`` prints the
+file as the markdown table of docs/placement.md without solving.
 """
 from __future__ import annotations
 
@@ -92,6 +101,55 @@ def levers(rooms, Ms, time_limit, threads=None):
     return rows
 
 
+ENGINES = ("scip", "branch-and-cut", "highs")
+
+
+def engines(rooms, Ms, time_limit, threads=None):
+    import time
+
+    print(f"{'room':<6} {'M':>2} | " + " | ".join(f"{e:<14} {'status':<10} {'s':>6} {'nodes':>7} {'gap %':>7}" for e in ENGINES))
+    rows = []
+    for room in rooms:
+        sc = mo.load_scenario(ROOT / "models" / f"{room}.toml")
+        for M in Ms:
+            row = {"room": room, "M": M, "time_limit": time_limit}
+            for e in ENGINES:
+                t = time.perf_counter()
+                r = mo.solve_placement(sc, M, solver=e, time_limit=time_limit, threads=threads)
+                slot_cov = r.info.get("slot_coverage", r.coverage)  # the layout the bound is about
+                row[e] = {"status": r.status, "time_s": time.perf_counter() - t, "nodes": r.nodes,
+                          "coverage": slot_cov, "bound": r.bound,
+                          "gap": max(0.0, (r.bound - slot_cov) / slot_cov) if r.bound is not None else None}
+            rows.append(row)
+            print(f"{room:<6} {M:2d} | " + " | ".join(
+                f"{'':<14} {row[e]['status']:<10} {row[e]['time_s']:6.1f} {row[e]['nodes'] or 0:7d} {100 * row[e]['gap']:7.3f}"
+                for e in ENGINES), flush=True)
+    return rows
+
+
+def engines_table(rows):
+    """The rows as the markdown table of docs/placement.md."""
+    head = "| room | M | " + " | ".join(f"{e} status | {e} s | {e} nodes | {e} gap %" for e in ENGINES) + " |"
+    lines = [head, "|" + "---|" * (2 + 4 * len(ENGINES))]
+    for r in sorted(rows, key=lambda r: (r["room"], r["M"])):
+        cells = []
+        for e in ENGINES:
+            o = r[e]
+            st = f"**{o['status']}**" if o["status"] == "optimal" else o["status"]
+            cells += [st, f"{o['time_s']:.1f}", str(o["nodes"]), f"{100 * o['gap']:.3f}"]
+        lines.append(f"| {r['room']} | {r['M']} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def merge_rows(path, rows):
+    old = json.loads(Path(path).read_text()) if Path(path).exists() else []
+    keys = {(r["room"], r["M"]) for r in rows}
+    merged = [r for r in old if (r["room"], r["M"]) not in keys] + rows
+    merged.sort(key=lambda r: (r["room"], r["M"]))
+    Path(path).write_text(json.dumps(merged, indent=2) + "\n")
+    return merged
+
+
 def parse_m(text):
     a, _, b = text.partition(":")
     return list(range(int(a), int(b) + 1)) if b else [int(v) for v in text.split(",")]
@@ -105,7 +163,16 @@ def main(argv=None):
     ap.add_argument("--json")
     ap.add_argument("--levers", action="store_true", help="old vs new branch-and-cut settings, side by side")
     ap.add_argument("--threads", type=int, help="HiGHS threads for the node LPs (--levers)")
+    ap.add_argument("--engines", action="store_true", help="scip vs branch-and-cut vs highs, side by side")
+    ap.add_argument("--table", action="store_true", help="--engines: print the --json file as a markdown table")
     args = ap.parse_args(argv)
+    if args.engines:
+        path = args.json or str(ROOT / "benchmarks" / "engines.json")
+        if not args.table:
+            Ms = parse_m(args.M) if args.M != "1:20" else [6, 8, 10]
+            merge_rows(path, engines(args.rooms.split(","), Ms, args.time_limit, args.threads))
+        print(engines_table(json.loads(Path(path).read_text())))
+        return
     if args.levers:
         rows = levers(args.rooms.split(","), parse_m(args.M), args.time_limit, args.threads)
         if args.json:

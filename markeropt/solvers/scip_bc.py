@@ -39,11 +39,16 @@ from typing import Callable
 import numpy as np
 import scipy.sparse as sp
 
-from pyscipopt import SCIP_PARAMSETTING, SCIP_RESULT, Conshdlr, Model, quicksum
-
+from markeropt.errors import SolverError
 from markeropt.formulations.cover import CoverModel
 from markeropt.solvers.benders import _row_groups, _Search
 from markeropt.solvers.outcome import SolveOutcome
+
+try:  # pyscipopt is the optional extra "minlp" (pyproject.toml)
+    from pyscipopt import SCIP_PARAMSETTING, SCIP_RESULT, Conshdlr, Model, quicksum
+except ImportError:  # pragma: no cover - the solver refuses to run, the module still imports
+    Model = None
+    Conshdlr = object
 
 __all__ = ["scip_branch_and_cut", "wall_windows", "SCIP_STATUS"]
 
@@ -134,6 +139,8 @@ def scip_branch_and_cut(
     node_limit : SCIP's node limit; None for none.
     faces : (C,) face of each column: windows stay on one face (see :func:`wall_windows`).
     """
+    if Model is None:
+        raise SolverError("solver='scip' needs pyscipopt: pip install 'markeropt[minlp]'", key="solver")
     t0 = time.perf_counter()
     cuts = _Cuts(model, n_groups)
     C, G = model.n_cols, cuts.G

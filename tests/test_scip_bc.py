@@ -1,0 +1,191 @@
+"""solver="scip": the group Benders cuts in SCIP's tree (markeropt/solvers/scip_bc.py) against brute
+force on tiny rooms and tiny covering models, against our branch-and-cut on small rooms, under a time
+limit, with integral and fractional weights (the absolute gap 0.999 only for integral ones)."""
+from __future__ import annotations
+
+import itertools
+from pathlib import Path
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+import markeropt as mo
+from markeropt.candidates.candidates import slot_candidates
+from markeropt.errors import SolverError
+from markeropt.formulations.cover import CoverModel, _csr_to_runs, reduce_cover
+from markeropt.solvers.greedy import greedy_swap, multi_start_swap
+from markeropt.solvers.scip_bc import scip_branch_and_cut, wall_windows
+
+from _factory import scenario
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _tiny(**kw):
+    base = dict(
+        markers={"slot_spacing_m": 0.6},
+        poses={"grid_m": 0.6, "headings": 6, "clearance_m": 0.3},
+        obstacle=[{"points": [[2.5, 1.5], [3.3, 1.5], [3.3, 2.3], [2.5, 2.3]]}],
+        wall=[{"from": [4.5, 0.0], "to": [4.5, 2.2]}],
+        camera={"range_m": 3.0},
+    )
+    base.update(kw)
+    return scenario(**base)
+
+
+def _slot(res, key="covered_weight"):
+    """The certified layout over the slots (before any polishing along the walls)."""
+    return res.info.get(f"slot_{key}", getattr(res, key))
+
+
+def _brute_force(sc, M):
+    """Best covered weight over every M-subset of slots that respects the min separation."""
+    A = mo.coverage_matrix(sc).toarray().astype(bool)
+    w = mo.site_of(sc).poses.weight
+    conflicts = {tuple(p) for p in mo.site_of(sc).slots.conflicts(sc.markers.min_separation_m)}
+    best = -1.0
+    for S in itertools.combinations(range(A.shape[1]), M):
+        if any((a, b) in conflicts for a, b in itertools.combinations(S, 2)):
+            continue
+        best = max(best, float(w[A[:, list(S)].any(axis=1)].sum()))
+    return best
+
+
+def _model(R=40, C=12, density=0.25, seed=0, weights=None, conflicts=()):
+    rng = np.random.default_rng(seed)
+    D = rng.random((R, C)) < density
+    D[np.arange(R), rng.integers(0, C, R)] = True  # every row sees some column
+    w = rng.integers(1, 6, R).astype(float) if weights is None else np.asarray(weights(rng, R), dtype=float)
+    row, first, stop = _csr_to_runs(sp.csr_matrix(D.astype(float)))
+    return CoverModel(weight=w, run_row=row, run_first=first, run_stop=stop, columns=np.arange(C),
+                      conflicts=np.asarray(conflicts, dtype=np.int64).reshape(-1, 2),
+                      row_of_pose=np.arange(R), total_weight=float(w.sum()))
+
+
+def _brute(model, M):
+    bad = {tuple(sorted(p)) for p in model.conflicts.tolist()}
+    best = 0.0
+    for S in itertools.combinations(range(model.n_cols), M):
+        if any(tuple(sorted(p)) in bad for p in itertools.combinations(S, 2)):
+            continue
+        best = max(best, model.covered_weight(S))
+    return best
+
+
+def _frac(rng, R):  # weights 1.5 and 1.0 mixed: layout values are multiples of 0.5
+    return np.where(rng.random(R) < 0.5, 1.5, 1.0)
+
+
+@pytest.mark.parametrize("M", [1, 2, 3])
+def test_scip_equals_brute_force_on_a_tiny_room(M):
+    sc = _tiny()
+    res = mo.solve_placement(sc, M, solver="scip")
+    assert res.status == "optimal" and res.info["solver"] == "scip"
+    assert _slot(res) == pytest.approx(_brute_force(sc, M), abs=1e-9)
+    assert _slot(res, "coverage") - 1e-12 <= res.bound <= _slot(res, "coverage") * (1 + 1e-6) + 1e-12
+
+
+def test_scip_respects_min_separation_and_is_optimal_under_conflicts():
+    sc = _tiny(markers={"slot_spacing_m": 0.4, "min_separation_m": 0.9})
+    assert len(mo.site_of(sc).slots.conflicts(0.9)) > 0
+    res = mo.solve_placement(sc, 3, solver="scip")
+    assert res.status == "optimal"
+    assert _slot(res) == pytest.approx(_brute_force(sc, 3), abs=1e-9)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("M", [2, 3, 4])
+@pytest.mark.parametrize("weights", [None, _frac], ids=["integral", "fractional"])
+def test_scip_on_covering_models_matches_brute_force(seed, M, weights):
+    # the start is the first M columns, not greedy: SCIP itself has to find the optimum
+    model = _model(seed=seed, conflicts=[(0, 1), (2, 5)], weights=weights)
+    opt = _brute(model, M)
+    start = np.array([c for c in range(model.n_cols) if c not in (1, 5)][:M])
+    out = scip_branch_and_cut(model, M, start=start, n_groups=8)
+    assert out.status == "optimal"
+    assert out.objective == pytest.approx(opt, abs=1e-9)
+    assert opt - 1e-9 <= out.bound <= opt * (1 + 1e-6) + 1e-9
+    assert out.info["integral"] is (weights is None)
+
+
+def test_fractional_interest_weight_turns_off_the_absolute_gap():
+    # an [[interest]] weight 1.5: layout values are multiples of 0.5, so a gap of 0.999 would be wrong
+    sc = _tiny(interest=[{"points": [[0, 0], [2.5, 0], [2.5, 2], [0, 2]], "weight": 1.5}])
+    model = reduce_cover(slot_candidates(sc))
+    assert not np.allclose(model.weight, np.round(model.weight))
+    for M in (2, 3):
+        out = scip_branch_and_cut(model, M, start=greedy_swap(model, M))
+        assert out.info["integral"] is False and out.status == "optimal"
+        assert out.objective == pytest.approx(_brute_force(sc, M), abs=1e-9)
+        res = mo.solve_placement(sc, M, solver="scip")
+        assert _slot(res) == pytest.approx(_brute_force(sc, M), abs=1e-9)
+
+
+@pytest.mark.parametrize("path,M", [("models/ci/box4x3.toml", 3), ("models/ci/lroom.toml", 3),
+                                    ("models/room2.toml", 3)])
+def test_scip_and_branch_and_cut_agree_on_the_optimum(path, M):
+    sc = mo.load_scenario(ROOT / path)
+    a = mo.solve_placement(sc, M, solver="scip", time_limit=120)
+    b = mo.solve_placement(sc, M, solver="branch-and-cut", time_limit=120)
+    assert a.status == b.status == "optimal"
+    assert _slot(a) == pytest.approx(_slot(b), abs=1e-9)
+
+
+def test_one_second_limit_on_a_hard_instance_keeps_a_valid_bound():
+    sc = mo.load_scenario(ROOT / "models" / "room1.toml")
+    model = reduce_cover(slot_candidates(sc))
+    M = 10
+    start = multi_start_swap(model, M, starts=4)
+    out = scip_branch_and_cut(model, M, start=start, time_limit=1.0)
+    assert out.status == "time_limit"
+    assert out.runtime_s < 10
+    best_known = 0.79587 * model.total_weight  # docs/placement.md, room 1, M = 10
+    assert out.bound >= best_known and out.bound >= out.objective >= model.covered_weight(start) - 1e-9
+    assert len(out.columns) == M
+
+
+def test_windows_lie_within_wall_segments():
+    sc = mo.load_scenario(ROOT / "models" / "ci" / "box4x3.toml")
+    cand = slot_candidates(sc)
+    model = reduce_cover(cand)
+    face = cand.face[model.columns]
+    wins = wall_windows(model, 8, face)
+    assert wins and all(2 <= len(w) <= 8 for w in wins)
+    assert all(len(set(face[w])) == 1 for w in wins)
+    assert sum(map(len, wall_windows(model, 8))) >= sum(map(len, wins))  # without faces: round corners
+    assert all(np.all(np.diff(w) == 1) for w in wins)
+
+
+def test_unknown_solver_is_refused():
+    with pytest.raises(SolverError, match="scip"):
+        mo.solve_placement(_tiny(), 2, solver="cplex")
+
+
+def test_ctrl_c_is_interrupted_with_a_valid_bound(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    script = tmp_path / "run.py"
+    script.write_text(
+        "import sys\n"
+        f"sys.path.insert(0, {str(Path(__file__).parent)!r})\n"
+        "from test_scip_bc import _model\n"
+        "from markeropt.solvers.greedy import greedy_swap\n"
+        "from markeropt.solvers.scip_bc import scip_branch_and_cut\n"
+        "model = _model(R=3000, C=150, density=0.04, seed=3)\n"
+        "start = greedy_swap(model, 10)\n"
+        "print('solving', flush=True)\n"
+        "out = scip_branch_and_cut(model, 10, start=start, n_groups=64, time_limit=120)\n"
+        "print(out.status, out.objective, out.bound, model.covered_weight(start), flush=True)\n")
+    proc = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    assert proc.stdout.readline().strip() == "solving"
+    time.sleep(2.0)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=120)
+    status, obj, bound, start = out.split()[-4:]
+    assert status == "interrupted", out + err
+    assert float(bound) >= float(obj) >= float(start)
