@@ -47,7 +47,11 @@ def _modules() -> dict[str, Path]:
 
 
 def _imports(name: str, path: Path, modules: dict[str, Path]) -> set[str]:
-    """The package's modules that module ``name`` imports (a ``from pkg import sub`` counts ``pkg.sub``)."""
+    """The package's modules that module ``name`` imports (a ``from pkg import sub`` counts ``pkg.sub``).
+
+    The parent packages Python initialises on the way to a submodule are not counted: every submodule
+    import implies them, and a package's ``__init__`` re-exports its own modules.
+    """
     is_pkg = path.name == "__init__.py"
     package = name if is_pkg else name.rpartition(".")[0]
     out = set()
@@ -60,7 +64,9 @@ def _imports(name: str, path: Path, modules: dict[str, Path]) -> set[str]:
                 mod = ".".join(base + ([node.module] if node.module else []))
             else:
                 mod = node.module or ""
-            targets = [mod] + [f"{mod}.{a.name}" for a in node.names]
+            # ``from pkg import sub`` imports the module pkg.sub; ``from mod import name`` the module mod
+            subs = [f"{mod}.{a.name}" for a in node.names if f"{mod}.{a.name}" in modules]
+            targets = subs + ([mod] if len(subs) < len(node.names) else [])
         else:
             continue
         for t in targets:

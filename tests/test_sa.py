@@ -199,6 +199,27 @@ def test_time_limit_stops_early_and_says_so():
     assert res.coverage == mo.evaluate_coverage(sc, res.markers)
 
 
+def test_ctrl_c_keeps_the_best_layout_met_so_far(monkeypatch):
+    """Mutation guarded: a KeyboardInterrupt inside the Metropolis loop escaping (the CLI then wrote nothing)."""
+    import markeropt.solvers.sa as sa
+
+    sc = mo.load_scenario(_root() / "models" / "ci" / "lroom.toml")
+    calls = {"n": 0}
+
+    class Interrupting(sa.Stabber):
+        def __call__(self, f, o):
+            calls["n"] += 1
+            if calls["n"] == 3000:  # well into the first restart's Metropolis steps
+                raise KeyboardInterrupt
+            return super().__call__(f, o)
+
+    monkeypatch.setattr(sa, "Stabber", Interrupting)
+    res = mo.solve_placement(sc, 3, method="sa", seed=0, restarts=4, iterations=20_000)
+    assert res.status == "interrupted" and res.bound is None and "interrupted" in res.message
+    assert res.info["restarts"] == 1 and len(res.markers) == 3  # the other restarts never started
+    assert res.coverage == mo.evaluate_coverage(sc, res.markers) > 0
+
+
 @pytest.mark.parametrize(
     "opts, key",
     [({"restarts": 0}, "restarts"), ({"schedule": "fast"}, "schedule"), ({"iterations": 1.5}, "iterations"),

@@ -67,7 +67,7 @@ def _solve_sa(sc, M, *, time_limit=None, threads=None, seed=None, progress=None,
     info = {k: ([w / ev.total_weight for w in v] if k == "run_covered_weight" else v) for k, v in out.info.items()}
     info = {("run_coverage" if k == "run_covered_weight" else k): v for k, v in info.items()}
     return assemble(sc, markers, M=M, evaluation=ev, claimed=out.objective, tol=1e-9, bound=None, gap=None,
-                    status="heuristic", method="sa", runtime_s=time.perf_counter() - t0, message=out.message,
+                    status=out.status, method="sa", runtime_s=time.perf_counter() - t0, message=out.message,
                     info=info, guarantee=None)
 
 

@@ -23,6 +23,7 @@ doi:10.1214/ss/1177011077.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass
@@ -72,6 +73,7 @@ class AnnealRun:
     accepted: int
     infeasible: int  # proposals rejected for the minimum separation
     run: int  # index of the run among the restarts
+    interrupted: bool = False  # Ctrl-C (or SIGTERM through the CLI) stopped it: the best met so far
 
 
 def anneal(sc: "Scenario", M: int, rng: np.random.Generator, *, stab: Stabber, moves: _Moves, iterations: int,
@@ -126,34 +128,58 @@ def anneal(sc: "Scenario", M: int, rng: np.random.Generator, *, stab: Stabber, m
     T = temperature(schedule, np.arange(iterations), T0, T_end, iterations)
 
     best_face, best_offset, best = face.copy(), offset.copy(), covered
-    accepted = infeasible = 0
-    chunk = 1024
-    t = 0
-    while t < iterations:
-        n = min(chunk, iterations - t)
-        U = rng.random((n, 5))
-        U[:, 4] = rng.standard_normal(n)
-        A = np.log(rng.random(n))  # accept a worsening Δ when log u < Δ/T (Metropolis)
-        for k in range(n):
-            i, f, o = propose(U[k])
-            if not moves.feasible(face, offset, i, f, o):
-                infeasible += 1
-                continue
-            new = stab(f, o)
-            d = delta(i, new)
-            if d >= 0 or A[k] < d / (total * T[t + k]):
-                views[new] += 1
-                seen[i], face[i], offset[i] = new, f, o
-                covered += d
-                accepted += 1
-                if covered > best + 1e-12 * total:
-                    best, best_face, best_offset = covered, face.copy(), offset.copy()
-            else:
-                views[seen[i]] += 1
-        t += n
-        if time.perf_counter() > deadline:
-            break
+    try:
+        t, accepted, infeasible, best, best_face, best_offset = _metropolis(
+            iterations, 1024, rng, propose, moves, face, offset, stab, delta, views, seen, total, T, deadline, covered,
+            best, best_face, best_offset)
+    except _Stopped as stop:  # Ctrl-C: the best layout met so far is the run's result
+        t, accepted, infeasible, best, best_face, best_offset = stop.state
+        return AnnealRun(best_face, best_offset, best, T0, t, accepted, infeasible, run, interrupted=True)
     return AnnealRun(best_face, best_offset, best, T0, t, accepted, infeasible, run)
+
+
+class _Stopped(Exception):
+    """A KeyboardInterrupt inside the Metropolis loop, carrying the loop's state at that moment."""
+
+    def __init__(self, state):
+        self.state = state
+
+
+def _metropolis(iterations, chunk, rng, propose, moves, face, offset, stab, delta, views, seen, total, T, deadline,
+                covered, best, best_face, best_offset):
+    """The Metropolis steps of :func:`anneal`, in chunks of ``chunk`` random draws: (iterations done,
+    accepted, infeasible, best covered weight, its faces and offsets). On Ctrl-C the state so far is
+    raised as :class:`_Stopped` (iterations counted by whole chunks)."""
+    accepted = infeasible = 0
+    t = 0
+    try:
+        while t < iterations:
+            n = min(chunk, iterations - t)
+            U = rng.random((n, 5))
+            U[:, 4] = rng.standard_normal(n)
+            A = np.log(rng.random(n))  # accept a worsening Δ when log u < Δ/T (Metropolis)
+            for k in range(n):
+                i, f, o = propose(U[k])
+                if not moves.feasible(face, offset, i, f, o):
+                    infeasible += 1
+                    continue
+                new = stab(f, o)
+                d = delta(i, new)
+                if d >= 0 or A[k] < d / (total * T[t + k]):
+                    views[new] += 1
+                    seen[i], face[i], offset[i] = new, f, o
+                    covered += d
+                    accepted += 1
+                    if covered > best + 1e-12 * total:
+                        best, best_face, best_offset = covered, face.copy(), offset.copy()
+                else:
+                    views[seen[i]] += 1
+            t += n
+            if time.perf_counter() > deadline:
+                break
+    except KeyboardInterrupt:
+        raise _Stopped((t, accepted, infeasible, best, best_face, best_offset)) from None
+    return t, accepted, infeasible, best, best_face, best_offset
 
 
 def simulated_annealing(
@@ -215,11 +241,16 @@ def simulated_annealing(
         wall_deadline = math.inf if time_limit is None else time.time() + float(time_limit)  # comparable across hosts
         tasks = [(sc, M, child, r, int(iterations), schedule, positions, float(step), float(jump), wall_deadline)
                  for r, child in enumerate(children)]
-        for run in map_ordered(_anneal_task, tasks, executor):
-            runs.append(run)
-            if progress is not None:
-                progress({"restart": run.run, "covered_weight": run.covered_weight,
-                          "best": max(x.covered_weight for x in runs), "time": time.perf_counter() - t0})
+        try:
+            for run in map_ordered(_anneal_task, tasks, executor):
+                runs.append(run)
+                if progress is not None:
+                    progress({"restart": run.run, "covered_weight": run.covered_weight,
+                              "best": max(x.covered_weight for x in runs), "time": time.perf_counter() - t0})
+        except KeyboardInterrupt:
+            if not runs:
+                raise  # no run has finished: nothing to keep
+            runs[-1] = dataclasses.replace(runs[-1], interrupted=True)  # the restarts still out are dropped
         return max(runs, key=lambda x: x.covered_weight), runs
     stab = Stabber(site_of(sc).visibility)
     moves = _Moves(sc, positions, float(step))
@@ -230,7 +261,7 @@ def simulated_annealing(
         if progress is not None:
             progress({"restart": r, "covered_weight": run.covered_weight,
                       "best": max(x.covered_weight for x in runs), "time": time.perf_counter() - t0})
-        if time.perf_counter() > deadline:
+        if run.interrupted or time.perf_counter() > deadline:
             break
     best = max(runs, key=lambda x: x.covered_weight)  # first of equals: deterministic
     return best, runs
@@ -271,15 +302,18 @@ def solve_sa(sc: "Scenario", M: int, *, time_limit=None, seed=None, progress=Non
     order = np.lexsort((best.offset, best.face))
     done = sum(r.iterations for r in runs)
     stopped = done < restarts * default_iterations(M, iterations)
+    interrupted = any(r.interrupted for r in runs)
     message = f"simulated annealing ({schedule}, {positions}): best of {len(runs)} runs"
-    if stopped:
+    if interrupted:
+        message += f"; interrupted after {done} iterations (the best layout met so far, no bound)"
+    elif stopped:
         message += f"; the time limit stopped it after {done} iterations"
     return SolveOutcome(
         faces=np.asarray(best.face)[order].astype(np.int64),
         offsets=np.asarray(best.offset, dtype=float)[order],
         objective=float(best.covered_weight),
         bound=None,
-        status="heuristic",
+        status="interrupted" if interrupted else "heuristic",
         message=message,
         runtime_s=time.perf_counter() - t0,
         info={
