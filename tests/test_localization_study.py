@@ -69,7 +69,7 @@ def test_measurements_follow_the_spec_visibility_rules(room1):
     res = mo.solve_placement(room1, 6, method="greedy")
     ms = marker_set(room1, res.markers)
     g = sample_trajectory(room1.trajectories[1])
-    f = fly(room1, ms, g, FilterSettings(), np.random.default_rng(0))
+    f = fly(room1, ms, g, FilterSettings(measurement="pixel"), np.random.default_rng(0))
     seen = mo.sees(room1, ms.xy, ms.normal, ms.wall, poses=Poses.from_arrays(g.xy, g.yaw))
     np.testing.assert_array_equal(f.n_seen, seen.sum(axis=1))
     assert np.all(np.isnan(f.nis[f.n_seen == 0])) and np.all(np.isfinite(f.nis[f.n_seen > 0]))
@@ -111,7 +111,7 @@ def test_seeded_study_repeats_exactly(room1):
 def test_blind_fraction_is_the_share_of_steps_without_a_marker(room1):
     res = mo.solve_placement(room1, 4, method="greedy")
     truths = [sample_trajectory(t) for t in room1.trajectories]
-    st = run_study(room1, res.markers, runs=1, truths=truths, layouts=("given",))
+    st = run_study(room1, res.markers, runs=1, truths=truths, layouts=("given",), settings=FilterSettings(measurement="pixel"))
     ms = marker_set(room1, res.markers)
     xy = np.vstack([t.xy for t in truths])
     yaw = np.concatenate([t.yaw for t in truths])
@@ -178,14 +178,14 @@ def test_consistency_on_a_study_flight_where_the_model_holds(room1):
     truth = [sample_trajectory(room1.trajectories[3])]
     assert truth[0].name == "spinning crossing" and acceleration_rms(truth) == (0.0, 0.0)
     layout = mo.solve_placement(room1, 10, method="greedy")
-    small_p0 = tuple(v / 100 for v in FilterSettings().P0_diag)
-    matched = FilterSettings(sigma_a=1e-4, sigma_alpha_deg=1e-3, P0_diag=small_p0)
+    small_p0 = tuple(v / 100 for v in FilterSettings(measurement="pixel").P0_diag)
+    matched = FilterSettings(measurement="pixel", sigma_a=1e-4, sigma_alpha_deg=1e-3, P0_diag=small_p0)
 
     def bands(settings):
         lr = run_study(room1, layout, runs=30, seed=0, settings=settings, truths=truth, layouts=("given",)).layouts["given"]
         return consistency_bands(lr.nees, lr.nis, lr.n_seen)
 
-    good, study = bands(matched), bands(FilterSettings())
+    good, study = bands(matched), bands(FilterSettings(measurement="pixel"))
     in_sight = int(visible_markers(room1, marker_set(room1, layout.markers), truth[0].xy, truth[0].yaw).any(axis=1).sum())
     assert good["nees_steps"] == good["nis_steps"] == in_sight > 0  # the steps at which the layout is in sight
     assert good["nis_in"] >= 0.5 and good["nees_above"] <= 0.65, good
@@ -212,7 +212,7 @@ def test_implicit_second_order_imu_filter_is_the_most_consistent_on_the_study_fl
         lr = run_study(room1, layout, runs=30, seed=0, settings=settings, truths=truths, layouts=("given",)).layouts["given"]
         return consistency_bands(lr.nees, lr.nis, lr.n_seen)
 
-    imp, exp = bands(implicit), bands(FilterSettings(imu=True, second_order=True))
+    imp, exp = bands(implicit), bands(FilterSettings(measurement="pixel", imu=True, second_order=True))
     assert imp["nees_in"] >= 0.75 and imp["nis_in"] >= 0.85, imp
     assert exp["nees_above"] >= 0.15 and exp["nees_in"] <= imp["nees_in"] - 0.05, exp
     ms, ekf = marker_set(room1, layout), make_filter(room1, implicit)
@@ -227,18 +227,18 @@ def test_implicit_second_order_imu_filter_is_the_most_consistent_on_the_study_fl
 
 
 def test_scaled_settings_scale_every_uncertainty_but_the_sensors():
-    st = FilterSettings(imu=True, imu_sigma_a=0.02).scaled(0.5)
-    np.testing.assert_allclose(np.sqrt(np.diag(st.P0)), 0.5 * np.sqrt(np.diag(FilterSettings().P0)))
+    st = FilterSettings(measurement="pixel", imu=True, imu_sigma_a=0.02).scaled(0.5)
+    np.testing.assert_allclose(np.sqrt(np.diag(st.P0)), 0.5 * np.sqrt(np.diag(FilterSettings(measurement="pixel").P0)))
     assert (st.acc_noise_density, st.gyro_noise_density_deg, st.imu_sigma_a) == (0.025, 0.25, 0.01)
-    np.testing.assert_allclose(st.Q, 0.25 * FilterSettings(imu=True, imu_sigma_a=0.02).Q)
-    assert st.R_px2 == 1.0 and st.imu and FilterSettings().scaled(1.0) == FilterSettings()
+    np.testing.assert_allclose(st.Q, 0.25 * FilterSettings(measurement="pixel", imu=True, imu_sigma_a=0.02).Q)
+    assert st.R_px2 == 1.0 and st.imu and FilterSettings(measurement="pixel").scaled(1.0) == FilterSettings(measurement="pixel")
 
 
 def test_second_order_settings_and_cli_refuse_iterations(tmp_path):
     from markeropt.errors import LocalizationError
 
     with pytest.raises(LocalizationError, match="iterations"):
-        FilterSettings(second_order=True, iterations=3)
+        FilterSettings(measurement="pixel", second_order=True, iterations=3)
     with pytest.raises(LocalizationError, match="pixel, bearing, implicit"):
         FilterSettings(measurement="pixels")
     layout = tmp_path / "l.json"
@@ -275,7 +275,7 @@ def test_batch_first_fix_makes_the_spinning_crossing_consistent_with_the_papers_
 
     truth = [sample_trajectory(room1.trajectories[3])]
     layout = mo.solve_placement(room1, 10, method="greedy")
-    matched = FilterSettings(sigma_a=1e-4, sigma_alpha_deg=1e-3)
+    matched = FilterSettings(measurement="pixel", sigma_a=1e-4, sigma_alpha_deg=1e-3)
 
     def bands(settings):
         lr = run_study(room1, layout, runs=30, seed=0, settings=settings, truths=truth, layouts=("given",)).layouts["given"]

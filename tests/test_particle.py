@@ -51,8 +51,8 @@ def test_pixel_geometry_is_the_casadi_models():
 def test_predictions_alone_are_the_kalman_filters():
     """No pixel: the constant-velocity model is linear, so the particles' mixture after k predictions
     is the Kalman filter's Gaussian — up to the Monte-Carlo error of drawing the poses."""
-    P0 = FilterSettings().P0
-    Q = FilterSettings().Q
+    P0 = FilterSettings(measurement="pixel").P0
+    Q = FilterSettings(measurement="pixel").Q
     x0 = np.array([1.0, 2.0, 0.3, -0.2, 0.5, 0.05])
     pf = MarginalizedParticleFilter(constant_velocity(1.0), 300.0, x0, P0, Q, particles=40_000,
                                     rng=np.random.default_rng(1))
@@ -93,7 +93,7 @@ def test_first_fix_is_the_exact_posterior(room1):
 
 def test_flights_repeat_and_keep_the_ekfs_noise(room1):
     sc, ms = room1
-    st = FilterSettings(imu=True, particles=500)
+    st = FilterSettings(measurement="pixel", imu=True, particles=500)
     g = sample_trajectory(sc.trajectories[2], st.dt)
     a, b = (fly(sc, ms, g, st, np.random.default_rng(7)) for _ in range(2))
     assert np.array_equal(a.x, b.x) and np.array_equal(a.P, b.P, equal_nan=True)
@@ -112,7 +112,7 @@ def test_flights_repeat_and_keep_the_ekfs_noise(room1):
                                      ({"particles": 10, "first_fix_steps": 2}, "first_fix_steps")])
 def test_bad_particle_settings_are_refused(kw, key):
     with pytest.raises(LocalizationError) as e:
-        FilterSettings(**kw)
+        FilterSettings(**{"measurement": "pixel", **kw})
     assert e.value.key == key
 
 
@@ -120,7 +120,7 @@ def test_a_particle_filter_has_no_linearisation_to_record(room1):
     sc, ms = room1
     g = sample_trajectory(sc.trajectories[0], 1.0)
     with pytest.raises(LocalizationError) as e:
-        fly(sc, ms, g, FilterSettings(particles=10), np.random.default_rng(0), record=True)
+        fly(sc, ms, g, FilterSettings(measurement="pixel", particles=10), np.random.default_rng(0), record=True)
     assert e.value.key == "particles"
 
 
@@ -133,7 +133,7 @@ def test_cli_simulate_particles(tmp_path, capsys):
 
     scen, lay = str(MODELS / "room1.toml"), str(MODELS.parent / "docs" / "img" / "layout_room1.json")
     out_pf, out_ekf = tmp_path / "pf.json", tmp_path / "ekf.json"
-    common = ["-q", "simulate", scen, "--layout", lay, "--runs", "1", "--imu"]
+    common = ["-q", "simulate", scen, "--layout", lay, "--runs", "1", "--imu", "--measurement", "pixel"]
     assert main(common + ["--particles", "200", "--json", str(out_pf)]) == 0
     assert "marginalised particle filter (200 particles)" in capsys.readouterr().out
     assert main(common + ["--json", str(out_ekf)]) == 0
@@ -151,7 +151,7 @@ def test_a_particle_filter_that_has_lost_track_keeps_going():
     """Every particle has the marker behind its camera: no particle explains the pixel, the weights
     stay equal (as if the step had not been seen), and nothing breaks."""
     x0 = np.array([0.0, 0.0, 0.2, 0.0, np.pi, 0.0])  # looking along −x, the marker at +x
-    pf = MarginalizedParticleFilter(constant_velocity(1.0), 300.0, x0, FilterSettings().P0, FilterSettings().Q,
+    pf = MarginalizedParticleFilter(constant_velocity(1.0), 300.0, x0, FilterSettings(measurement="pixel").P0, FilterSettings(measurement="pixel").Q,
                                     particles=500, rng=np.random.default_rng(0))
     pf.update([10.0], [[3.0, 0.0]])
     pf.predict()

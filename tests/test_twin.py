@@ -14,7 +14,7 @@ from markeropt.localization.twin import twin_covariances, twin_draws
 
 MODELS = Path(__file__).resolve().parents[1] / "models"
 IMPLICIT = FilterSettings(imu=True, measurement="implicit", second_order=True)
-SETTINGS = {"paper": FilterSettings(), "imu": FilterSettings(imu=True), "imu, implicit, 2nd": IMPLICIT,
+SETTINGS = {"paper": FilterSettings(measurement="pixel"), "imu": FilterSettings(measurement="pixel", imu=True), "imu, implicit, 2nd": IMPLICIT,
             "bearing, 2nd": FilterSettings(measurement="bearing", R_px2=1e-6, second_order=True)}
 
 
@@ -71,7 +71,7 @@ def test_consistency_test_rejects_the_papers_filter_and_accepts_the_near_linear_
         lr = run_study(room1, greedy, runs=30, seed=0, settings=settings, layouts=("given",), twin_draws=100)
         return lr.layouts["given"].consistency_test()
 
-    paper, near, scale = test(FilterSettings()), test(IMPLICIT.scaled(0.1)), test(IMPLICIT)
+    paper, near, scale = test(FilterSettings(measurement="pixel")), test(IMPLICIT.scaled(0.1)), test(IMPLICIT)
     for c in (paper, near, scale):
         assert c["draws"] == 100
         for q in ("nees", "nis"):
@@ -83,7 +83,7 @@ def test_consistency_test_rejects_the_papers_filter_and_accepts_the_near_linear_
 
 def test_twins_leave_the_flights_alone_and_reach_the_summary(room1, greedy):
     truths = [sample_trajectory(room1.trajectories[0])]
-    kw = dict(runs=4, seed=2, truths=truths, layouts=("given",))
+    kw = dict(runs=4, seed=2, truths=truths, layouts=("given",), settings=FilterSettings(measurement="pixel"))
     a = run_study(room1, greedy, **kw).layouts["given"]
     b = run_study(room1, greedy, twin_draws=20, **kw).layouts["given"]
     np.testing.assert_array_equal(a.nees[0], b.nees[0])
@@ -95,7 +95,7 @@ def test_twins_leave_the_flights_alone_and_reach_the_summary(room1, greedy):
 
 @pytest.mark.parametrize("kw, key", [({"first_fix_steps": 3}, "first_fix_steps"), ({"iterations": 3}, "iterations")])
 def test_recording_is_refused_where_the_step_is_no_kalman_update(room1, greedy, kw, key):
-    st = FilterSettings(**kw)
+    st = FilterSettings(measurement="pixel", **kw)
     g = sample_trajectory(room1.trajectories[0], st.dt)
     with pytest.raises(LocalizationError) as e:
         fly(room1, marker_set(room1, greedy), g, st, np.random.default_rng(0), record=True)
@@ -114,7 +114,8 @@ def test_cli_simulate_twin_writes_the_test_and_refuses_bad_values(tmp_path, caps
 
     scen, lay, out = str(MODELS / "room1.toml"), tmp_path / "lay.json", tmp_path / "sim.json"
     lay.write_text(greedy.to_json())
-    assert main(["simulate", scen, "--layout", str(lay), "--runs", "3", "--twin", "10", "--json", str(out)]) == 0
+    assert main(["simulate", scen, "--layout", str(lay), "--runs", "3", "--twin", "10", "--measurement", "pixel",
+                 "--json", str(out)]) == 0
     text = capsys.readouterr().out
     doc = __import__("json").loads(out.read_text())
     c = doc["layouts"]["given"]["consistency_test"]

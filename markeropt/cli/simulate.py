@@ -14,8 +14,13 @@ EPILOG = """example:
   markeropt solve models/room1.toml -M 10 --json layout.json
   markeropt simulate models/room1.toml --layout layout.json --runs 100 --json flights.json --plot flights.png
 
+The default measurement is the markers' corners (--measurement corners) with a χ² gate and
+re-initialisation from a one-marker PnP fix; --measurement pixel is the paper's filter (no gate, no
+recovery, today's numbers).
+
 --json writes {"layouts": {"given"|"random"|"even": {"mean_position_error_m", "mean_yaw_error_deg",
-"blind_fraction", "lost_fraction", "runs", ... confidence intervals ...}}}; with --twin B also
+"blind_fraction", "lost_fraction" (flights that end lost), "ever_lost_fraction", "time_lost_fraction",
+"recoveries", "runs", ... confidence intervals ...}}}; with --twin B also
 "consistency_test": {"nees"|"nis": {"in_band_fraction", "twin_mean", "twin_q05", "p_value"}, "draws"}."""
 
 
@@ -41,9 +46,21 @@ def register(subparsers) -> None:
                    help="linearisations per update: 1 = the paper's EKF (default), K > 1 the iterated EKF")
     s.add_argument("--second-order", action="store_true",
                    help="the Gaussian second-order update: the bearing's curvature under the prior joins S (with K = 1)")
+    s.add_argument("--measurement", choices=("corners", "pixel", "bearing", "implicit"), default=None,
+                   help="corners: each marker's edges' pixels and heights (default); pixel: the paper's one pixel "
+                        "per marker (eq. 25); bearing; implicit (= --implicit)")
     s.add_argument("--implicit", action="store_true",
                    help="fuse each pixel through its implicit equation f·x_C − z·z_C = 0 (linear in the position) "
-                        "instead of z − h(s)")
+                        "instead of z − h(s); implies --measurement implicit")
+    s.add_argument("--gate", action=argparse.BooleanOptionalAction, default=None,
+                   help="χ² gate (0.999) on each marker's innovation (default: on with corners, off otherwise)")
+    s.add_argument("--recovery", action=argparse.BooleanOptionalAction, default=None,
+                   help="re-initialise from the markers' PnP fix when every marker in view fails the gate "
+                        "(default: on with corners; --no-recovery: the paper's filter, which never recovers)")
+    s.add_argument("--min-side-px", type=float, default=12.0, metavar="PX",
+                   help="corners: the detector needs the marker's shortest image side ≥ PX (default 12)")
+    s.add_argument("--layouts", default="given,random,even", metavar="LIST",
+                   help="comma-separated layouts to fly among given, random, even (default all three)")
     s.add_argument("--twin", type=int, default=0, metavar="B",
                    help="test consistency against B linear-Gaussian twins of every flight (what share of the in-view "
                         "steps a consistent filter keeps inside the χ² bands; needs --iterations 1)")
@@ -83,6 +100,35 @@ def _check_args(args) -> None:
             raise MarkeroptError(f"flies the particle filter, and {', '.join(ekf_only)} belongs to the EKF", key="--particles")
     if not args.lost_m > 0:
         raise MarkeroptError(f"must be > 0, not {args.lost_m}", key="--lost-m")
+    if args.implicit and args.measurement not in (None, "implicit"):
+        raise MarkeroptError(f"is the implicit pixel measurement, not --measurement {args.measurement}", key="--implicit")
+    meas = _measurement(args)
+    if args.particles and meas not in ("pixel", "implicit"):
+        raise MarkeroptError(f"flies the particle filter on pixels, not --measurement {meas}", key="--particles")
+    if meas != "corners":
+        if args.recovery:
+            raise MarkeroptError(f"re-initialises from a one-marker pose: needs --measurement corners, not {meas}",
+                                 key="--recovery")
+    elif args.second_order:
+        raise MarkeroptError("the second-order update is for the one-pixel models: give --measurement pixel or implicit",
+                             key="--second-order")
+    if args.twin and meas == "corners" and args.recovery is not False:
+        raise MarkeroptError("a re-initialisation is no Kalman update the twins can repeat: add --no-recovery "
+                             "(or --measurement pixel)", key="--twin")
+    if not args.min_side_px >= 0:
+        raise MarkeroptError(f"must be ≥ 0, not {args.min_side_px}", key="--min-side-px")
+    names = [n.strip() for n in args.layouts.split(",") if n.strip()]
+    if not names or any(n not in ("given", "random", "even") for n in names) or len(set(names)) < len(names):
+        raise MarkeroptError(f"must list distinct names among given, random, even, not {args.layouts!r}", key="--layouts")
+
+
+def _measurement(args) -> str:
+    """The measurement model the options ask for: --measurement, --implicit, or corners (pixel with --particles)."""
+    if args.measurement is not None:
+        return args.measurement
+    if args.implicit:
+        return "implicit"
+    return "pixel" if args.particles else "corners"
 
 
 def _load(args):
@@ -106,17 +152,23 @@ def _settings(args):
     from markeropt.localization.simulate import FilterSettings
 
     return FilterSettings(dt=args.dt, imu=args.imu, lost_m=args.lost_m, iterations=args.iterations,
-                          second_order=args.second_order, measurement="implicit" if args.implicit else "pixel",
-                          particles=args.particles)
+                          second_order=args.second_order, measurement=_measurement(args), particles=args.particles,
+                          gate=args.gate, recovery=args.recovery, min_side_px=args.min_side_px)
 
 
 def _mode(args) -> str:
     """The filter flown, in words, for the header line."""
     mode = "IMU-driven prediction" if args.imu else "constant-velocity model (paper)"
+    meas = _measurement(args)
+    mode += {"corners": ", marker corners", "pixel": ", one pixel per marker (paper)", "bearing": ", bearings",
+             "implicit": ", implicit pixel equation"}[meas]
+    st = _settings(args)
+    if st.gating:
+        mode += ", χ² gate"
+    if st.recovering:
+        mode += ", PnP recovery"
     if args.iterations > 1:
         mode += f", iterated EKF ({args.iterations} iterations)"
-    if args.implicit:
-        mode += ", implicit pixel equation"
     if args.second_order:
         mode += ", second-order update"
     if args.particles:
@@ -127,14 +179,17 @@ def _mode(args) -> str:
 def _print_table(args, sc, markers, doc) -> None:
     """The header line, one row per layout and, with ``--twin``, one consistency row per layout, on stdout."""
     print(f"{sc.name}: M = {len(markers)}, {args.runs} runs, {_mode(args)}, Δt = {args.dt:g} s, lost = position error > {args.lost_m:g} m")
-    print(f"  {'layout':<7} {'pos. error m (95% CI)':>24} {'median':>7} {'yaw error ° (95% CI)':>24} {'blind':>6} {'≥2 seen':>7} {'lost':>6}")
+    print(f"  {'layout':<7} {'pos. error m (95% CI)':>24} {'median':>7} {'yaw error ° (95% CI)':>24} {'blind':>6} {'≥2 seen':>7} "
+          f"{'lost':>6} {'t-lost':>6} {'recov':>6}")
     for name, s in doc["layouts"].items():
         lo, hi = s["mean_position_error_ci95_m"]
         ylo, yhi = s["mean_yaw_error_ci95_deg"]
         pos = f"{_g(s['mean_position_error_m'])} [{_g(lo)}, {_g(hi)}]"
         yaw = f"{_g(s['mean_yaw_error_deg'])} [{_g(ylo)}, {_g(yhi)}]"
         print(f"  {name:<7} {pos:>24} {_g(s['median_position_error_m']):>7} {yaw:>24} {s['blind_fraction']:6.3f}"
-              f" {s['two_or_more_in_view_fraction']:7.3f} {s['lost_fraction']:6.3f}")
+              f" {s['two_or_more_in_view_fraction']:7.3f} {s['lost_fraction']:6.3f} {s['time_lost_fraction']:6.3f}"
+              f" {s['recoveries']:6d}")
+    print("  lost: flights that end lost; t-lost: steps lost; recov: re-initialisations from a PnP fix")
     if args.twin:
         print(f"  consistency (in-view steps inside the 95 % χ² band; a consistent filter: mean and 5 % quantile of "
               f"{args.twin} twins; p one-sided)")
@@ -154,11 +209,13 @@ def cmd_simulate(args) -> int:
     _check_args(args)
     sc, markers = _load(args)
     settings = _settings(args)
+    layouts = tuple(n.strip() for n in args.layouts.split(",") if n.strip())
     if not args.quiet:
-        print(f"markeropt: {len(sc.trajectories)} trajectories × {args.runs} runs × 3 layouts, M = {len(markers)}", file=sys.stderr)
+        print(f"markeropt: {len(sc.trajectories)} trajectories × {args.runs} runs × {len(layouts)} layouts, "
+              f"M = {len(markers)}", file=sys.stderr)
     with dask_executor(args.dask) as executor:  # the Monte-Carlo runs as tasks
         study = run_study(sc, markers, runs=args.runs, seed=args.seed, settings=settings, executor=executor,
-                          twin_draws=args.twin)
+                          twin_draws=args.twin, layouts=layouts)
     doc = study.to_dict()
     doc["layout_file"] = str(args.layout)
     if json_path:

@@ -125,7 +125,7 @@ def _camera(data, path) -> Camera:
 
 
 def _marker_settings(data, path) -> MarkerSettings:
-    """``[markers]``: edge margin (paper eq. 3's ε), separation, slot spacing, mounting height."""
+    """``[markers]``: edge margin (paper eq. 3's ε), separation, slot spacing, mounting height, side."""
     mk_t = Table(data.get("markers", {}), path, "markers")
     mk_t.check_keys({f.name for f in fields(MarkerSettings)})
     return MarkerSettings(
@@ -133,6 +133,7 @@ def _marker_settings(data, path) -> MarkerSettings:
         min_separation_m=mk_t.number("min_separation_m", MarkerSettings.min_separation_m, nonneg=True),
         slot_spacing_m=mk_t.number("slot_spacing_m", MarkerSettings.slot_spacing_m, positive=True),
         height_m=mk_t.number("height_m", MarkerSettings.height_m, nonneg=True),
+        size_m=mk_t.number("size_m", MarkerSettings.size_m, positive=True),
     )
 
 

@@ -36,8 +36,8 @@ from __future__ import annotations
 import numpy as np
 
 from markeropt.errors import LocalizationError
-from markeropt.localization.ekf_functions import (Buffered, column_major, in_place_safe, measurement_hessian, noise_gain,
-                                                  predict_function, step_function, update_function)
+from markeropt.localization.ekf_functions import (Buffered, column_major, gate_function, in_place_safe, measurement_hessian,
+                                                  noise_gain, predict_function, step_function, update_function)
 from markeropt.localization.models import DIM_X, MeasurementModel, ProcessModel
 
 __all__ = ["ExtendedKalmanFilter"]
@@ -215,7 +215,7 @@ class ExtendedKalmanFilter:
         b.res[0], b.res[1] = self._post
         b.vout[0], b.vout[1] = column_major(self._post[0], DIM_X, 1), column_major(self._post[1], DIM_X, DIM_X)
         b.z = b.args[3]
-        b.X_rows = b.args[2].reshape(n, 2)  # (n, 2) row-major is CasADi's 2 × n column-major
+        b.X_rows = b.args[2].reshape(n, self.measurement.dim_m)  # (n, m) row-major is CasADi's m × n column-major
         b.R_mat = b.vin[4]
         b.R_in = None  # the per-marker variance R·I last written into the R buffer (None: a matrix)
         return b
@@ -230,7 +230,7 @@ class ExtendedKalmanFilter:
         pa = self._predict.args
         b = self._steps[n, it] = Buffered(fn, share={0: self._post[0], 1: self._post[1], 2: pa[2], 3: pa[3], 4: pa[4]},
                                        out={0: self._post[0], 1: self._post[1], 7: self._pre[0], 8: self._pre[1]})
-        b.z, b.X_rows, b.R_mat, b.R_in = b.args[6], b.args[5].reshape(n, 2), b.vin[7], None
+        b.z, b.X_rows, b.R_mat, b.R_in = b.args[6], b.args[5].reshape(n, self.measurement.dim_m), b.vin[7], None
         return b
 
     def update(self, z, markers, R=None, iterations: int | None = None) -> None:
@@ -241,7 +241,10 @@ class ExtendedKalmanFilter:
         ``iterations``) is the number of linearisations: 1 is the EKF, k > 1 the iterated EKF
         (Gauss–Newton on the MAP cost, see ``update_function``).
         """
-        n = len(z)
+        meas = self.measurement
+        n = len(markers) if meas.dim_z != 1 else len(z)
+        if meas.dim_z != 1:
+            z = np.reshape(z, -1)
         it = self.iterations if iterations is None else _check_iterations(iterations)
         if self._second_order and it != 1:
             raise LocalizationError("the second-order update is not iterated: iterations must be 1")
@@ -265,10 +268,10 @@ class ExtendedKalmanFilter:
         b.X_rows[...] = markers
         if R is None:
             if b.R_in != self.R:
-                b.R_mat[...] = self.R * np.eye(n)
+                b.R_mat[...] = meas.noise_block(n, self.R)
                 b.R_in = self.R
         else:
-            b.R_mat[:] = R * np.eye(n) if np.ndim(R) == 0 else R
+            b.R_mat[:] = meas.noise_block(n, R) if np.ndim(R) == 0 else R
             b.R_in = None
         if self.fast:
             b.run()
@@ -277,6 +280,20 @@ class ExtendedKalmanFilter:
         self._pending = False
         self._last = b
         self._latest = self._post
+
+    def gate_distances(self, z, markers, R=None) -> np.ndarray:
+        """(n,) each marker's squared Mahalanobis innovation yᵢᵀ Sᵢ⁻¹ yᵢ against the current estimate
+        (the prior, after ``predict``): the statistic of a χ² gate with ``dim_z`` degrees of freedom
+        per marker. ``z``, ``markers``, ``R`` as for :meth:`update`; nothing in the filter changes."""
+        meas = self.measurement
+        n = len(markers)
+        if n == 0:
+            return np.zeros(0)
+        Rm = meas.noise_block(n, self.R if R is None else R) if R is None or np.ndim(R) == 0 else np.asarray(R, float)
+        x, P = self._state()
+        d2 = gate_function(meas, n)(x, column_major(P, DIM_X, DIM_X), np.asarray(markers, float).reshape(n, -1).T,
+                                   np.reshape(z, -1), Rm)
+        return np.asarray(d2).reshape(n)
 
     def _update_numpy(self, b: Buffered, iterations: int = 1) -> None:
         meas = self.measurement
@@ -300,8 +317,8 @@ class ExtendedKalmanFilter:
                 r = -np.array([float(meas.c(eta, m, zi)) for m, zi in zip(X.T, z)])
                 H = np.vstack([np.array(meas.c_s(eta, m, zi)).reshape(1, DIM_X) for m, zi in zip(X.T, z)])
             else:
-                hx = np.array([float(meas.h(eta, m)) for m in X.T])
-                H = np.vstack([np.array(meas.H(eta, m)).reshape(1, DIM_X) for m in X.T])
+                hx = np.concatenate([np.array(meas.h(eta, m)).reshape(-1) for m in X.T])
+                H = np.vstack([np.array(meas.H(eta, m)).reshape(-1, DIM_X) for m in X.T])
                 r = z - hx  # y = z − h(x⁻) at i = 0
                 if meas.angular:
                     r = np.arctan2(np.sin(r), np.cos(r))

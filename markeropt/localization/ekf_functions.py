@@ -20,7 +20,7 @@ import numpy as np
 from markeropt.localization.models import DIM_X, MeasurementModel, ProcessModel
 
 __all__ = ["Buffered", "column_major", "predict_function", "measurement_hessian", "noise_gain", "update_function",
-           "step_function", "in_place_safe"]
+           "step_function", "in_place_safe", "gate_function"]
 
 
 class Buffered:
@@ -148,7 +148,10 @@ def update_function(meas: MeasurementModel, n: int, jit: bool = False, iteration
     covariance R ∘ a aᵀ at the prior (``_implicit_noise``; with ``second_order`` its mean under P⁻).
     """
     x, P_in = ca.SX.sym("x", DIM_X), ca.SX.sym("P", DIM_X, DIM_X)
-    X, z, R_in = ca.SX.sym("X", 2, n), ca.SX.sym("z", n), ca.SX.sym("R", n, n)
+    dz = meas.dim_z
+    if dz != 1 and (meas.implicit or second_order):
+        raise ValueError(f"the {meas.name} model ({dz} entries per marker) has no implicit or second-order update")
+    X, z, R_in = ca.SX.sym("X", meas.dim_m, n), ca.SX.sym("z", dz * n), ca.SX.sym("R", dz * n, dz * n)
     P = _symmetric(P_in)
     R, bias = R_in, 0
     if meas.implicit:
@@ -190,6 +193,28 @@ def update_function(meas: MeasurementModel, n: int, jit: bool = False, iteration
         name, [x, P_in, X, z, R_in], [ca.densify(e) for e in (x_post, P_post, y, S0, K, H, nis)],
         ["x", "P", "X", "z", "R"], ["x_post", "P_post", "y", "S", "K", "H", "nis"],
     ), jit)
+
+
+@lru_cache(maxsize=None)
+def gate_function(meas: MeasurementModel, n: int) -> ca.Function:
+    """(x⁻, P⁻, X, z, R) -> (1, n) the squared Mahalanobis distance yᵢᵀ Sᵢ⁻¹ yᵢ of each marker's own
+    innovation, Sᵢ = Hᵢ P⁻ Hᵢᵀ + Rᵢ (Rᵢ the marker's diagonal block of R): the χ² gate's statistic,
+    with ``dim_z`` degrees of freedom per marker (Bar-Shalom et al. 2001, §5.4)."""
+    x, P_in = ca.SX.sym("x", DIM_X), ca.SX.sym("P", DIM_X, DIM_X)
+    dz = meas.dim_z
+    X, z, R = ca.SX.sym("X", meas.dim_m, n), ca.SX.sym("z", dz * n), ca.SX.sym("R", dz * n, dz * n)
+    P = _symmetric(P_in)
+    d2 = []
+    for j in range(n):
+        sl = slice(j * dz, (j + 1) * dz)
+        y = z[sl] - meas.h(x, X[:, j])
+        if meas.angular:
+            y = ca.atan2(ca.sin(y), ca.cos(y))
+        H = meas.H(x, X[:, j])
+        S = H @ P @ H.T + R[sl, sl]
+        d2.append(y.T @ ca.solve(S, y))
+    return _compile(ca.Function(f"gate{n}", [x, P_in, X, z, R], [ca.horzcat(*d2)], ["x", "P", "X", "z", "R"], ["d2"]),
+                    False)
 
 
 @lru_cache(maxsize=None)

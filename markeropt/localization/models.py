@@ -12,6 +12,9 @@ State (eq. 23): s = [x, y, vx, vy, ψ, ω] of the camera in the world frame.
   the right in the image) and f = (image_width/2)/tan(FOV/2) the paper's K·D.
 * :func:`marker_bearing` — the same marker as an angle atan2(x_C, z_C) [rad]; its innovation is an
   angle and is wrapped to (−π, π].
+* :func:`marker_corners` — what a corner detector (cv2.aruco, AprilTag) gives of one marker, in the
+  plane: the horizontal pixels of its two vertical edges and their apparent heights f·s/z_C
+  (s the marker's side) — range, bearing and viewing angle, the planar pose from one marker.
 
 Every model carries its CasADi Jacobians (``F = ∂f/∂s``, ``G = ∂f/∂u``, ``H = ∂h/∂s``), computed by
 CasADi's algorithmic differentiation, never by hand.
@@ -34,6 +37,9 @@ __all__ = [
     "marker_pixel",
     "marker_bearing",
     "marker_pixel_implicit",
+    "marker_corners",
+    "corner_noise",
+    "marker_edges",
     "white_acceleration_Q",
     "wrap_angle",
 ]
@@ -71,12 +77,15 @@ class ProcessModel:
 
 @dataclass(frozen=True, eq=False)
 class MeasurementModel:
-    """z = h(s; X) of one marker at world point X = (x_W, y_W) (eqs. 24–25), and its Jacobian.
+    """z = h(s; X) of one marker with parameters X (eqs. 24–25), and its Jacobian.
+
+    X is the marker's world point (x_W, y_W) for the one-pixel models, the world points of its two
+    vertical edges (x_l, y_l, x_r, y_r) for :func:`marker_corners`; z has ``dim_z`` entries per marker.
 
     Attributes
     ----------
-    h : Function (s[6], X[2]) -> scalar.
-    H : Function (s, X) -> (1, 6), ∂h/∂s.
+    h : Function (s[6], X[dim_m]) -> (dim_z,).
+    H : Function (s, X) -> (dim_z, 6), ∂h/∂s.
     angular : True when z is an angle: the innovation is wrapped to (−π, π].
     name : "pixel", "bearing" or "pixel_implicit"; unit : "px" or "rad".
     sym_s, sym_m, expr : the CasADi symbols and expression of h.
@@ -85,6 +94,10 @@ class MeasurementModel:
         (``ExtendedKalmanFilter``; h still simulates the sensor).
     c_s : Function (s, X, z) -> (1, 6), ∂c/∂s.
     sym_z, c_expr : the CasADi symbol of z and the expression of c.
+    dim_z : measurements per marker (1; 4 for the corners).  dim_m : marker parameters (2; 4).
+    noise : (dim_z, dim_z) covariance of one marker's measurement per unit of R (the filter's R is
+        the variance of one pixel): None for the identity.
+    size_m : the marker's side s (the corner model's scale), None for the others.
     """
 
     h: ca.Function
@@ -99,6 +112,16 @@ class MeasurementModel:
     c_s: ca.Function | None = None
     sym_z: ca.SX | None = None
     c_expr: ca.SX | None = None
+    dim_z: int = 1
+    dim_m: int = 2
+    noise: tuple | None = None
+    size_m: float | None = None
+
+    def noise_block(self, n: int, R: float) -> np.ndarray:
+        """(n·dim_z, n·dim_z) covariance of the measurements of n markers, R the variance of one pixel."""
+        if self.noise is None:
+            return R * np.eye(n * self.dim_z)
+        return R * np.kron(np.eye(n), np.asarray(self.noise, float))
 
     @property
     def implicit(self) -> bool:
@@ -165,11 +188,11 @@ def _camera_frame(s: ca.SX, m: ca.SX):
     return x_c, z_c
 
 
-def _measurement(name: str, unit: str, s, m, expr, angular: bool, z=None, c_expr=None) -> MeasurementModel:
+def _measurement(name: str, unit: str, s, m, expr, angular: bool, z=None, c_expr=None, **extra) -> MeasurementModel:
     h = ca.Function("h", [s, m], [expr], ["s", "X"], ["z"])
     H = ca.Function("H", [s, m], [ca.jacobian(expr, s)], ["s", "X"], ["H"])
     if c_expr is None:
-        return MeasurementModel(h, H, angular, name, unit, s, m, expr)
+        return MeasurementModel(h, H, angular, name, unit, s, m, expr, **extra)
     names = ["s", "X", "z"]
     c = ca.Function("c", [s, m, z], [c_expr], names, ["c"])
     c_s = ca.Function("c_s", [s, m, z], [ca.jacobian(c_expr, s)], names, ["c_s"])
@@ -219,6 +242,51 @@ def marker_pixel_implicit(focal_px: float) -> MeasurementModel:
     x_c, z_c = _camera_frame(s, m)
     return _measurement("pixel_implicit", "px", s, m, focal_px * x_c / z_c, angular=False, z=z,
                         c_expr=focal_px * x_c - z * z_c)
+
+
+#: Covariance of one marker's corner measurement [u_l, u_r, h_l, h_r] per px² of corner noise: an
+#: edge's pixel is the mean of its two corners' u (σ²/2), its height the difference of their v (2σ²),
+#: all four independent when the corners' 8 coordinates are (cv2.aruco's sub-pixel corners, σ px each).
+CORNER_NOISE = ((0.5, 0.0, 0.0, 0.0), (0.0, 0.5, 0.0, 0.0), (0.0, 0.0, 2.0, 0.0), (0.0, 0.0, 0.0, 2.0))
+
+
+def corner_noise(R_px2: float = 1.0) -> np.ndarray:
+    """(4, 4) covariance of [u_l, u_r, h_l, h_r] from corners with R_px2 px² of noise per coordinate."""
+    return R_px2 * np.asarray(CORNER_NOISE)
+
+
+@lru_cache(maxsize=None)  # one model object per setting: compiled steps are cached on it
+def marker_corners(focal_px: float, size_m: float = 0.15) -> MeasurementModel:
+    """One marker as a corner detector sees it, in the plane: z = [u_l, u_r, h_l, h_r] px.
+
+    X = (x_l, y_l, x_r, y_r): the world points of the marker's left and right vertical edges (left
+    and right as seen from in front of it). For an edge at (x_C, z_C) in the camera frame,
+    u = f·x_C/z_C is its horizontal pixel (eq. 25's, from the image centre) and h = f·s/z_C the
+    image length of that edge (the marker's side s = ``size_m``; with an upright camera the
+    heights of camera and marker cancel: v_bottom − v_top = f·s/z_C whatever they are). Two
+    bearings and two depths: range, bearing and viewing angle — the camera's planar pose (x, y, ψ)
+    from a single marker (:func:`~markeropt.localization.pnp.marker_fix`).
+
+    The detector's corners (u, v) carry σ px each; the four entries derived from them have the
+    covariance :data:`CORNER_NOISE`·σ² (``noise``), which the filter uses as R.
+    """
+    s, m = ca.SX.sym("s", DIM_X), ca.SX.sym("X", 4)
+    xl, zl = _camera_frame(s, m[0:2])
+    xr, zr = _camera_frame(s, m[2:4])
+    f = float(focal_px)
+    expr = ca.vertcat(f * xl / zl, f * xr / zr, f * size_m / zl, f * size_m / zr)
+    return _measurement("corners", "px", s, m, expr, angular=False, dim_z=4, dim_m=4, noise=CORNER_NOISE,
+                        size_m=float(size_m))
+
+
+def marker_edges(xy: np.ndarray, normal: np.ndarray, size_m: float) -> np.ndarray:
+    """(n, 4) the corner model's marker parameters: the left and right edge points of markers with
+    centres ``xy`` (n, 2), outward unit normals ``normal`` (n, 2) and side ``size_m``.
+
+    Seen from in front (the camera looking along −normal), the camera's right is (−n_y, n_x)."""
+    xy, normal = np.asarray(xy, float).reshape(-1, 2), np.asarray(normal, float).reshape(-1, 2)
+    t = np.stack([-normal[:, 1], normal[:, 0]], axis=1) * (0.5 * size_m)
+    return np.hstack([xy - t, xy + t])
 
 
 def white_acceleration_Q(dt: float, sigma_a: float, sigma_alpha: float) -> np.ndarray:

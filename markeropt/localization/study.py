@@ -13,7 +13,9 @@ ArUco one to 4.4 m: the baselines get the same types, so only the placement diff
 with the same noise draws for every layout in a run (common random numbers: differences between
 layouts are not noise). The numbers: mean position and yaw error with 95 % confidence intervals over
 runs, their variance, the fraction of steps with no marker in view, the fraction of flights that
-lose track, and NEES/NIS consistency.
+end lost (``lost_fraction``) and that are ever lost (``ever_lost_fraction``), the fraction of steps
+lost (``time_lost_fraction``), the filter's re-initialisations (``recoveries``) and gate rejections,
+and NEES/NIS consistency.
 """
 from __future__ import annotations
 
@@ -81,6 +83,8 @@ class LayoutRuns:
     lost_m: float
     twin_nees: list | None = None
     twin_nis: list | None = None
+    recoveries: list | None = None  # per trajectory (runs,) re-initialisations of each flight
+    rejected: list | None = None  # per trajectory (runs, steps) markers rejected by the gate
 
     @property
     def runs(self) -> int:
@@ -98,8 +102,13 @@ class LayoutRuns:
         runs = self.runs
         pos, yaw = self._per_run(self.position_error), self._per_run(self.yaw_error_deg)
         blind = self._per_run([n == 0 for n in self.n_seen])
-        lost_flights = np.stack([e.max(axis=1) > self.lost_m for e in self.position_error], axis=1)  # (runs, traj)
-        n_lost, n_flights = int(lost_flights.sum()), lost_flights.size
+        ever_lost = np.stack([e.max(axis=1) > self.lost_m for e in self.position_error], axis=1)  # (runs, traj)
+        end_lost = np.stack([e[:, -1] > self.lost_m for e in self.position_error], axis=1)
+        n_lost, n_flights, n_ever = int(end_lost.sum()), end_lost.size, int(ever_lost.sum())
+        time_lost = self._per_run([e > self.lost_m for e in self.position_error])
+        rec = np.stack(self.recoveries, axis=1) if self.recoveries is not None else np.zeros_like(end_lost, dtype=int)
+        rej = (float(np.concatenate(self.rejected, axis=1).sum() / max(1, np.concatenate(self.n_seen, axis=1).sum()))
+               if self.rejected is not None else None)
         all_pos = np.concatenate(self.position_error, axis=1)
         all_yaw = np.concatenate(self.yaw_error_deg, axis=1)
         all_n = np.concatenate(self.n_seen, axis=1)
@@ -121,6 +130,14 @@ class LayoutRuns:
             "blind_fraction_ci95": _t_interval(blind),
             "lost_fraction": n_lost / n_flights,
             "lost_fraction_ci95": _wilson(n_lost, n_flights),
+            "ever_lost_fraction": n_ever / n_flights,
+            "ever_lost_fraction_ci95": _wilson(n_ever, n_flights),
+            "time_lost_fraction": float(time_lost.mean()),
+            "time_lost_fraction_ci95": _t_interval(time_lost),
+            "recoveries": int(rec.sum()),
+            "recoveries_per_flight": float(rec.mean()),
+            "recovered_flights_fraction": float((rec > 0).mean()),
+            "gate_rejected_fraction": rej,
             "lost_threshold_m": self.lost_m,
             "nees_in_band_fraction": nees_ok,
             "nis_in_band_fraction": nis_ok,
@@ -289,7 +306,7 @@ def _fly_runs(sc: "Scenario", name: str, runs, M: int, fixed, seed: int, setting
     from markeropt.site.site import resident
 
     sc = resident(sc)
-    acc = {k: [[] for _ in truths] for k in ("pos", "yaw", "n", "nees", "nis")}
+    acc = {k: [[] for _ in truths] for k in ("pos", "yaw", "n", "nees", "nis", "rec", "rej")}
     acc["twin"] = [[0.0, 0.0] for _ in truths]
     first = None
     vis_fixed = None
@@ -315,6 +332,8 @@ def _fly_runs(sc: "Scenario", name: str, runs, M: int, fixed, seed: int, setting
             with np.errstate(all="ignore"):
                 acc["nees"][j].append(f.nees)
             acc["nis"][j].append(f.nis)
+            acc["rec"][j].append(f.recoveries)
+            acc["rej"][j].append(f.rejected if f.rejected is not None else np.zeros(len(f.nis), dtype=int))
     acc["first"] = first
     return acc
 
@@ -367,9 +386,11 @@ def run_study(sc: "Scenario", markers, *, runs: int = 50, seed: int = 0, setting
     for i, name in enumerate(layouts):
         mine = parts[i * len(spans) : (i + 1) * len(spans)]
         stack = {k: [np.array([a for p in mine for a in p[k][j]]) for j in range(len(truths))]
-                 for k in ("pos", "yaw", "n", "nees", "nis")}
+                 for k in ("pos", "yaw", "n", "nees", "nis", "rec", "rej")}
         first = mine[0]["first"] if mine else None
         twins = [[sum(p["twin"][j][i] for p in mine) for j in range(len(truths))] for i in (0, 1)] if twin_draws else (None, None)
         out[name] = LayoutRuns(name, first if first is not None else (), stack["pos"], stack["yaw"], stack["n"],
-                               stack["nees"], stack["nis"], settings.lost_m, *twins)
+                               stack["nees"], stack["nis"], settings.lost_m, *twins,
+                               recoveries=stack["rec"] if settings.recovering else None,
+                               rejected=stack["rej"] if settings.gating else None)
     return Study(sc.name, M, tuple(truths), out, settings, seed)

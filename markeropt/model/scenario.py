@@ -81,6 +81,7 @@ class MarkerSettings:
     min_separation_m: float = 0.20
     slot_spacing_m: float = 0.25
     height_m: float = 1.5  # mounting height, used by the marker kit's 3-D maps only
+    size_m: float = 0.15  # printed side of a marker (black edge to black edge): the corner measurement's scale
 
 
 @dataclass(frozen=True)

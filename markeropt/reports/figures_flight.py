@@ -134,11 +134,14 @@ def plot_study(sc: "Scenario", study: "Study", title: str | None = None):
     ax = axes[1][2]
     summ = {n: study.layouts[n].summary() for n in names}
     x = np.arange(len(names))
-    ax.bar(x - 0.2, [summ[n]["blind_fraction"] for n in names], 0.4, label="steps with no marker in view", color="0.6")
-    lost = [summ[n]["lost_fraction"] for n in names]
-    err = np.array([[l - summ[n]["lost_fraction_ci95"][0], summ[n]["lost_fraction_ci95"][1] - l] for n, l in zip(names, lost)]).T
-    ax.bar(x + 0.2, lost, 0.4, yerr=err, capsize=3, color=[_color(n) for n in names],
-           label=f"flights that lose track (> {study.settings.lost_m:g} m)")
+    ax.bar(x - 0.27, [summ[n]["blind_fraction"] for n in names], 0.27, label="steps with no marker in view", color="0.6")
+    for dx, key, hatch, label in ((0.0, "time_lost_fraction", "//", "steps lost"),
+                                  (0.27, "lost_fraction", None, "flights that end lost")):
+        val = [summ[n][key] for n in names]
+        err = np.array([[max(0.0, v - summ[n][key + "_ci95"][0]), max(0.0, summ[n][key + "_ci95"][1] - v)]
+                        for n, v in zip(names, val)]).T
+        ax.bar(x + dx, val, 0.27, yerr=err, capsize=3, color=[_color(n) for n in names], hatch=hatch, edgecolor="k",
+               lw=0.4, label=f"{label} (> {study.settings.lost_m:g} m)")
     ax.set_xticks(x, names)
     ax.set_ylim(0, 1)
     ax.set_ylabel("fraction")
