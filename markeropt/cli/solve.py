@@ -10,6 +10,7 @@ from markeropt.cli import signals
 from markeropt.cli.common import (EXIT_ERROR, EXIT_OK, add_dask_option, add_time_limit_option, check_seed, out_path, time_limit_of,
                                   write_json)
 from markeropt.errors import MarkeroptError
+from markeropt.placement.options import MILP_SOLVERS
 from markeropt.site.site import site_of
 
 __all__ = ["register", "cmd_solve", "progress_printer"]
@@ -199,8 +200,9 @@ def register(subparsers) -> None:
     s.add_argument("--method", default="milp", help="milp (exact, default), greedy, sa")
     add_time_limit_option(s)
     s.add_argument("--threads", type=int, default=None, help="solver threads (HiGHS MIP)")
-    s.add_argument("--solver", default="branch-and-cut", choices=("branch-and-cut", "highs"),
-                   help="exact solver of the milp method: our branch-and-Benders-cut on HiGHS LPs (default) or HiGHS's MIP")
+    s.add_argument("--solver", default="branch-and-cut", choices=MILP_SOLVERS,
+                   help="exact solver of the milp method: our branch-and-Benders-cut on HiGHS LPs (default), HiGHS's MIP, "
+                        "or our Benders cuts in SCIP's tree (scip)")
     s.add_argument("--seed", type=int, default=None, help="seed of randomised methods")
     s.add_argument("--json", metavar="FILE", help="write the layout (docs/reference/layout_file.md format; '-' for stdout)")
     s.add_argument("--plot", metavar="PNG", help="draw the layout with a coverage heatmap")

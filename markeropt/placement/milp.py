@@ -15,6 +15,7 @@ from markeropt.candidates.candidates import Candidates, slot_candidates
 from markeropt.errors import SolverError
 from markeropt.formulations.cover import CoverModel, reduce_cover
 from markeropt.placement.assemble import assemble, assemble_columns, layout_markers
+from markeropt.placement.options import MILP_SOLVERS
 from markeropt.placement.result import Placement
 from markeropt.solvers.benders import branch_and_cut
 from markeropt.solvers.greedy import greedy_swap, multi_start_swap, swap_search
@@ -32,9 +33,16 @@ def assemble_placement(sc, cand: Candidates, model: CoverModel, cols, M, **field
 
 
 def solve_model(model: CoverModel, M, start, *, solver, time_limit, threads, mip_rel_gap, progress, n_groups,
-                 highs_options):
+                 highs_options, faces=None):
     """Solve a covering model exactly: a :class:`~markeropt.solvers.outcome.SolveOutcome` in covered
     weight whose ``info`` is what the Placement's ``info`` gets (cuts, LP solves, root bound as coverage)."""
+    if solver == "scip":
+        # SCIP's tree, our group Benders cuts in its constraint handler (solvers/scip_bc.py)
+        from markeropt.solvers.scip_bc import scip_branch_and_cut
+
+        out = scip_branch_and_cut(model, M, start=start, time_limit=time_limit, threads=threads, mip_rel_gap=mip_rel_gap,
+                                  progress=progress, n_groups=n_groups, faces=faces)
+        return replace(out, info={**out.info, "root_bound": out.info["root_bound"] / model.total_weight})
     if solver == "branch-and-cut":
         # node LPs of C + G columns, solved by HiGHS; the tree and the Benders cuts are ours
         bc = branch_and_cut(model, M, start=start, time_limit=time_limit, mip_rel_gap=mip_rel_gap, progress=progress,
@@ -64,8 +72,8 @@ def solve_milp(sc, M, *, time_limit, threads, progress, mip_rel_gap=1e-6, solver
                              highs_options=highs_options, **opts)
     if formulation != "compact":
         raise SolverError(f"`formulation` must be 'compact' or 'literal', not {formulation!r}", key="formulation")
-    if solver not in ("branch-and-cut", "highs"):
-        raise SolverError(f"`solver` must be 'branch-and-cut' or 'highs', not {solver!r}", key="solver")
+    if solver not in MILP_SOLVERS:
+        raise SolverError(f"`solver` must be one of {', '.join(map(repr, MILP_SOLVERS))}, not {solver!r}", key="solver")
     if candidates not in ("slots", "exact", "refine"):
         raise SolverError(f"`candidates` must be 'slots', 'exact' or 'refine', not {candidates!r}", key="candidates")
     solve = functools.partial(solve_model, solver=solver, threads=threads, n_groups=n_groups, highs_options=highs_options)
@@ -92,7 +100,8 @@ def solve_milp(sc, M, *, time_limit, threads, progress, mip_rel_gap=1e-6, solver
     info["guarantee"] = "continuous" if info["candidates"]["continuous_exact"] else cand.kind
     if time_limit is not None:  # the time already spent on visibility, reductions and the start counts
         time_limit = max(0.05, time_limit - (time.perf_counter() - t0))
-    out = solve(model, M, start, time_limit=time_limit, mip_rel_gap=mip_rel_gap, progress=progress)
+    out = solve(model, M, start, time_limit=time_limit, mip_rel_gap=mip_rel_gap, progress=progress,
+                faces=cand.face[model.columns])  # solver="scip": its window counts stay on one face
     info.update(out.info)
     gap = max(0.0, (out.bound - out.objective) / max(out.objective, 1e-12))
     # the model and the independent evaluation must agree on the layout the solver returned
