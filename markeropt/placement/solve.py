@@ -141,10 +141,14 @@ def solve_placement(
     Returns
     -------
     Placement
-        ``status`` is "optimal" (the bound is proven within ``mip_rel_gap``), "time_limit" or
-        "interrupted" (best layout found, bound proven), "heuristic" (no bound), or "infeasible"
-        (must-cover zones or the target cannot be met; ``message`` says which). ``objective`` says
-        what ``coverage`` and ``bound`` measure.
+        ``status`` is "optimal" (the bound is proven within ``mip_rel_gap``, over the problem
+        ``bound_scope`` names), "time_limit" or "interrupted" (best layout found, bound proven),
+        "heuristic" (no bound), or "infeasible" (must-cover zones or the target cannot be met;
+        ``message`` says which). ``bound_scope`` is "slots" (the bound covers layouts on the slots)
+        or "continuous" (any positions on the walls); the default MILP layout is the slot optimum
+        polished along the walls (``polish=False``: the slot layout itself), so its coverage may
+        exceed a "slots" bound — ``info["slot_coverage"]`` is the certified slot layout's.
+        ``objective`` says what ``coverage`` and ``bound`` measure.
 
     Raises
     ------
