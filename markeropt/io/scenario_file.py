@@ -252,9 +252,10 @@ def scenario_from_dict(data: dict, path=None) -> Scenario:
     return sc
 
 
-def _collinear_overlap(a1, a2, b1, b2, *, same=False):
+def _collinear_overlap(a1, a2, b1, b2, *, same=False, skip=None):
     """The first pair (i, j) of segments ``a[i]`` and ``b[j]`` lying on one line and sharing a stretch
-    longer than the tolerance (``same``: a and b are one list, pairs i < j); None if there is none."""
+    longer than the tolerance (``same``: a and b are one list, pairs i < j; ``skip[i]``: an index of b
+    that a[i] is not compared with — itself); None if there is none."""
     a1, a2, b1, b2 = (np.asarray(v, dtype=float).reshape(-1, 2) for v in (a1, a2, b1, b2))
     if not len(a1) or not len(b1):
         return None
@@ -273,6 +274,8 @@ def _collinear_overlap(a1, a2, b1, b2, *, same=False):
         if same:
             i = np.arange(s0, s0 + len(p))[:, None]
             hit &= np.arange(len(b1))[None, :] > i
+        if skip is not None:
+            hit &= np.arange(len(b1))[None, :] != np.asarray(skip)[s0:s0 + len(p), None]
         if hit.any():
             i, j = np.argwhere(hit)[0]
             return int(i) + s0, int(j)
@@ -296,15 +299,18 @@ def _strictly_inside(pts, poly) -> np.ndarray:
 
 
 def _check_geometry(sc: Scenario, path) -> None:
-    """What loads but would be wrong (docs/reference/scenario_file.md, "Notes"): a thin wall that
-    duplicates or overlaps another, or lies along an edge of the outline or of an obstacle, is an error;
+    """What loads but would be wrong (docs/reference/scenario_file.md, "Notes"): a mountable thin wall
+    that duplicates or overlaps another, or a thin wall that lies along an edge of the outline or of an obstacle, is an error;
     overlapping obstacles, a thin wall through an obstacle and an interest region partly outside the
     room are warnings; an interest region wholly outside the room is an error."""
     thin = sc.thin_walls
     ta, tb = np.array([w.start for w in thin]).reshape(-1, 2), np.array([w.end for w in thin]).reshape(-1, 2)
-    hit = _collinear_overlap(ta, tb, ta, tb, same=True)
+    # two unmountable walls on top of each other change nothing; a mountable one counted twice doubles
+    # its slots, and one on an unmountable wall has its markers hidden by it
+    mount = np.flatnonzero([w.mountable for w in thin])
+    hit = _collinear_overlap(ta[mount], tb[mount], ta, tb, skip=mount)
     if hit is not None:
-        i, j = hit
+        i, j = sorted((int(mount[hit[0]]), hit[1]))
         same = {tuple(thin[i].start), tuple(thin[i].end)} == {tuple(thin[j].start), tuple(thin[j].end)}
         raise ScenarioError(f"{'duplicates' if same else 'overlaps'} wall[{i}] (a wall counted twice doubles its slots)",
                             path=path, key=f"wall[{j}]")
