@@ -187,7 +187,7 @@ def _brute_force(sc, M):
 def test_literal_optimum_equals_compact_optimum(M, seed, strength):
     sc = tiny(K=20, seed=seed, spacing=1.0)
     lit = solve_literal(sc, M, time_limit=60, strength=strength)
-    cmp_ = mo.solve_placement(sc, M)
+    cmp_ = mo.solve_placement(sc, M, polish=False)  # the slot optimum, as the literal model's
     best, sets = _brute_force(sc, M)
     assert lit.status == "optimal" and cmp_.status == "optimal", lit.message
     assert lit.covered_weight == pytest.approx(cmp_.covered_weight) == pytest.approx(best)

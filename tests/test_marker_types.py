@@ -125,14 +125,14 @@ def test_mixed_layout_is_reevaluated_with_each_markers_own_range():
 @pytest.mark.parametrize("M", [1, 3])
 def test_budget_with_one_type_of_cost_one_is_the_fixed_M_problem(M):
     sc = _tiny(types=[{"name": "only", "range_m": 2.5, "cost": 1.0}])
-    fixed = mo.solve_placement(replace(sc, marker_types=()), M)
+    fixed = mo.solve_placement(replace(sc, marker_types=()), M, polish=False)  # on the slots, as the budget model
     res = mo.solve_placement(sc, budget=M)
     assert res.status == fixed.status == "optimal"
     assert res.covered_weight == pytest.approx(fixed.covered_weight, abs=1e-9)
     assert res.bound == pytest.approx(fixed.bound, abs=1e-6)
     # a type whose range differs from the camera's is the fixed-M problem of that range
     far = _tiny(types=[{"name": "far", "range_m": 4.0, "cost": 1.0}])
-    ref = mo.solve_placement(replace(far, camera=replace(far.camera, range_m=4.0), marker_types=()), M)
+    ref = mo.solve_placement(replace(far, camera=replace(far.camera, range_m=4.0), marker_types=()), M, polish=False)
     assert mo.solve_placement(far, budget=M).covered_weight == pytest.approx(ref.covered_weight, abs=1e-9)
 
 
@@ -288,8 +288,8 @@ def test_budget_solve_closes_a_room_where_the_plain_budget_row_leaves_a_gap():
     res = mo.solve_placement(sc, budget=2, time_limit=60)
     assert res.status == "optimal" and res.info["budget_rows"] == 2
     # 2 ArUco (the fixed-M optimum) or 1 WhyCon: the better of the two, certified
-    two_aruco = mo.solve_placement(replace(sc, marker_types=()), 2)
-    one_whycon = mo.solve_placement(replace(sc, camera=replace(sc.camera, range_m=13.181), marker_types=()), 1)
+    two_aruco = mo.solve_placement(replace(sc, marker_types=()), 2, polish=False)
+    one_whycon = mo.solve_placement(replace(sc, camera=replace(sc.camera, range_m=13.181), marker_types=()), 1, polish=False)
     assert res.covered_weight == pytest.approx(max(two_aruco.covered_weight, one_whycon.covered_weight), abs=1e-9)
 
 
@@ -297,6 +297,6 @@ def test_decimal_costs_that_add_up_to_the_budget_are_affordable():
     # 0.1 + 0.1 + 0.1 = 0.30000000000000004 > 0.3 in floating point: three markers must still fit
     sc = _tiny(types=[{"name": "dime", "range_m": 2.5, "cost": 0.1}])
     res = mo.solve_placement(sc, budget=0.3)
-    fixed = mo.solve_placement(replace(sc, marker_types=()), 3)
+    fixed = mo.solve_placement(replace(sc, marker_types=()), 3, polish=False)
     assert res.status == "optimal" and len(res.markers) == 3
     assert res.covered_weight == pytest.approx(fixed.covered_weight, abs=1e-9)

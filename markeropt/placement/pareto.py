@@ -65,11 +65,17 @@ def pareto_front(sc, Ms=(), targets=(), *, min_views: int = 1, time_limit=None, 
                  **options) -> ParetoFront:
     """Solve max coverage for every M in ``Ms`` and fewest markers for every target in ``targets``.
 
-    ``time_limit`` applies to each solve; options go to :func:`markeropt.solve_placement`.
+    ``time_limit`` applies to each solve; options go to :func:`markeropt.solve_placement`. The points
+    are certified slot layouts, not polished along the walls (``polish=False`` where the plain MILP
+    path takes it), so a point's coverage and bound are over one problem and fewest-marker points
+    compare with them.
     """
     curve, results = {}, []
+    plain = min_views == 1 and not any(z.kind == "must_cover" for z in sc.zones) and options.get("method", "milp") == "milp" \
+        and options.get("formulation", "compact") == "compact" and options.get("candidates", "slots") != "refine"
+    fixed_m = {"polish": False, **options} if plain else options
     for M in sorted(set(Ms)):
-        r = solve_placement(sc, M, min_views=min_views, time_limit=time_limit, threads=threads, **options)
+        r = solve_placement(sc, M, min_views=min_views, time_limit=time_limit, threads=threads, **fixed_m)
         curve[M] = r
         results.append(r)
         if progress:
