@@ -1,6 +1,9 @@
 """``python -m markeropt`` runs the command line."""
 import sys
 
-from markeropt.cli.main import main
+try:
+    from markeropt.cli.main import main
+except KeyboardInterrupt:  # Ctrl-C while the package loads: nothing has started, nothing to keep
+    sys.exit(130)
 
 sys.exit(main())
