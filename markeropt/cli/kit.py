@@ -20,7 +20,7 @@ def cmd_kit(args) -> int:
 
     out_folder(args.output, "-o")
     out_path(args.json, "--json", stdout=True)
-    if args.size_mm is None or not args.size_mm > 0:
+    if args.size_mm is not None and not args.size_mm > 0:
         raise MarkeroptError(f"must be > 0, not {args.size_mm:g}", key="--size-mm")
     markers, doc = read_layout_file(args.layout)
     with step(args, f"loading {args.scenario} and its visibility"):
@@ -34,7 +34,8 @@ def cmd_kit(args) -> int:
         site_of(sc).visibility  # noqa: B018 - the plan figure's heatmap needs it; timed here
     with bar(args, "writing marker pages", total=len(markers)) as advance:
         kit = make_kit(
-            sc, markers, args.output, dictionary=args.dictionary, size_m=args.size_mm / 1000.0,
+            sc, markers, args.output, dictionary=args.dictionary,
+            size_m=sc.markers.size_m if args.size_mm is None else args.size_mm / 1000.0,
             quiet_zone_m=args.quiet_zone_mm / 1000.0, first_id=args.first_id, page=args.page,
             variance=args.variance, where=args.layout, advance=advance,
         )
@@ -62,7 +63,9 @@ def register(sub) -> None:
     s.add_argument("layout", help="layout JSON (markeropt solve --json)")
     s.add_argument("-o", "--output", required=True, metavar="FOLDER", help="folder to write (created if missing)")
     s.add_argument("--dictionary", default="4X4_50", help="OpenCV dictionary: 4X4_50, 5X5_100, 6X6_250, APRILTAG_36h11, ... (default 4X4_50)")
-    s.add_argument("--size-mm", type=float, default=150.0, help="printed marker side, black edge to black edge (default 150)")
+    s.add_argument("--size-mm", type=float, default=None,
+                   help="printed marker side, black edge to black edge (default: the scenario's [markers] size_m, 0.15 m "
+                        "unless it says otherwise — the side the localisation's corner model assumes)")
     s.add_argument("--quiet-zone-mm", type=float, default=20.0, help="white margin around each marker (default 20)")
     s.add_argument("--first-id", type=int, default=0, help="id of the layout's first marker (default 0)")
     s.add_argument("--page", default="a4", choices=["a4", "a3", "letter", "fit"], help="page size (default a4)")
