@@ -176,7 +176,7 @@ def test_without_markers_the_filter_only_predicts_and_P_grows():
     F = np.array(proc.F(np.zeros(6), []))
     x, P = np.array([1.0, 2.0, 0.3, -0.1, 0.2, 0.05]), P0.copy()
     ekf = ExtendedKalmanFilter(proc, meas, x, P, Q)
-    traces = [np.trace(ekf.P)]
+    traces, eig_min = [np.trace(ekf.P)], [np.linalg.eigvalsh(ekf.P).min()]
     for _ in range(10):
         ekf.predict()
         ekf.update([], np.empty((0, 2)))
@@ -185,8 +185,11 @@ def test_without_markers_the_filter_only_predicts_and_P_grows():
         np.testing.assert_allclose(ekf.P, P, atol=1e-12)
         np.testing.assert_allclose(ekf.x_post, ekf.x_prior)
         traces.append(np.trace(ekf.P))
+        eig_min.append(np.linalg.eigvalsh(ekf.P).min())
     assert np.all(np.diff(traces) > 0)
-    assert np.all(np.diff([np.linalg.eigvalsh(P).min()]) >= 0)
+    # Mutation guarded: the old `np.diff([single value])` was empty, so this held for any P; now the
+    # smallest eigenvalue must grow at every blind step (P stays positive definite and only grows)
+    assert eig_min[0] > 0 and np.all(np.diff(eig_min) > 0), eig_min
 
 
 def _ring_flight(rng, steps, Q, R=1.0, iterations=1):
@@ -238,8 +241,10 @@ def test_nees_and_nis_inside_their_95_percent_bands_on_a_model_matched_simulatio
     lo, hi = stats.chi2.ppf([0.025, 0.975], 6 * runs)
     nees_in = np.mean((nees >= lo) & (nees <= hi))
     nis_in = np.mean((nis >= stats.chi2.ppf(0.025, dof)) & (nis <= stats.chi2.ppf(0.975, dof)))
-    assert nees_in >= 0.85, nees_in  # 95 % expected; the EKF's linearisation costs a little
-    assert nis_in >= 0.85, nis_in
+    # seed [7, r] gives 0.90 and 0.90 (18 of the 20 judged steps); a consistent filter scores 0.95 on
+    # average. Tight on purpose: one step more outside its band fails (the old 0.85 allowed it).
+    assert nees_in >= 0.90, nees_in
+    assert nis_in >= 0.90, nis_in
 
 
 def _imu_steps(g, dt):
@@ -464,8 +469,9 @@ def test_iterated_ekf_is_consistent_from_the_first_fix_on_a_model_matched_simula
                       (nis >= stats.chi2.ppf(0.025, dof)) & (nis <= stats.chi2.ppf(0.975, dof)))
     assert inside[1][1][:5].all()  # the EKF: overconfident first fixes
     assert inside[3][0][:5].all()
-    assert inside[3][0].mean() >= 0.85, inside[3][0].mean()
-    assert inside[3][2].mean() >= 0.9, inside[3][2].mean()
+    # the seed gives 0.92 (23 of 25 steps) and 0.96 (24 of 25): one step fewer inside fails
+    assert inside[3][0].mean() >= 0.92, inside[3][0].mean()
+    assert inside[3][2].mean() >= 0.96, inside[3][2].mean()
 
 
 # ------------------------------------------------------------------ the batch first fix

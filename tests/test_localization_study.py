@@ -70,8 +70,18 @@ def test_measurements_follow_the_spec_visibility_rules(room1):
     ms = marker_set(room1, res.markers)
     g = sample_trajectory(room1.trajectories[1])
     f = fly(room1, ms, g, FilterSettings(measurement="pixel"), np.random.default_rng(0))
-    seen = mo.sees(room1, ms.xy, ms.normal, ms.wall, poses=Poses.from_arrays(g.xy, g.yaw))
-    np.testing.assert_array_equal(f.n_seen, seen.sum(axis=1))
+    # The independent side is the interval kernel (fly evaluates the point rules of `sees`): a pose
+    # sees a marker when the marker's offset lies in one of the pose's seen intervals on its face.
+    # Mutation guarded: fly counting markers behind a wall, or out of range, as seen.
+    from markeropt.site.markers import resolve_markers
+
+    face, offset = resolve_markers(room1, res.markers)
+    iv = mo.seen_intervals(room1, poses=Poses.from_arrays(g.xy, g.yaw))
+    kernel = np.zeros(len(g.xy), dtype=np.int64)
+    for fc, o in zip(face, offset):
+        kernel[iv.contains(int(fc), float(o))] += 1
+    np.testing.assert_array_equal(f.n_seen, kernel)
+    assert 0 < (kernel > 0).mean() < 1  # the flight has blind and seen stretches: the check bites
     assert np.all(np.isnan(f.nis[f.n_seen == 0])) and np.all(np.isfinite(f.nis[f.n_seen > 0]))
 
 
@@ -188,7 +198,9 @@ def test_consistency_on_a_study_flight_where_the_model_holds(room1):
     good, study = bands(matched), bands(FilterSettings(measurement="pixel"))
     in_sight = int(visible_markers(room1, marker_set(room1, layout.markers), truth[0].xy, truth[0].yaw).any(axis=1).sum())
     assert good["nees_steps"] == good["nis_steps"] == in_sight > 0  # the steps at which the layout is in sight
-    assert good["nis_in"] >= 0.5 and good["nees_above"] <= 0.65, good
+    # seed 0 gives NIS inside at 20 of the 22 in-view steps (0.909) and NEES above at 8 (0.364); the
+    # margin is one step each way (the old bounds, 0.5 and 0.65, held for seeds 0–3 and caught little)
+    assert good["nis_in"] >= 19 / 22 - 1e-9 and good["nees_above"] <= 9 / 22 + 1e-9, good
     assert study["nees_above"] >= 0.9, study
 
 
@@ -213,8 +225,10 @@ def test_implicit_second_order_imu_filter_is_the_most_consistent_on_the_study_fl
         return consistency_bands(lr.nees, lr.nis, lr.n_seen)
 
     imp, exp = bands(implicit), bands(FilterSettings(measurement="pixel", imu=True, second_order=True))
-    assert imp["nees_in"] >= 0.75 and imp["nis_in"] >= 0.85, imp
-    assert exp["nees_above"] >= 0.15 and exp["nees_in"] <= imp["nees_in"] - 0.05, exp
+    # seed 0: the implicit filter's NEES inside at 118 of 138 in-view steps (0.855), NIS at 125 (0.906);
+    # the explicit one's NEES above at 29 (0.210), inside at 98 (0.710). Margin: two steps each.
+    assert imp["nees_in"] >= 116 / 138 - 1e-9 and imp["nis_in"] >= 123 / 138 - 1e-9, imp
+    assert exp["nees_above"] >= 27 / 138 - 1e-9 and exp["nees_in"] <= imp["nees_in"] - 0.12, exp
     ms, ekf = marker_set(room1, layout), make_filter(room1, implicit)
     z = []
     for j, g in enumerate(truths):
