@@ -72,11 +72,11 @@ from markeropt.localization.simulate import fly, make_filter, marker_set, visibl
 from markeropt.localization.study import consistency_bands
 
 ROOT = Path(__file__).resolve().parents[1]
-SMALL_P0 = tuple(v / 100 for v in FilterSettings().P0_diag)
+SMALL_P0 = tuple(v / 100 for v in FilterSettings(measurement="pixel").P0_diag)
 
 
 def rows(sc):
-    d = FilterSettings()
+    d = FilterSettings(measurement="pixel")  # the paper's filter, as the published study
     f = sc.camera.focal_px
     imp2 = replace(d, imu=True, measurement="implicit", second_order=True)
     return {

@@ -43,7 +43,7 @@ from markeropt.localization.models import marker_pixel, wrap_angle
 from markeropt.localization.simulate import make_filter, marker_set, visible_markers
 
 ROOT = Path(__file__).resolve().parents[1]
-UPDATES = {"implicit, 2nd": FilterSettings(measurement="implicit", second_order=True), "EKF": FilterSettings()}
+UPDATES = {"implicit, 2nd": FilterSettings(measurement="implicit", second_order=True), "EKF": FilterSettings(measurement="pixel")}
 
 
 def nees(m, C, s):
@@ -71,7 +71,7 @@ def main(argv=None) -> None:
         ms = marker_set(sc, read_layout(ROOT / "docs" / "img" / f"layout_{room}.json"))
         pixel = marker_pixel(sc.camera.focal_px)
         filters = {name: make_filter(sc, st) for name, st in UPDATES.items()}
-        P0, R = FilterSettings().P0, FilterSettings().R_px2
+        P0, R = FilterSettings(measurement="pixel").P0, FilterSettings(measurement="pixel").R_px2
         for j, tr in enumerate(sc.trajectories):
             g = sample_trajectory(tr, 1.0)
             seen = visible_markers(sc, ms, g.xy[:1], g.yaw[:1])[0]

@@ -30,7 +30,7 @@ def main(argv=None) -> None:
     print(f"{'σ_a m/s²':>9} {'σ_α °/s²':>9} {'random':>16} {'even':>16}")
     for sa in (0.05, 0.1, 0.25, 0.5):
         for sal in (2.0, 4.0, 8.0, 16.0):
-            st = run_study(sc, markers, runs=args.runs, settings=FilterSettings(sigma_a=sa, sigma_alpha_deg=sal), truths=truths,
+            st = run_study(sc, markers, runs=args.runs, settings=FilterSettings(measurement="pixel", sigma_a=sa, sigma_alpha_deg=sal), truths=truths,
                            layouts=("random", "even"))
             cells = []
             for name in ("random", "even"):

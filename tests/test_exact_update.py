@@ -34,7 +34,7 @@ def test_exact_update_is_the_kalman_update_where_the_pixel_is_linear(room1):
     P = np.diag([4e-6, 4e-6, 1e-4, 1e-4, math.radians(0.01) ** 2, 1e-6])
     x = np.array([1.0, 1.0, 0.2, 0.0, 0.3, 0.0])
     X = np.array([[4.0, 2.5], [3.5, 3.5]])
-    ekf = make_filter(room1, FilterSettings())
+    ekf = make_filter(room1, FilterSettings(measurement="pixel"))
     pixel = marker_pixel(room1.camera.focal_px)
     z = np.array([float(pixel.h(x, Xi)) for Xi in X]) + np.array([0.7, -1.2])
     ekf.reset(x, P)
@@ -60,8 +60,8 @@ def test_at_the_first_fix_the_exact_posterior_is_not_gaussian_and_the_update_mat
     assert seen.sum() == 1
     X, s0 = ms.xy[seen], g.s[0]
     pixel = marker_pixel(room1.camera.focal_px)
-    so, ekf = make_filter(room1, IMPLICIT), make_filter(room1, FilterSettings())
-    P0 = FilterSettings().P0
+    so, ekf = make_filter(room1, IMPLICIT), make_filter(room1, FilterSettings(measurement="pixel"))
+    P0 = FilterSettings(measurement="pixel").P0
     out = {"exact": [], "so": [], "ekf": []}
     for r in range(150):
         rng = np.random.default_rng([4, r])
