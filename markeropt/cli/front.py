@@ -23,7 +23,7 @@ def _targets(text: str | None) -> list[float]:
 
 
 def cmd_front(args) -> int:
-    from markeropt.placement.pareto import implied_minimum, pareto_front
+    from markeropt.placement.pareto import pareto_front
     from markeropt.io.scenario_file import load_scenario
 
     Ms = parse_range(args.M)
@@ -70,6 +70,21 @@ def cmd_front(args) -> int:
         print(f"markeropt: {signals.name()} after {len(done)} of {n} solves"
               + (f"; they are in {json_path}" if json_path and str(json_path) != "-" else ""), file=sys.stderr)
         return signals.exit_code()
+    _print_verdicts(front, targets, out)
+    if json_path:
+        write_json(json_path, front.to_dict())
+    if plot_path:
+        _plot_front(front, sc, q, plot_path)
+    if any(p.status == "infeasible" for p in front.points):
+        print("markeropt: some points are infeasible (the must-cover zones or the target cannot be met)", file=sys.stderr)
+    return EXIT_OK
+
+
+def _print_verdicts(front, targets, out) -> None:
+    """What the front proves: the M on it, dominated, infeasible or undecided, and the fewest markers
+    the curve implies for each target."""
+    from markeropt.placement.pareto import implied_minimum
+
     on = [p.M for p in front.points if p.kind == "max_coverage" and p.on_front]
     unknown = [p.M for p in front.points if p.kind == "max_coverage" and p.on_front is None]
     off = [p.M for p in front.points if p.kind == "max_coverage" and p.on_front is False and p.status != "infeasible"]
@@ -85,35 +100,32 @@ def cmd_front(args) -> int:
         M, proven = implied_minimum(front, t)
         if M is not None:
             print(f"from the curve: {100 * t:g} % needs {M} markers ({'proven' if proven else 'not proven'})", file=out)
-    if json_path:
-        write_json(json_path, front.to_dict())
-    if plot_path:
-        from markeropt.reports.plotting import _mpl, save_figure
-        from markeropt.cli.signals import holding
 
-        plt = _mpl()
-        fig, ax = plt.subplots(figsize=(7, 4.5))
-        cur = [p for p in front.points if p.kind == "max_coverage" and p.status != "infeasible"]
-        ax.plot([p.M for p in cur], [100 * p.coverage for p in cur], "o-", label="best layout (coverage)")
-        if all(p.bound is not None for p in cur) and cur:
-            ax.plot([p.M for p in cur], [100 * p.bound for p in cur], "v--", ms=4, label="proven bound")
-        pts = [p for p in front.points if p.kind == "min_markers" and p.status != "infeasible" and p.M > 0]
-        for p in pts:
-            ax.plot([p.M], [100 * p.target], "*", ms=12, color="C3" if p.certified else "C7")
-            ax.axhline(100 * p.target, color="C3", lw=0.5, alpha=0.4)
-        if pts:
-            ax.plot([], [], "*", color="C3", ms=12, label="fewest markers for a target (red: certified, grey: not)")
-        ax.set_xlabel("number of markers M")
-        ax.set_ylabel(f"poses seeing ≥ {q} marker{'s' * (q > 1)} [%]")
-        ax.set_title(f"{sc.name}: coverage vs number of markers (Pareto front)")
-        ax.grid(alpha=0.3)
-        ax.legend()
-        with holding():
-            save_figure(fig, plot_path)
-    if any(p.status == "infeasible" for p in front.points):
-        print("markeropt: some points are infeasible (the must-cover zones or the target cannot be met)", file=sys.stderr)
-    return EXIT_OK
 
+def _plot_front(front, sc, q, plot_path) -> None:
+    """The front's figure: the best coverage and its bound per M, the fewest-marker targets as stars."""
+    from markeropt.reports.plotting import _mpl, save_figure
+    from markeropt.cli.signals import holding
+
+    plt = _mpl()
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    cur = [p for p in front.points if p.kind == "max_coverage" and p.status != "infeasible"]
+    ax.plot([p.M for p in cur], [100 * p.coverage for p in cur], "o-", label="best layout (coverage)")
+    if all(p.bound is not None for p in cur) and cur:
+        ax.plot([p.M for p in cur], [100 * p.bound for p in cur], "v--", ms=4, label="proven bound")
+    pts = [p for p in front.points if p.kind == "min_markers" and p.status != "infeasible" and p.M > 0]
+    for p in pts:
+        ax.plot([p.M], [100 * p.target], "*", ms=12, color="C3" if p.certified else "C7")
+        ax.axhline(100 * p.target, color="C3", lw=0.5, alpha=0.4)
+    if pts:
+        ax.plot([], [], "*", color="C3", ms=12, label="fewest markers for a target (red: certified, grey: not)")
+    ax.set_xlabel("number of markers M")
+    ax.set_ylabel(f"poses seeing ≥ {q} marker{'s' * (q > 1)} [%]")
+    ax.set_title(f"{sc.name}: coverage vs number of markers (Pareto front)")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    with holding():
+        save_figure(fig, plot_path)
 
 
 def register(sub) -> None:
