@@ -106,48 +106,11 @@ def _integral(w: np.ndarray) -> bool:
     return bool(len(w) == 0 or np.all(np.abs(w - np.round(w)) <= 1e-9 * np.maximum(1.0, np.abs(w))))
 
 
-def scip_branch_and_cut(
-    model: CoverModel,
-    M: int,
-    *,
-    start: np.ndarray,
-    time_limit: float | None = None,
-    threads: int | None = None,
-    mip_rel_gap: float = 1e-6,
-    progress: Callable[[dict], None] | None = None,
-    n_groups: int = 512,
-    window: int | None = 8,
-    integral: bool | None = None,
-    node_limit: int | None = None,
-    faces=None,
-    verbose: bool = False,
-) -> SolveOutcome:
-    """Maximise covered weight over layouts of at most M columns with SCIP's branch-and-cut.
-
-    Parameters
-    ----------
-    start : columns of a feasible layout, handed to SCIP as its first solution.
-    time_limit : seconds (wall clock); None for no limit.
-    threads : SCIP's ``lp/threads`` (the LP solver's threads; SCIP's tree search is sequential).
-    mip_rel_gap : SCIP's relative gap limit, when the weights are not all integers.
-    progress : called with {"incumbent", "bound", "gap", "nodes", "time"} (covered weight), at most
-        every 0.5 s, from the constraint handler.
-    n_groups : number of θ's (row groups).
-    window : length of the window-count variables branched on before x; None or < 2: none.
-    integral : stop at an absolute gap of 0.999 (every layout's value is an integer); None: when every
-        row weight is integral within 1e-9, False: the relative gap only.
-    node_limit : SCIP's node limit; None for none.
-    faces : (C,) face of each column: windows stay on one face (see :func:`wall_windows`).
-    """
-    if Model is None:
-        raise SolverError("solver='scip' needs pyscipopt: pip install 'markeropt[minlp]'", key="solver")
-    t0 = time.perf_counter()
-    cuts = _Cuts(model, n_groups)
+def _build(model, M, cuts, *, time_limit, threads, mip_rel_gap, integral, node_limit, window, faces, progress, t0, W,
+           verbose):
+    """SCIP's model: x and θ, Σx ≤ M, the conflicts, the window counts branched on first, SCIP's limits,
+    and the constraint handler that separates the Benders cuts."""
     C, G = model.n_cols, cuts.G
-    if integral is None:
-        integral = _integral(model.weight)
-    W = float(model.weight.sum())
-
     m = Model("markeropt-cover")
     if not verbose:
         m.hideOutput()
@@ -186,6 +149,12 @@ def scip_branch_and_cut(
     m.addPyCons(m.createCons(hdlr, "cover", initial=True, separate=True, enforce=True, check=True,
                              propagate=False, local=False, modifiable=False, dynamic=False, removable=False))
 
+    return m, x, theta, windows, counts, hdlr
+
+
+def _add_start(m, model, cuts, x, theta, windows, counts, start) -> None:
+    """``start`` (columns of a feasible layout) as SCIP's first solution, θ at the layout's group values."""
+    C = model.n_cols
     start = np.sort(np.asarray(start, dtype=np.int64))
     xs = np.zeros(C)
     xs[start] = 1.0
@@ -198,10 +167,11 @@ def scip_branch_and_cut(
         m.setSolVal(sol, counts[i], float(xs[win].sum()))
     m.addSol(sol)
 
-    try:
-        m.optimize()
-    except KeyboardInterrupt:  # a Ctrl-C that reached Python rather than SCIP's handler
-        hdlr.interrupted = True
+
+
+def _outcome(m, model, M, x, hdlr, windows, start, *, integral, mip_rel_gap, W, G, t0) -> SolveOutcome:
+    """The best layout SCIP or the start holds, with SCIP's dual bound and a status it has proven."""
+    start = np.sort(np.asarray(start, dtype=np.int64))
     scip_status = m.getStatus()
     best_cols, best = start, model.covered_weight(start)
     if m.getNSols() > 0:
@@ -239,6 +209,59 @@ def scip_branch_and_cut(
         gap=max(0.0, (bound - best) / max(best, 1e-12)),
         runtime_s=time.perf_counter() - t0,
     )
+
+
+def scip_branch_and_cut(
+    model: CoverModel,
+    M: int,
+    *,
+    start: np.ndarray,
+    time_limit: float | None = None,
+    threads: int | None = None,
+    mip_rel_gap: float = 1e-6,
+    progress: Callable[[dict], None] | None = None,
+    n_groups: int = 512,
+    window: int | None = 8,
+    integral: bool | None = None,
+    node_limit: int | None = None,
+    faces=None,
+    verbose: bool = False,
+) -> SolveOutcome:
+    """Maximise covered weight over layouts of at most M columns with SCIP's branch-and-cut.
+
+    Parameters
+    ----------
+    start : columns of a feasible layout, handed to SCIP as its first solution.
+    time_limit : seconds (wall clock); None for no limit.
+    threads : SCIP's ``lp/threads`` (the LP solver's threads; SCIP's tree search is sequential).
+    mip_rel_gap : SCIP's relative gap limit, when the weights are not all integers.
+    progress : called with {"incumbent", "bound", "gap", "nodes", "time"} (covered weight), at most
+        every 0.5 s, from the constraint handler.
+    n_groups : number of θ's (row groups).
+    window : length of the window-count variables branched on before x; None or < 2: none.
+    integral : stop at an absolute gap of 0.999 (every layout's value is an integer); None: when every
+        row weight is integral within 1e-9, False: the relative gap only.
+    node_limit : SCIP's node limit; None for none.
+    faces : (C,) face of each column: windows stay on one face (see :func:`wall_windows`).
+    """
+    if Model is None:
+        raise SolverError("solver='scip' needs pyscipopt: pip install 'markeropt[minlp]'", key="solver")
+    t0 = time.perf_counter()
+    cuts = _Cuts(model, n_groups)
+    if integral is None:
+        integral = _integral(model.weight)
+    W = float(model.weight.sum())
+
+    m, x, theta, windows, counts, hdlr = _build(model, M, cuts, time_limit=time_limit, threads=threads,
+                                                mip_rel_gap=mip_rel_gap, integral=integral, node_limit=node_limit,
+                                                window=window, faces=faces, progress=progress, t0=t0, W=W, verbose=verbose)
+    _add_start(m, model, cuts, x, theta, windows, counts, start)
+    try:
+        m.optimize()
+    except KeyboardInterrupt:  # a Ctrl-C that reached Python rather than SCIP's handler
+        hdlr.interrupted = True
+    return _outcome(m, model, M, x, hdlr, windows, start, integral=integral, mip_rel_gap=mip_rel_gap, W=W, G=cuts.G, t0=t0)
+
 
 
 class _BendersHandler(Conshdlr):
