@@ -1,0 +1,54 @@
+"""Recognise a DXF drawing's layers by name (walls, columns, furniture, …) and choose the layers to read.
+
+By default, when the drawing has layers whose names say "wall" — ``WALLS``, the AIA ``A-WALL…``,
+``Wand``/``Wände``, ``Mur``, ``Muro``, ``Pared``, ``Parede``, ``Muur``, ``Ściana``, ``Стена`` … (and
+column layers: ``Columns``, ``A-COLS``, ``Stützen`` …) — only those are read; otherwise every layer
+except furniture, hatch, dimension, text and title-block layers. The note says which.
+"""
+from __future__ import annotations
+
+import re
+
+__all__ = ["layer_role", "choose_layers"]
+
+# layer names, matched case-insensitively against the whole name split at - _ . space
+_WALL = re.compile(r"(^|[-_ .$|])(a-?wall|walls?|wand|w[aä]nde|waende|mauer\w*|murs?|muros?|pared(es)?|paredes|parede|"
+                   r"muur|muren|ściana|sciana|ściany|стена|стены|parete|pareti|wände|s-wall|i-wall)($|[-_ .$|])", re.I)
+_COLUMN = re.compile(r"(^|[-_ .$|])(a-?cols?|s-cols?|columns?|colonnes?|columnas?|pilars?|pillars?|st[uü]tzen?|pfeiler|"
+                     r"colonne|pilastri)($|[-_ .$|])", re.I)
+_IGNORE = re.compile(r"(furn|m[oö]bel|moebel|mobili|mobiliario|meuble|eqpm|equip|hatch|patt|schraff|achurado|hachur|"
+                     r"dim|bema[sß]|cota|anno|text|note|titl|title|rahmen|frame|border|defpoints|grid|axis|achse|flor|floor|"
+                     r"fliese|tile|pavim|cancel|projection|viewport)", re.I)
+
+
+def layer_role(name: str) -> str:
+    """``"wall"``, ``"column"``, ``"ignore"`` (furniture, hatch, dimensions, text, title block, floor pattern) or ``""``."""
+    n = str(name)
+    if _WALL.search(n) and not re.search(r"patt|hatch|schraff", n, re.I):
+        return "wall"
+    if _COLUMN.search(n):
+        return "column"
+    if _IGNORE.search(n):
+        return "ignore"
+    return ""
+
+
+def choose_layers(pieces, layers, bad_layers, notes):
+    """The pieces on the chosen layers (``layers``, or recognised by name), with a note saying which."""
+    present = sorted({pc[2] for pc in pieces}, key=str.lower)
+    if layers is not None:
+        want = {s.lower() for s in layers}
+    else:
+        walls = [n for n in present if layer_role(n) in ("wall", "column") and n.lower() not in bad_layers]
+        if any(layer_role(n) == "wall" for n in walls):
+            want = {n.lower() for n in walls}
+            rest = [n for n in present if n.lower() not in want and n.lower() not in bad_layers]
+            notes.append(f"layers read: {', '.join(walls)} (recognised as walls/columns by name)"
+                         + (f"; not read: {', '.join(rest)} (pass --layers to choose)" if rest else ""))
+        else:
+            ign = [n for n in present if layer_role(n) == "ignore"]
+            want = {n.lower() for n in present if n not in ign}
+            if ign:
+                notes.append(f"layers not read: {', '.join(ign)} (furniture, hatch, dimensions, text or floor pattern by name; "
+                             "pass --layers to choose)")
+    return [pc for pc in pieces if pc[2].lower() in want or pc[2].lower() in bad_layers]

@@ -1,0 +1,105 @@
+"""The outline and obstacles of the chosen DXF room(s), the note naming the outline, and the doubtful-outline check.
+
+The outline is the boundary of the union of the chosen rooms (the largest, when they form separate
+areas); wall material inside it and shapes inside the room that touch nothing are obstacles. The
+note names the entity that became the outline and why; an outline holding less than half of the
+drawing's lines is refused as doubtful when no room was chosen.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from markeropt.errors import ScenarioError
+from markeropt.model.geometry import point_segment_distance, points_in_polygon, signed_area
+from markeropt.io.importers.arrangement import Arrangement, describe, face_srcs, loop_srcs
+from markeropt.io.importers.dxf_rooms import Faces, room_note
+from markeropt.io.importers.plan import drop_collinear
+
+__all__ = ["Outline", "find_outline", "check_doubtful", "near_outline"]
+
+
+@dataclass
+class Outline:
+    """The outline of the chosen room(s) and the obstacles inside it, as point rings with descriptions."""
+
+    points: np.ndarray  # counter-clockwise from the lowest vertex, collinear points dropped
+    desc: str  # the entity (or loop of entities) it came from
+    obstacles: list  # (points, desc), largest first
+    detached: int  # obstacles that are shapes of other drawings lying in the room
+
+
+def find_outline(arr: Arrangement, fs: Faces, chosen: set, why: str, descs, snap_m: float, notes: list) -> Outline:
+    """The outline and obstacles of the ``chosen`` rooms; notes when the rooms split and which outline was taken."""
+    outline, outline_desc, holes = _outer_loop(arr, chosen, descs, notes)
+    raw = [(arr.V[lp], describe(loop_srcs(arr, lp), descs)) for lp in holes]
+    detached = _detached_shapes(arr, fs, chosen, descs)
+    polygons = []
+    for p, desc in raw + detached:
+        q = np.array(drop_collinear(p, snap_m))
+        if len(q) >= 3 and abs(signed_area(q)) > snap_m ** 2:
+            polygons.append((_rotate_ring(q), desc))
+    polygons.sort(key=lambda t: -abs(signed_area(t[0])))
+    outline = _rotate_ring(np.array(drop_collinear(outline, snap_m)))
+    rooms = fs.rooms
+    notes.append(f"outline: {outline_desc} — {why}; {abs(signed_area(outline)):.2f} m², {len(outline)} corners"
+                 + (f"; {len(rooms)} room(s) in the drawing: " + "; ".join(f"{k}: {room_note(arr, f)}" for k, f in enumerate(rooms[:6]))
+                    + (" …" if len(rooms) > 6 else "") if len(rooms) > 1 else ""))
+    return Outline(outline, outline_desc, polygons, len(detached))
+
+
+def _outer_loop(arr: Arrangement, chosen: set, descs, notes: list):
+    """(outline points, its description, the hole loops inside it) of the union of the chosen faces."""
+    V = arr.V
+    loops = arr.region_loops(chosen)
+    outs = [lp for lp in loops if signed_area(V[lp]) > 0]
+    holes = [lp for lp in loops if signed_area(V[lp]) <= 0]
+    outs.sort(key=lambda lp: -signed_area(V[lp]))
+    if len(outs) > 1:
+        notes.append(f"the rooms form {len(outs)} separate areas (walls without openings between them): the largest is taken; "
+                     "choose another with --room X,Y")
+        inside = points_in_polygon(np.array([V[lp[0]] for lp in holes]).reshape(-1, 2), V[outs[0]]) if holes else []
+        holes = [lp for lp, ok in zip(holes, inside) if ok]
+    return V[outs[0]], describe(loop_srcs(arr, outs[0]), descs), holes
+
+
+def _detached_shapes(arr: Arrangement, fs: Faces, chosen: set, descs) -> list:
+    """Shapes of other components lying in a chosen room, touching nothing: obstacles (their outer outline)."""
+    out = []
+    for c, fo in fs.outer.items():
+        if any(fs.comp[f] == c for f in chosen):
+            continue
+        ring = arr.ring(arr.cycles[fo])
+        probe = ring[:1]
+        parents = [f for f in fs.bounded if fs.comp[f] != c and points_in_polygon(probe, arr.ring(arr.cycles[f]))[0]]
+        if parents and min(parents, key=lambda f: arr.area[f]) in chosen:
+            out.append((ring[::-1], describe(face_srcs(arr, fo), descs)))
+    return out
+
+
+def check_doubtful(segs: np.ndarray, found: Outline, why: str, room, snap_m: float, path) -> None:
+    """Refuse an outline holding less than half of the drawing's lines (by length) when no room was chosen."""
+    outline = found.points
+    mid = 0.5 * (segs[:, 0] + segs[:, 1])
+    seg_len = np.hypot(*(segs[:, 1] - segs[:, 0]).T)
+    inside = points_in_polygon(mid, outline) | np.array([near_outline(m, outline, max(snap_m, 1e-6)) for m in mid])
+    frac = float(seg_len[inside].sum() / max(seg_len.sum(), 1e-12))
+    if frac < 0.5 and (room is None or room == "all"):
+        raise ScenarioError(
+            f"doubtful outline: {found.desc} ({why}) holds only {100 * frac:.0f} % of the drawing's lines on the chosen "
+            "layers; choose the layers with --layers or the room with --room X,Y", path=path, key="--layers")
+
+
+def near_outline(r, outline, tol) -> bool:
+    """Whether point ``r`` lies within ``tol`` of an edge of ``outline``."""
+    a, b = outline, np.roll(outline, -1, axis=0)
+    return any(float(point_segment_distance(np.array([r]), p, q)[0]) <= tol for p, q in zip(a, b))
+
+
+def _rotate_ring(p: np.ndarray) -> np.ndarray:
+    """Counter-clockwise, starting at the lowest (then leftmost) vertex."""
+    if signed_area(p) < 0:
+        p = p[::-1]
+    k = min(range(len(p)), key=lambda i: (round(p[i][1], 9), round(p[i][0], 9)))
+    return np.roll(p, -k, axis=0)
