@@ -1,0 +1,50 @@
+"""The markers of a layout as a flight sees them: their centres, normals, walls and types, and which of them each pose sees."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from markeropt.site.poses import Poses
+from markeropt.site.site import site_of
+from markeropt.site.visibility import sees_typed
+
+if TYPE_CHECKING:
+    from markeropt.model.scenario import Scenario
+
+__all__ = ["MarkerSet", "marker_set", "visible_markers"]
+
+
+@dataclass(frozen=True, eq=False)
+class MarkerSet:
+    """Marker centres X (n, 2), unit normals (n, 2) and own walls (n,), as visibility needs them."""
+
+    xy: np.ndarray
+    normal: np.ndarray
+    wall: np.ndarray
+    #: (n,) index into ``sc.marker_types`` of each marker's type, −1 for the camera's own range; None: all −1
+    kind: np.ndarray | None = None
+
+    def __len__(self) -> int:
+        return len(self.xy)
+
+
+def marker_set(sc: "Scenario", markers) -> MarkerSet:
+    """Markers given as a :class:`~markeropt.placement.result.Placement`, :class:`~markeropt.site.markers.Marker`
+    objects, layout dicts or (face, offset) pairs."""
+    from markeropt.site.markers import resolve_markers, resolve_types
+
+    markers = list(getattr(markers, "markers", markers))  # a Placement, or its markers
+    face, offset = resolve_markers(sc, markers)
+    faces = site_of(sc).faces
+    return MarkerSet(faces.point(face, offset).reshape(-1, 2), faces.normal[face].reshape(-1, 2), faces.wall[face],
+                     resolve_types(sc, markers))
+
+
+def visible_markers(sc: "Scenario", ms: MarkerSet, xy, yaw) -> np.ndarray:
+    """(N, n) bool: which markers each pose (xy[k], yaw[k]) sees, by the rules of docs/reference/visibility.md (``sees``)."""
+    if len(ms) == 0:
+        return np.zeros((len(yaw), 0), dtype=bool)
+    kind = np.full(len(ms), -1) if ms.kind is None else ms.kind  # a typed marker: its type's range
+    return sees_typed(sc, ms.xy, ms.normal, ms.wall, kind, poses=Poses.from_arrays(xy, yaw))
