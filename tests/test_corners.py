@@ -235,3 +235,16 @@ def test_marker_size_is_read_from_the_scenario(tmp_path):
     sc = mo.load_scenario(p)
     assert sc.markers.size_m == 0.2 and mo.load_scenario(MODELS / "room1.toml").markers.size_m == 0.15
     assert FilterSettings().models(sc)[1].size_m == 0.2
+
+
+def test_recovery_without_the_gate_flies():
+    """Mutation guarded: the χ² bound computed for the gate only — FilterSettings(gate=False) with the
+    default recovery then crashed on the first update (UnboundLocalError / TypeError)."""
+    import markeropt as mo
+    from markeropt.localization import FilterSettings, fly, marker_set, sample_trajectory
+
+    sc = mo.load_scenario(Path(__file__).resolve().parents[1] / "models" / "room1.toml")
+    ms = marker_set(sc, mo.solve_placement(sc, 6, method="greedy").markers)
+    g = sample_trajectory(sc.trajectories[0])
+    f = fly(sc, ms, g, FilterSettings(gate=False), np.random.default_rng(0))
+    assert np.isfinite(f.x).all() and (f.n_seen > 0).any()

@@ -79,7 +79,8 @@ def fly(sc: "Scenario", ms: MarkerSet, truth: GroundTruth, settings: FilterSetti
     track = _Track(N, settings, Recorder(ekf, P0, N) if record else None)
     W = min(settings.first_fix_steps, N)
     window = {"u": [], "U": [], "z": [], "X": [], "theta": None}  # the batch first fix's data so far
-    gate = gate_threshold(settings.gate_prob, meas.dim_z) if settings.gating else None
+    # the χ² bound serves the gate and the recovery's check of an update (recovery also runs without the gate)
+    gate = gate_threshold(settings.gate_prob, meas.dim_z) if settings.gating or settings.recovering else None
     for k in range(N):
         if k > 0:
             _predict(ekf, k, inputs, track, window if k < W else None)
