@@ -36,24 +36,33 @@ def test_autoarc_plan_takes_the_building_not_the_plot(tmp_path):
 
 def test_cc0_house_site_outline_and_buildings(tmp_path):
     # Checked against the drawing (unitless, in metres): the site POLYLINE's 6 vertices give 1044.40 m² by the
-    # shoelace formula; a 0.60 x 36.33 m strip (21.80 m²) stands on its south edge and is wall material, so
-    # the floor outline is 1044.40 - 21.80 = 1022.60 m² with 11 corners; the 6 buildings inside are obstacles
-    # (114.00, 42.77, 41.45, 30.93, 15.76, 8.25 m²: an L of 6 edges and five rectangles), 21 DIMENSIONs skipped.
+    # shoelace formula; a 0.60 x 36.33 m strip (21.80 m², wall material) stands inside it and touches its south
+    # edge at the single corner (-1.312, -16.122); the 6 buildings inside are obstacles (114.00, 42.77, 41.45,
+    # 30.93, 15.76, 8.25 m²: an L of 6 edges and five rectangles), 21 DIMENSIONs skipped.
     plan = read_plan(REAL / "cc0_house_site.dxf", units="m")
-    assert abs(signed_area(plan.boundary.points)) == pytest.approx(1022.60, abs=0.01)
-    assert len(plan.boundary.points) == 11
+    # the outline, which passed the strip's corner twice, is split there: the site's 6 corners are the outline,
+    # the strip (an obstacle may not touch the outline) its 4 sides as thin walls, with a note
+    assert abs(signed_area(plan.boundary.points)) == pytest.approx(1044.40, abs=0.01)
+    assert len(plan.boundary.points) == 6 and plan.boundary.source.startswith("POLYLINE #3E")
     assert sorted(round(abs(signed_area(o.points)), 2) for o in plan.obstacles) == [8.25, 15.76, 30.93, 41.45, 42.77, 114.0]
-    # Known limitation: the strip touches the outline at one corner only, so the outline passes that corner
-    # twice and the scenario validation refuses it (one clear message naming the loop); with the strip
-    # taken as floor (--wall-thickness below its 0.59 m) the site imports: 6 + 4 boundary... walls as counted.
-    with pytest.raises(ScenarioError, match="self-intersecting .*POLYLINE #3E"):
-        import_plan(REAL / "cc0_house_site.dxf", tmp_path / "h.toml", units="m")
-    sc = import_plan(REAL / "cc0_house_site.dxf", tmp_path / "h.toml", units="m", wall_thickness_m=0.5)
+    assert len(plan.walls) == 4 and all(w.source.startswith("POLYLINE #6C") for w in plan.walls)
+    assert any("single corner (-1.312, -16.122)" in n and "thin walls" in n for n in plan.notes)
+    sc = import_plan(REAL / "cc0_house_site.dxf", tmp_path / "h.toml", units="m")  # no option needed
     assert abs(signed_area(sc.boundary.points)) == pytest.approx(1044.40, abs=0.01)
     assert len(mo.site_of(sc).walls) == 6 + 6 + 5 * 4 + 4  # outline, the L, five rectangles, the strip's 4 sides
     assert any("21 DIMENSION" in n for n in plan.notes)
+    # with the strip taken as floor (--wall-thickness below its 0.59 m) the same walls, the strip a room
+    thin = import_plan(REAL / "cc0_house_site.dxf", tmp_path / "t.toml", units="m", wall_thickness_m=0.5)
+    assert len(mo.site_of(thin).walls) == len(mo.site_of(sc).walls)
     one = read_plan(REAL / "cc0_house_site.dxf", units="m", room=(-15.8, 16.0))  # a building chosen by a point
     assert abs(signed_area(one.boundary.points)) == pytest.approx(15.756, abs=1e-3)
+
+
+def test_pinched_loop_split_at_repeated_corner():
+    from markeropt.io.importers.dxf_outline import split_at_repeats
+
+    assert split_at_repeats([0, 1, 2, 3, 4, 1, 5, 6]) == [[0, 1, 5, 6], [1, 2, 3, 4]]
+    assert split_at_repeats([0, 1, 2, 3]) == [[0, 1, 2, 3]]
 
 
 def test_barcelona_pavilion_is_one_clear_message(tmp_path, capsys):

@@ -46,7 +46,7 @@ from markeropt.io.importers.dxf_layers import choose_layers, layer_role
 from markeropt.io.importers.dxf_outline import check_doubtful, find_outline
 from markeropt.io.importers.dxf_rooms import choose_room, faces_of
 from markeropt.io.importers.dxf_walls import plan_polygon, thin_walls
-from markeropt.io.importers.plan import Plan
+from markeropt.io.importers.plan import Plan, PlanWall
 
 __all__ = ["read_dxf", "UNITS", "layer_role"]
 
@@ -90,6 +90,7 @@ def read_dxf(path, *, layers=None, unmountable_layers=(), units=None, snap_m: fl
     boundary = plan_polygon(found.points, found.desc, stretches, snap_m)
     obstacles = [plan_polygon(p, d, stretches, snap_m) for p, d in found.obstacles]
     walls, dropped = thin_walls(arr, chosen, descs, stretches, (boundary, *obstacles), found.points, snap_m)
+    walls += [PlanWall(tuple(map(float, a)), tuple(map(float, b)), True, d) for a, b, d in found.pinched]
     if dropped:
         notes.append(f"{dropped} segment(s) outside the outline ignored")
     others = len(fs.outer) - 1 - found.detached

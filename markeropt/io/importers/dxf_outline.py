@@ -7,7 +7,7 @@ drawing's lines is refused as doubtful when no room was chosen.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -28,11 +28,12 @@ class Outline:
     desc: str  # the entity (or loop of entities) it came from
     obstacles: list  # (points, desc), largest first
     detached: int  # obstacles that are shapes of other drawings lying in the room
+    pinched: list = field(default_factory=list)  # (a, b, desc): edges of shapes touching the outline at one corner
 
 
 def find_outline(arr: Arrangement, fs: Faces, chosen: set, why: str, descs, snap_m: float, notes: list) -> Outline:
     """The outline and obstacles of the ``chosen`` rooms; notes when the rooms split and which outline was taken."""
-    outline, outline_desc, holes = _outer_loop(arr, chosen, descs, notes)
+    outline, outline_desc, holes, pinched = _outer_loop(arr, chosen, descs, snap_m, notes)
     raw = [(arr.V[lp], describe(loop_srcs(arr, lp), descs)) for lp in holes]
     detached = _detached_shapes(arr, fs, chosen, descs)
     polygons = []
@@ -46,11 +47,11 @@ def find_outline(arr: Arrangement, fs: Faces, chosen: set, why: str, descs, snap
     notes.append(f"outline: {outline_desc} — {why}; {abs(signed_area(outline)):.2f} m², {len(outline)} corners"
                  + (f"; {len(rooms)} room(s) in the drawing: " + "; ".join(f"{k}: {room_note(arr, f)}" for k, f in enumerate(rooms[:6]))
                     + (" …" if len(rooms) > 6 else "") if len(rooms) > 1 else ""))
-    return Outline(outline, outline_desc, polygons, len(detached))
+    return Outline(outline, outline_desc, polygons, len(detached), pinched)
 
 
-def _outer_loop(arr: Arrangement, chosen: set, descs, notes: list):
-    """(outline points, its description, the hole loops inside it) of the union of the chosen faces."""
+def _outer_loop(arr: Arrangement, chosen: set, descs, snap_m: float, notes: list):
+    """(outline points, its description, the hole loops inside it, the pinched edges) of the union of the chosen faces."""
     V = arr.V
     loops = arr.region_loops(chosen)
     outs = [lp for lp in loops if signed_area(V[lp]) > 0]
@@ -61,7 +62,51 @@ def _outer_loop(arr: Arrangement, chosen: set, descs, notes: list):
                      "choose another with --room X,Y")
         inside = points_in_polygon(np.array([V[lp[0]] for lp in holes]).reshape(-1, 2), V[outs[0]]) if holes else []
         holes = [lp for lp, ok in zip(holes, inside) if ok]
-    return V[outs[0]], describe(loop_srcs(arr, outs[0]), descs), holes
+    outer, pinched = _unpinch(arr, outs[0], descs, snap_m, notes)
+    return V[outer], describe(loop_srcs(arr, outer), descs), holes, pinched
+
+
+def split_at_repeats(loop) -> list[list[int]]:
+    """Split a loop of vertex ids that passes a vertex more than once into simple loops (each vertex once)."""
+    path, out = [], []
+    for v in list(loop):
+        v = int(v)
+        if v in path:
+            k = path.index(v)
+            out.append(path[k:])
+            path = path[:k + 1]
+        else:
+            path.append(v)
+    return [path] + out
+
+
+def _unpinch(arr: Arrangement, loop, descs, snap_m: float, notes: list):
+    """The outline loop split where it passes a corner twice (a shape touching the outline at one corner, or two
+    areas meeting at one): the largest counter-clockwise part is the outline; the edges of a clockwise part (a
+    shape inside touching the outline at a point, which an obstacle may not) become thin walls; other
+    counter-clockwise parts (areas joined only at a corner) are dropped. One note says which."""
+    parts = split_at_repeats(loop)
+    if len(parts) == 1:
+        return np.asarray(loop), []
+    V = arr.V
+    area = [signed_area(V[p]) if len(p) >= 3 else 0.0 for p in parts]
+    main = max(range(len(parts)), key=lambda k: area[k])
+    pinched, dropped = [], []
+    for k, part in enumerate(parts):
+        if k == main or abs(area[k]) <= snap_m ** 2:
+            continue
+        desc = describe(loop_srcs(arr, np.array(part)), descs)
+        if area[k] < 0:
+            pinched += [(V[u], V[w], desc) for u, w in zip(part, part[1:] + part[:1])]
+            corner = next(v for v in part if v in parts[main])
+            notes.append(f"{desc} touches the outline at the single corner ({V[corner][0]:.3f}, {V[corner][1]:.3f}) — "
+                         f"an obstacle may not touch the outline: its {len(part)} edges are taken as thin walls")
+        else:
+            dropped.append(f"{area[k]:.2f} m² ({desc})")
+    if dropped:
+        notes.append(f"the outline meets {len(dropped)} other area(s) at a single corner: dropped "
+                     + "; ".join(dropped) + " (choose one with --room X,Y)")
+    return np.array(parts[main]), pinched
 
 
 def _detached_shapes(arr: Arrangement, fs: Faces, chosen: set, descs) -> list:
