@@ -99,13 +99,13 @@ def test_time_limit_before_the_first_lp_keeps_the_node_open(monkeypatch):
     answers = iter([False])  # the top-of-loop check passes; the one inside separate() fires
     monkeypatch.setattr(benders, "_out_of_time", lambda deadline: next(answers, True))
     lp = {"n": 0}
-    real_solve = benders._Master.solve
+    real_solve = benders.Master.solve
 
     def solve(self):
         lp["n"] += 1
         return real_solve(self)
 
-    monkeypatch.setattr(benders._Master, "solve", solve)
+    monkeypatch.setattr(benders.Master, "solve", solve)
     out = branch_and_cut(model, M, start=start, time_limit=1e9, heuristic=None)
     assert lp["n"] == 0  # the node's LP never ran
     assert out.status == "time_limit"
@@ -148,14 +148,50 @@ def test_multi_start_is_feasible_deterministic_and_no_worse(seed):
 
 def test_threads_option_reaches_the_node_lps(monkeypatch):
     seen = []
-    real = benders._Master.__init__
+    real = benders.Master.__init__
 
     def init(self, *a, **k):
         real(self, *a, **k)
         v = self.h.getOptionValue("threads")
         seen.append(v[1] if isinstance(v, tuple) else v)  # (status, value) in some highspy versions
 
-    monkeypatch.setattr(benders._Master, "__init__", init)
+    monkeypatch.setattr(benders.Master, "__init__", init)
     model = _model(seed=7)
     out = branch_and_cut(model, 3, start=greedy_swap(model, 3), threads=1)
     assert seen == [1] and out.status == "optimal"
+
+
+def test_a_cut_pool_shared_across_M_keeps_every_result():
+    """Cuts separated for one M bound the rows for every M: solving M = 1..5 with one pool gives the
+    brute-force optima with valid bounds. Mutation guarded: a pool cut recorded with the wrong group
+    or constant (a bound below the optimum, or a wrong layout)."""
+    from markeropt.solvers.cut_pool import CutPool
+
+    model = _model(R=60, C=14, density=0.2, seed=3)
+    pool = CutPool()
+    for M in range(1, 6):
+        best = _brute(model, M)
+        out = branch_and_cut(model, M, start=greedy_swap(model, M), n_groups=8, pool=pool)
+        assert out.status == "optimal" and out.objective == pytest.approx(best) and out.bound >= best - 1e-9
+        if M > 2:
+            assert out.info["pool_cuts"] > 0  # the earlier solves' cuts were handed on
+    # a different model empties the pool instead of lending it cuts that are not its own
+    other = _model(R=60, C=14, density=0.2, seed=4)
+    n = len(pool)
+    pool.attach(other, 8)
+    assert n > 0 and len(pool) == 0
+
+
+def test_coverage_curve_with_shared_cuts_equals_separate_solves():
+    from pathlib import Path
+
+    import markeropt as mo
+    from markeropt.placement.curve import coverage_curve
+
+    sc = mo.load_scenario(Path(__file__).resolve().parents[1] / "models" / "ci" / "lroom.toml")
+    shared = coverage_curve(sc, [1, 2, 3, 4], share_cuts=True, polish=False)
+    alone = [mo.solve_placement(sc, M, polish=False) for M in (1, 2, 3, 4)]
+    for a, b in zip(shared, alone):
+        assert a.status == b.status == "optimal"
+        assert a.coverage == pytest.approx(b.coverage, abs=1e-12) and a.bound == pytest.approx(b.bound, abs=1e-9)
+    assert "pool_cuts" in shared[-1].info and "pool_cuts" not in alone[-1].info

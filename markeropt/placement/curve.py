@@ -8,6 +8,8 @@ from __future__ import annotations
 from typing import Callable, Iterable, Iterator
 
 from markeropt.parallel import imap_ordered
+from markeropt.placement.options import milp_path
+from markeropt.solvers.cut_pool import CutPool
 from markeropt.site.site import resident
 from markeropt.placement.solve import solve_placement
 from markeropt.placement.result import Placement
@@ -19,13 +21,33 @@ def _solve_task(sc, M: int, method: str, options: dict) -> Placement:
     return solve_placement(resident(sc), M, method=method, **options)
 
 
-def iter_coverage_curve(sc, Ms: Iterable[int], *, method: str = "milp", executor=None, **options) -> Iterator[Placement]:
-    """:func:`coverage_curve`, yielding each Placement (in the order of ``Ms``) as soon as it is known."""
+def _shares_cuts(sc, method: str, executor, options: dict) -> bool:
+    """Whether the solves of the sweep are one covering model solved by our branch-and-cut in this
+    process, so that they can share a :class:`~markeropt.solvers.cut_pool.CutPool`."""
+    plain = not any(k in options for k in ("min_views", "objective", "target_coverage", "budget")) \
+        and not any(z.kind == "must_cover" for z in sc.zones)
+    return (executor is None and method == "milp" and plain and milp_path(options) == "milp"
+            and options.get("solver", "branch-and-cut") == "branch-and-cut" and "cut_pool" not in options)
+
+
+def iter_coverage_curve(sc, Ms: Iterable[int], *, method: str = "milp", executor=None, share_cuts: bool = False,
+                        **options) -> Iterator[Placement]:
+    """:func:`coverage_curve`, yielding each Placement (in the order of ``Ms``) as soon as it is known.
+
+    ``share_cuts=True`` (run here, the default MILP): the solves share one cut pool — the Benders cuts
+    of a covering model do not depend on M, so every M starts from the cuts the earlier ones
+    separated (``info["pool_cuts"]``); the layouts and bounds are those of separate solves. Off by
+    default: on room 2, M = 1..6 it saved no LP solves and the larger master LPs cost time
+    (docs/placement.md, "Sweeps").
+    """
+    if share_cuts and _shares_cuts(sc, method, executor, options):
+        options = {**options, "cut_pool": CutPool()}
     return imap_ordered(_solve_task, [(sc, int(M), method, options) for M in Ms], executor)
 
 
 def coverage_curve(sc, Ms: Iterable[int], *, method: str = "milp", executor=None,
-                   on_result: Callable[[Placement], None] | None = None, **options) -> list[Placement]:
+                   on_result: Callable[[Placement], None] | None = None, share_cuts: bool = False,
+                   **options) -> list[Placement]:
     """``solve_placement(sc, M, method=method, **options)`` for every M in ``Ms``, in order.
 
     With ``executor`` (any :class:`concurrent.futures.Executor`, e.g. Dask's) the solves run as
@@ -39,7 +61,7 @@ def coverage_curve(sc, Ms: Iterable[int], *, method: str = "milp", executor=None
 
         raise SolverError("a `progress` callback runs in the caller's process only; drop it or the executor", key="progress")
     out = []
-    for res in iter_coverage_curve(sc, Ms, method=method, executor=executor, **options):
+    for res in iter_coverage_curve(sc, Ms, method=method, executor=executor, share_cuts=share_cuts, **options):
         out.append(res)
         if on_result is not None:
             on_result(res)

@@ -33,8 +33,9 @@ def assemble_placement(sc, cand: Candidates, model: CoverModel, cols, M, **field
 
 
 def solve_model(model: CoverModel, M, start, *, solver, time_limit, threads, mip_rel_gap, progress, n_groups,
-                 highs_options, faces=None):
-    """Solve a covering model exactly: a :class:`~markeropt.solvers.outcome.SolveOutcome` in covered
+                 highs_options, faces=None, cut_pool=None):
+    """Solve a covering model exactly (``cut_pool``: a :class:`~markeropt.solvers.cut_pool.CutPool`
+    whose cuts branch-and-cut starts from and adds to): a :class:`~markeropt.solvers.outcome.SolveOutcome` in covered
     weight whose ``info`` is what the Placement's ``info`` gets (cuts, LP solves, root bound as coverage)."""
     if solver == "scip":
         # SCIP's tree, our group Benders cuts in its constraint handler (solvers/scip_bc.py)
@@ -46,9 +47,11 @@ def solve_model(model: CoverModel, M, start, *, solver, time_limit, threads, mip
     if solver == "branch-and-cut":
         # node LPs of C + G columns, solved by HiGHS; the tree and the Benders cuts are ours
         bc = branch_and_cut(model, M, start=start, time_limit=time_limit, mip_rel_gap=mip_rel_gap, progress=progress,
-                            n_groups=n_groups, threads=threads, heuristic=lambda x: swap_search(model, np.argsort(-x)[:M], max_rounds=20))
+                            n_groups=n_groups, threads=threads, pool=cut_pool,
+                            heuristic=lambda x: swap_search(model, np.argsort(-x)[:M], max_rounds=20))
         return replace(bc, info={"cuts": bc.info["cuts"], "lp_solves": bc.info["lp_solves"],
-                                 "root_bound": bc.info["root_bound"] / model.total_weight})
+                                 "root_bound": bc.info["root_bound"] / model.total_weight,
+                                 **({"pool_cuts": bc.info["pool_cuts"]} if cut_pool is not None else {})})
     # HiGHS's own branch-and-cut on the full (reduced) model, started from greedy + swap
     out = solve_cover_highs(model, M, start=start, time_limit=time_limit, threads=threads, mip_rel_gap=mip_rel_gap,
                             progress=progress, options=highs_options)
@@ -58,12 +61,14 @@ def solve_model(model: CoverModel, M, start, *, solver, time_limit, threads, mip
 
 
 def solve_milp(sc, M, *, time_limit, threads, progress, mip_rel_gap=1e-6, solver="branch-and-cut", highs_options=None,
-                formulation="compact", n_groups=512, candidates="slots", polish=True, **opts):
+                formulation="compact", n_groups=512, candidates="slots", polish=True, cut_pool=None, **opts):
     """The covering MILP (compact, literal or refined). Over the slots or the exact candidates the
     layout the MILP certifies is then polished along the walls (``polish=True``, default:
     :func:`~markeropt.candidates.exact.polish_layout`, never lowers coverage); ``bound`` stays the
     MILP's, over its candidates (``bound_scope`` "slots", unless they are continuous-exact), and
-    ``gap`` and ``status`` are those of that problem (:func:`_polished`, docs/exact.md)."""
+    ``gap`` and ``status`` are those of that problem (:func:`_polished`, docs/exact.md). ``cut_pool``
+    (a :class:`~markeropt.solvers.cut_pool.CutPool`, branch-and-cut only): cuts shared by the solves of
+    one model for several M, as the coverage curve does."""
     if formulation == "literal":
         opts.pop("seed", None)  # the literal model is solved deterministically
         from markeropt.placement.literal import solve_literal  # the paper's eqs. 2–13, linearised (big-M)
@@ -101,7 +106,8 @@ def solve_milp(sc, M, *, time_limit, threads, progress, mip_rel_gap=1e-6, solver
     if time_limit is not None:  # the time already spent on visibility, reductions and the start counts
         time_limit = max(0.05, time_limit - (time.perf_counter() - t0))
     out = solve(model, M, start, time_limit=time_limit, mip_rel_gap=mip_rel_gap, progress=progress,
-                faces=cand.face[model.columns])  # solver="scip": its window counts stay on one face
+                faces=cand.face[model.columns],  # solver="scip": its window counts stay on one face
+                cut_pool=cut_pool if solver == "branch-and-cut" else None)
     info.update(out.info)
     gap = max(0.0, (out.bound - out.objective) / max(out.objective, 1e-12))
     # the model and the independent evaluation must agree on the layout the solver returned

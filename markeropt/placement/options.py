@@ -26,7 +26,8 @@ _MILP = ("mip_rel_gap", "solver", "n_groups", "highs_options", "formulation", "c
 
 #: The options each path takes (besides the arguments of solve_placement itself), and its description.
 PATHS: dict[str, tuple[str, tuple[str, ...]]] = {
-    "milp": ("the compact covering MILP", _MILP + ("polish",)),  # polish: the certified layout along the walls
+    # polish: the certified layout along the walls; cut_pool: cuts kept across the M of a curve
+    "milp": ("the compact covering MILP", _MILP + ("polish", "cut_pool")),
     "milp literal": ("formulation='literal'", ("formulation", "mip_rel_gap", "highs_options", "strength", "symmetry",
                                                "start")),
     "milp refine": ("candidates='refine'", _MILP + ("refine_iterations", "pieces")),

@@ -29,107 +29,15 @@ from typing import Callable
 import numpy as np
 
 from markeropt.formulations.cover import CoverModel
-from markeropt.solvers.highs_model import new_highs
+from markeropt.solvers.cut_pool import CutPool
+from markeropt.solvers.master import Master
 from markeropt.solvers.outcome import SolveOutcome
 
-__all__ = ["BranchAndCutResult", "branch_and_cut"]
+__all__ = ["BranchAndCutResult", "CutPool", "branch_and_cut"]
 
 
 #: What :func:`branch_and_cut` returns; ``info`` holds ``cuts``, ``lp_solves`` and ``root_bound`` (covered weight).
 BranchAndCutResult = SolveOutcome
-
-
-class _Master:
-    """The master LP in HiGHS: columns x_0..x_{C−1}, θ_0..θ_{G−1}; budget, conflicts and cuts as rows.
-
-    Rows are split into G groups with a θ_g each (multi-cut Benders): a group's cut involves only
-    the columns its rows see, and separating per group converges in far fewer rounds than one θ.
-    """
-
-    def __init__(self, model: CoverModel, M: int, group_weight: np.ndarray, side_rows=None, threads=None):
-        import highspy
-
-        self.hp = highspy
-        self.C = C = model.n_cols
-        self.G = G = len(group_weight)
-        self.h = h = new_highs()
-        h.setOptionValue("presolve", "off")  # every solve is a warm re-solve of a small LP
-        if threads is not None:
-            # one HiGHS thread pool per process: a pool sized by an earlier solve would refuse another
-            # count, so start a fresh one (as solvers.highs.configure_highs does)
-            highspy.Highs.resetGlobalScheduler(True)
-            h.setOptionValue("threads", int(threads))
-        inf = highspy.kHighsInf
-        h.addCols(C + G, np.r_[np.zeros(C), np.ones(G)], np.zeros(C + G), np.r_[np.ones(C), group_weight],
-                  0, np.array([], np.int32), np.array([], np.int32), np.array([]))
-        h.changeObjectiveSense(highspy.ObjSense.kMaximize)
-        h.addRow(-inf, float(M), C, np.arange(C, dtype=np.int32), np.ones(C))
-        for g, hi in zip(*(side_rows or ((), ()))):  # the budget rows (markeropt.formulations.budget)
-            h.addRow(-inf, float(hi), C, np.arange(C, dtype=np.int32), np.asarray(g, dtype=float))
-        for a, b in model.conflicts:
-            h.addRow(-inf, 1.0, 2, np.array([a, b], np.int32), np.ones(2))
-        self.n_fixed_rows = h.getNumRow()
-        self.lo = np.zeros(C)
-        self.hi = np.ones(C)
-        self.cuts = 0
-        self.age = np.zeros(0, dtype=np.int64)
-
-    def add_cuts(self, groups: np.ndarray, coef, const: np.ndarray) -> None:
-        """Rows θ_g − Σ_c coef[g, c] x_c ≤ const[g] for the groups listed (coef: sparse G × C)."""
-        import scipy.sparse as sp
-
-        if len(groups) == 0:
-            return
-        B = sp.csr_matrix(coef)[groups]
-        B.eliminate_zeros()
-        n = len(groups)
-        starts = (B.indptr[:-1] + np.arange(n)).astype(np.int32)
-        idx = np.empty(B.nnz + n, dtype=np.int32)
-        val = np.empty(B.nnz + n)
-        row_of = np.repeat(np.arange(n), np.diff(B.indptr))
-        pos = np.arange(B.nnz) + row_of  # empty when the cuts have no x terms
-        idx[pos] = B.indices
-        val[pos] = -B.data
-        idx[starts + np.diff(B.indptr)] = self.C + groups
-        val[starts + np.diff(B.indptr)] = 1.0
-        self.h.addRows(n, np.full(n, -self.hp.kHighsInf), const[groups].astype(float), len(idx), starts, idx, val)
-        self.cuts += n
-        self.age = np.r_[self.age, np.zeros(n, dtype=np.int64)]
-
-    def purge(self, max_age: int) -> None:
-        """Drop cut rows slack for ``max_age`` solves (they can be separated again when needed)."""
-        old = np.flatnonzero(self.age > max_age)
-        if len(old) and len(old) < len(self.age):
-            rows = (self.n_fixed_rows + old).astype(np.int32)
-            self.h.deleteRows(len(rows), rows)
-            self.age = self.age[self.age <= max_age]
-
-    def reduced_costs(self) -> tuple[np.ndarray, np.ndarray]:
-        """|reduced cost| of the x columns and which sit at their lower bound, at the last LP optimum."""
-        d = np.abs(np.asarray(self.h.getSolution().col_dual)[: self.C])
-        st = self.h.getBasis().col_status
-        at_lower = np.array([s == self.hp.HighsBasisStatus.kLower for s in st[: self.C]])
-        at_upper = np.array([s == self.hp.HighsBasisStatus.kUpper for s in st[: self.C]])
-        return d, at_lower, at_upper
-
-    def set_bounds(self, lo: np.ndarray, hi: np.ndarray) -> None:
-        changed = np.flatnonzero((lo != self.lo) | (hi != self.hi)).astype(np.int32)
-        if len(changed):
-            self.h.changeColsBounds(len(changed), changed, lo[changed], hi[changed])
-            self.lo, self.hi = lo.copy(), hi.copy()
-
-    def solve(self):
-        """(x̄, θ̄ per group) of the current LP, or None when infeasible."""
-        self.h.run()
-        if self.h.getModelStatus() != self.hp.HighsModelStatus.kOptimal:
-            return None
-        sol = self.h.getSolution()
-        v = np.asarray(sol.col_value)
-        if len(self.age):
-            act = np.asarray(sol.row_value)[self.n_fixed_rows :]
-            up = np.asarray(self.h.getLp().row_upper_)[self.n_fixed_rows :]
-            self.age = np.where(up - act <= 1e-7 * max(1.0, float(v[self.C :].sum())), 0, self.age + 1)
-        return v[: self.C], v[self.C :]
 
 
 def _row_groups(model: CoverModel, n_groups: int) -> np.ndarray:
@@ -161,6 +69,7 @@ def branch_and_cut(
     side_rows: tuple[np.ndarray, np.ndarray] | None = None,
     integral: bool | None = None,
     threads: int | None = None,
+    pool: CutPool | None = None,
 ) -> SolveOutcome:
     """Maximise covered weight over layouts of at most M columns; returns the incumbent and proof.
 
@@ -175,10 +84,14 @@ def branch_and_cut(
     integral : use that every layout's value is an integer (prune b < incumbent + 1); None: when
         every row weight is integral within 1e-9, False: the relative gap only.
     threads : HiGHS's ``threads`` option for the node LPs (None lets HiGHS choose).
+    pool : a :class:`CutPool`: the master starts with the cuts earlier solves of this model left in it,
+        and the cuts this solve separates are added to it (valid for every M, not with ``side_rows``).
     """
     t0 = time.perf_counter()
+    if pool is not None and side_rows is not None:
+        pool = None  # a budget's solves share nothing with the plain model's; keep the pool clean
     tree = _Search(model, M, start, mip_rel_gap=mip_rel_gap, n_groups=n_groups, side_rows=side_rows,
-                   integral=integral, threads=threads)
+                   integral=integral, threads=threads, pool=pool)
     deadline = None if time_limit is None else (t0, time_limit)
     status = "optimal"
     current = None
@@ -235,7 +148,7 @@ class _Search:
     (a heap of (−bound, −depth, id, lo, hi), best bound first, deepest among ties) and the counts."""
 
     def __init__(self, model: CoverModel, M: int, start, *, mip_rel_gap: float, n_groups: int, side_rows,
-                 integral=None, threads=None):
+                 integral=None, threads=None, pool: CutPool | None = None):
         import scipy.sparse as sp
 
         self.M, self.side_rows, self.mip_rel_gap = M, side_rows, mip_rel_gap
@@ -255,7 +168,7 @@ class _Search:
         group = _row_groups(model, max(1, min(n_groups, model.n_rows)))
         self.G = G = int(group.max()) + 1 if len(group) else 1
         self.S = sp.csr_matrix((np.ones(len(group)), (group, np.arange(len(group)))), shape=(G, len(group)))  # G × R
-        self.master = _Master(model, M, np.bincount(group, weights=w, minlength=G), side_rows, threads)
+        self.master = Master(model, M, np.bincount(group, weights=w, minlength=G), side_rows, threads)
         self.best_cols = np.asarray(start, dtype=np.int64)
         self.best = self.value(self.best_cols)
         self.x_best = np.zeros(C)
@@ -263,6 +176,15 @@ class _Search:
         all_groups = np.arange(G)
         for level in (1.0, 2.0):  # tight at the incumbent, and tight for removing one of its markers
             self.master.add_cuts(all_groups, *self.cuts_at(self.x_best, level))
+        self.pool, self.pool_cuts = pool, 0
+        if pool is not None:
+            pool.attach(model, n_groups)
+            kept = pool.rows()
+            if kept is not None:  # the cuts of earlier M: valid here too (see CutPool)
+                groups, coef, const = kept
+                self.master.add_cut_rows(groups, coef, const)
+                self.pool_cuts = len(groups)
+                pool.reused += len(groups)
         self.lp_solves = self.nodes = self.counter = 0
         self.heap: list = [(-W, 0, 0, np.zeros(C), np.ones(C))]
         self.root_bound = None
@@ -283,6 +205,8 @@ class _Search:
         coef, const = self.cuts_at(x, level)
         viol = np.flatnonzero(theta > const + coef @ x + self.tol / self.G)
         self.master.add_cuts(viol, coef, const)
+        if self.pool is not None:
+            self.pool.record(viol, coef, const)
         return len(viol)
 
     def int_closed(self, b) -> bool:
@@ -397,7 +321,7 @@ class _Search:
         return SolveOutcome(
             columns=np.sort(self.best_cols), objective=best, bound=ub, status=status if heap else "optimal",
             nodes=self.nodes, message=f"branch-and-Benders-cut: {self.nodes} nodes, {cuts} cuts, {self.lp_solves} HiGHS LP solves",
-            info={"cuts": cuts, "lp_solves": self.lp_solves,
+            info={"cuts": cuts, "lp_solves": self.lp_solves, "pool_cuts": self.pool_cuts,
                   "root_bound": self.root_bound if self.root_bound is not None else best},
             runtime_s=time.perf_counter() - t0,
         )
