@@ -65,6 +65,17 @@ def test_pinched_loop_split_at_repeated_corner():
     assert split_at_repeats([0, 1, 2, 3]) == [[0, 1, 2, 3]]
 
 
+def test_spike_floorplan_one_polyline_in_metres(tmp_path):
+    # Checked against the drawing with ezdxf alone: one closed LWPOLYLINE on layer 0, $INSUNITS = 6 (metres),
+    # 44 vertices, none collinear with its neighbours; the shoelace formula on them gives 164.02 m²; nothing
+    # else in the drawing, so 44 walls and no obstacle.
+    plan = read_plan(REAL / "spike_floorplan.dxf")
+    assert _area(plan) == pytest.approx(164.018, abs=1e-3)
+    assert (len(plan.boundary.points), len(plan.obstacles), len(plan.walls)) == (44, 0, 0)
+    sc = import_plan(REAL / "spike_floorplan.dxf", tmp_path / "s.toml")
+    assert len(mo.site_of(sc).walls) == 44
+
+
 def test_barcelona_pavilion_is_one_clear_message(tmp_path, capsys):
     # Mies' pavilion: free-standing two-line walls on layer Walls enclose no room (the building is open);
     # the drawing cannot be read as a room without choosing layers: one error line, exit 2, no file.
