@@ -11,11 +11,16 @@ from pathlib import Path
 
 from markeropt.errors import MarkeroptError
 
-__all__ = ["EXIT_OK", "EXIT_ERROR", "EXIT_USAGE", "EXIT_NOT_OPTIMAL", "EXIT_INTERRUPTED",
+__all__ = ["EXIT_OK", "EXIT_ERROR", "EXIT_USAGE",
            "out_path", "out_folder", "plot_formats", "write_json", "parse_range", "add_dask_option",
            "DEFAULT_TIME_LIMIT_S", "add_time_limit_option", "time_limit_of", "check_seed"]
 
-EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_NOT_OPTIMAL, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+#: Exit statuses of the commands (docs/cli.md, "Exit status"): 0 done — also a solve stopped by
+#: ``--time-limit`` or a node limit, whose layout is written with status ``time_limit`` and its proven
+#: bound (an honest, usable result, not a failure); 1 ``solve`` found no layout meeting the must-cover
+#: zones or ``--target``; 2 bad input. A signal gives 128 + its number (:func:`markeropt.cli.signals.exit_code`:
+#: 130, 143) and a closed stdout pipe 141 (``markeropt.cli.main``).
+EXIT_OK, EXIT_ERROR, EXIT_USAGE = 0, 1, 2
 
 
 def _writable_folder(folder: Path, flag: str) -> None:
