@@ -13,6 +13,9 @@ peak memory (``ru_maxrss``, the whole process: Python, numpy and the scenario in
 * walls: the same at 10^4 poses, with the unculled kernel (``cull=False``, every wall for every
   pair — the kernel before culling) timed in the same process, and the ratio;
 * M: the time to certify (``solve_placement``, MILP, proven gap ≤ 1e-6, 60 s limit per M);
+* ROS maps: ``markeropt import`` of a synthetic 100 m x 100 m map at 5 cm (benchmarks/import_speed.py's
+  generator: an outer wall, 0 → 1,000 random boxes, the ring wall from 10 boxes on), 10 → ~3,500 walls, and
+  ``load_scenario`` of the file written — the load-time validation every command pays (``--only rosmaps``);
 * Dask: the kernel on a LocalCluster with 1 and with 2 single-threaded worker processes, side by
   side, alternated, best of 2 each, and the speedup.
 
@@ -83,6 +86,58 @@ def _child(kind: str, walls: int, poses: int, seed: int, M: int | None, unculled
                    bound=res.bound, nodes=res.nodes)
     out["maxrss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     return out
+
+
+ROSMAP_BOXES = [0, 10, 50, 200, 500, 1000]
+
+
+def _rosmap_child(boxes: int) -> dict:
+    """Import a synthetic ROS map with ``boxes`` boxes and load the scenario written, in this (fresh) process."""
+    import tempfile
+
+    from benchmarks.import_speed import make_map
+    from markeropt.io.importers import import_plan
+    from markeropt.io.scenario_file import load_scenario
+    from markeropt.site.site import site_of
+
+    out = {"boxes": boxes, "load_avg": os.getloadavg()[0]}
+    with tempfile.TemporaryDirectory() as tmp:
+        path = make_map(Path(tmp), boxes=boxes, ring=boxes >= 10)
+        t = time.perf_counter()
+        sc = import_plan(path, Path(tmp) / "big.toml")
+        out["t_import"] = time.perf_counter() - t
+        t = time.perf_counter()
+        sc = load_scenario(Path(tmp) / "big.toml")
+        out["t_load"] = time.perf_counter() - t
+    out.update(walls=len(site_of(sc).walls), obstacles=len(sc.obstacles), boundary_corners=len(sc.boundary.points),
+               maxrss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
+    return out
+
+
+def rosmap_sweep(boxes_sweep=ROSMAP_BOXES) -> list[dict]:
+    """Import and load time of ROS-like maps, 10 → ~3,500 walls, each in a fresh subprocess. The map covers
+    1.69 M poses at the default grid, above the default limit: the children run with MARKEROPT_MAX_POSES raised."""
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
+           "MARKEROPT_MAX_POSES": "100000000"}
+    rows = []
+    for boxes in boxes_sweep:
+        p = subprocess.run([sys.executable, "-m", "benchmarks.growth", "--rosmap-child", str(boxes)], capture_output=True,
+                           text=True, cwd=ROOT, env=env)
+        if p.returncode != 0:
+            raise RuntimeError(f"ROS map with {boxes} boxes failed:\n{p.stderr[-3000:]}")
+        rows.append(json.loads(p.stdout.strip().splitlines()[-1]))
+        r = rows[-1]
+        print(f"  {boxes} boxes: {r['walls']} walls, {r['obstacles']} obstacles; import {r['t_import']:.2f} s, "
+              f"load {r['t_load']:.2f} s (load average {r['load_avg']:.1f})", flush=True)
+    return rows
+
+
+def rosmap_table(rows) -> str:
+    lines = ["| boxes | walls | obstacles | boundary corners | import s | load s | peak MB | load avg |",
+             "|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    lines += [f"| {r['boxes']} | {r['walls']:,} | {r['obstacles']} | {r['boundary_corners']} | {r['t_import']:.2f} | "
+              f"{r['t_load']:.2f} | {r['maxrss_mb']:.0f} | {r['load_avg']:.1f} |" for r in rows]
+    return "\n".join(lines)
 
 
 def _measure(kind, walls, poses, seed=0, M=None, unculled=False, time_limit=60.0) -> dict:
@@ -174,6 +229,8 @@ def run(quick: bool) -> dict:
     res["big"] = [] if quick else [_measure(k, 2000, 1_000_000, M=10) for k in kinds]
     print("Dask LocalCluster, 1 vs 2 workers", flush=True)
     res["dask"] = _dask_speedup("warehouse", 400, 50_000 if quick else 300_000)
+    print("ROS maps: import and load, 10 → ~3,500 walls", flush=True)
+    res["rosmaps"] = rosmap_sweep([0, 10, 200] if quick else ROSMAP_BOXES)
     res["elapsed_s"] = time.perf_counter() - t0
     return res
 
@@ -295,10 +352,24 @@ def main(argv=None) -> None:
     p.add_argument("--quick", action="store_true")
     p.add_argument("--child", help=argparse.SUPPRESS)
     p.add_argument("--from-json", action="store_true", help="redraw plots and tables from benchmarks/growth.json")
-    p.add_argument("--only", choices=("poses", "M", "dask", "big"), help="remeasure one part and update benchmarks/growth.json")
+    p.add_argument("--only", choices=("poses", "M", "dask", "big", "rosmaps"),
+                   help="remeasure one part and update benchmarks/growth.json")
+    p.add_argument("--rosmap-child", type=int, help=argparse.SUPPRESS)
     a = p.parse_args(argv)
     if a.child:
         print(json.dumps(_child(*json.loads(a.child))))
+        return
+    if a.rosmap_child is not None:
+        print(json.dumps(_rosmap_child(a.rosmap_child)))
+        return
+    if a.only == "rosmaps":  # its own part: the table printed (docs/scaling.md quotes it), the other parts untouched
+        from markeropt.io.atomic import write_atomic
+
+        res = json.loads(JSON.read_text()) if JSON.exists() else {}
+        res["rosmaps"] = rosmap_sweep()
+        res.setdefault("reruns", []).append(["rosmaps", time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime())])
+        write_atomic(JSON, json.dumps(res, indent=1) + "\n")
+        print(rosmap_table(res["rosmaps"]))
         return
     if a.from_json or a.only:
         res = json.loads(JSON.read_text())

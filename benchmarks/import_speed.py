@@ -15,7 +15,9 @@ from PIL import Image
 from markeropt.io.importers.rosmap import read_rosmap
 
 
-def make_map(folder: Path, n: int = 2000, boxes: int = 200, seed: int = 0) -> Path:
+def make_map(folder: Path, n: int = 2000, boxes: int = 200, seed: int = 0, ring: bool = True) -> Path:
+    """The synthetic map: an outer wall, ``boxes`` random boxes (merging where they touch) and, with ``ring``,
+    a circular ring wall; written as big.pgm / big.yaml in ``folder``."""
     rng = np.random.default_rng(seed)
     img = np.full((n, n), 205, np.uint8)
     img[20:-20, 20:-20] = 0
@@ -26,7 +28,8 @@ def make_map(folder: Path, n: int = 2000, boxes: int = 200, seed: int = 0) -> Pa
         img[r:r + h, c:c + w] = 0
     yy, xx = np.mgrid[0:n, 0:n]
     d2 = (yy - n / 2) ** 2 + (xx - n / 2) ** 2
-    img[(d2 < (0.15 * n) ** 2) & (d2 > (0.14 * n) ** 2)] = 0
+    if ring:
+        img[(d2 < (0.15 * n) ** 2) & (d2 > (0.14 * n) ** 2)] = 0
     Image.fromarray(img).save(folder / "big.pgm")
     (folder / "big.yaml").write_text("image: big.pgm\nresolution: 0.05\norigin: [0, 0, 0]\nnegate: 0\n"
                                      "occupied_thresh: 0.65\nfree_thresh: 0.196\n")

@@ -54,12 +54,34 @@ def _warn(path, key, problem) -> None:
 
 
 def _strictly_inside(pts, poly) -> np.ndarray:
-    """Points inside ``poly`` and farther than 1e-7 m from its edges."""
+    """Points inside ``poly`` and farther than 1e-7 m from its edges (the distances of
+    :func:`~markeropt.model.geometry.point_segment_distance`, to all edges at once)."""
     arr = np.asarray(poly, dtype=float)
+    pts = np.atleast_2d(np.asarray(pts, dtype=float))
     inside = points_in_polygon(pts, arr)
-    for p, q in zip(arr, np.roll(arr, -1, axis=0)):
-        inside &= point_segment_distance(pts, p, q) > 1e-7
+    d = np.roll(arr, -1, axis=0) - arr
+    dd = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]
+    idx = np.flatnonzero(inside)
+    step = max(1, 1_000_000 // max(len(arr), 1))
+    for s0 in range(0, len(idx), step):
+        k = idx[s0:s0 + step]
+        rx, ry = pts[k, None, 0] - arr[None, :, 0], pts[k, None, 1] - arr[None, :, 1]  # (k, edges)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.where(dd > 0.0, np.clip((rx * d[:, 0] + ry * d[:, 1]) / dd, 0.0, 1.0), 0.0)
+        inside[k] = (np.hypot(rx - t * d[:, 0], ry - t * d[:, 1]) > 1e-7).all(axis=1)
     return inside
+
+
+def _bbox(arr) -> np.ndarray:
+    a = np.asarray(arr, dtype=float).reshape(-1, 2)
+    return np.r_[a.min(axis=0), a.max(axis=0)]
+
+
+def _boxes_meet(A, B) -> np.ndarray:
+    """(len(A), len(B)): whether the boxes [xmin, ymin, xmax, ymax] share a point; a point strictly inside a
+    polygon lies in its box, so pairs whose boxes do not meet need no test."""
+    return ((A[:, None, 0] <= B[None, :, 2]) & (B[None, :, 0] <= A[:, None, 2])
+            & (A[:, None, 1] <= B[None, :, 3]) & (B[None, :, 1] <= A[:, None, 3]))
 
 
 def check_geometry(sc: Scenario, path) -> None:
@@ -87,20 +109,21 @@ def check_geometry(sc: Scenario, path) -> None:
                 what = "the boundary" if name == "boundary" else f"obstacle[{k}]"
                 raise ScenarioError(f"lies along edge {e} of {what}: that edge is already a wall (remove the [[wall]], or "
                                     f"mark the edge unmountable)", path=path, key=f"wall[{i}]")
-    for j, ob in enumerate(sc.obstacles):
-        arr = ob.array
-        probe = np.vstack([arr, (arr + np.roll(arr, -1, axis=0)) / 2, arr.mean(axis=0)[None, :]])
-        for i, other in enumerate(sc.obstacles[:j]):
-            oarr = other.array
-            oprobe = np.vstack([oarr, (oarr + np.roll(oarr, -1, axis=0)) / 2, oarr.mean(axis=0)[None, :]])
-            if _strictly_inside(probe, oarr).any() or _strictly_inside(oprobe, arr).any():
+    obs = [ob.array for ob in sc.obstacles]
+    probes = [np.vstack([arr, (arr + np.roll(arr, -1, axis=0)) / 2, arr.mean(axis=0)[None, :]]) for arr in obs]
+    boxes = np.array([_bbox(arr) for arr in obs]).reshape(-1, 4)
+    for j in range(len(obs)):
+        for i in np.flatnonzero(_boxes_meet(boxes[j:j + 1], boxes[:j])[0]):  # in order: the first obstacle it overlaps is named
+            if _strictly_inside(probes[j], obs[i]).any() or _strictly_inside(probes[i], obs[j]).any():
                 _warn(path, f"obstacle[{j}]", f"overlaps obstacle[{i}]: the faces inside their union get slots no camera sees")
                 break
     t = np.linspace(0.0, 1.0, 65)[1:-1, None]
+    wall_boxes = np.c_[np.minimum(ta, tb), np.maximum(ta, tb)].reshape(-1, 4)
+    wall_meet = _boxes_meet(wall_boxes, boxes)
     for i, w in enumerate(thin):
         pts = np.asarray(w.start) + t * (np.asarray(w.end) - np.asarray(w.start))
-        for k, ob in enumerate(sc.obstacles):
-            if _strictly_inside(pts, ob.array).any():
+        for k in np.flatnonzero(wall_meet[i]):
+            if _strictly_inside(pts, obs[k]).any():
                 _warn(path, f"wall[{i}]", f"runs through obstacle[{k}]: its part inside the obstacle takes slots no camera sees")
                 break
     b = sc.boundary.array
