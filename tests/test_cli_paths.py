@@ -78,7 +78,7 @@ def test_unused_exit_statuses_are_gone_and_the_used_ones_documented():
 
 @pytest.mark.parametrize("command", ["curve", "front"])
 @pytest.mark.parametrize("value,problem", [
-    ("5:1", "must name numbers of markers ≥ 1, not '5:1'"),  # an empty range
+    ("5:1", "the range '5:1' is empty: A:B needs A ≤ B"),  # an empty range
     ("a", "must be A:B or a comma list of whole numbers, not 'a'"),
     ("0", "must name numbers of markers ≥ 1, not '0'"),
     ("1:a", "must be A:B or a comma list of whole numbers, not '1:a'"),

@@ -104,7 +104,9 @@ def parse_range(text: str) -> list[int]:
             out = [int(v) for v in text.split(",")]
     except ValueError:
         raise MarkeroptError(f"must be A:B or a comma list of whole numbers, not {text!r}", key="--M") from None
-    if not out or min(out) < 1:
+    if not out:
+        raise MarkeroptError(f"the range {text!r} is empty: A:B needs A ≤ B", key="--M")
+    if min(out) < 1:
         raise MarkeroptError(f"must name numbers of markers ≥ 1, not {text!r}", key="--M")
     return out
 
