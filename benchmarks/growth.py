@@ -34,6 +34,8 @@ import sys
 import time
 from pathlib import Path
 
+import markeropt as mo
+
 ROOT = Path(__file__).resolve().parent.parent
 JSON = ROOT / "benchmarks" / "growth.json"
 M_SWEEP = [1, 2, 5, 10, 20, 40, 80, 160, 320]
@@ -57,10 +59,9 @@ def _child(kind: str, walls: int, poses: int, seed: int, M: int | None, unculled
     out.update(walls=len(mo.site_of(sc).walls), faces=len(mo.site_of(sc).faces), slots=len(mo.site_of(sc).slots), poses=len(mo.site_of(sc).poses),
                positions=len(mo.site_of(sc).poses.positions))
     t = time.perf_counter()
-    iv = seen_intervals(sc)
+    iv = mo.site_of(sc).visibility  # the kernel, kept by the scenario's site: later steps reuse it
     out["t_visibility"] = time.perf_counter() - t
     out["intervals"] = len(iv)
-    sc.__dict__["visibility"] = iv  # the cached property's slot: later steps reuse it
     if unculled:
         t = time.perf_counter()
         ref = seen_intervals(sc, cull=False)
@@ -79,8 +80,6 @@ def _child(kind: str, walls: int, poses: int, seed: int, M: int | None, unculled
     out["t_reduce"] = time.perf_counter() - t
     out["model"] = {k: model.stats[k] for k in ("rows_after_aggregation", "columns_after_dominance", "rows", "nonzeros", "runs")}
     if M is not None:
-        import markeropt as mo
-
         res = mo.solve_placement(sc, M, method="milp", time_limit=time_limit)
         out.update(M=M, t_certify=res.runtime_s, status=res.status, gap=res.gap, coverage=res.coverage,
                    bound=res.bound, nodes=res.nodes)
