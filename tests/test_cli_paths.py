@@ -167,8 +167,6 @@ def test_units_flag_overrides_an_unknown_insunits(tmp_path, capsys):
     assert {(round(x, 9), round(y, 9)) for x, y in pts} == {(0, 0), (4, 0), (4, 3), (0, 3)}
 
 
-@pytest.mark.xfail(strict=True, reason="markeropt/io/importers/rosmap.py puts PyYAML's multi-line error (with its "
-                                       "caret lines) into the message: two or more lines instead of one")
 def test_bad_yaml_map_is_one_line(tmp_path, capsys):
     """Catches a YAML syntax error printed as a multi-line block or a traceback."""
     plan = tmp_path / "map.yaml"

@@ -43,7 +43,10 @@ def read_map_yaml(path) -> dict:
     try:
         meta = yaml.safe_load(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
-        raise ScenarioError(f"not valid YAML: {exc}", path=path) from None
+        mark = getattr(exc, "problem_mark", None)  # PyYAML's message spans lines (with a caret): say where, once
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        what = getattr(exc, "problem", None) or " ".join(str(exc).split())
+        raise ScenarioError(f"not valid YAML{where}: {what}", path=path) from None
     if not isinstance(meta, dict):
         raise ScenarioError("must be a YAML mapping with image, resolution, origin", path=path)
     for k in ("image", "resolution", "origin"):
