@@ -33,3 +33,41 @@ def micro(K: int = 6, seed: int = 1):
         "poses": {"random": K, "seed": seed, "clearance_m": 0.3},
         "boundary": [{"points": [[0, 0], [4, 0], [3.2, 3]]}],
     })
+
+
+def cover_model(R=40, C=12, density=0.25, seed=0, weights=None, conflicts=()):
+    """A random covering model of R rows and C columns (every row sees a column); integer weights 1..5,
+    or ``weights(rng, R)``."""
+    import numpy as np
+    import scipy.sparse as sp
+
+    from markeropt.formulations.cover import CoverModel, _csr_to_runs
+
+    rng = np.random.default_rng(seed)
+    D = rng.random((R, C)) < density
+    D[np.arange(R), rng.integers(0, C, R)] = True  # every row sees some column
+    w = rng.integers(1, 6, R).astype(float) if weights is None else np.asarray(weights(rng, R), dtype=float)
+    row, first, stop = _csr_to_runs(sp.csr_matrix(D.astype(float)))
+    return CoverModel(weight=w, run_row=row, run_first=first, run_stop=stop, columns=np.arange(C),
+                      conflicts=np.asarray(conflicts, dtype=np.int64).reshape(-1, 2),
+                      row_of_pose=np.arange(R), total_weight=float(w.sum()))
+
+
+def brute_force_optimum(model, M) -> float:
+    """The best covered weight of any conflict-free set of M columns, by enumeration (the oracle)."""
+    import itertools
+
+    bad = {tuple(sorted(p)) for p in model.conflicts.tolist()}
+    best = 0.0
+    for S in itertools.combinations(range(model.n_cols), M):
+        if any(tuple(sorted(p)) in bad for p in itertools.combinations(S, 2)):
+            continue
+        best = max(best, model.covered_weight(S))
+    return best
+
+
+def half_weights(rng, R):
+    """Weights 1.5 and 1.0 mixed: layout values are multiples of 0.5, not integers."""
+    import numpy as np
+
+    return np.where(rng.random(R) < 0.5, 1.5, 1.0)

@@ -14,30 +14,11 @@ from markeropt.solvers import benders
 from markeropt.solvers.benders import branch_and_cut
 from markeropt.solvers.greedy import greedy_swap, multi_start_swap
 
-
-def _model(R=40, C=12, density=0.25, seed=0, weights=None, conflicts=()):
-    rng = np.random.default_rng(seed)
-    D = rng.random((R, C)) < density
-    D[np.arange(R), rng.integers(0, C, R)] = True  # every row sees some column
-    w = rng.integers(1, 6, R).astype(float) if weights is None else np.asarray(weights(rng, R), dtype=float)
-    row, first, stop = _csr_to_runs(sp.csr_matrix(D.astype(float)))
-    return CoverModel(weight=w, run_row=row, run_first=first, run_stop=stop, columns=np.arange(C),
-                      conflicts=np.asarray(conflicts, dtype=np.int64).reshape(-1, 2),
-                      row_of_pose=np.arange(R), total_weight=float(w.sum()))
+from _factory import brute_force_optimum, cover_model, half_weights
 
 
-def _brute(model, M):
-    bad = {tuple(sorted(p)) for p in model.conflicts.tolist()}
-    best = 0.0
-    for S in itertools.combinations(range(model.n_cols), M):
-        if any(tuple(sorted(p)) in bad for p in itertools.combinations(S, 2)):
-            continue
-        best = max(best, model.covered_weight(S))
-    return best
+_model, _brute, _frac = cover_model, brute_force_optimum, half_weights  # tests/_factory.py
 
-
-def _frac(rng, R):  # weights 1.5 and 1.0 mixed: layout values are multiples of 0.5
-    return np.where(rng.random(R) < 0.5, 1.5, 1.0)
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])

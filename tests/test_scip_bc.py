@@ -8,16 +8,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import scipy.sparse as sp
 
 import markeropt as mo
 from markeropt.candidates.candidates import slot_candidates
 from markeropt.errors import SolverError
-from markeropt.formulations.cover import CoverModel, _csr_to_runs, reduce_cover
+from markeropt.formulations.cover import reduce_cover
 from markeropt.solvers.greedy import greedy_swap, multi_start_swap
 from markeropt.solvers.scip_bc import scip_branch_and_cut, wall_windows
 
-from _factory import scenario
+from _factory import brute_force_optimum, cover_model, half_weights, scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -52,29 +51,8 @@ def _brute_force(sc, M):
     return best
 
 
-def _model(R=40, C=12, density=0.25, seed=0, weights=None, conflicts=()):
-    rng = np.random.default_rng(seed)
-    D = rng.random((R, C)) < density
-    D[np.arange(R), rng.integers(0, C, R)] = True  # every row sees some column
-    w = rng.integers(1, 6, R).astype(float) if weights is None else np.asarray(weights(rng, R), dtype=float)
-    row, first, stop = _csr_to_runs(sp.csr_matrix(D.astype(float)))
-    return CoverModel(weight=w, run_row=row, run_first=first, run_stop=stop, columns=np.arange(C),
-                      conflicts=np.asarray(conflicts, dtype=np.int64).reshape(-1, 2),
-                      row_of_pose=np.arange(R), total_weight=float(w.sum()))
+_model, _brute, _frac = cover_model, brute_force_optimum, half_weights  # tests/_factory.py
 
-
-def _brute(model, M):
-    bad = {tuple(sorted(p)) for p in model.conflicts.tolist()}
-    best = 0.0
-    for S in itertools.combinations(range(model.n_cols), M):
-        if any(tuple(sorted(p)) in bad for p in itertools.combinations(S, 2)):
-            continue
-        best = max(best, model.covered_weight(S))
-    return best
-
-
-def _frac(rng, R):  # weights 1.5 and 1.0 mixed: layout values are multiples of 0.5
-    return np.where(rng.random(R) < 0.5, 1.5, 1.0)
 
 
 @pytest.mark.parametrize("M", [1, 2, 3])
