@@ -14,7 +14,8 @@ STATUSES = {
     "optimal": "the layout is optimal over its `bound_scope`: the solver proved that no layout of that scope covers "
                "more (the bound is within the gap tolerance of the best layout of the scope)",
     "time_limit": "the time limit stopped the solver: the layout is the best found, `bound` is proven",
-    "interrupted": "the user interrupted the solver (Ctrl-C, SIGTERM): the layout is the best found; `bound`, when the method has one, is proven",
+    "interrupted": ("the user interrupted the solver (Ctrl-C, SIGTERM): the layout is the best found; `bound`, when the "
+                    "method has one, is proven"),
     "node_limit": "a node or iteration limit stopped the solver: the layout is the best found, `bound` is proven",
     "heuristic": "a heuristic found the layout: no bound is known",
     "infeasible": "no layout satisfies the constraints",
