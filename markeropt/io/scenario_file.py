@@ -158,6 +158,9 @@ def _pose_settings(data, path) -> PoseSettings:
         random=ps_t.number("random", None, positive=True, integer=True),
         seed=ps_t.number("seed", PoseSettings.seed, nonneg=True, integer=True),
         file=ps_t.string("file", None),
+        path_weight=ps_t.number("path_weight", PoseSettings.path_weight, positive=True),
+        path_radius_m=ps_t.number("path_radius_m", PoseSettings.path_radius_m, positive=True),
+        path_heading_deg=ps_t.number("path_heading_deg", PoseSettings.path_heading_deg, nonneg=True),
     )
 
 
@@ -319,6 +322,8 @@ def scenario_to_dict(sc: Scenario, relative_to: Path | None = None) -> dict:
     cam = sc.camera
     ps = sc.pose_settings
     poses = {"grid_m": ps.grid_m, "headings": ps.headings, "clearance_m": ps.clearance_m, "seed": ps.seed}
+    if ps.path_weight != PoseSettings.path_weight:
+        poses.update(path_weight=ps.path_weight, path_radius_m=ps.path_radius_m, path_heading_deg=ps.path_heading_deg)
     if ps.random is not None:
         poses["random"] = ps.random
     if ps.file is not None:

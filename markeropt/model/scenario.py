@@ -101,6 +101,11 @@ class PoseSettings:
     random: int | None = None  # K poses drawn uniformly instead of the grid
     seed: int = 0
     file: str | None = None  # CSV with x,y,yaw_deg[,weight], relative to the scenario file
+    #: poses within ``path_radius_m`` of a ``[[trajectory]]`` count ``path_weight`` times (1: off) — the
+    #: coverage objective for flights (docs/localization.md, "Which objective")
+    path_weight: float = 1.0
+    path_radius_m: float = 0.5
+    path_heading_deg: float = 30.0
 
 
 @dataclass(frozen=True)

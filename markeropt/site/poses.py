@@ -8,6 +8,7 @@ outside them, so K is kept).
 from __future__ import annotations
 
 import csv
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -222,6 +223,30 @@ def interest_weight(sc: "Scenario", xy: np.ndarray, weight: np.ndarray | None = 
     return weight
 
 
+def path_weight(sc: "Scenario", xy: np.ndarray, yaw: np.ndarray, weight: np.ndarray) -> np.ndarray:
+    """``weight`` times ``[poses] path_weight`` for the poses a flight takes: within ``path_radius_m``
+    of a leg of a ``[[trajectory]]`` and, for a camera that looks along the path (``yaw = "tangent"``)
+    or at a fixed heading, within ``path_heading_deg`` of where it looks on that leg (``"rotate"``:
+    any heading). Coverage where and as the drone flies then counts more (docs/localization.md).
+    Unchanged when ``path_weight`` is 1 or the scenario has no trajectory."""
+    ps = sc.pose_settings
+    if ps.path_weight == 1.0 or not sc.trajectories or len(xy) == 0:
+        return weight
+    flown = np.zeros(len(xy), dtype=bool)
+    tol = np.radians(ps.path_heading_deg)
+    for tr in sc.trajectories:
+        wp = np.asarray(tr.waypoints, dtype=float)
+        for a, b in zip(wp[:-1], wp[1:]):
+            near = point_segment_distance(xy, a, b) <= ps.path_radius_m
+            if tr.yaw == "rotate":
+                flown |= near
+                continue
+            look = math.atan2(b[1] - a[1], b[0] - a[0]) if tr.yaw == "tangent" else math.radians(tr.yaw_deg)
+            off = np.abs((yaw - look + np.pi) % (2 * np.pi) - np.pi)
+            flown |= near & (off <= tol + 1e-12)
+    return np.where(flown, weight * ps.path_weight, weight)
+
+
 def make_poses(sc: "Scenario", walls: Walls | None = None) -> Poses:
     """Generate the scenario's poses (grid, random or file) and weight them by the interest regions
     (``walls``: the scenario's, when known)."""
@@ -247,6 +272,7 @@ def make_poses(sc: "Scenario", walls: Walls | None = None) -> Poses:
             raise ScenarioError("no pose is left outside the never-fly zones", path=sc.source, key="zone")
         xy, yaw, weight = xy[keep], yaw[keep], weight[keep]
     weight = interest_weight(sc, xy, weight)
+    weight = path_weight(sc, xy, yaw, weight)
     for i, z in enumerate(sc.zones):
         if z.kind == "must_cover" and not points_in_polygon(xy, z.points).any():
             raise ScenarioError("must-cover zone contains no pose (outside the free space or inside a never-fly zone)",
