@@ -7,7 +7,7 @@ from what the code computes:
 * ``benchmarks/milp_vs_sa.json`` (docs/sa.md, Figs. 8–9): room 1, ArUco range 4.4 m, M = 1..3 — the
   certified slot optimum, its bound, greedy's coverage (exact), and the recorded MILP and SA layouts
   re-evaluated to their recorded coverages;
-* ``docs/img/layout_room1.json`` / ``layout_room2.json`` (the layouts flown in docs/localization.md
+* ``docs/img/layout_room1.json`` / ``layout_room2.json`` (the layouts flown in docs/studies/paper_filter.md
   and the first column of the table in docs/fine_coverage.md): the recorded markers re-evaluated
   give the recorded coverage and weights, and the docs print those numbers; room 1's greedy layout
   for M = 10 gives the 78.97 % the docs compare it with.
@@ -88,7 +88,7 @@ def test_published_layouts_reevaluate_to_their_coverage(room, pct):
     assert rec["coverage"] <= rec["bound"] + 1e-12
     assert f"{100 * rec['coverage']:.2f}" == pct
     # the docs print this number (the localization study's layouts, the fine-coverage table)
-    text = (ROOT / "docs/localization.md").read_text(encoding="utf-8")
+    text = (ROOT / "docs/studies/paper_filter.md").read_text(encoding="utf-8")
     assert f"{pct} %" in text or f"{pct} vs" in text or f"{pct}," in text
     if room == "room1":
         table = (ROOT / "docs/fine_coverage.md").read_text(encoding="utf-8")
@@ -97,10 +97,10 @@ def test_published_layouts_reevaluate_to_their_coverage(room, pct):
 
 
 def test_room1_greedy_layout_for_ten_markers_is_the_published_one():
-    """docs/localization.md compares the MILP layout with greedy's: 79.59 vs 78.97 %;
+    """docs/studies/paper_filter.md compares the MILP layout with greedy's: 79.59 vs 78.97 %;
     docs/placement.md prints greedy's 78.969 %."""
     sc = mo.load_scenario(ROOT / "models/room1.toml")
     g = mo.solve_placement(sc, 10, method="greedy")
     assert f"{100 * g.coverage:.2f}" == "78.97" and f"{100 * g.coverage:.3f}" == "78.969"
-    assert "79.59 vs 78.97 %" in (ROOT / "docs/localization.md").read_text(encoding="utf-8")
+    assert "79.59 vs 78.97 %" in (ROOT / "docs/studies/paper_filter.md").read_text(encoding="utf-8")
     assert "| room1 | 10 | 78.969 |" in (ROOT / "docs/placement.md").read_text(encoding="utf-8")
