@@ -14,9 +14,11 @@ Every flight is ``markeropt simulate`` with its defaults (corners, χ² gate, Pn
 
     python -m benchmarks.flight_study --runs 100 --json benchmarks/flight_study.json
 
-prints the table of docs/localization.md. The MILP layouts get ``--time-limit`` each (status and gap
-are printed); a time-limited layout may differ on another machine, so the layouts used are written
-next to the JSON (``flight_study_layouts/``) and ``--layouts DIR`` flies saved ones again.
+prints the table of docs/localization.md (``--rooms room1`` and ``--rooms room2`` may run apart, in
+two processes: each replaces its own room's rows in the JSON). The MILP layouts get ``--time-limit``
+each (status and gap are printed); a time-limited layout may differ on another machine, so the
+layouts used and every flight's result are written to ``benchmarks/flight_study_layouts/``, and
+``--layouts DIR`` flies saved ones again.
 """
 from __future__ import annotations
 
@@ -31,8 +33,16 @@ ROOT = Path(__file__).resolve().parents[1]
 M_OF = {"room1": 10, "room2": 20}
 
 
+def _arg(a) -> str:
+    """Paths inside the repository are passed relative to it (the command runs there), so the JSON the
+    flights write names no folder of this machine."""
+    if isinstance(a, Path) and a.is_absolute() and a.is_relative_to(ROOT):
+        return str(a.relative_to(ROOT))
+    return str(a)
+
+
 def _run(*args) -> None:
-    subprocess.run([sys.executable, "-m", "markeropt", "-q", *map(str, args)], check=True, cwd=ROOT)
+    subprocess.run([sys.executable, "-m", "markeropt", "-q", *map(_arg, args)], check=True, cwd=ROOT)
 
 
 def _layouts(room: str, folder: Path, time_limit: float, reuse: Path | None) -> dict[str, Path]:
@@ -71,11 +81,15 @@ def main(argv=None) -> int:
     ap.add_argument("--time-limit", type=float, default=120.0, help="seconds for each MILP layout")
     ap.add_argument("--layouts", type=Path, default=None, help="fly the layouts saved in this folder instead of solving")
     ap.add_argument("--json", type=Path, default=ROOT / "benchmarks" / "flight_study.json")
+    ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "flight_study_layouts",
+                    help="folder of the layouts solved and of every flight's JSON")
     a = ap.parse_args(argv)
-    folder = a.json.with_name(a.json.stem + "_layouts")
+    folder = a.out.resolve()
     folder.mkdir(parents=True, exist_ok=True)
-    rows = []
-    for room in a.rooms.split(","):
+    rooms = a.rooms.split(",")
+    old = json.loads(a.json.read_text())["rows"] if a.json.is_file() else []
+    rows = [r for r in old if r["room"] not in rooms]  # the other rooms' rows, from an earlier run
+    for room in rooms:
         lay = _layouts(room, folder, a.time_limit, a.layouts)
         for imu in (False, True):
             flights = dict(_fly(room, ROOT / "docs" / "img" / f"layout_{room}.json", a.runs, imu, False, folder))
@@ -86,7 +100,7 @@ def main(argv=None) -> int:
                 r = {k: flights[name].get(k) for k in KEYS}
                 rows.append({"room": room, "predict": "IMU" if imu else "CV", "layout": name, **r})
                 print(_row(rows[-1]), flush=True)
-    a.json.write_text(json.dumps({"runs": a.runs, "rows": rows}, indent=1))
+    a.json.write_text(json.dumps({"runs": a.runs, "time_limit_s": a.time_limit, "rows": rows}, indent=1))
     return 0
 
 

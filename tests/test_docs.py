@@ -105,3 +105,16 @@ def test_pages_cited_by_the_code_exist():
         cited |= set(re.findall(r"\bdocs/[\w/]+\.md\b", py.read_text(encoding="utf-8")))
     missing = sorted(p for p in cited if not (ROOT / p).is_file())
     assert not missing
+
+
+def test_no_file_names_a_folder_of_one_machine():
+    """Commands, results and notebooks name paths relative to the repository (``python -m …``).
+    Mutation guarded: a benchmark writing its results with the absolute path it ran in."""
+    bad = []
+    for top in ("benchmarks", "research", "docs", "examples", "models", "markeropt", "tests"):
+        for p in (ROOT / top).rglob("*"):
+            if p.is_file() and p.suffix in {".py", ".md", ".json", ".ipynb", ".toml", ".txt", ".yaml", ".csv"} \
+                    and "__pycache__" not in p.parts and "_build" not in p.parts:
+                if re.search(r"/(work|root|home)/[A-Za-z]", p.read_text(encoding="utf-8", errors="replace")):
+                    bad.append(str(p.relative_to(ROOT)))
+    assert not bad, bad
