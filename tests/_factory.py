@@ -71,3 +71,33 @@ def half_weights(rng, R):
     import numpy as np
 
     return np.where(rng.random(R) < 0.5, 1.5, 1.0)
+
+
+def tiny_room(**kw):
+    """BOX with an obstacle, a thin wall, 0.6 m slots and a coarse pose grid: small enough for brute force."""
+    base = dict(
+        markers={"slot_spacing_m": 0.6},
+        poses={"grid_m": 0.6, "headings": 6, "clearance_m": 0.3},
+        obstacle=[{"points": [[2.5, 1.5], [3.3, 1.5], [3.3, 2.3], [2.5, 2.3]]}],
+        wall=[{"from": [4.5, 0.0], "to": [4.5, 2.2]}],
+        camera={"range_m": 3.0},
+    )
+    base.update(kw)
+    return scenario(**base)
+
+
+def slot_brute_force(sc, M) -> float:
+    """Best covered weight over every M-subset of the slots that respects the min separation (the oracle)."""
+    import itertools
+
+    import markeropt as mo
+
+    A = mo.coverage_matrix(sc).toarray().astype(bool)
+    w = mo.site_of(sc).poses.weight
+    conflicts = {tuple(p) for p in mo.site_of(sc).slots.conflicts(sc.markers.min_separation_m)}
+    best = -1.0
+    for S in itertools.combinations(range(A.shape[1]), M):
+        if any((a, b) in conflicts for a, b in itertools.combinations(S, 2)):
+            continue
+        best = max(best, float(w[A[:, list(S)].any(axis=1)].sum()))
+    return best

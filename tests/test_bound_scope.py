@@ -15,19 +15,10 @@ from markeropt.io.scenario_file import save_scenario
 from markeropt.placement.result import BOUND_SCOPES, scope_of
 
 import _factory
-from _factory import scenario
+from _factory import tiny_room
 
 
-def _tiny(**kw):
-    base = dict(
-        markers={"slot_spacing_m": 0.6},
-        poses={"grid_m": 0.6, "headings": 6, "clearance_m": 0.3},
-        obstacle=[{"points": [[2.5, 1.5], [3.3, 1.5], [3.3, 2.3], [2.5, 2.3]]}],
-        wall=[{"from": [4.5, 0.0], "to": [4.5, 2.2]}],
-        camera={"range_m": 3.0},
-    )
-    base.update(kw)
-    return scenario(**base)
+_tiny = tiny_room  # tests/_factory.py
 
 
 def _separated():

@@ -1,7 +1,6 @@
 """Certified placement: brute force optima, status discipline, separation, cross-checked formulations."""
 from __future__ import annotations
 
-import itertools
 import json
 
 import numpy as np
@@ -14,32 +13,13 @@ from markeropt.formulations.cover import reduce_cover
 from markeropt.solvers.highs_model import build_pyomo
 from markeropt.formulations.cover_cvxpy import slot_values, solve_cover_cvxpy
 
-from _factory import scenario
+from _factory import slot_brute_force, tiny_room
 
 
-def _tiny(**kw):
-    base = dict(
-        markers={"slot_spacing_m": 0.6},
-        poses={"grid_m": 0.6, "headings": 6, "clearance_m": 0.3},
-        obstacle=[{"points": [[2.5, 1.5], [3.3, 1.5], [3.3, 2.3], [2.5, 2.3]]}],
-        wall=[{"from": [4.5, 0.0], "to": [4.5, 2.2]}],
-        camera={"range_m": 3.0},
-    )
-    base.update(kw)
-    return scenario(**base)
+_tiny = tiny_room  # tests/_factory.py
 
 
-def _brute_force(sc, M):
-    """Best covered weight over every M-subset of slots that respects the min separation."""
-    A = mo.coverage_matrix(sc).toarray().astype(bool)
-    w = mo.site_of(sc).poses.weight
-    conflicts = {tuple(p) for p in mo.site_of(sc).slots.conflicts(sc.markers.min_separation_m)}
-    best = -1.0
-    for S in itertools.combinations(range(A.shape[1]), M):
-        if any((a, b) in conflicts for a, b in itertools.combinations(S, 2)):
-            continue
-        best = max(best, float(w[A[:, list(S)].any(axis=1)].sum()))
-    return best
+_brute_force = slot_brute_force  # tests/_factory.py
 
 
 @pytest.mark.parametrize("M", [1, 2, 3])

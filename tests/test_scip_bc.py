@@ -3,7 +3,6 @@ force on tiny rooms and tiny covering models, against our branch-and-cut on smal
 limit, with integral and fractional weights (the absolute gap 0.999 only for integral ones)."""
 from __future__ import annotations
 
-import itertools
 from pathlib import Path
 
 import numpy as np
@@ -16,21 +15,12 @@ from markeropt.formulations.cover import reduce_cover
 from markeropt.solvers.greedy import greedy_swap, multi_start_swap
 from markeropt.solvers.scip_bc import scip_branch_and_cut, wall_windows
 
-from _factory import brute_force_optimum, cover_model, half_weights, scenario
+from _factory import brute_force_optimum, cover_model, half_weights, slot_brute_force, tiny_room
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def _tiny(**kw):
-    base = dict(
-        markers={"slot_spacing_m": 0.6},
-        poses={"grid_m": 0.6, "headings": 6, "clearance_m": 0.3},
-        obstacle=[{"points": [[2.5, 1.5], [3.3, 1.5], [3.3, 2.3], [2.5, 2.3]]}],
-        wall=[{"from": [4.5, 0.0], "to": [4.5, 2.2]}],
-        camera={"range_m": 3.0},
-    )
-    base.update(kw)
-    return scenario(**base)
+_tiny = tiny_room  # tests/_factory.py
 
 
 def _slot(res, key="covered_weight"):
@@ -38,17 +28,7 @@ def _slot(res, key="covered_weight"):
     return res.info.get(f"slot_{key}", getattr(res, key))
 
 
-def _brute_force(sc, M):
-    """Best covered weight over every M-subset of slots that respects the min separation."""
-    A = mo.coverage_matrix(sc).toarray().astype(bool)
-    w = mo.site_of(sc).poses.weight
-    conflicts = {tuple(p) for p in mo.site_of(sc).slots.conflicts(sc.markers.min_separation_m)}
-    best = -1.0
-    for S in itertools.combinations(range(A.shape[1]), M):
-        if any((a, b) in conflicts for a, b in itertools.combinations(S, 2)):
-            continue
-        best = max(best, float(w[A[:, list(S)].any(axis=1)].sum()))
-    return best
+_brute_force = slot_brute_force  # tests/_factory.py
 
 
 _model, _brute, _frac = cover_model, brute_force_optimum, half_weights  # tests/_factory.py
