@@ -37,8 +37,8 @@ def iter_coverage_curve(sc, Ms: Iterable[int], *, method: str = "milp", executor
     ``share_cuts=True`` (run here, the default MILP): the solves share one cut pool — the Benders cuts
     of a covering model do not depend on M, so every M starts from the cuts the earlier ones
     separated (``info["pool_cuts"]``); the layouts and bounds are those of separate solves. Off by
-    default: on room 2, M = 1..6 it saved no LP solves and the larger master LPs cost time
-    (docs/placement.md, "Sweeps").
+    default: on room 2, M = 1..6 it saved almost no LP solves and took 1.08× the time
+    (``python -m benchmarks.cut_pool``, docs/placement.md, "Sweeps").
     """
     if share_cuts and _shares_cuts(sc, method, executor, options):
         options = {**options, "cut_pool": CutPool()}
