@@ -8,10 +8,9 @@ from __future__ import annotations
 from typing import Callable, Iterable, Iterator
 
 from markeropt.parallel import imap_ordered
-from markeropt.placement.options import milp_path
 from markeropt.solvers.cut_pool import CutPool
 from markeropt.site.site import resident
-from markeropt.placement.solve import solve_placement
+from markeropt.placement.solve import request_path, solve_placement
 from markeropt.placement.result import Placement
 
 __all__ = ["coverage_curve", "iter_coverage_curve"]
@@ -24,9 +23,7 @@ def _solve_task(sc, M: int, method: str, options: dict) -> Placement:
 def _shares_cuts(sc, method: str, executor, options: dict) -> bool:
     """Whether the solves of the sweep are one covering model solved by our branch-and-cut in this
     process, so that they can share a :class:`~markeropt.solvers.cut_pool.CutPool`."""
-    plain = not any(k in options for k in ("min_views", "objective", "target_coverage", "budget")) \
-        and not any(z.kind == "must_cover" for z in sc.zones)
-    return (executor is None and method == "milp" and plain and milp_path(options) == "milp"
+    return (executor is None and request_path(sc, method, **options) == "milp"
             and options.get("solver", "branch-and-cut") == "branch-and-cut" and "cut_pool" not in options)
 
 

@@ -19,7 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from markeropt.errors import SolverError
-from markeropt.placement.solve import solve_placement
+from markeropt.placement.solve import request_path, solve_placement
 from markeropt.placement.result import Placement
 
 __all__ = ["FrontPoint", "ParetoFront", "pareto_front", "implied_minimum"]
@@ -71,8 +71,8 @@ def pareto_front(sc, Ms=(), targets=(), *, min_views: int = 1, time_limit=None, 
     compare with them.
     """
     curve, results = {}, []
-    plain = min_views == 1 and not any(z.kind == "must_cover" for z in sc.zones) and options.get("method", "milp") == "milp" \
-        and options.get("formulation", "compact") == "compact" and options.get("candidates", "slots") != "refine"
+    rest = {k: v for k, v in options.items() if k != "method"}
+    plain = request_path(sc, options.get("method", "milp"), min_views=min_views, **rest) == "milp"
     fixed_m = {"polish": False, **options} if plain else options
     for M in sorted(set(Ms)):
         r = solve_placement(sc, M, min_views=min_views, time_limit=time_limit, threads=threads, **fixed_m)

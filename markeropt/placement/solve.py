@@ -26,7 +26,7 @@ from markeropt.solvers.greedy import greedy_swap, heuristic_outcome
 from markeropt.solvers.sa import solve_sa
 from markeropt.site.site import site_of
 
-__all__ = ["solve_placement", "METHODS"]
+__all__ = ["solve_placement", "request_path", "METHODS"]
 
 
 def _validate(sc: Scenario, M, method: str, time_limit, threads) -> int:
@@ -169,7 +169,8 @@ def solve_placement(
             check_options(f"budget {method}", method, options)
         return solve_budget(scenario, budget, M=M, method=method, time_limit=time_limit, threads=threads, seed=seed,
                             progress=progress, **options)
-    if target_coverage is not None or min_views != 1 or objective != "coverage" or _must_cover(scenario):
+    if request_path(scenario, method, min_views=min_views, objective=objective, target_coverage=target_coverage) \
+            == "objectives":
         return _solve_objective(scenario, M, method, min_views=min_views, objective=objective,
                                 target_coverage=target_coverage, time_limit=time_limit, threads=threads, seed=seed,
                                 progress=progress, **options)
@@ -182,6 +183,19 @@ def solve_placement(
 
 def _must_cover(sc) -> bool:
     return any(z.kind == "must_cover" for z in getattr(sc, "zones", ()))
+
+
+def request_path(sc, method: str = "milp", *, budget=None, min_views: int = 1, objective: str = "coverage",
+                 target_coverage=None, **options) -> str:
+    """Which path of :data:`~markeropt.placement.options.PATHS` a :func:`solve_placement` request runs:
+    "budget milp" / "budget greedy", "objectives" (min_views, objective, target_coverage or must-cover
+    zones), "milp", "milp literal", "milp refine", "sa" or "greedy" — the one dispatch rule, for the
+    sweeps that adapt their options to it."""
+    if budget is not None:
+        return f"budget {method}"
+    if target_coverage is not None or min_views != 1 or objective != "coverage" or _must_cover(sc):
+        return "objectives"
+    return milp_path(options) if method == "milp" else method
 
 
 def _solve_objective(sc, M, method, *, time_limit, threads, seed, **kw) -> Placement:
