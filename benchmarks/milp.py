@@ -2,7 +2,7 @@
 
     python -m benchmarks.milp [--rooms room1,room2] [--M 1:20] [--time-limit 60] [--json out.json]
     python -m benchmarks.milp --levers [--rooms room1,room2] [--M 6,8,10] [--time-limit 20]
-    python -m benchmarks.milp --engines [--rooms room1,room2] [--M 6,8,10] [--time-limit 60] [--json benchmarks/engines.json]
+    python -m benchmarks.milp --engines [--rooms room1,room2] [--M 1:20] [--time-limit 60] [--json benchmarks/engines.json]
     python -m benchmarks.milp --engines --table [--json benchmarks/engines.json]
 
 Textbook: the covering model of paper eqs. 12–13 over the slots exactly as written — one row per
@@ -104,7 +104,9 @@ def levers(rooms, Ms, time_limit, threads=None):
 ENGINES = ("scip", "branch-and-cut", "highs")
 
 
-def engines(rooms, Ms, time_limit, threads=None):
+def engines(rooms, Ms, time_limit, threads=None, path=None):
+    """The engines side by side; with ``path`` each instance's row is merged into that file as soon
+    as it is done (a long run keeps what it measured)."""
     import time
 
     print(f"{'room':<6} {'M':>2} | " + " | ".join(f"{e:<14} {'status':<10} {'s':>6} {'nodes':>7} {'gap %':>7}" for e in ENGINES))
@@ -121,6 +123,8 @@ def engines(rooms, Ms, time_limit, threads=None):
                           "coverage": slot_cov, "bound": r.bound,
                           "gap": max(0.0, (r.bound - slot_cov) / slot_cov) if r.bound is not None else None}
             rows.append(row)
+            if path is not None:
+                merge_rows(path, [row])
             print(f"{room:<6} {M:2d} | " + " | ".join(
                 f"{'':<14} {row[e]['status']:<10} {row[e]['time_s']:6.1f} {row[e]['nodes'] or 0:7d} {100 * row[e]['gap']:7.3f}"
                 for e in ENGINES), flush=True)
@@ -169,8 +173,7 @@ def main(argv=None):
     if args.engines:
         path = args.json or str(ROOT / "benchmarks" / "engines.json")
         if not args.table:
-            Ms = parse_m(args.M) if args.M != "1:20" else [6, 8, 10]
-            merge_rows(path, engines(args.rooms.split(","), Ms, args.time_limit, args.threads))
+            engines(args.rooms.split(","), parse_m(args.M), args.time_limit, args.threads, path=path)
         print(engines_table(json.loads(Path(path).read_text())))
         return
     if args.levers:

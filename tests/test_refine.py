@@ -122,14 +122,19 @@ def test_fattened_bound_exact_slots_order(seed):
         assert ex.covered_weight >= sampled_optimum(sc, M, 0.05) - 1e-9
 
 
+ENGINES = ["branch-and-cut", "scip", "highs"]
+
+
+@pytest.mark.parametrize("solver", ENGINES)
 @pytest.mark.parametrize("seed, sep", [(1, 0.0), (2, 0.0), (5, 0.0), (5, 0.2), (7, 0.2)])
-def test_refined_equals_the_exact_optimum(seed, sep):
+def test_refined_equals_the_exact_optimum(seed, sep, solver):
+    # every engine's refinement closes on the continuous optimum (the exact candidates, continuous-exact)
     sc = with_sep(_factory.micro(8, seed), sep)
     for M in (1, 2, 3):
         ex = mo.solve_placement(sc, M, candidates="exact")
         if not ex.info["candidates"]["continuous_exact"]:
             continue  # with conflicts the exact set is only a lower bound
-        r = mo.solve_placement(sc, M, candidates="refine")
+        r = mo.solve_placement(sc, M, candidates="refine", solver=solver)
         assert r.status == "optimal" and r.info["guarantee"] == "continuous"
         assert r.covered_weight == pytest.approx(ex.covered_weight)
         assert r.bound == pytest.approx(r.coverage) and r.gap <= 1e-6
@@ -151,12 +156,13 @@ def ledge(tmp_path, sep):
     })
 
 
-def test_separation_binds_and_the_relaxation_stays_sound(tmp_path):
+@pytest.mark.parametrize("solver", ENGINES)
+def test_separation_binds_and_the_relaxation_stays_sound(tmp_path, solver):
     # 1 m apart: the unrefined stretches (0.8 m wide) never conflict, so the first bound ignores the
     # separation (6 poses: one stretch meets the first two groups); refinement has to find that a
-    # marker for each of the first two groups would be too close, and certify 4
+    # marker for each of the first two groups would be too close, and certify 4 (with every engine)
     sc = ledge(tmp_path, 1.0)
-    r = mo.solve_placement(sc, 2, candidates="refine")
+    r = mo.solve_placement(sc, 2, candidates="refine", solver=solver)
     loose = mo.solve_placement(with_sep(sc, 0.0), 2, candidates="exact")
     assert loose.covered_weight == 5.0 and loose.info["guarantee"] == "continuous"
     assert sampled_optimum(sc, 2, 0.01) == 4.0

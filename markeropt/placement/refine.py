@@ -181,9 +181,10 @@ def solve_refined(sc: "Scenario", M: int, *, solve_model: Callable, time_limit=N
                   progress=None, refine_iterations: int = 50, pieces: int = 2, seed=None) -> Placement:
     """The best continuous layout found and a proven bound on the continuous optimum.
 
-    ``solve_model(model, M, start, time_limit=, mip_rel_gap=, progress=)`` solves one covering MILP
-    (placement's branch-and-cut or HiGHS). Each round solves the fattened MILP over the current
-    stretches (its proven bound is the continuous upper bound, the least over rounds is kept),
+    ``solve_model(model, M, start, time_limit=, mip_rel_gap=, progress=, faces=)`` solves one covering
+    MILP with the engine of ``solver`` (placement/milp.py: branch-and-cut, SCIP's tree or HiGHS;
+    ``faces``, the face of each column, keeps SCIP's window counts on one face). Each round solves
+    the fattened MILP over the current stretches (its proven bound is the continuous upper bound, the least over rounds is kept),
     realises its solution as a layout (the lower bound, the best over rounds is kept) and splits the
     chosen stretches that carry the gap. Stops when (bound − coverage)/coverage ≤ ``mip_rel_gap``
     (status "optimal", over the continuous problem), on the time limit ("time_limit") or after
@@ -207,7 +208,7 @@ def solve_refined(sc: "Scenario", M: int, *, solve_model: Callable, time_limit=N
                                                                          0.25 * (ub - lb) / max(lb, 1e-12))
         tight = False
         out = solve_model(model, M, _start(model, M, face, start, end, layout), time_limit=left,
-                          mip_rel_gap=inner_gap, progress=None)
+                          mip_rel_gap=inner_gap, progress=None, faces=cand.face[model.columns])
         cols, objective, bound, inner, n = out.columns, out.objective, out.bound, out.status, out.nodes
         nodes += int(n or 0)
         ub = min(ub, float(bound))
@@ -253,7 +254,8 @@ def _slot_start(sc, M, solve_model, time_limit, mip_rel_gap, t0, total):
     slots = slot_candidates(sc)
     m0 = reduce_cover(slots)
     left = None if time_limit is None else SLOT_SHARE * time_limit
-    first = solve_model(m0, M, greedy_swap(m0, M), time_limit=left, mip_rel_gap=mip_rel_gap, progress=None)
+    first = solve_model(m0, M, greedy_swap(m0, M), time_limit=left, mip_rel_gap=mip_rel_gap, progress=None,
+                        faces=slots.face[m0.columns])
     cols0 = m0.columns[np.asarray(first.columns, dtype=np.int64)]
     layout = _complete(sc, [(int(slots.face[c]), float(slots.offset[c])) for c in cols0], M)
     lb = evaluate_coverage(sc, layout, detail=True).covered_weight
