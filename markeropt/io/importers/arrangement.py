@@ -13,7 +13,7 @@ import numpy as np
 
 from markeropt.model.geometry import signed_area
 
-__all__ = ["node", "Arrangement", "loop_srcs", "face_srcs", "describe"]
+__all__ = ["close_gaps", "node", "Arrangement", "loop_srcs", "face_srcs", "describe"]
 
 
 def _cuts(a: np.ndarray, b: np.ndarray, snap: float) -> list[list[float]]:
@@ -53,6 +53,44 @@ def _cuts(a: np.ndarray, b: np.ndarray, snap: float) -> list[list[float]]:
         for k, tt in zip(ii[cross], t[cross]):
             cuts[k].append(float(tt))
     return cuts
+
+
+def close_gaps(segs: np.ndarray, snap: float, gap: float) -> tuple[np.ndarray, int]:
+    """Move each dangling end (no other segment within ``snap``) that lies within ``gap`` of another segment
+    onto that segment — drawings often stop a line a few millimetres short of the wall it meets, which
+    leaves a room open. Returns (the segments, how many ends moved). Ends are judged at their drawn
+    positions, so moves do not chain; segments shorter than ``3·gap`` keep their ends."""
+    segs = np.array(segs, float)
+    n = len(segs)
+    if gap <= snap or n < 2:
+        return segs, 0
+    a, b = segs[:, 0], segs[:, 1]
+    d = b - a
+    L2 = np.maximum(np.einsum("ij,ij->i", d, d), 1e-300)
+    lo, hi = np.minimum(a, b) - gap, np.maximum(a, b) + gap
+    ends = np.vstack([a, b])
+    owner = np.r_[np.arange(n), np.arange(n)]
+    moved = ends.copy()
+    count = 0
+    step = max(1, 4_000_000 // n)
+    for s in range(0, 2 * n, step):
+        P, own = ends[s:s + step], owner[s:s + step]
+        box = np.all((lo[None] <= P[:, None]) & (P[:, None] <= hi[None]), axis=-1)
+        box[np.arange(len(P)), own] = False
+        ii, jj = np.nonzero(box)
+        if not len(ii):
+            continue
+        t = np.clip(np.einsum("ij,ij->i", P[ii] - a[jj], d[jj]) / L2[jj], 0.0, 1.0)
+        foot = a[jj] + t[:, None] * d[jj]
+        dist = np.hypot(*(P[ii] - foot).T)
+        best = np.full(len(P), np.inf)
+        np.minimum.at(best, ii, dist)
+        pick = (dist == best[ii]) & (dist > snap) & (dist <= gap) & (L2[own[ii]] >= (3 * gap) ** 2)
+        k, first = np.unique(ii[pick], return_index=True)
+        ok = best[k] > snap  # dangling: nothing within snap already
+        moved[s + k[ok]] = foot[np.flatnonzero(pick)[first[ok]]]
+        count += int(ok.sum())
+    return np.stack([moved[:n], moved[n:]], axis=1), count
 
 
 def node(segs: np.ndarray, src: np.ndarray, snap: float):

@@ -12,7 +12,8 @@ How the drawing becomes a plan (see docs/user_guide.md, "Importing a plan"):
   block takes the INSERT's layer). Everything else (TEXT, DIMENSION, HATCH, meshes, …) is skipped and
   counted in a note. Coordinates are converted to metres with ``$INSUNITS`` (or ``units=``).
 - **Arrangement.** All segments are split where they cross, touch or overlap and merged where they
-  repeat (duplicated outline lines on several layers), ends within ``snap_m`` joining. The closed
+  repeat (duplicated outline lines on several layers), ends within ``snap_m`` joining; a line end that
+  touches nothing but stops within ``gap_m`` of another line is moved onto it (a note counts them). The closed
   faces of the resulting plane graph are the shapes of the drawing. A face thinner than
   ``wall_thickness_m`` (2·area / perimeter) is *wall material* — the space between the two lines of a
   two-line wall, a column; the other faces are *rooms*.
@@ -23,9 +24,10 @@ How the drawing becomes a plan (see docs/user_guide.md, "Importing a plan"):
   thin walls; everything outside the outline is dropped with a note. The note names the entity
   that became the outline and why; an outline holding less than half of the drawing's lines is
   refused as doubtful.
-- Entities on ``unmountable_layers`` (windows, doors, glass) block sight but take no marker. Where
-  such a segment lies on an edge of the outline or an obstacle, that stretch of the edge becomes an
-  unmountable edge; elsewhere it is an unmountable thin wall.
+- Entities on ``unmountable_layers`` (windows, doors, glass) block sight but take no marker. They take
+  part in the arrangement like walls (a window drawn across a gap of an outer wall closes the room);
+  where such a segment lies on an edge of the outline or an obstacle, that stretch of the edge becomes
+  an unmountable edge; elsewhere it is an unmountable thin wall.
 
 The steps live in their own modules: reading the entities (:mod:`.dxf_entities`), the layers
 (:mod:`.dxf_layers`), the plane arrangement (:mod:`.arrangement`), rooms and wall material
@@ -40,7 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from markeropt.errors import ScenarioError
-from markeropt.io.importers.arrangement import Arrangement, node
+from markeropt.io.importers.arrangement import Arrangement, close_gaps, node
 from markeropt.io.importers.dxf_entities import UNITS, pieces as entity_pieces, quiet_ezdxf, units_factor
 from markeropt.io.importers.dxf_layers import choose_layers, layer_role
 from markeropt.io.importers.dxf_outline import check_doubtful, find_outline
@@ -52,7 +54,7 @@ __all__ = ["read_dxf", "UNITS", "layer_role"]
 
 
 def read_dxf(path, *, layers=None, unmountable_layers=(), units=None, snap_m: float = 1e-3,
-             arc_tolerance_m: float = 0.01, room=None, wall_thickness_m: float = 0.65) -> Plan:
+             arc_tolerance_m: float = 0.01, room=None, wall_thickness_m: float = 0.65, gap_m: float = 0.01) -> Plan:
     """Read a DXF drawing into a :class:`~markeropt.io.importers.plan.Plan` (rules in the module docstring).
 
     Parameters
@@ -67,6 +69,7 @@ def read_dxf(path, *, layers=None, unmountable_layers=(), units=None, snap_m: fl
     units : {"mm", "cm", "m", "in", "ft", ...}, optional
         Overrides ``$INSUNITS``.
     snap_m : ends closer than this (metres) are the same point.
+    gap_m : a line ending this close (metres) to another, touching nothing, is extended onto it (0: off).
     arc_tolerance_m : largest distance between an arc and the segments that replace it.
     room : None or "all" (every room as one floor), (x, y) (the room holding this point, metres) or
         an int k (the k-th room by area, 0 = largest).
@@ -80,16 +83,20 @@ def read_dxf(path, *, layers=None, unmountable_layers=(), units=None, snap_m: fl
     """
     path = Path(path)
     pieces, bad_layers, notes = _read_pieces(path, layers, unmountable_layers, units, arc_tolerance_m)
-    segs, descs, stretches = _segments(pieces, bad_layers, path)
+    segs, descs, mountable, stretches = _segments(pieces, bad_layers, path)
+    segs, closed = close_gaps(segs, snap_m, gap_m)
+    if closed:
+        notes.append(f"{closed} line end(s) stopping less than {gap_m:g} m short of another line joined to it")
     V, E, esrc = node(segs, np.arange(len(segs)), snap_m)
     arr = Arrangement(V, E, esrc)
     fs = faces_of(arr, snap_m, wall_thickness_m, path)
     chosen, why = choose_room(arr, fs, room, descs, wall_thickness_m, path)
     found = find_outline(arr, fs, chosen, why, descs, snap_m, notes)
-    check_doubtful(segs, found, why, room, snap_m, path)
+    footprints = [arr.ring(arr.cycles[fs.outer[c]]) for c in {fs.comp[f] for f in chosen} if c in fs.outer]
+    check_doubtful(segs, found, why, room, snap_m, path, footprints)
     boundary = plan_polygon(found.points, found.desc, stretches, snap_m)
     obstacles = [plan_polygon(p, d, stretches, snap_m) for p, d in found.obstacles]
-    walls, dropped = thin_walls(arr, chosen, descs, stretches, (boundary, *obstacles), found.points, snap_m)
+    walls, dropped = thin_walls(arr, chosen, descs, mountable, (boundary, *obstacles), found.points, snap_m)
     walls += [PlanWall(tuple(map(float, a)), tuple(map(float, b)), True, d) for a, b, d in found.pinched]
     if dropped:
         notes.append(f"{dropped} segment(s) outside the outline ignored")
@@ -130,17 +137,24 @@ def _read_pieces(path: Path, layers, unmountable_layers, units, arc_tolerance_m)
 
 
 def _segments(pieces, bad_layers, path):
-    """(mountable segments (n, 2, 2), the entity each came from, unmountable stretches) of the pieces."""
-    segs, descs, stretches = [], [], []
+    """(segments (n, 2, 2), the entity each came from, whether each is mountable, the unmountable ones as
+    (a, b) stretches) of the pieces. Unmountable segments (windows, doors, glass) take part in the
+    arrangement like walls — a window in an outer wall closes the room — but take no marker."""
+    segs, descs, mount = [], [], []
     for pts, closed, layer, desc in pieces:
         ring = np.vstack([pts, pts[:1]]) if closed else pts
-        mount = layer.lower() not in bad_layers
+        ok = layer.lower() not in bad_layers
         for a, b in zip(ring[:-1], ring[1:]):
-            if mount:
-                segs.append((a, b))
-                descs.append(desc)
-            else:
-                stretches.append((a, b))
-    if not segs:
+            segs.append((a, b))
+            descs.append(desc)
+            mount.append(ok)
+    mount = np.array(mount, bool)
+    if not mount.any():
         raise ScenarioError("only unmountable layers hold lines: no outline", path=path, key="--layers")
-    return np.array(segs, float), descs, stretches
+    # mountable first: where a wall line and a window line coincide the merged edge names the wall
+    order = np.argsort(~mount, kind="stable")
+    segs = np.array(segs, float)[order]
+    descs = [descs[i] for i in order]
+    mount = mount[order]
+    stretches = [(a, b) for (a, b), m in zip(segs, mount) if not m]
+    return segs, descs, mount, stretches

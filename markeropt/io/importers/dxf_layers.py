@@ -48,7 +48,12 @@ def choose_layers(pieces, layers, bad_layers, notes):
         else:
             ign = [n for n in present if layer_role(n) == "ignore"]
             want = {n.lower() for n in present if n not in ign}
-            if ign:
+            if ign and not want - bad_layers:
+                # names like "4_frame" (timber framing) or "floor" say nothing sure: rather read all than nothing
+                want = {n.lower() for n in present}
+                notes.append(f"every layer's name suggests furniture, hatch, dimensions, text or a frame ({', '.join(ign)}): "
+                             "all read; pass --layers to choose")
+            elif ign:
                 notes.append(f"layers not read: {', '.join(ign)} (furniture, hatch, dimensions, text or floor pattern by name; "
                              "pass --layers to choose)")
     return [pc for pc in pieces if pc[2].lower() in want or pc[2].lower() in bad_layers]

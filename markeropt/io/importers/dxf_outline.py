@@ -12,12 +12,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from markeropt.errors import ScenarioError
-from markeropt.model.geometry import point_segment_distance, points_in_polygon, signed_area
+from markeropt.model.geometry import points_in_polygon, signed_area
 from markeropt.io.importers.arrangement import Arrangement, describe, face_srcs, loop_srcs
 from markeropt.io.importers.dxf_rooms import Faces, room_note
 from markeropt.io.importers.plan import drop_collinear
 
-__all__ = ["Outline", "find_outline", "check_doubtful", "near_outline"]
+__all__ = ["Outline", "find_outline", "check_doubtful", "near_outline", "ring_distance"]
 
 
 @dataclass
@@ -123,12 +123,19 @@ def _detached_shapes(arr: Arrangement, fs: Faces, chosen: set, descs) -> list:
     return out
 
 
-def check_doubtful(segs: np.ndarray, found: Outline, why: str, room, snap_m: float, path) -> None:
-    """Refuse an outline holding less than half of the drawing's lines (by length) when no room was chosen."""
+def check_doubtful(segs: np.ndarray, found: Outline, why: str, room, snap_m: float, path, footprints=()) -> None:
+    """Refuse an outline holding less than half of the drawing's lines (by length) when no room was chosen.
+
+    A line counts as held when it lies inside (or on) the outline or inside the footprint of the drawing the
+    outline belongs to (``footprints``: its outer rings): the far line of a two-line outer wall, the studs
+    drawn inside the wall, are part of the building even though they lie outside the room."""
     outline = found.points
     mid = 0.5 * (segs[:, 0] + segs[:, 1])
     seg_len = np.hypot(*(segs[:, 1] - segs[:, 0]).T)
-    inside = points_in_polygon(mid, outline) | np.array([near_outline(m, outline, max(snap_m, 1e-6)) for m in mid])
+    tol = max(snap_m, 1e-6)
+    inside = points_in_polygon(mid, outline) | near_outline(mid, outline, tol)
+    for ring in footprints:
+        inside |= points_in_polygon(mid, ring) | near_outline(mid, ring, tol)
     frac = float(seg_len[inside].sum() / max(seg_len.sum(), 1e-12))
     if frac < 0.5 and (room is None or room == "all"):
         raise ScenarioError(
@@ -136,10 +143,27 @@ def check_doubtful(segs: np.ndarray, found: Outline, why: str, room, snap_m: flo
             "layers; choose the layers with --layers or the room with --room X,Y", path=path, key="--layers")
 
 
-def near_outline(r, outline, tol) -> bool:
-    """Whether point ``r`` lies within ``tol`` of an edge of ``outline``."""
-    a, b = outline, np.roll(outline, -1, axis=0)
-    return any(float(point_segment_distance(np.array([r]), p, q)[0]) <= tol for p, q in zip(a, b))
+def ring_distance(points, ring, chunk: int = 2_000_000) -> np.ndarray:
+    """Distance from each of ``points`` (n, 2) to the closed polygon ``ring`` (m, 2): all edges at once,
+    in chunks of about ``chunk`` point-edge pairs (a large drawing has thousands of both)."""
+    P = np.atleast_2d(np.asarray(points, float))
+    a = np.asarray(ring, float)
+    d = np.roll(a, -1, axis=0) - a
+    dd = np.maximum(np.einsum("ij,ij->i", d, d), 1e-300)
+    out = np.empty(len(P))
+    step = max(1, chunk // max(len(a), 1))
+    for s in range(0, len(P), step):
+        w = P[s:s + step, None, :] - a[None]  # (k, m, 2)
+        t = np.clip(np.einsum("kmj,mj->km", w, d) / dd, 0.0, 1.0)
+        out[s:s + step] = np.hypot(*np.moveaxis(w - t[..., None] * d, -1, 0)).min(axis=1)
+    return out
+
+
+def near_outline(r, outline, tol):
+    """Whether point(s) ``r`` lie within ``tol`` of an edge of ``outline``: a bool for one point, an array for (n, 2)."""
+    r = np.asarray(r, float)
+    near = ring_distance(r.reshape(-1, 2), outline) <= tol
+    return bool(near[0]) if r.ndim == 1 else near
 
 
 def _rotate_ring(p: np.ndarray) -> np.ndarray:

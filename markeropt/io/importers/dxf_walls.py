@@ -2,9 +2,9 @@
 
 Lines that bound no face, and lines between two chosen rooms, are thin walls (merged back into one
 wall per run of a drawn segment); everything outside the outline is dropped. Entities on
-``unmountable_layers`` (windows, doors, glass) block sight but take no marker: where such a segment
-lies on an edge of the outline or an obstacle, that stretch of the edge becomes an unmountable edge;
-elsewhere it is an unmountable thin wall.
+``unmountable_layers`` (windows, doors, glass) take part in the arrangement like walls but take no
+marker: where such a segment lies on an edge of the outline or an obstacle, that stretch of the edge
+becomes an unmountable edge; elsewhere it is an unmountable thin wall.
 """
 from __future__ import annotations
 
@@ -26,16 +26,17 @@ def plan_polygon(points, desc, stretches, snap_m) -> PlanPolygon:
     return PlanPolygon(tuple(pts), bad, desc)
 
 
-def thin_walls(arr: Arrangement, chosen: set, descs, stretches, polygons, outline, snap_m) -> tuple[list, int]:
-    """Thin walls: loose edges and edges between two chosen rooms, merged back per source segment, and the
-    unmountable stretches on no polygon edge; with the count of segments dropped outside the outline."""
+def thin_walls(arr: Arrangement, chosen: set, descs, mountable, polygons, outline, snap_m) -> tuple[list, int]:
+    """Thin walls: loose edges and edges between two chosen rooms, merged back per source segment — unmountable
+    where the segment came from an unmountable layer —, and inside the outline; with the count of segments
+    dropped outside it."""
     in_region = [e for e in np.flatnonzero(arr.alive) if arr.face[2 * e] in chosen and arr.face[2 * e + 1] in chosen]
-    rest = _merge_edges(arr, sorted(set(arr.loose) | set(int(e) for e in in_region)), descs)
-    return _thin_walls(rest, stretches, polygons, outline, snap_m)
+    rest = _merge_edges(arr, sorted(set(arr.loose) | set(int(e) for e in in_region)))
+    return _thin_walls(rest, descs, mountable, polygons, outline, snap_m)
 
 
-def _merge_edges(arr, edges, descs):
-    """(a, b, desc) per run of collinear, consecutive edges from the same drawn segment."""
+def _merge_edges(arr, edges):
+    """(a, b, source segment) per run of collinear, consecutive edges from the same drawn segment."""
     by_src = defaultdict(list)
     for e in edges:
         by_src[int(arr.src[e])].append(e)
@@ -55,9 +56,9 @@ def _merge_edges(arr, edges, descs):
                 run = (run[0], pb, run[2], hi_)
             else:
                 if run is not None:
-                    out.append((run[0], run[1], descs[s]))
+                    out.append((run[0], run[1], s))
                 run = (pa, pb, lo_, hi_)
-        out.append((run[0], run[1], descs[s]))
+        out.append((run[0], run[1], s))
     return out
 
 
@@ -91,27 +92,56 @@ def _split_unmountable(pts, stretches, snap):
     return out, tuple(bad)
 
 
-def _thin_walls(rest, stretches, polygons, outline, snap_m) -> tuple[list, int]:
-    """Thin walls: the open segments (mountable) and unmountable stretches that lie on no edge of the
-    outline or an obstacle, and inside the outline; with the count of segments dropped outside it."""
-    edges = [(np.array(poly.points[i]), np.array(poly.points[(i + 1) % len(poly.points)])) for poly in polygons
-             for i in range(len(poly.points))]
-
-    def on_edge(a, b):
-        for p, q in edges:
-            d = q - p
-            u = d / np.hypot(*d)
-            if all(abs(u[0] * (r - p)[1] - u[1] * (r - p)[0]) <= snap_m and -snap_m <= (r - p) @ u <= np.hypot(*d) + snap_m for r in (a, b)):
-                return True
-        return False
-
+def _thin_walls(rest, descs, mountable, polygons, outline, snap_m) -> tuple[list, int]:
+    """The merged segments that lie on no edge of the outline or an obstacle, and inside the outline (an end
+    within ``snap_m`` of it counts, pulled just inside so the scenario's strict test holds); with the count of
+    segments dropped outside it."""
+    if not rest:
+        return [], 0
+    A = np.array([a for a, _, _ in rest], float)
+    B = np.array([b for _, b, _ in rest], float)
+    on = _on_polygon_edge(A, B, polygons, snap_m)
+    ends = np.vstack([A, B])
+    inside = points_in_polygon(ends, outline)
+    near = ~inside & near_outline(ends, outline, snap_m)
+    ok = (inside | near).reshape(2, -1).all(axis=0)
     walls, dropped = [], 0
-    for a, b, desc in [(a, b, d) for a, b, d in rest] + [(a, b, "unmountable") for a, b in stretches]:
-        if on_edge(a, b):
+    for k, (a, b, s) in enumerate(rest):
+        if on[k]:
             continue
-        inside = points_in_polygon(np.array([a, b]), outline)
-        if not inside.all() and not all(near_outline(r, outline, snap_m) or ins for r, ins in zip((a, b), inside)):
+        if not ok[k]:
             dropped += 1
             continue
-        walls.append(PlanWall(tuple(map(float, a)), tuple(map(float, b)), desc != "unmountable", desc))
+        # an end on the outline: 10 µm along the wall into the room, so rounding to µm keeps it inside
+        a, b = _pull_in(a, b, near[k]), _pull_in(b, a, near[len(rest) + k])
+        walls.append(PlanWall(tuple(map(float, a)), tuple(map(float, b)), bool(mountable[s]), descs[s]))
     return walls, dropped
+
+
+def _pull_in(p, q, flag, eps=1e-5):
+    """``p`` moved ``eps`` towards ``q`` when ``flag`` (at most a tenth of the wall)."""
+    if not flag:
+        return p
+    d = q - p
+    L = float(np.hypot(*d))
+    return p + d * min(eps, 0.1 * L) / max(L, 1e-300)
+
+
+def _on_polygon_edge(A, B, polygons, snap_m, chunk: int = 2_000_000) -> np.ndarray:
+    """Per segment A[k]–B[k]: both ends within ``snap_m`` of one edge of one of the polygons (a stretch of it)."""
+    P = np.vstack([np.asarray(poly.points, float) for poly in polygons])
+    Q = np.vstack([np.roll(np.asarray(poly.points, float), -1, axis=0) for poly in polygons])
+    d = Q - P
+    L = np.maximum(np.hypot(*d.T), 1e-300)
+    u = d / L[:, None]
+    out = np.zeros(len(A), bool)
+    step = max(1, chunk // max(len(P), 1))
+    for s in range(0, len(A), step):
+        good = np.ones((len(A[s:s + step]), len(P)), bool)
+        for R in (A[s:s + step], B[s:s + step]):
+            w = R[:, None, :] - P[None]  # (k, m, 2)
+            across = np.abs(u[None, :, 0] * w[..., 1] - u[None, :, 1] * w[..., 0])
+            along = np.einsum("kmj,mj->km", w, u)
+            good &= (across <= snap_m) & (along >= -snap_m) & (along <= L[None] + snap_m)
+        out[s:s + step] = good.any(axis=1)
+    return out
