@@ -125,3 +125,128 @@ def test_kit_checks_fit_family_and_frame_name():
     assert d.apriltag_ros_family is None and get_dictionary("APRILTAG_36h11").apriltag_ros_family == "tag36h11"
     text = apriltag_tags_yaml([km(0, 1.0, 3.0)], 0.15, bundle="my lab (v2)", family=d.family())
     assert "not one apriltag_ros detects" in text and 'name: "my_lab_v2"' in text
+
+
+def _ezdxf_segments(path, layers, factor=1.0):
+    """The drawing's segments on ``layers`` (metres), read with ezdxf alone: block references exploded,
+    curves flattened within 1 cm — the importer is not used."""
+    import ezdxf
+    from ezdxf import path as ezpath
+
+    out = []
+
+    def walk(entities, parent=None):
+        for e in entities:
+            layer = e.dxf.get("layer", "0")
+            layer = parent if parent and layer == "0" else layer
+            if e.dxftype() == "INSERT":
+                walk(list(e.virtual_entities()), layer)
+            elif layer.lower() in layers and e.dxftype() in ("LINE", "LWPOLYLINE", "POLYLINE", "ARC", "CIRCLE"):
+                p = np.array([(v.x, v.y) for v in ezpath.make_path(e).flattening(0.01 / factor)]) * factor
+                out.extend(zip(p[:-1], p[1:]))
+
+    walk(ezdxf.readfile(path).modelspace())
+    return np.array(out)
+
+
+def _raster_faces(segs, res):
+    """The closed shapes of a drawing by rasterising its segments at ``res`` metres (8-connected pixel
+    lines) and labelling the 4-connected free pixels: (labels, origin, area per label, 2·area/perimeter
+    per label, the outside's label)."""
+    from scipy import ndimage
+
+    lo = segs.reshape(-1, 2).min(axis=0) - 5 * res
+    n = np.ceil((segs.reshape(-1, 2).max(axis=0) + 5 * res - lo) / res).astype(int) + 1
+    ink = np.zeros((n[1], n[0]), bool)
+    k = np.maximum(2, np.ceil(np.hypot(*(segs[:, 1] - segs[:, 0]).T) / (res / 3)).astype(int))
+    t = np.concatenate([np.linspace(0, 1, m) for m in k])
+    i = np.repeat(np.arange(len(segs)), k)
+    ij = np.floor((segs[i, 0] + t[:, None] * (segs[i, 1] - segs[i, 0]) - lo) / res).astype(int)
+    ink[ij[:, 1], ij[:, 0]] = True
+    lab, m = ndimage.label(~ink)
+    area = np.bincount(lab.ravel(), minlength=m + 1) * res ** 2
+    sides = np.zeros(m + 1)
+    for ax in (0, 1):  # pixel sides between two labels (ink is label 0) make the perimeter
+        a, b = np.take(lab, range(lab.shape[ax] - 1), ax), np.take(lab, range(1, lab.shape[ax]), ax)
+        d = a != b
+        sides += np.bincount(a[d], minlength=m + 1) + np.bincount(b[d], minlength=m + 1)
+    return lab, lo, area, 2 * area / np.maximum(sides * res, 1e-12), lab[0, 0]
+
+
+def test_woodshed_two_line_frame_walls_and_door_swing(tmp_path, capsys):
+    # A timber shed's wall-frame plan (xuminic/woodshed, MIT): walls drawn as two lines 90 mm apart with the
+    # studs between them, all on layer 4_frame; the door a leaf LINE and a swing ARC; dimensions, grid bubbles
+    # and floor boards on 4_frame_d and 3_floor_board. Checked with ezdxf alone: the long lines on 4_frame lie at
+    # x = 1205, 1295, 7350, 7440 and y = 2705, 2795, 4935, 5025 mm — the room is the inner rectangle; the swing
+    # (ARC about the hinge, radius 915 mm, 90°..180°) closes against the inner wall line and is wall material
+    # (thinner than 0.65 m), so the room is the rectangle less the part of the quarter disc above that line.
+    import ezdxf
+
+    path = REAL / "woodshed_frame_plan.dxf"
+    msp = ezdxf.readfile(path).modelspace()
+    long_ = [e for e in msp.query('LINE[layer=="4_frame"]') if e.dxf.start.distance(e.dxf.end) > 2000]
+    xs = sorted({round(e.dxf.start.x) for e in long_ if round(e.dxf.start.x) == round(e.dxf.end.x)})
+    ys = sorted({round(e.dxf.start.y) for e in long_ if round(e.dxf.start.y) == round(e.dxf.end.y)})
+    assert (xs, ys) == ([1205, 1295, 7350, 7440], [2705, 2795, 4935, 5025])
+    (arc,) = msp.query("ARC")
+    r, c = arc.dxf.radius / 1000, arc.dxf.center / 1000
+    h = ys[1] / 1000 - c.y  # the inner wall line above the hinge
+    swing = 0.5 * (r * r * np.pi / 2 - (h * np.sqrt(r * r - h * h) + r * r * np.arcsin(h / r)))
+    rect = (xs[2] - xs[1]) * (ys[2] - ys[1]) / 1e6
+    # the arc's chords at the importer's tolerance (1 cm), by ezdxf: those strictly between the wall line and
+    # the leaf are corners; with the rectangle's 4, the leaf's 2 and the swing meeting the wall line: 14
+    from ezdxf import path as ezpath
+
+    chords = [v for v in ezpath.make_path(arc).flattening(10.0) if v.y > ys[1] and v.x < arc.dxf.center.x - 1e-6]
+    plan = read_plan(path, layers=["4_frame"])  # the one option: the layer names say nothing of walls
+    assert _area(plan) == pytest.approx(rect - swing, abs=0.01)  # 12.38 m²; chords cut the disc by < 0.01
+    assert (len(plan.boundary.points), len(plan.obstacles), len(plan.walls)) == (4 + 3 + len(chords), 0, 0) == (14, 0, 0)
+    sc = import_plan(path, tmp_path / "w.toml", layers=["4_frame"])
+    assert len(mo.site_of(sc).walls) == 14
+    assert main(["solve", str(tmp_path / "w.toml"), "-M", "2", "--time-limit", "20"]) == 0
+    # without the option every layer is read: the floor boards cut the room into strips thinner than 0.65 m,
+    # and the import says so in one line
+    assert main(["import", str(path), "-o", str(tmp_path / "d.toml")]) == 2
+    err = [e for e in capsys.readouterr().err.splitlines() if e.startswith("markeropt: error:")]
+    assert len(err) == 1 and "no room" in err[0] and "--layers" in err[0]
+
+
+def test_tuebingen_sand_floor_windows_and_door_markers_close_the_rooms(tmp_path):
+    # A robot's map of a university floor (cogsys-tuebingen/cslibs_vectormaps, BSD-3-Clause), unitless in metres:
+    # two-line walls with ARC ends on layer walls, the windows as INSERT blocks across the gaps of the outer walls,
+    # door-opening lines on doors_marker, door swings on doors. With the windows and door markers unmountable
+    # (they close the rooms but take no marker) the rooms of the main wing become one floor.
+    path = REAL / "tuebingen_sand_floor.dxf"
+    kw = dict(units="m", unmountable_layers=["windows", "doors_marker"])
+    plan = read_plan(path, **kw)
+    # checked by rasterising the same three layers, read with ezdxf alone, at 1 cm: the closed shapes at least
+    # 0.65 m thick (2·area/perimeter) are the drawing's rooms — 46, as the import's note counts — and the shapes
+    # whose pixels lie in the imported floor sum to its area (1 % allows for the pixels the lines take)
+    segs = _ezdxf_segments(path, {"walls", "windows", "doors_marker"})
+    lab, lo, area, thick, outside = _raster_faces(segs, 0.01)
+    rooms = [k for k in range(1, len(area)) if k != outside and thick[k] >= 0.65 and area[k] > 0.05]
+    assert len(rooms) == 46
+    assert any("46 room(s) in the drawing" in n for n in plan.notes)
+    yy, xx = np.nonzero(lab > 0)
+    pick = np.random.default_rng(0).choice(len(yy), 200_000, replace=False)
+    pts = lo + (np.c_[xx[pick], yy[pick]] + 0.5) * 0.01
+    from markeropt.model.geometry import points_in_polygon
+
+    inside = points_in_polygon(pts, plan.boundary.points)
+    for o in plan.obstacles:
+        inside &= ~points_in_polygon(pts, o.points)
+    lab_of = lab[yy[pick], xx[pick]]
+    share = np.bincount(lab_of[inside], minlength=len(area)) / np.maximum(np.bincount(lab_of, minlength=len(area)), 1)
+    assert not np.any((share > 0.05) & (share < 0.95))  # every shape wholly in or out of the floor
+    assert _area(plan) == pytest.approx(area[share >= 0.95].sum(), rel=0.01)  # 1093.6 m² vs 1088.1 m²
+    # the windows on the outer walls are unmountable stretches of the outline; door markers unmountable walls
+    assert len(plan.boundary.unmountable) > 50 and any(not w.mountable for w in plan.walls)
+    assert any("line end(s) stopping less than 0.01 m short" in n for n in plan.notes)
+    assert any("2 separate areas" in n for n in plan.notes)  # the east wing, closed off by walls, is named
+    sc = import_plan(path, tmp_path / "s.toml", **kw)
+    assert len(mo.site_of(sc).walls) > len(plan.boundary.points)
+    # without the openings closed the outside leaks into every room: refused in one line, naming the way out
+    with pytest.raises(ScenarioError, match="doubtful outline.*--layers"):
+        read_plan(path, units="m")
+    with pytest.raises(ScenarioError, match="unitless"):
+        read_plan(path, unmountable_layers=["windows", "doors_marker"])
