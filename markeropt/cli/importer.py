@@ -66,10 +66,11 @@ def cmd_import(args) -> int:
 def register(sub) -> None:
     s = sub.add_parser(
         "import", help="make a scenario from a DXF drawing or a ROS map",
-        description="Import a floor plan: a DXF drawing (LINE, LWPOLYLINE, POLYLINE; units from $INSUNITS) or a ROS "
-                    "map_server map.yaml with its PGM/PNG image. The largest closed outline becomes the boundary, closed "
-                    "shapes inside it obstacles, other segments thin walls (DXF); free space is traced into a boundary "
-                    "and obstacles (maps).",
+        description="Import a floor plan: a DXF drawing (lines, polylines, arcs, circles, splines, blocks; units from "
+                    "$INSUNITS) or a ROS map_server map.yaml with its PGM/PNG image. DXF: the rooms of the largest "
+                    "connected drawing become one floor (or --room), wall material (two-line walls, columns) and shapes "
+                    "inside obstacles, other lines thin walls, and the notes say which entity became the outline and "
+                    "why; maps: free space is traced into a boundary and obstacles.",
         epilog="examples:\n  markeropt import plan.dxf -o scenario.toml --layers WALLS --unmountable-layers WINDOWS\n"
                "  markeropt import map.yaml -o scenario.toml --tolerance 0.05 --template models/room1.toml",
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -78,8 +79,10 @@ def register(sub) -> None:
     s.add_argument("-o", "--output", required=True, metavar="SCENARIO", help="scenario file to write (.toml or .json)")
     s.add_argument("--name", help="scenario name (default: the output file's stem)")
     s.add_argument("--template", metavar="SCENARIO", help="copy camera, markers, los and poses settings from this scenario")
-    s.add_argument("--layers", metavar="A,B", help="DXF: read only these layers (default: all)")
-    s.add_argument("--unmountable-layers", metavar="A,B", help="DXF: layers that block sight but take no marker (windows, glass)")
+    s.add_argument("--layers", metavar="A,B", help="DXF: read only these layers (default: the layers named as walls, "
+                   "else all but furniture, hatch, dimension and text layers)")
+    s.add_argument("--unmountable-layers", metavar="A,B", help="DXF: layers that close rooms and block sight but take no marker "
+                   "(windows, glass, door-opening lines)")
     s.add_argument("--units", help="DXF: drawing unit (mm, cm, m, in, ft), overrides $INSUNITS")
     s.add_argument("--snap", type=float, metavar="M", help="DXF: ends closer than M metres join (default 0.001)")
     s.add_argument("--tolerance", type=float, metavar="M",
