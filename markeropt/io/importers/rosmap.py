@@ -110,28 +110,33 @@ def occupied_cells(values: np.ndarray, meta: dict) -> np.ndarray:
 
 
 def _edge_mountable(poly: np.ndarray, region: np.ndarray, occ: np.ndarray) -> list[bool]:
-    """Per edge (cell units): are most of the cells just outside the region along it occupied?"""
+    """Per edge (cell units): are most of the cells just outside the region along it occupied?
+
+    Each edge is sampled twice per cell; a sample votes with the first of its two side cells (half a cell
+    to the left, then to the right) that is not in the region: occupied or not, off the map counting as
+    unknown (not occupied). All samples of all edges at once."""
     H, W = region.shape
-    out = []
-    for a, b in zip(poly, np.roll(poly, -1, axis=0)):
-        d = b - a
-        L = float(np.hypot(*d))
-        k = max(2, int(np.ceil(2 * L)))
-        t = (np.arange(k) + 0.5) / k
-        pts = a + t[:, None] * d
-        nrm = np.array([-d[1], d[0]]) / max(L, 1e-12) * 0.5
-        votes = []
-        for q in pts:
-            for side in (q + nrm, q - nrm):
-                c, r = int(np.floor(side[0])), int(np.floor(side[1]))
-                if not (0 <= r < H and 0 <= c < W):
-                    votes.append(False)  # off the map: unknown
-                    break
-                if not region[r, c]:
-                    votes.append(bool(occ[r, c]))
-                    break
-        out.append(bool(votes) and np.mean(votes) >= 0.5)
-    return out
+    a, b = poly, np.roll(poly, -1, axis=0)
+    d = b - a
+    L = np.hypot(*d.T)
+    k = np.maximum(2, np.ceil(2 * L).astype(int))
+    edge = np.repeat(np.arange(len(poly)), k)
+    t = (np.arange(len(edge)) - np.repeat(np.cumsum(k) - k, k) + 0.5) / k[edge]
+    q = a[edge] + t[:, None] * d[edge]
+    nrm = np.stack([-d[:, 1], d[:, 0]], axis=1) / np.maximum(L, 1e-12)[:, None] * 0.5
+    vote = np.zeros(len(q), bool)
+    has = np.zeros(len(q), bool)
+    for side in (q + nrm[edge], q - nrm[edge]):
+        c, r = np.floor(side[:, 0]).astype(int), np.floor(side[:, 1]).astype(int)
+        off = ~((r >= 0) & (r < H) & (c >= 0) & (c < W))
+        rc, cc = np.clip(r, 0, H - 1), np.clip(c, 0, W - 1)
+        out = off | ~region[rc, cc]
+        now = ~has & out  # this side decides: off the map votes False, else its occupancy
+        vote[now] = ~off[now] & occ[rc[now], cc[now]]
+        has |= now
+    n_votes = np.bincount(edge[has], minlength=len(poly))
+    yes = np.bincount(edge[has & vote], minlength=len(poly))
+    return [bool(n > 0 and y >= 0.5 * n) for n, y in zip(n_votes, yes)]
 
 
 def _remove_saddles(free: np.ndarray) -> np.ndarray:
@@ -248,10 +253,14 @@ def _valid(poly, others) -> bool:
     u, v = a1 - a0, np.roll(a1 - a0, -1, axis=0)
     if np.any((np.abs(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]) <= 1e-12) & (np.einsum("ij,ij->i", u, v) < 0)):
         return False  # a spike: an edge folding back onto the previous one
-    lo, hi = poly.min(axis=0), poly.max(axis=0)
-    for o in others:
-        if np.any(o.max(axis=0) < lo - 1e-9) or np.any(o.min(axis=0) > hi + 1e-9):
-            continue
+    if not others:
+        return True
+    # only the polygons whose boxes meet this one's: all boxes tested at once (a map has hundreds)
+    lo, hi = poly.min(axis=0) - 1e-9, poly.max(axis=0) + 1e-9
+    o_lo = np.array([o.min(axis=0) for o in others])
+    o_hi = np.array([o.max(axis=0) for o in others])
+    for j in np.flatnonzero(np.all((o_hi >= lo) & (o_lo <= hi), axis=1)):
+        o = others[j]
         if _touching(a0, a1, o, np.roll(o, -1, axis=0)).any():
             return False
     return True
