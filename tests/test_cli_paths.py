@@ -167,6 +167,39 @@ def test_units_flag_overrides_an_unknown_insunits(tmp_path, capsys):
     assert {(round(x, 9), round(y, 9)) for x, y in pts} == {(0, 0), (4, 0), (4, 3), (0, 3)}
 
 
+@pytest.mark.parametrize("value", ["-0.01", "abc", "nan", "inf"])
+def test_gap_flag_refuses_a_bad_length(tmp_path, capsys, value):
+    """``--gap-m`` takes metres ≥ 0; anything else is one error line, exit 2, nothing written. Catches a
+    negative or NaN gap reaching the importer (or argparse's usage dump instead of one line)."""
+    plan = tmp_path / "plan.dxf"
+    _dxf(plan, 4)
+    line = _import_error(tmp_path, capsys, plan, f"--gap-m={value}")
+    assert line == f"markeropt: error: --gap-m: must be a number of metres ≥ 0, not {value!r}"
+
+
+def test_gap_flag_joins_a_line_stopping_short(tmp_path, capsys):
+    """A partition stopping 3 cm short of the wall: joined with ``--gap-m 0.05`` (a note says so), left
+    loose with the default 1 cm and with ``--gap-m 0``. Catches the flag not reaching the importer."""
+    ezdxf = pytest.importorskip("ezdxf")
+    doc = ezdxf.new()
+    doc.header["$INSUNITS"] = 6
+    doc.modelspace().add_lwpolyline([(0, 0), (4, 0), (4, 3), (0, 3)], close=True)
+    doc.modelspace().add_line((2, 0), (2, 2.97))
+    plan = tmp_path / "plan.dxf"
+    doc.saveas(plan)
+    notes = {}
+    for gap in ("0.05", None, "0"):
+        out = tmp_path / f"g{gap}.toml"
+        assert main(["import", str(plan), "-o", str(out), "--json", "-", *(["--gap-m", gap] if gap else [])]) == 0
+        notes[gap] = json.loads(capsys.readouterr().out)["notes"]
+    assert any(n.startswith("1 line end(s) stopping less than 0.05 m short") for n in notes["0.05"])
+    assert not any("stopping less than" in n for n in notes[None] + notes["0"])
+    (tmp_path / "m.yaml").write_text(_MAP.format(image="m.pgm"))
+    _pgm(tmp_path / "m.pgm")
+    line = _import_error(tmp_path, capsys, tmp_path / "m.yaml", "--gap-m", "0.05")
+    assert line == "markeropt: error: --gap-m: applies to DXF drawings only"
+
+
 def test_bad_yaml_map_is_one_line(tmp_path, capsys):
     """Catches a YAML syntax error printed as a multi-line block or a traceback."""
     plan = tmp_path / "map.yaml"

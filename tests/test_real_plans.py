@@ -77,13 +77,17 @@ def test_spike_floorplan_one_polyline_in_metres(tmp_path):
 
 
 def test_barcelona_pavilion_is_one_clear_message(tmp_path, capsys):
-    # Mies' pavilion: free-standing two-line walls on layer Walls enclose no room (the building is open);
-    # the drawing cannot be read as a room without choosing layers: one error line, exit 2, no file.
-    assert main(["import", str(REAL / "barcelona_pavilion_plan.dxf"), "-o", str(tmp_path / "b.toml")]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len([e for e in err if e.startswith("markeropt: error:")]) == 1 and "no room" in err[-1]
-    assert not any(e.startswith("markeropt:") and "error" not in e for e in err)  # no ezdxf lines as markeropt: …
-    assert not (tmp_path / "b.toml").exists()
+    # Mies' pavilion: free-standing two-line walls on layer Walls enclose no room (the building is open); the
+    # layer Doors, unmountable by name, shuts one small room (12.64 m²) whose outline holds a third of the
+    # drawing's lines: the drawing cannot be read as a room without choosing layers or a room: one error line
+    # naming the doubtful loop, exit 2, no file. Without the doors (--unmountable-layers ''): no room at all.
+    path = str(REAL / "barcelona_pavilion_plan.dxf")
+    for extra, problem in (([], "doubtful outline: a loop of 15 segments"), (["--unmountable-layers", ""], "no room")):
+        assert main(["import", path, "-o", str(tmp_path / "b.toml"), *extra]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len([e for e in err if e.startswith("markeropt: error:")]) == 1 and problem in err[-1]
+        assert not any(e.startswith("markeropt:") and "error" not in e for e in err)  # no ezdxf lines as markeropt: …
+        assert not (tmp_path / "b.toml").exists()
 
 
 @pytest.mark.parametrize("name, area, rel, n_boundary, n_obstacles", [
@@ -127,9 +131,10 @@ def test_kit_checks_fit_family_and_frame_name():
     assert "not one apriltag_ros detects" in text and 'name: "my_lab_v2"' in text
 
 
-def _ezdxf_segments(path, layers, factor=1.0):
+def _ezdxf_segments(path, layers, factor=1.0, swings=()):
     """The drawing's segments on ``layers`` (metres), read with ezdxf alone: block references exploded,
-    curves flattened within 1 cm — the importer is not used."""
+    curves flattened within 1 cm, an ARC on a layer in ``swings`` (a door swing) taken as its two radii
+    (start, centre, end) — the importer is not used."""
     import ezdxf
     from ezdxf import path as ezpath
 
@@ -141,6 +146,9 @@ def _ezdxf_segments(path, layers, factor=1.0):
             layer = parent if parent and layer == "0" else layer
             if e.dxftype() == "INSERT":
                 walk(list(e.virtual_entities()), layer)
+            elif e.dxftype() == "ARC" and layer.lower() in swings:
+                p = np.array([(v.x, v.y) for v in (e.start_point, e.dxf.center, e.end_point)]) * factor
+                out.extend(zip(p[:-1], p[1:]))
             elif layer.lower() in layers and e.dxftype() in ("LINE", "LWPOLYLINE", "POLYLINE", "ARC", "CIRCLE"):
                 p = np.array([(v.x, v.y) for v in ezpath.make_path(e).flattening(0.01 / factor)]) * factor
                 out.extend(zip(p[:-1], p[1:]))
@@ -211,22 +219,29 @@ def test_woodshed_two_line_frame_walls_and_door_swing(tmp_path, capsys):
     assert len(err) == 1 and "no room" in err[0] and "--layers" in err[0]
 
 
-def test_tuebingen_sand_floor_windows_and_door_markers_close_the_rooms(tmp_path):
-    # A robot's map of a university floor (cogsys-tuebingen/cslibs_vectormaps, BSD-3-Clause), unitless in metres:
-    # two-line walls with ARC ends on layer walls, the windows as INSERT blocks across the gaps of the outer walls,
-    # door-opening lines on doors_marker, door swings on doors. With the windows and door markers unmountable
-    # (they close the rooms but take no marker) the rooms of the main wing become one floor.
+def test_tuebingen_sand_floor_windows_and_doors_close_the_rooms(tmp_path):
+    # A robot's map of a university floor (cogsys-tuebingen/cslibs_vectormaps, BSD-3-Clause), unitless in metres
+    # (the one option, --units m): two-line walls with ARC ends on layer walls, the windows as INSERT blocks across
+    # the gaps of the outer walls, door-opening lines on doors_marker, door leaves and swings on doors. The layers
+    # windows, doors and doors_marker are taken as unmountable by name: they close the rooms but take no marker;
+    # the swings are read as their two radii (the leaf and the door shut across its opening).
     path = REAL / "tuebingen_sand_floor.dxf"
-    kw = dict(units="m", unmountable_layers=["windows", "doors_marker"])
-    plan = read_plan(path, **kw)
-    # checked by rasterising the same three layers, read with ezdxf alone, at 1 cm: the closed shapes at least
-    # 0.65 m thick (2·area/perimeter) are the drawing's rooms — 46, as the import's note counts — and the shapes
-    # whose pixels lie in the imported floor sum to its area (1 % allows for the pixels the lines take)
-    segs = _ezdxf_segments(path, {"walls", "windows", "doors_marker"})
+    plan = read_plan(path, units="m")
+    assert any("unmountable by name" in n and "doors, doors_marker, windows;" in n for n in plan.notes)
+    assert any(n.startswith("59 door swing(s)") for n in plan.notes)  # 59 ARCs on doors, counted with ezdxf
+    # checked by rasterising the same four layers, read with ezdxf alone, at 1 cm: the closed shapes at least
+    # 0.65 m thick (2·area/perimeter) are the drawing's rooms — 45, and 2 more between 0.65/√2 and 0.65 m (the
+    # pixel perimeter overstates a slanted edge by up to √2; the import finds one of them, 2.6 m² near (10.7,
+    # 30.3), 0.68 m thick by its corners) — and the shapes whose pixels lie in the imported floor sum to its area
+    # (1 % allows for the pixels the lines take)
+    segs = _ezdxf_segments(path, {"walls", "windows", "doors_marker", "doors"}, swings={"doors"})
     lab, lo, area, thick, outside = _raster_faces(segs, 0.01)
-    rooms = [k for k in range(1, len(area)) if k != outside and thick[k] >= 0.65 and area[k] > 0.05]
-    assert len(rooms) == 46
-    assert any("46 room(s) in the drawing" in n for n in plan.notes)
+    shapes = [k for k in range(1, len(area)) if k != outside and area[k] > 0.05]
+    sure = sum(thick[k] >= 0.65 for k in shapes)
+    maybe = sum(0.65 / np.sqrt(2) <= thick[k] < 0.65 for k in shapes)
+    assert (sure, maybe) == (45, 2)
+    (n_rooms,) = [int(n.split(" room(s) in the drawing")[0].rsplit(" ", 1)[1]) for n in plan.notes if " room(s) in the drawing" in n]
+    assert sure <= n_rooms <= sure + maybe and n_rooms == 46
     yy, xx = np.nonzero(lab > 0)
     pick = np.random.default_rng(0).choice(len(yy), 200_000, replace=False)
     pts = lo + (np.c_[xx[pick], yy[pick]] + 0.5) * 0.01
@@ -238,15 +253,53 @@ def test_tuebingen_sand_floor_windows_and_door_markers_close_the_rooms(tmp_path)
     lab_of = lab[yy[pick], xx[pick]]
     share = np.bincount(lab_of[inside], minlength=len(area)) / np.maximum(np.bincount(lab_of, minlength=len(area)), 1)
     assert not np.any((share > 0.05) & (share < 0.95))  # every shape wholly in or out of the floor
-    assert _area(plan) == pytest.approx(area[share >= 0.95].sum(), rel=0.01)  # 1093.6 m² vs 1088.1 m²
-    # the windows on the outer walls are unmountable stretches of the outline; door markers unmountable walls
+    assert _area(plan) == pytest.approx(area[share >= 0.95].sum(), rel=0.01)  # 1049.3 m² vs 1043.3 m²
+    # the windows on the outer walls are unmountable stretches of the outline; doors unmountable walls
     assert len(plan.boundary.unmountable) > 50 and any(not w.mountable for w in plan.walls)
     assert any("line end(s) stopping less than 0.01 m short" in n for n in plan.notes)
-    assert any("2 separate areas" in n for n in plan.notes)  # the east wing, closed off by walls, is named
-    sc = import_plan(path, tmp_path / "s.toml", **kw)
+    assert any("separate areas" in n for n in plan.notes)  # the east wing, closed off by walls, is named
+    sc = import_plan(path, tmp_path / "s.toml", units="m")
     assert len(mo.site_of(sc).walls) > len(plan.boundary.points)
-    # without the openings closed the outside leaks into every room: refused in one line, naming the way out
-    with pytest.raises(ScenarioError, match="doubtful outline.*--layers"):
-        read_plan(path, units="m")
+    # the layers named explicitly still work (the door swings then not read): the floor as before, 46 rooms
+    two = read_plan(path, units="m", unmountable_layers=["windows", "doors_marker"])
+    assert _area(two) == pytest.approx(1093.6, abs=0.1) and any("46 room(s) in the drawing" in n for n in two.notes)
+    assert not any("unmountable by name" in n for n in two.notes)
+    # without the openings closed (none unmountable, or --layers choosing) the outside leaks into every room:
+    # refused in one line, naming the way out
+    for kw in ({"unmountable_layers": []}, {"layers": ["walls"]}):
+        with pytest.raises(ScenarioError, match="doubtful outline.*--layers"):
+            read_plan(path, units="m", **kw)
     with pytest.raises(ScenarioError, match="unitless"):
-        read_plan(path, unmountable_layers=["windows", "doors_marker"])
+        read_plan(path)
+
+
+def test_window_and_door_layers_unmountable_by_name(tmp_path):
+    # A 6 x 4 m room whose south wall has a 1 m gap closed by a line on layer "Fenster" (German: window) and an
+    # east door opening closed by a door swing on "A-DOOR": without a name rule the room would be open.
+    import ezdxf
+
+    from markeropt.io.importers.dxf_layers import layer_role
+
+    for name in ("Fenster", "A-GLAZ", "A-GLAZ-CURT", "doors_marker", "Tür", "tuer_1", "WINDOWS", "glass", "Glas"):
+        assert layer_role(name) == "unmountable", name
+    for name in ("A-GLAZ-PATT", "A-DOOR-IDEN", "door_dims", "Glasfaser", "outdoor", "tures"):
+        assert layer_role(name) != "unmountable", name
+    doc = ezdxf.new()
+    doc.header["$INSUNITS"] = 6
+    msp = doc.modelspace()
+    msp.add_lwpolyline([(2, 0), (6, 0), (6, 1), (6, 2)], dxfattribs={"layer": "Wand"})  # east door 2..3 m
+    msp.add_lwpolyline([(6, 3), (6, 4), (0, 4), (0, 0), (1, 0)], dxfattribs={"layer": "Wand"})
+    msp.add_line((1, 0), (2, 0), dxfattribs={"layer": "Fenster"})
+    msp.add_line((6, 2), (5, 2), dxfattribs={"layer": "A-DOOR"})  # the leaf, open
+    msp.add_arc((6, 2), 1.0, 90, 180, dxfattribs={"layer": "A-DOOR"})  # the swing: (6, 3) to (5, 2)
+    doc.saveas(tmp_path / "room.dxf")
+    plan = read_plan(tmp_path / "room.dxf")
+    assert _area(plan) == pytest.approx(24.0)
+    assert any("unmountable by name" in n and "A-DOOR, Fenster;" in n for n in plan.notes)
+    lengths = [np.hypot(*np.subtract(plan.boundary.points[(k + 1) % len(plan.boundary.points)], plan.boundary.points[k]))
+               for k in plan.boundary.unmountable]
+    assert sorted(np.round(lengths, 6)) == [1.0, 1.0]  # the window and the shut door take no marker
+    assert [(w.mountable, w.source.split(" #")[0]) for w in plan.walls] == [(False, "LINE")]  # the leaf
+    with pytest.raises(ScenarioError, match="no closed outline"):
+        read_plan(tmp_path / "room.dxf", unmountable_layers=[])  # none unmountable: nothing closes the gaps
+    assert main(["import", str(tmp_path / "room.dxf"), "-o", str(tmp_path / "r.toml"), "--unmountable-layers", ""]) == 2

@@ -12,7 +12,19 @@ __all__ = ["register", "cmd_import"]
 
 
 def _names(text):
+    """A comma-separated list of layer names (None when the flag is absent; ``""``: an empty list)."""
     return None if text is None else [s.strip() for s in text.split(",") if s.strip()]
+
+
+def _metres(text, flag: str) -> float:
+    """A length in metres ≥ 0 from the command line; anything else is one clear error."""
+    try:
+        value = float(text)
+    except (TypeError, ValueError):
+        value = float("nan")
+    if not 0 <= value < float("inf"):
+        raise MarkeroptError(f"must be a number of metres ≥ 0, not {text!r}", key=flag)
+    return value
 
 
 def cmd_import(args) -> int:
@@ -25,9 +37,13 @@ def cmd_import(args) -> int:
     out_path(args.json, "--json", stdout=True)
     kind = args.plan.lower().rsplit(".", 1)[-1]
     if kind == "dxf":
-        opts = {"layers": _names(args.layers), "unmountable_layers": _names(args.unmountable_layers) or (), "units": args.units}
+        opts = {"layers": _names(args.layers), "unmountable_layers": _names(args.unmountable_layers), "units": args.units}
         if args.snap is not None:
+            if not args.snap > 0:
+                raise MarkeroptError(f"must be a number of metres > 0, not {args.snap:g}", key="--snap")
             opts["snap_m"] = args.snap
+        if args.gap_m is not None:
+            opts["gap_m"] = _metres(args.gap_m, "--gap-m")
         if args.tolerance is not None:
             opts["arc_tolerance_m"] = args.tolerance
         if args.room is not None:
@@ -37,7 +53,8 @@ def cmd_import(args) -> int:
             except ValueError:
                 raise MarkeroptError(f"must be 'all', a room number or X,Y, not {r!r}", key="--room") from None
     else:
-        for flag, v in (("--layers", args.layers), ("--unmountable-layers", args.unmountable_layers), ("--units", args.units)):
+        for flag, v in (("--layers", args.layers), ("--unmountable-layers", args.unmountable_layers), ("--units", args.units),
+                        ("--gap-m", args.gap_m)):
             if v is not None:
                 raise MarkeroptError("applies to DXF drawings only", key=flag)
         if args.room is not None:
@@ -69,7 +86,8 @@ def register(sub) -> None:
         description="Import a floor plan: a DXF drawing (lines, polylines, arcs, circles, splines, blocks; units from "
                     "$INSUNITS) or a ROS map_server map.yaml with its PGM/PNG image. DXF: the rooms of the largest "
                     "connected drawing become one floor (or --room), wall material (two-line walls, columns) and shapes "
-                    "inside obstacles, other lines thin walls, and the notes say which entity became the outline and "
+                    "inside obstacles, other lines thin walls, window, door and glass layers (by name) close rooms but "
+                    "take no marker, and the notes say which entity became the outline and "
                     "why; maps: free space is traced into a boundary and obstacles.",
         epilog="examples:\n  markeropt import plan.dxf -o scenario.toml --layers WALLS --unmountable-layers WINDOWS\n"
                "  markeropt import map.yaml -o scenario.toml --tolerance 0.05 --template models/room1.toml",
@@ -82,9 +100,13 @@ def register(sub) -> None:
     s.add_argument("--layers", metavar="A,B", help="DXF: read only these layers (default: the layers named as walls, "
                    "else all but furniture, hatch, dimension and text layers)")
     s.add_argument("--unmountable-layers", metavar="A,B", help="DXF: layers that close rooms and block sight but take no marker "
-                   "(windows, glass, door-opening lines)")
+                   "(default without --layers: those whose names say window, door or glass — A-GLAZ, A-DOOR, A-WIND, "
+                   "windows, doors_marker, Fenster, Tür, Glas …; a door layer's arcs are read as the door shut across "
+                   "its opening; '' for none)")
     s.add_argument("--units", help="DXF: drawing unit (mm, cm, m, in, ft), overrides $INSUNITS")
     s.add_argument("--snap", type=float, metavar="M", help="DXF: ends closer than M metres join (default 0.001)")
+    s.add_argument("--gap-m", metavar="M", help="DXF: a loose line end stopping less than M metres short of "
+                   "another line is joined to it (default 0.01; 0: off)")
     s.add_argument("--tolerance", type=float, metavar="M",
                    help="map: Douglas-Peucker tolerance in metres (default: one cell); DXF: arc flattening tolerance (default 0.01)")
     s.add_argument("--min-obstacle", type=float, metavar="M2", help="map: holes smaller than this many m² are free (default: 4 cells)")

@@ -56,41 +56,65 @@ def _cuts(a: np.ndarray, b: np.ndarray, snap: float) -> list[list[float]]:
 
 
 def close_gaps(segs: np.ndarray, snap: float, gap: float) -> tuple[np.ndarray, int]:
-    """Move each dangling end (no other segment within ``snap``) that lies within ``gap`` of another segment
-    onto that segment — drawings often stop a line a few millimetres short of the wall it meets, which
-    leaves a room open. Returns (the segments, how many ends moved). Ends are judged at their drawn
+    """Move each loose end that lies within ``gap`` of another segment onto that segment — drawings often stop a
+    line a few millimetres short of the wall it meets, which leaves a room open. Returns (the segments, how
+    many ends moved).
+
+    A *dangling* end (no other segment within ``snap``) moves onto the nearest segment. A *junction* of ends
+    that no segment passes through (only ends meet there: a door swing's radii at a hinge drawn 5 mm off the
+    jamb, a door-opening line under the swing's radius) moves as a whole, each end onto the nearest segment
+    whose foot is inside that segment or at one of its joined (not dangling) ends — never onto another loose
+    end, so that a wall joint near a partition's loose end stays put. Ends are judged at their drawn
     positions, so moves do not chain; segments shorter than ``3·gap`` keep their ends."""
     segs = np.array(segs, float)
     n = len(segs)
     if gap <= snap or n < 2:
         return segs, 0
     a, b = segs[:, 0], segs[:, 1]
+    ends = np.vstack([a, b])
+    ii, jj, dist, t, foot = _end_pairs(a, b, gap)
+    L = np.sqrt(np.einsum("ij,ij->i", b - a, b - a))
+    near = dist <= snap
+    joined = np.zeros(2 * n, bool)  # some other segment within snap
+    joined[ii[near]] = True
+    far_a = np.hypot(*(ends[ii] - a[jj]).T) > snap
+    far_b = np.hypot(*(ends[ii] - b[jj]).T) > snap
+    passed = np.zeros(2 * n, bool)  # another segment passes through (T-junction, crossing): no gap
+    passed[ii[near & far_a & far_b]] = True
+    at_a, at_b = t * L[jj] <= snap, (1 - t) * L[jj] <= snap
+    onto_joined = (~at_a & ~at_b) | (at_a & joined[jj]) | (at_b & joined[jj + n])
+    own = np.r_[np.arange(n), np.arange(n)]
+    ok = (dist > snap) & (L[own[ii]] >= 3 * gap) & ~passed[ii] & (~joined[ii] | onto_joined)
+    ii, dist, foot = ii[ok], dist[ok], foot[ok]
+    order = np.lexsort((dist, ii))
+    k, first = np.unique(ii[order], return_index=True)
+    moved = ends.copy()
+    moved[k] = foot[order[first]]
+    return np.stack([moved[:n], moved[n:]], axis=1), len(k)
+
+
+def _end_pairs(a: np.ndarray, b: np.ndarray, gap: float):
+    """(end index ii (ends a then b), segment jj, distance, parameter t of the foot on jj, foot) for every end
+    and other segment within ``gap`` of it."""
+    n = len(a)
     d = b - a
     L2 = np.maximum(np.einsum("ij,ij->i", d, d), 1e-300)
     lo, hi = np.minimum(a, b) - gap, np.maximum(a, b) + gap
     ends = np.vstack([a, b])
     owner = np.r_[np.arange(n), np.arange(n)]
-    moved = ends.copy()
-    count = 0
+    out = []
     step = max(1, 4_000_000 // n)
     for s in range(0, 2 * n, step):
         P, own = ends[s:s + step], owner[s:s + step]
         box = np.all((lo[None] <= P[:, None]) & (P[:, None] <= hi[None]), axis=-1)
         box[np.arange(len(P)), own] = False
         ii, jj = np.nonzero(box)
-        if not len(ii):
-            continue
         t = np.clip(np.einsum("ij,ij->i", P[ii] - a[jj], d[jj]) / L2[jj], 0.0, 1.0)
         foot = a[jj] + t[:, None] * d[jj]
         dist = np.hypot(*(P[ii] - foot).T)
-        best = np.full(len(P), np.inf)
-        np.minimum.at(best, ii, dist)
-        pick = (dist == best[ii]) & (dist > snap) & (dist <= gap) & (L2[own[ii]] >= (3 * gap) ** 2)
-        k, first = np.unique(ii[pick], return_index=True)
-        ok = best[k] > snap  # dangling: nothing within snap already
-        moved[s + k[ok]] = foot[np.flatnonzero(pick)[first[ok]]]
-        count += int(ok.sum())
-    return np.stack([moved[:n], moved[n:]], axis=1), count
+        keep = dist <= gap
+        out.append((ii[keep] + s, jj[keep], dist[keep], t[keep], foot[keep]))
+    return tuple(np.concatenate(c) for c in zip(*out))
 
 
 def node(segs: np.ndarray, src: np.ndarray, snap: float):

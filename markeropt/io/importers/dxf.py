@@ -24,7 +24,12 @@ How the drawing becomes a plan (see docs/user_guide.md, "Importing a plan"):
   thin walls; everything outside the outline is dropped with a note. The note names the entity
   that became the outline and why; an outline holding less than half of the drawing's lines is
   refused as doubtful.
-- Entities on ``unmountable_layers`` (windows, doors, glass) block sight but take no marker. They take
+- Entities on ``unmountable_layers`` (windows, doors, glass) block sight but take no marker. By default
+  (no ``layers``) they are the layers whose names say window, door or glass — the AIA ``A-GLAZ…``,
+  ``A-DOOR…``, ``A-WIND…``, ``window(s)``, ``door(s)``, ``glass``, ``glazing``, ``Fenster``, ``Tür``,
+  ``Glas`` as a part of the name (``doors_marker``) — and a note names them. An ARC on such a door layer
+  is a door swing: it is read as its two radii, the leaf drawn open and the door shut across its
+  opening, so that the opening closes the room like a window. They take
   part in the arrangement like walls (a window drawn across a gap of an outer wall closes the room);
   where such a segment lies on an edge of the outline or an obstacle, that stretch of the edge becomes
   an unmountable edge; elsewhere it is an unmountable thin wall.
@@ -44,7 +49,7 @@ import numpy as np
 from markeropt.errors import ScenarioError
 from markeropt.io.importers.arrangement import Arrangement, close_gaps, node
 from markeropt.io.importers.dxf_entities import UNITS, pieces as entity_pieces, quiet_ezdxf, units_factor
-from markeropt.io.importers.dxf_layers import choose_layers, layer_role
+from markeropt.io.importers.dxf_layers import choose_layers, is_door_layer, layer_role, unmountable_note, unmountable_rule
 from markeropt.io.importers.dxf_outline import check_doubtful, find_outline
 from markeropt.io.importers.dxf_rooms import choose_room, faces_of
 from markeropt.io.importers.dxf_walls import plan_polygon, thin_walls
@@ -53,7 +58,7 @@ from markeropt.io.importers.plan import Plan, PlanWall
 __all__ = ["read_dxf", "UNITS", "layer_role"]
 
 
-def read_dxf(path, *, layers=None, unmountable_layers=(), units=None, snap_m: float = 1e-3,
+def read_dxf(path, *, layers=None, unmountable_layers=None, units=None, snap_m: float = 1e-3,
              arc_tolerance_m: float = 0.01, room=None, wall_thickness_m: float = 0.65, gap_m: float = 0.01) -> Plan:
     """Read a DXF drawing into a :class:`~markeropt.io.importers.plan.Plan` (rules in the module docstring).
 
@@ -63,9 +68,11 @@ def read_dxf(path, *, layers=None, unmountable_layers=(), units=None, snap_m: fl
     layers : iterable of layer names, optional
         Only entities on these layers (case-insensitive) are read; default: the wall layers recognised
         by name, else every layer but furniture, hatch, dimension and text layers.
-    unmountable_layers : iterable of layer names
-        Entities on these layers block sight but take no marker (windows, doors, glass). They are
-        read even when not listed in ``layers``.
+    unmountable_layers : iterable of layer names, optional
+        Entities on these layers close rooms and block sight but take no marker (windows, doors, glass).
+        They are read even when not listed in ``layers``. Default: without ``layers``, the layers whose
+        names say window, door or glass (``A-GLAZ``, ``A-DOOR``, ``windows``, ``doors_marker``, ``Fenster``,
+        ``Tür`` …; a note names them); with ``layers``, none. An empty list: none.
     units : {"mm", "cm", "m", "in", "ft", ...}, optional
         Overrides ``$INSUNITS``.
     snap_m : ends closer than this (metres) are the same point.
@@ -121,9 +128,16 @@ def _read_pieces(path: Path, layers, unmountable_layers, units, arc_tolerance_m)
             raise ScenarioError(f"not a readable DXF file: {exc}", path=path) from None
         factor = units_factor(doc, units, path)
         skipped: Counter = Counter()
-        pieces = entity_pieces(doc, factor, arc_tolerance_m, skipped)
+        unmountable, by_name = unmountable_rule(layers, unmountable_layers)
+        pieces = entity_pieces(doc, factor, arc_tolerance_m, skipped, swing=lambda n: unmountable(n) and is_door_layer(n))
     notes = [f"units: 1 drawing unit = {factor:g} m"]
-    bad_layers = {s.lower() for s in unmountable_layers}
+    present = {pc[2] for pc in pieces}
+    bad_layers = {n.lower() for n in present if unmountable(n)}
+    if by_name and bad_layers:
+        notes.append(unmountable_note({n for n in present if unmountable(n)}))
+    swings = sum(1 for pc in pieces if pc[3].startswith("door swing"))
+    if swings:
+        notes.append(f"{swings} door swing(s) (ARC on a door layer) read as the leaf and the door shut across its opening")
     pieces = choose_layers(pieces, layers, bad_layers, notes)
     if skipped:
         notes.append("skipped (not lines or curves): " + ", ".join(f"{n} {k}" for k, n in sorted(skipped.items())))

@@ -2,7 +2,8 @@
 
 LINE, LWPOLYLINE, POLYLINE, ARC, CIRCLE, ELLIPSE and SPLINE are flattened to segments within
 ``arc_tolerance_m``; block references (INSERT) are exploded (an entity on layer ``0`` inside a block
-takes the INSERT's layer). Everything else (TEXT, DIMENSION, HATCH, meshes, …) is skipped and counted.
+takes the INSERT's layer); an ARC on a door layer read as unmountable is a door swing, read as its two radii
+(the leaf and the door shut across its opening). Everything else (TEXT, DIMENSION, HATCH, meshes, …) is skipped and counted.
 Coordinates are converted to metres with ``$INSUNITS`` (or ``units=``). ezdxf's own log lines are
 collected rather than printed.
 """
@@ -83,8 +84,11 @@ def _entities(container, skipped: Counter, layer_of_parent=None, depth=0):
             skipped[kind] += 1
 
 
-def pieces(doc, factor, arc_tol, skipped: Counter):
-    """(points (n,2) in metres, closed, layer, description) for every usable entity."""
+def pieces(doc, factor, arc_tol, skipped: Counter, swing=None):
+    """(points (n,2) in metres, closed, layer, description) for every usable entity.
+
+    ``swing(layer)`` true: an ARC on that layer is a door swing, read as its two radii — the leaf drawn open
+    and the door shut across its opening (start, centre, end) — not as the curve the leaf sweeps."""
     from ezdxf import path as ezpath
 
     out = []
@@ -95,6 +99,10 @@ def pieces(doc, factor, arc_tol, skipped: Counter):
             if kind == "LINE":
                 pts = np.array([(e.dxf.start.x, e.dxf.start.y), (e.dxf.end.x, e.dxf.end.y)], dtype=float)
                 closed = False
+            elif kind == "ARC" and swing is not None and swing(layer):
+                c = e.ocs().to_wcs(e.dxf.center)
+                pts = np.array([(v.x, v.y) for v in (e.start_point, c, e.end_point)], dtype=float)
+                closed, desc = False, f"door swing {desc}"
             else:
                 if kind == "POLYLINE" and (e.is_poly_face_mesh or e.is_polygon_mesh):
                     skipped["POLYLINE mesh"] += 1

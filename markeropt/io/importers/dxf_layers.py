@@ -4,12 +4,17 @@ By default, when the drawing has layers whose names say "wall" — ``WALLS``, th
 ``Wand``/``Wände``, ``Mur``, ``Muro``, ``Pared``, ``Parede``, ``Muur``, ``Ściana``, ``Стена`` … (and
 column layers: ``Columns``, ``A-COLS``, ``Stützen`` …) — only those are read; otherwise every layer
 except furniture, hatch, dimension, text and title-block layers. The note says which.
+
+Layers whose names say window, door or glass — the AIA ``A-GLAZ…``, ``A-DOOR…``, ``A-WIND…``,
+``Window(s)``, ``Door(s)``, ``Glass``, ``Glazing``, ``Fenster``, ``Tür``/``Tuer``/``Türen``, ``Glas`` (a
+whole part of the name split at - _ . space, so ``doors_marker`` too) — are *unmountable* by default:
+they are read, close rooms and block sight, but take no marker (:func:`unmountable_by_name`).
 """
 from __future__ import annotations
 
 import re
 
-__all__ = ["layer_role", "choose_layers"]
+__all__ = ["layer_role", "choose_layers", "unmountable_rule", "unmountable_note", "is_door_layer"]
 
 # layer names, matched case-insensitively against the whole name split at - _ . space
 _WALL = re.compile(r"(^|[-_ .$|])(a-?wall|walls?|wand|w[aä]nde|waende|mauer\w*|murs?|muros?|pared(es)?|paredes|parede|"
@@ -19,15 +24,23 @@ _COLUMN = re.compile(r"(^|[-_ .$|])(a-?cols?|s-cols?|columns?|colonnes?|columnas
 _IGNORE = re.compile(r"(furn|m[oö]bel|moebel|mobili|mobiliario|meuble|eqpm|equip|hatch|patt|schraff|achurado|hachur|"
                      r"dim|bema[sß]|cota|anno|text|note|titl|title|rahmen|frame|border|defpoints|grid|axis|achse|flor|floor|"
                      r"fliese|tile|pavim|cancel|projection|viewport)", re.I)
+_DOOR = r"a-?door|doors?|t[uü]r|tuer|t[uü]ren|tueren"
+_OPENING = re.compile(r"(^|[-_ .$|])(" + _DOOR + r"|a-?glaz|a-?wind|windows?|glass|glazing|fenster|glas)($|[-_ .$|])", re.I)
+_IS_DOOR = re.compile(r"(^|[-_ .$|])(" + _DOOR + r")($|[-_ .$|])", re.I)
+# hatch patterns, dimensions, tags and text of windows and doors (A-GLAZ-PATT, A-DOOR-IDEN) are not openings
+_NOT_OPENING = re.compile(r"patt|hatch|schraff|dim|text|anno|iden|note", re.I)
 
 
 def layer_role(name: str) -> str:
-    """``"wall"``, ``"column"``, ``"ignore"`` (furniture, hatch, dimensions, text, title block, floor pattern) or ``""``."""
+    """``"wall"``, ``"column"``, ``"unmountable"`` (windows, doors, glass), ``"ignore"`` (furniture, hatch,
+    dimensions, text, title block, floor pattern) or ``""``."""
     n = str(name)
     if _WALL.search(n) and not re.search(r"patt|hatch|schraff", n, re.I):
         return "wall"
     if _COLUMN.search(n):
         return "column"
+    if _OPENING.search(n) and not _NOT_OPENING.search(n):
+        return "unmountable"
     if _IGNORE.search(n):
         return "ignore"
     return ""
@@ -57,3 +70,27 @@ def choose_layers(pieces, layers, bad_layers, notes):
                 notes.append(f"layers not read: {', '.join(ign)} (furniture, hatch, dimensions, text or floor pattern by name; "
                              "pass --layers to choose)")
     return [pc for pc in pieces if pc[2].lower() in want or pc[2].lower() in bad_layers]
+
+
+def is_door_layer(name: str) -> bool:
+    """Whether a layer's name says door (``A-DOOR``, ``doors_marker``, ``Tür`` …): its arcs are door swings."""
+    return bool(_IS_DOOR.search(str(name))) and not _NOT_OPENING.search(str(name))
+
+
+def unmountable_rule(layers, unmountable_layers):
+    """Which layers are unmountable: a predicate on a layer name and whether it goes by name.
+
+    ``unmountable_layers`` given (even empty): exactly those; else, when ``layers`` is not given, the
+    layers whose names say window, door or glass; else none (``layers`` chooses everything read)."""
+    if unmountable_layers is not None:
+        want = {str(s).lower() for s in unmountable_layers}
+        return (lambda n: str(n).lower() in want), False
+    if layers is None:
+        return (lambda n: layer_role(n) == "unmountable"), True
+    return (lambda n: False), False
+
+
+def unmountable_note(found) -> str:
+    """The note naming the layers taken as unmountable by name."""
+    return (f"layers taken as unmountable by name (windows, doors, glass: they close rooms and block sight but take "
+            f"no marker): {', '.join(sorted(found, key=str.lower))}; pass --unmountable-layers to choose ('' for none)")

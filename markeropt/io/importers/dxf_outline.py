@@ -34,7 +34,11 @@ class Outline:
 def find_outline(arr: Arrangement, fs: Faces, chosen: set, why: str, descs, snap_m: float, notes: list) -> Outline:
     """The outline and obstacles of the ``chosen`` rooms; notes when the rooms split and which outline was taken."""
     outline, outline_desc, holes, pinched = _outer_loop(arr, chosen, descs, snap_m, notes)
-    raw = [(arr.V[lp], describe(loop_srcs(arr, lp), descs)) for lp in holes]
+    raw = []
+    for lp in holes:
+        main, rest = _split_hole(arr, lp, descs, snap_m, notes)
+        raw.append((arr.V[main], describe(loop_srcs(arr, main), descs)))
+        pinched += rest
     detached = _detached_shapes(arr, fs, chosen, descs)
     polygons = []
     for p, desc in raw + detached:
@@ -98,7 +102,7 @@ def _unpinch(arr: Arrangement, loop, descs, snap_m: float, notes: list):
         desc = describe(loop_srcs(arr, np.array(part)), descs)
         if area[k] < 0:
             pinched += [(V[u], V[w], desc) for u, w in zip(part, part[1:] + part[:1])]
-            corner = next(v for v in part if v in parts[main])
+            corner = next((v for v in part if v in parts[main]), part[0])  # nested: the corner it hangs on
             notes.append(f"{desc} touches the outline at the single corner ({V[corner][0]:.3f}, {V[corner][1]:.3f}) — "
                          f"an obstacle may not touch the outline: its {len(part)} edges are taken as thin walls")
         else:
@@ -107,6 +111,23 @@ def _unpinch(arr: Arrangement, loop, descs, snap_m: float, notes: list):
         notes.append(f"the outline meets {len(dropped)} other area(s) at a single corner: dropped "
                      + "; ".join(dropped) + " (choose one with --room X,Y)")
     return np.array(parts[main]), pinched
+
+
+def _split_hole(arr: Arrangement, loop, descs, snap_m: float, notes: list):
+    """A hole loop (an obstacle) split where it passes a corner twice (two pieces of wall material meeting at
+    one corner): the largest part is the obstacle, the edges of the others thin walls, with a note."""
+    parts = [p for p in split_at_repeats(loop) if len(p) >= 3]
+    if len(parts) <= 1:
+        return np.asarray(parts[0] if parts else loop), []
+    V = arr.V
+    parts.sort(key=lambda p: -abs(signed_area(V[p])))
+    rest = []
+    for part in parts[1:]:
+        desc = describe(loop_srcs(arr, np.array(part)), descs)
+        rest += [(V[u], V[w], desc) for u, w in zip(part, part[1:] + part[:1])]
+        notes.append(f"{desc} touches an obstacle at the single corner ({V[part[0]][0]:.3f}, {V[part[0]][1]:.3f}) — "
+                     f"its {len(part)} edges are taken as thin walls")
+    return np.array(parts[0]), rest
 
 
 def _detached_shapes(arr: Arrangement, fs: Faces, chosen: set, descs) -> list:
