@@ -4,6 +4,7 @@
     python -m benchmarks.milp --levers [--rooms room1,room2] [--M 6,8,10] [--time-limit 20]
     python -m benchmarks.milp --engines [--rooms room1,room2] [--M 1:20] [--time-limit 60] [--json benchmarks/engines.json]
     python -m benchmarks.milp --engines --table [--json benchmarks/engines.json]
+    python -m benchmarks.milp --scip-settings [--rooms room1,room2] [--M 6,8,10] [--time-limit 60] [--json benchmarks/scip_settings.json]
 
 Textbook: the covering model of paper eqs. 12–13 over the slots exactly as written — one row per
 pose, no reductions, no start — handed to HiGHS's MIP solver. markeropt: ``solve_placement``
@@ -23,6 +24,9 @@ after the other on each instance, same limit, in one run. Printed per engine: st
 to certify when optimal), nodes, final proven gap over the slots. With ``--json`` the rows are
 merged into that file by (room, M), so the instances can be run in chunks; ``--table`` prints the
 file as the markdown table of docs/placement.md without solving.
+
+``--scip-settings``: solver="scip" with its first settings (SCIP's own separators, heuristics and
+reliability branching, 512 θ's) against the present ones, same model and start, in one run.
 """
 from __future__ import annotations
 
@@ -104,6 +108,37 @@ def levers(rooms, Ms, time_limit, threads=None):
 ENGINES = ("scip", "branch-and-cut", "highs")
 
 
+def scip_settings(rooms, Ms, time_limit):
+    """solver="scip" with its first settings (SCIP's separators, heuristics and reliability branching,
+    512 θ's) against the present ones (those off, one strong-branching sample, 32 θ's), on the same
+    reduced model and start, one after the other: status, gap, nodes, seconds, and new/old time."""
+    import time
+
+    from markeropt.placement.milp import MULTI_STARTS
+    from markeropt.solvers.greedy import greedy_swap, multi_start_swap
+    from markeropt.solvers.scip_bc import scip_branch_and_cut
+
+    print(f"{'room':<6} {'M':>2} | {'old':<10} {'gap %':>7} {'nodes':>6} {'s':>6} | {'new':<10} {'gap %':>7} {'nodes':>6} {'s':>6} | t new/old")
+    rows = []
+    for room in rooms:
+        sc = mo.load_scenario(ROOT / "models" / f"{room}.toml")
+        cand = slot_candidates(sc)
+        model = reduce_cover(cand)
+        for M in Ms:
+            start = multi_start_swap(model, M, starts=MULTI_STARTS, start=greedy_swap(model, M))
+            row = {"room": room, "M": M, "time_limit": time_limit}
+            for name, kw in (("old", {"scip_defaults": True, "n_groups": 512}), ("new", {})):
+                t = time.perf_counter()
+                out = scip_branch_and_cut(model, M, start=start, time_limit=time_limit, faces=cand.face[model.columns], **kw)
+                row[name] = {"status": out.status, "gap": out.gap, "nodes": out.nodes, "time_s": time.perf_counter() - t}
+            o, n = row["old"], row["new"]
+            row["time_ratio"] = n["time_s"] / o["time_s"]
+            rows.append(row)
+            print(f"{room:<6} {M:2d} | {o['status']:<10} {100 * o['gap']:7.3f} {o['nodes']:6d} {o['time_s']:6.1f} | "
+                  f"{n['status']:<10} {100 * n['gap']:7.3f} {n['nodes']:6d} {n['time_s']:6.1f} | {row['time_ratio']:9.2f}", flush=True)
+    return rows
+
+
 def engines(rooms, Ms, time_limit, threads=None, path=None):
     """The engines side by side; with ``path`` each instance's row is merged into that file as soon
     as it is done (a long run keeps what it measured)."""
@@ -168,6 +203,7 @@ def main(argv=None):
     ap.add_argument("--levers", action="store_true", help="old vs new branch-and-cut settings, side by side")
     ap.add_argument("--threads", type=int, help="HiGHS threads for the node LPs (--levers)")
     ap.add_argument("--engines", action="store_true", help="scip vs branch-and-cut vs highs, side by side")
+    ap.add_argument("--scip-settings", action="store_true", help="solver='scip': first settings vs present, side by side")
     ap.add_argument("--table", action="store_true", help="--engines: print the --json file as a markdown table")
     args = ap.parse_args(argv)
     if args.engines:
@@ -175,6 +211,11 @@ def main(argv=None):
         if not args.table:
             engines(args.rooms.split(","), parse_m(args.M), args.time_limit, args.threads, path=path)
         print(engines_table(json.loads(Path(path).read_text())))
+        return
+    if args.scip_settings:
+        rows = scip_settings(args.rooms.split(","), parse_m(args.M), args.time_limit)
+        if args.json:
+            Path(args.json).write_text(json.dumps(rows, indent=2) + "\n")
         return
     if args.levers:
         rows = levers(args.rooms.split(","), parse_m(args.M), args.time_limit, args.threads)

@@ -147,3 +147,31 @@ def test_ctrl_c_is_interrupted_with_a_valid_bound(tmp_path):
     status, obj, bound, start = out.split()[-4:]
     assert status == "interrupted", out + err
     assert float(bound) >= float(obj) >= float(start)
+
+
+@pytest.mark.parametrize("scip_defaults", [False, True])
+@pytest.mark.parametrize("window", [None, 8, (8, 4)])
+def test_every_setting_and_window_nesting_matches_brute_force(window, scip_defaults):
+    # the present settings (SCIP's separators and heuristics off) and the first ones, with no window
+    # counts, one size and nested sizes: all certify the brute-force optimum from a poor start
+    model = _model(seed=3, conflicts=[(0, 1)])
+    for M in (2, 3):
+        out = scip_branch_and_cut(model, M, start=np.arange(M) + 2, n_groups=8, window=window,
+                                  scip_defaults=scip_defaults)
+        assert out.status == "optimal" and out.objective == pytest.approx(_brute(model, M), abs=1e-9)
+
+
+def test_nested_windows_are_kept_once_and_the_longer_branched_first():
+    from markeropt.solvers.scip_bc import _nested_windows
+
+    sc = mo.load_scenario(ROOT / "models" / "room1.toml")
+    cand = slot_candidates(sc)
+    model = reduce_cover(cand)
+    faces = cand.face[model.columns]
+    wins, prio = _nested_windows(model, (8, 4), faces)
+    assert len({tuple(w) for w in wins}) == len(wins)  # a short segment's window of 4 and of 8 is one
+    by_len = {}
+    for w, p in zip(wins, prio):
+        by_len.setdefault(p, []).append(len(w))
+    assert sorted(by_len) == [10, 11] and max(by_len[10]) <= 4 < max(by_len[11]) <= 8
+    assert all(len(set(faces[w])) == 1 for w in wins)  # each window on one face

@@ -15,7 +15,7 @@ from markeropt.candidates.candidates import Candidates, slot_candidates
 from markeropt.errors import SolverError
 from markeropt.formulations.cover import CoverModel, reduce_cover
 from markeropt.placement.assemble import assemble, assemble_columns, layout_markers
-from markeropt.placement.options import MILP_SOLVERS
+from markeropt.placement.options import DEFAULT_SOLVER, MILP_SOLVERS
 from markeropt.placement.result import Placement
 from markeropt.solvers.benders import branch_and_cut
 from markeropt.solvers.greedy import greedy_swap, multi_start_swap, swap_search
@@ -34,7 +34,8 @@ def assemble_placement(sc, cand: Candidates, model: CoverModel, cols, M, **field
 
 def solve_model(model: CoverModel, M, start, *, solver, time_limit, threads, mip_rel_gap, progress, n_groups,
                  highs_options, faces=None, cut_pool=None):
-    """Solve a covering model exactly (``cut_pool``: a :class:`~markeropt.solvers.cut_pool.CutPool`
+    """Solve a covering model exactly (``n_groups``: the θ's of the engine's master, None for the
+    engine's own default; ``cut_pool``: a :class:`~markeropt.solvers.cut_pool.CutPool`
     whose cuts branch-and-cut starts from and adds to): a :class:`~markeropt.solvers.outcome.SolveOutcome` in covered
     weight whose ``info`` is what the Placement's ``info`` gets (cuts, LP solves, root bound as coverage)."""
     if solver == "scip":
@@ -47,7 +48,7 @@ def solve_model(model: CoverModel, M, start, *, solver, time_limit, threads, mip
     if solver == "branch-and-cut":
         # node LPs of C + G columns, solved by HiGHS; the tree and the Benders cuts are ours
         bc = branch_and_cut(model, M, start=start, time_limit=time_limit, mip_rel_gap=mip_rel_gap, progress=progress,
-                            n_groups=n_groups, threads=threads, pool=cut_pool,
+                            **({} if n_groups is None else {"n_groups": n_groups}), threads=threads, pool=cut_pool,
                             heuristic=lambda x: swap_search(model, np.argsort(-x)[:M], max_rounds=20))
         return replace(bc, info={"cuts": bc.info["cuts"], "lp_solves": bc.info["lp_solves"],
                                  "root_bound": bc.info["root_bound"] / model.total_weight,
@@ -60,8 +61,8 @@ def solve_model(model: CoverModel, M, start, *, solver, time_limit, threads, mip
     return out
 
 
-def solve_milp(sc, M, *, time_limit, threads, progress, mip_rel_gap=1e-6, solver="branch-and-cut", highs_options=None,
-                formulation="compact", n_groups=512, candidates="slots", polish=True, cut_pool=None, **opts):
+def solve_milp(sc, M, *, time_limit, threads, progress, mip_rel_gap=1e-6, solver=DEFAULT_SOLVER, highs_options=None,
+                formulation="compact", n_groups=None, candidates="slots", polish=True, cut_pool=None, **opts):
     """The covering MILP (compact, literal or refined). Over the slots or the exact candidates the
     layout the MILP certifies is then polished along the walls (``polish=True``, default:
     :func:`~markeropt.candidates.exact.polish_layout`, never lowers coverage); ``bound`` stays the

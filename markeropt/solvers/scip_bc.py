@@ -15,7 +15,11 @@ The pose rows are enforced by one constraint handler:
   up-locked (SCIP's dual reductions stay valid).
 
 Presolve is off, so SCIP keeps every variable and the handler sees the model as built. The start is
-the project's multi-start swap layout. When every row weight is an integer, every layout covers an
+the project's multi-start swap layout. SCIP's own separators and primal heuristics are off and its
+reliability branching trusts one strong-branching sample (``scip_defaults=False``, the default): on
+this master the LP carries thousands of dense Benders rows, so each general-purpose cut round, dive
+or strong-branching LP is expensive, and they closed little (docs/placement.md, "SCIP's settings":
+room 1 M = 8 certified in 73 s instead of 1.47 % open after 60 s; M = 10 open at 1.1 % instead of 2.1 %). When every row weight is an integer, every layout covers an
 integer weight and SCIP stops at an absolute gap of 0.999: the bound then rounds down to the
 incumbent, a proof (docs/placement.md, "Objective integrality"); with fractional weights the relative
 gap ``mip_rel_gap`` is used instead.
@@ -44,13 +48,18 @@ from markeropt.formulations.cover import CoverModel
 from markeropt.solvers.benders import _row_groups, _Search
 from markeropt.solvers.outcome import SolveOutcome
 
-try:  # pyscipopt is the optional extra "minlp" (pyproject.toml)
+try:  # pyscipopt is a dependency (pyproject.toml); without it only solver="scip" refuses to run
     from pyscipopt import SCIP_PARAMSETTING, SCIP_RESULT, Conshdlr, Model, quicksum
 except ImportError:  # pragma: no cover - the solver refuses to run, the module still imports
     Model = None
     Conshdlr = object
 
-__all__ = ["scip_branch_and_cut", "wall_windows", "SCIP_STATUS"]
+__all__ = ["scip_branch_and_cut", "wall_windows", "SCIP_STATUS", "N_GROUPS"]
+
+#: θ's (row groups) of solver="scip" when none are asked for: fewer, denser cuts keep its LPs small
+#: (room 1 M = 10 after 60 s: 1.12 % open with 32, 1.22 % with 64; room 2 M = 10 certified in 13 s
+#: with 32, 16 s with 64; docs/placement.md, "SCIP's settings")
+N_GROUPS = 32
 
 #: SCIP's status → markeropt's status, when the stop is not a proof of optimality
 SCIP_STATUS = {"timelimit": "time_limit", "userinterrupt": "interrupted", "nodelimit": "node_limit",
@@ -102,12 +111,41 @@ def wall_windows(model: CoverModel, window: int = 8, faces=None) -> list[np.ndar
     return out
 
 
+def _nested_windows(model: CoverModel, window, faces) -> tuple[list[np.ndarray], list[int]]:
+    """The windows of every size in ``window`` (an int or sizes; None: none), each kept once, with
+    the branching priority of its size: larger windows first (10 + rank from the smallest)."""
+    sizes = sorted({int(window)} if isinstance(window, (int, np.integer)) else {int(v) for v in (window or ())})
+    seen, out, prio = set(), [], []
+    for rank, size in enumerate(sizes):
+        for w in wall_windows(model, size, faces):
+            key = tuple(w.tolist())
+            if key not in seen:
+                seen.add(key)
+                out.append(w)
+                prio.append(10 + rank)
+    return out, prio
+
+
 def _integral(w: np.ndarray) -> bool:
     return bool(len(w) == 0 or np.all(np.abs(w - np.round(w)) <= 1e-9 * np.maximum(1.0, np.abs(w))))
 
 
+def _settings(m, scip_defaults: bool) -> None:
+    """SCIP's separators and heuristics off, reliability branching on one sample — unless ``scip_defaults``
+    (the module docstring says why). The Benders cuts are our constraint handler's, not a separator's,
+    so they are separated either way."""
+    if scip_defaults:
+        return
+    for name in m.getParams():
+        if name.startswith("separating/") and name.endswith("/freq") and name.count("/") == 2:
+            m.setParam(name, -1)  # every separator plugin (gomory, cmir, clique, …)
+    m.setHeuristics(SCIP_PARAMSETTING.OFF)
+    m.setParam("branching/relpscost/maxreliable", 1.0)
+    m.setParam("branching/relpscost/minreliable", 1.0)
+
+
 def _build(model, M, cuts, *, time_limit, threads, mip_rel_gap, integral, node_limit, window, faces, progress, t0, W,
-           verbose):
+           verbose, scip_defaults=False):
     """SCIP's model: x and θ, Σx ≤ M, the conflicts, the window counts branched on first, SCIP's limits,
     and the constraint handler that separates the Benders cuts."""
     C, G = model.n_cols, cuts.G
@@ -115,6 +153,7 @@ def _build(model, M, cuts, *, time_limit, threads, mip_rel_gap, integral, node_l
     if not verbose:
         m.hideOutput()
     m.setPresolve(SCIP_PARAMSETTING.OFF)  # SCIP keeps every variable: the handler sees the model as built
+    _settings(m, scip_defaults)
     m.setParam("timing/clocktype", 2)  # wall clock
     m.setParam("misc/catchctrlc", True)
     if time_limit is not None:
@@ -135,12 +174,12 @@ def _build(model, M, cuts, *, time_limit, threads, mip_rel_gap, integral, node_l
     m.addCons(quicksum(x) <= M, name="budget")
     for a, b in np.asarray(model.conflicts, dtype=np.int64).reshape(-1, 2):
         m.addCons(x[int(a)] + x[int(b)] <= 1, name=f"sep{a}_{b}")
-    windows = wall_windows(model, window, faces) if window else []
+    windows, priority = _nested_windows(model, window, faces)
     counts = []
-    for i, win in enumerate(windows):
+    for i, (win, pr) in enumerate(zip(windows, priority)):
         counts.append(n := m.addVar(f"n{i}", vtype="I", lb=0.0, ub=float(min(len(win), M)), obj=0.0))
         m.addCons(n == quicksum(x[int(c)] for c in win), name=f"win{i}")
-        m.chgVarBranchPriority(n, 10)
+        m.chgVarBranchPriority(n, pr)
 
     hdlr = _BendersHandler(cuts, x, theta, progress, t0, W)
     m.includeConshdlr(hdlr, "markeropt_cover", "group Benders cuts of the covering rows", sepapriority=100000,
@@ -220,12 +259,13 @@ def scip_branch_and_cut(
     threads: int | None = None,
     mip_rel_gap: float = 1e-6,
     progress: Callable[[dict], None] | None = None,
-    n_groups: int = 512,
-    window: int | None = 8,
+    n_groups: int | None = None,
+    window: int | tuple[int, ...] | None = 8,
     integral: bool | None = None,
     node_limit: int | None = None,
     faces=None,
     verbose: bool = False,
+    scip_defaults: bool = False,
 ) -> SolveOutcome:
     """Maximise covered weight over layouts of at most M columns with SCIP's branch-and-cut.
 
@@ -237,24 +277,29 @@ def scip_branch_and_cut(
     mip_rel_gap : SCIP's relative gap limit, when the weights are not all integers.
     progress : called with {"incumbent", "bound", "gap", "nodes", "time"} (covered weight), at most
         every 0.5 s, from the constraint handler.
-    n_groups : number of θ's (row groups).
-    window : length of the window-count variables branched on before x; None or < 2: none.
+    n_groups : number of θ's (row groups); None: :data:`N_GROUPS`.
+    window : length of the window-count variables branched on before x, or several lengths (nested
+        windows, the longer branched on first); None or < 2: none.
     integral : stop at an absolute gap of 0.999 (every layout's value is an integer); None: when every
         row weight is integral within 1e-9, False: the relative gap only.
     node_limit : SCIP's node limit; None for none.
     faces : (C,) face of each column: windows stay on one face (see :func:`wall_windows`).
+    scip_defaults : keep SCIP's own separators, heuristics and branching reliability (the settings of
+        the first version of this engine, for benchmarks.milp --scip-settings).
     """
     if Model is None:
-        raise SolverError("solver='scip' needs pyscipopt: pip install 'markeropt[minlp]'", key="solver")
+        raise SolverError("solver='scip' needs pyscipopt (pip install pyscipopt), or pass solver='branch-and-cut'",
+                          key="solver")
     t0 = time.perf_counter()
-    cuts = _Cuts(model, n_groups)
+    cuts = _Cuts(model, N_GROUPS if n_groups is None else n_groups)
     if integral is None:
         integral = _integral(model.weight)
     W = float(model.weight.sum())
 
     m, x, theta, windows, counts, hdlr = _build(model, M, cuts, time_limit=time_limit, threads=threads,
                                                 mip_rel_gap=mip_rel_gap, integral=integral, node_limit=node_limit,
-                                                window=window, faces=faces, progress=progress, t0=t0, W=W, verbose=verbose)
+                                                window=window, faces=faces, progress=progress, t0=t0, W=W, verbose=verbose,
+                                                scip_defaults=scip_defaults)
     _add_start(m, model, cuts, x, theta, windows, counts, start)
     try:
         m.optimize()
