@@ -170,8 +170,8 @@ def test_coverage_curve_with_shared_cuts_equals_separate_solves():
     from markeropt.placement.curve import coverage_curve
 
     sc = mo.load_scenario(Path(__file__).resolve().parents[1] / "models" / "ci" / "lroom.toml")
-    shared = coverage_curve(sc, [1, 2, 3, 4], share_cuts=True, polish=False)
-    alone = [mo.solve_placement(sc, M, polish=False) for M in (1, 2, 3, 4)]
+    shared = coverage_curve(sc, [1, 2, 3, 4], share_cuts=True, polish=False, solver="branch-and-cut")
+    alone = [mo.solve_placement(sc, M, polish=False, solver="branch-and-cut") for M in (1, 2, 3, 4)]
     for a, b in zip(shared, alone):
         assert a.status == b.status == "optimal"
         assert a.coverage == pytest.approx(b.coverage, abs=1e-12) and a.bound == pytest.approx(b.bound, abs=1e-9)

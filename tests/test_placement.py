@@ -72,14 +72,16 @@ def test_time_limit_returns_incumbent_with_a_valid_bound():
     assert res.coverage >= res.info["greedy_start"] - 1e-12  # never worse than the start it was given
 
 
-def test_both_solvers_certify_the_same_optimum():
+def test_every_engine_certifies_the_same_optimum():
+    # the default engine is SCIP's tree (placement/options.py DEFAULT_SOLVER); all three agree
     sc = _tiny(interest=[{"points": [[3, 2], [6, 2], [6, 4], [3, 4]], "weight": 2.0}])
     for M in (2, 5):
         a = mo.solve_placement(sc, M)
-        b = mo.solve_placement(sc, M, solver="highs")
-        assert a.status == b.status == "optimal"
-        assert a.covered_weight == pytest.approx(b.covered_weight, abs=1e-9)
-        assert a.info["solver"] == "branch-and-cut" and b.info["solver"] == "highs"
+        assert a.info["solver"] == "scip" and a.status == "optimal"
+        for solver in ("branch-and-cut", "highs"):
+            b = mo.solve_placement(sc, M, solver=solver)
+            assert b.status == "optimal" and b.info["solver"] == solver
+            assert a.covered_weight == pytest.approx(b.covered_weight, abs=1e-9)
 
 
 def test_greedy_is_heuristic_and_never_above_the_certified_optimum():

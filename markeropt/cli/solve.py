@@ -90,7 +90,7 @@ def _solve(args, sc, hb=None):
     from markeropt.parallel import dask_executor
     from markeropt.placement.solve import solve_placement
 
-    extra = {"solver": args.solver} if args.method == "milp" else {}
+    extra = {"solver": args.solver} if args.method == "milp" and args.solver is not None else {}
     if args.objective == "weighted":
         extra["redundancy_weight"] = args.redundancy_weight
     with dask_executor(args.dask) as executor:
@@ -200,9 +200,10 @@ def register(subparsers) -> None:
     s.add_argument("--method", default="milp", help="milp (exact, default), greedy, sa")
     add_time_limit_option(s)
     s.add_argument("--threads", type=int, default=None, help="solver threads (HiGHS MIP)")
-    s.add_argument("--solver", default="branch-and-cut", choices=MILP_SOLVERS,
-                   help="exact solver of the milp method: our branch-and-Benders-cut on HiGHS LPs (default), HiGHS's MIP, "
-                        "or our Benders cuts in SCIP's tree (scip)")
+    s.add_argument("--solver", default=None, choices=MILP_SOLVERS,
+                   help="exact solver of the milp method: our Benders cuts in SCIP's tree (scip, the default for -M), "
+                        "our branch-and-Benders-cut on HiGHS LPs (branch-and-cut, the default for the other objectives), "
+                        "or HiGHS's MIP (highs)")
     s.add_argument("--seed", type=int, default=None, help="seed of randomised methods")
     s.add_argument("--json", metavar="FILE", help="write the layout (docs/reference/layout_file.md format; '-' for stdout)")
     s.add_argument("--plot", metavar="PNG", help="draw the layout with a coverage heatmap")

@@ -8,6 +8,7 @@ from __future__ import annotations
 from typing import Callable, Iterable, Iterator
 
 from markeropt.parallel import imap_ordered
+from markeropt.placement.options import DEFAULT_SOLVER
 from markeropt.solvers.cut_pool import CutPool
 from markeropt.site.site import resident
 from markeropt.placement.solve import request_path, solve_placement
@@ -24,14 +25,14 @@ def _shares_cuts(sc, method: str, executor, options: dict) -> bool:
     """Whether the solves of the sweep are one covering model solved by our branch-and-cut in this
     process, so that they can share a :class:`~markeropt.solvers.cut_pool.CutPool`."""
     return (executor is None and request_path(sc, method, **options) == "milp"
-            and options.get("solver", "branch-and-cut") == "branch-and-cut" and "cut_pool" not in options)
+            and options.get("solver", DEFAULT_SOLVER) == "branch-and-cut" and "cut_pool" not in options)
 
 
 def iter_coverage_curve(sc, Ms: Iterable[int], *, method: str = "milp", executor=None, share_cuts: bool = False,
                         **options) -> Iterator[Placement]:
     """:func:`coverage_curve`, yielding each Placement (in the order of ``Ms``) as soon as it is known.
 
-    ``share_cuts=True`` (run here, the default MILP): the solves share one cut pool — the Benders cuts
+    ``share_cuts=True`` (run here, the MILP with ``solver="branch-and-cut"``): the solves share one cut pool — the Benders cuts
     of a covering model do not depend on M, so every M starts from the cuts the earlier ones
     separated (``info["pool_cuts"]``); the layouts and bounds are those of separate solves. Off by
     default: on room 2, M = 1..6 it saved almost no LP solves and took 1.08× the time

@@ -16,11 +16,15 @@ import numpy as np
 
 from markeropt.errors import SolverError
 
-__all__ = ["PATHS", "COMMON", "MILP_SOLVERS", "check_options", "milp_path", "check_whole", "check_number", "check_limits"]
+__all__ = ["PATHS", "COMMON", "MILP_SOLVERS", "DEFAULT_SOLVER", "check_options", "milp_path", "check_whole", "check_number", "check_limits"]
 
 #: The values of ``solver`` on the compact MILP path: our branch-and-Benders-cut on HiGHS node LPs
 #: (solvers/benders.py), HiGHS's MIP (solvers/highs.py), the Benders cuts in SCIP's tree (solvers/scip_bc.py).
 MILP_SOLVERS = ("branch-and-cut", "highs", "scip")
+
+#: The engine of the compact MILP when none is asked for: it certifies the most of the three
+#: (``python -m benchmarks.milp --engines``, docs/placement.md, "Engines").
+DEFAULT_SOLVER = "scip"
 
 _MILP = ("mip_rel_gap", "solver", "n_groups", "highs_options", "formulation", "candidates")
 

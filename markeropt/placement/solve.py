@@ -114,9 +114,11 @@ def solve_placement(
         with ``min_views``, ``objective`` or ``target_coverage``.
     method : {"milp", "sa", "greedy"}
         ``"milp"`` solves the covering MILP over the slots (or, with ``candidates="exact"``, over the
-        maximal cells of the seen-interval arrangement) exactly, by branch-and-Benders-cut with every
-        node LP solved by HiGHS (``solver="branch-and-cut"``, default) or by HiGHS's MIP solver on the
-        whole reduced model (``solver="highs"``); the bound is proven either way. ``"sa"`` is the
+        maximal cells of the seen-interval arrangement) exactly, by branch-and-Benders-cut: the group
+        Benders cuts in SCIP's tree (``solver="scip"``, the default for a fixed M and plain coverage;
+        the other objectives and the budget default to ``"branch-and-cut"``), our own tree with every
+        node LP solved by HiGHS (``solver="branch-and-cut"``) or HiGHS's MIP solver on the whole
+        reduced model (``solver="highs"``); the bound is proven either way. ``"sa"`` is the
         paper's simulated annealing over continuous positions (best of ``restarts`` runs) and
         ``"greedy"`` greedy + swap local search; both carry no bound.
     time_limit : float, optional
@@ -129,7 +131,7 @@ def solve_placement(
         Called with a dict {"incumbent", "bound", "gap", "nodes", "time"} during a MILP solve.
     **options
         Method options: ``mip_rel_gap`` (default 1e-6), ``solver``, ``n_groups`` (θ's of the
-        multi-cut master, default 512), ``highs_options`` (dict of HiGHS options, with
+        multi-cut master, default 512 for branch-and-cut, 32 for SCIP), ``highs_options`` (dict of HiGHS options, with
         ``solver="highs"``), ``formulation`` ("compact" or "literal"), ``candidates`` ("slots", default,
         "exact": the maximal cells of the interval arrangement, or "refine": a layout over continuous
         positions with a proven continuous bound from refined fattened slots, docs/exact.md;
