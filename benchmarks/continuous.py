@@ -4,6 +4,7 @@
                                     [--time-limit 40] [--slot-time-limit 15] [--grids 0.6,0.45,0.3,0.2]
                                     [--threads 1] [--json out.json]
     python -m benchmarks.continuous --table benchmarks/continuous.json   # the markdown tables
+    python -m benchmarks.continuous --M 1-10 --grids none --json benchmarks/continuous.json   # rerun rows in place
 
 For each model and M: the MILP over the default slots (status, coverage, proven slot bound) and
 ``candidates="refine"`` (status, coverage, proven continuous bound, gap, rounds, stretches), each
@@ -23,6 +24,7 @@ from pathlib import Path
 import markeropt as mo
 from markeropt.candidates.exact import exact_candidates
 from markeropt.io.atomic import write_atomic
+from markeropt.placement.options import DEFAULT_SOLVER
 
 
 def _ms(text: str) -> list[int]:
@@ -57,13 +59,15 @@ def _loss(slots: dict, refine: dict) -> tuple[float, float]:
 
 def table(report: dict) -> str:
     """The results as the markdown tables of docs/exact.md."""
-    out = ["| model | M | slots (status) | refine: coverage | continuous bound | gap | status | rounds | "
-           "stretches | first bound | slots lose (points) |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    out = ["| model | M | engine | slots (status) | refine: coverage | continuous bound | gap | status | rounds | "
+           "stretches | first bound | slots lose (points) |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in report["rows"]:
         s, f = r["slots"], r["refine"]
         lo, hi = _loss(s, f)
         lose = f"{100 * lo:.2f}" if f["status"] == s["status"] == "optimal" else f"{100 * lo:.2f}–{100 * hi:.2f}"
-        out.append(f"| {Path(r['model']).stem} | {r['M']} | {s['coverage']:.5f} ({s['status']}) | "
+        # rows before the engine was recorded were solved by branch-and-cut, the default then
+        out.append(f"| {Path(r['model']).stem} | {r['M']} | {r.get('engine', 'branch-and-cut')} | "
+                   f"{s['coverage']:.5f} ({s['status']}) | "
                    f"{f['coverage']:.5f} | "
                    f"{f['bound']:.5f} | {100 * f['gap']:.2f} % | {f['status']} | {f['rounds']} | {f['stretches']} | "
                    f"{f['first_bound']:.5f} | {lose} |")
@@ -76,13 +80,24 @@ def table(report: dict) -> str:
     return "\n".join(out)
 
 
+def _merged(old: dict, new: dict) -> dict:
+    """``old`` with the rows of ``new`` in place of its rows of the same (model, M); its sweep kept."""
+    done = {(r["model"], r["M"]) for r in new["rows"]}
+    rows = [r for r in old["rows"] if (r["model"], r["M"]) not in done] + new["rows"]
+    order = {m: i for i, m in enumerate(dict.fromkeys(r["model"] for r in old["rows"] + new["rows"]))}
+    rows.sort(key=lambda r: (order[r["model"]], r["M"]))
+    return {**old, "rows": rows}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--models", default="models/room1.toml,models/room2.toml")
     ap.add_argument("--M", default="1-20")
     ap.add_argument("--time-limit", type=float, default=40.0)
     ap.add_argument("--slot-time-limit", type=float, default=15.0)
-    ap.add_argument("--grids", default="0.6,0.45,0.3,0.2")
+    ap.add_argument("--grids", default="0.6,0.45,0.3,0.2",
+                    help="pose grids of the candidate-count sweep; 'none': no sweep, and with --json the rows run "
+                         "replace those of the file (same model and M), its sweep kept")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument("--table", type=Path, default=None, help="print the tables of a saved --json run and exit")
@@ -91,14 +106,18 @@ def main(argv=None) -> int:
         print(table(json.loads(args.table.read_text())))
         return 0
     report = {"time_limit": args.time_limit, "slot_time_limit": args.slot_time_limit, "rows": [], "sweep": {}}
+    merge = args.grids == "none" and args.json is not None and args.json.exists()
+    old = json.loads(args.json.read_text()) if merge else None
     for path in args.models.split(","):
         sc = mo.load_scenario(path)
         mo.site_of(sc).visibility  # computed once, outside the timed solves
         for M in _ms(args.M):
-            row = {"model": path, "M": M}
+            row = {"model": path, "M": M, "engine": DEFAULT_SOLVER, "time_limit": args.time_limit,
+                   "slot_time_limit": args.slot_time_limit}
             t = time.perf_counter()
             s = mo.solve_placement(sc, M, time_limit=args.slot_time_limit, threads=args.threads)
-            row["slots"] = {"status": s.status, "coverage": s.coverage, "bound": s.bound,
+            # the slot layout the bound is about (the polished one may pass the slot bound)
+            row["slots"] = {"status": s.status, "coverage": s.info.get("slot_coverage", s.coverage), "bound": s.bound,
                             "time_s": round(time.perf_counter() - t, 2)}
             t = time.perf_counter()
             r = mo.solve_placement(sc, M, candidates="refine", time_limit=args.time_limit, threads=args.threads)
@@ -110,9 +129,10 @@ def main(argv=None) -> int:
             row["slot_loss"] = list(_loss(row["slots"], row["refine"]))
             print(json.dumps(row), flush=True)
             report["rows"].append(row)
-        report["sweep"][path] = sweep(sc, [float(g) for g in args.grids.split(",")])
+        if args.grids != "none":
+            report["sweep"][path] = sweep(sc, [float(g) for g in args.grids.split(",")])
         if args.json:  # after each model: a partial run still leaves its results
-            write_atomic(args.json, json.dumps(report, indent=1) + "\n")
+            write_atomic(args.json, json.dumps(_merged(old, report) if merge else report, indent=1) + "\n")
     return 0
 
 

@@ -26,7 +26,8 @@ merged into that file by (room, M), so the instances can be run in chunks; ``--t
 file as the markdown table of docs/placement.md without solving.
 
 ``--scip-settings``: solver="scip" with its first settings (SCIP's own separators, heuristics and
-reliability branching, 512 θ's) against the present ones, same model and start, in one run.
+reliability branching, 512 θ's) against the present ones, and the present ones with windows of 4
+slots, same model and start, in one run.
 """
 from __future__ import annotations
 
@@ -108,17 +109,22 @@ def levers(rooms, Ms, time_limit, threads=None):
 ENGINES = ("scip", "branch-and-cut", "highs")
 
 
+SCIP_SETTINGS = {"old": {"scip_defaults": True, "n_groups": 512}, "new": {}, "new, windows of 4": {"window": 4}}
+
+
 def scip_settings(rooms, Ms, time_limit):
     """solver="scip" with its first settings (SCIP's separators, heuristics and reliability branching,
-    512 θ's) against the present ones (those off, one strong-branching sample, 32 θ's), on the same
-    reduced model and start, one after the other: status, gap, nodes, seconds, and new/old time."""
+    512 θ's) against the present ones (those off, one strong-branching sample, 32 θ's) and the present
+    ones with windows of 4 slots instead of 8, on the same reduced model and start, one after the
+    other: status, gap, nodes, seconds, and each time over the old one's."""
     import time
 
     from markeropt.placement.milp import MULTI_STARTS
     from markeropt.solvers.greedy import greedy_swap, multi_start_swap
     from markeropt.solvers.scip_bc import scip_branch_and_cut
 
-    print(f"{'room':<6} {'M':>2} | {'old':<10} {'gap %':>7} {'nodes':>6} {'s':>6} | {'new':<10} {'gap %':>7} {'nodes':>6} {'s':>6} | t new/old")
+    print(f"{'room':<6} {'M':>2} | " + " | ".join(f"{k[:10]:<10} {'gap %':>7} {'nodes':>6} {'s':>6} {'t/old':>5}"
+                                                for k in SCIP_SETTINGS))
     rows = []
     for room in rooms:
         sc = mo.load_scenario(ROOT / "models" / f"{room}.toml")
@@ -127,15 +133,15 @@ def scip_settings(rooms, Ms, time_limit):
         for M in Ms:
             start = multi_start_swap(model, M, starts=MULTI_STARTS, start=greedy_swap(model, M))
             row = {"room": room, "M": M, "time_limit": time_limit}
-            for name, kw in (("old", {"scip_defaults": True, "n_groups": 512}), ("new", {})):
+            for name, kw in SCIP_SETTINGS.items():
                 t = time.perf_counter()
                 out = scip_branch_and_cut(model, M, start=start, time_limit=time_limit, faces=cand.face[model.columns], **kw)
                 row[name] = {"status": out.status, "gap": out.gap, "nodes": out.nodes, "time_s": time.perf_counter() - t}
-            o, n = row["old"], row["new"]
-            row["time_ratio"] = n["time_s"] / o["time_s"]
+                row[name]["time_ratio"] = row[name]["time_s"] / row["old"]["time_s"]
             rows.append(row)
-            print(f"{room:<6} {M:2d} | {o['status']:<10} {100 * o['gap']:7.3f} {o['nodes']:6d} {o['time_s']:6.1f} | "
-                  f"{n['status']:<10} {100 * n['gap']:7.3f} {n['nodes']:6d} {n['time_s']:6.1f} | {row['time_ratio']:9.2f}", flush=True)
+            print(f"{room:<6} {M:2d} | " + " | ".join(
+                f"{row[k]['status']:<10} {100 * row[k]['gap']:7.3f} {row[k]['nodes']:6d} {row[k]['time_s']:6.1f} "
+                f"{row[k]['time_ratio']:5.2f}" for k in SCIP_SETTINGS), flush=True)
     return rows
 
 
