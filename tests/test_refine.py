@@ -184,3 +184,22 @@ def test_unfinished_refinement_is_not_called_optimal():
     assert one.info["candidates"]["kind"] == "refine" and "continuous bound" in one.message
     with pytest.raises(SolverError, match="refine_iterations"):
         mo.solve_placement(sc, 2, candidates="refine", refine_iterations=0)
+
+
+def test_refined_layout_is_never_below_the_slot_paths_start():
+    # the refinement's first lower bound is its slot MILP from the multi-start swap layout that
+    # solve_placement's slot path starts from, polished: even when the limit stops that MILP at once,
+    # the continuous layout covers at least that start (a greedy + swap start fell below it, room 1 M = 8)
+    from markeropt.candidates.candidates import slot_candidates
+    from markeropt.solvers.greedy import multi_start_swap
+
+    from pathlib import Path
+
+    sc = mo.load_scenario(Path(__file__).resolve().parents[1] / "models" / "room1.toml")
+    model = reduce_cover(slot_candidates(sc))
+    M = 8
+    ms, gs = model.covered_weight(multi_start_swap(model, M)), model.covered_weight(greedy_swap(model, M))
+    assert ms > gs  # the instance tells the two starts apart
+    r = mo.solve_placement(sc, M, candidates="refine", time_limit=2.0, refine_iterations=1)
+    assert r.covered_weight >= ms - 1e-9
+    assert r.bound >= r.coverage and r.status != "optimal"

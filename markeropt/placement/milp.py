@@ -18,13 +18,10 @@ from markeropt.placement.assemble import assemble, assemble_columns, layout_mark
 from markeropt.placement.options import DEFAULT_SOLVER, MILP_SOLVERS
 from markeropt.placement.result import Placement
 from markeropt.solvers.benders import branch_and_cut
-from markeropt.solvers.greedy import greedy_swap, multi_start_swap, swap_search
+from markeropt.solvers.greedy import MULTI_STARTS, greedy_swap, multi_start_swap, swap_search
 from markeropt.solvers.highs import solve_cover_highs
 
 __all__ = ["solve_milp", "layout_markers", "assemble_placement"]
-
-#: seeded random starts of swap search offered with greedy + swap as the MILP's first incumbent
-MULTI_STARTS = 24
 
 
 def assemble_placement(sc, cand: Candidates, model: CoverModel, cols, M, **fields) -> Placement:

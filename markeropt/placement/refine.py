@@ -34,7 +34,7 @@ from markeropt.site.markers import marker_on_face
 from markeropt.placement.assemble import assemble, evaluate_layout
 from markeropt.placement.options import check_whole
 from markeropt.placement.result import Placement
-from markeropt.solvers.greedy import greedy_swap
+from markeropt.solvers.greedy import greedy_swap, multi_start_swap
 from markeropt.site.site import site_of
 
 if TYPE_CHECKING:
@@ -249,12 +249,14 @@ def solve_refined(sc: "Scenario", M: int, *, solve_model: Callable, time_limit=N
 
 
 def _slot_start(sc, M, solve_model, time_limit, mip_rel_gap, t0, total):
-    """The first lower bound: the slot MILP (a share of the time), polished; also the first start.
+    """The first lower bound: the slot MILP (a share of the time, from the multi-start swap layout of
+    ``solve_placement``'s slot path), polished; also the first start.
     Returns (layout, its covered weight, info["slot_start"])."""
     slots = slot_candidates(sc)
     m0 = reduce_cover(slots)
     left = None if time_limit is None else SLOT_SHARE * time_limit
-    first = solve_model(m0, M, greedy_swap(m0, M), time_limit=left, mip_rel_gap=mip_rel_gap, progress=None,
+    # the start of the slot MILP (multi-start swap): never below the default path's layout
+    first = solve_model(m0, M, multi_start_swap(m0, M), time_limit=left, mip_rel_gap=mip_rel_gap, progress=None,
                         faces=slots.face[m0.columns])
     cols0 = m0.columns[np.asarray(first.columns, dtype=np.int64)]
     layout = _complete(sc, [(int(slots.face[c]), float(slots.offset[c])) for c in cols0], M)

@@ -17,7 +17,7 @@ import scipy.sparse as sp
 from markeropt.formulations.cover import CoverModel
 from markeropt.solvers.outcome import SolveOutcome
 
-__all__ = ["greedy", "swap_search", "greedy_swap", "multi_start_swap", "budget_greedy", "budget_rounding", "heuristic_outcome"]
+__all__ = ["greedy", "swap_search", "greedy_swap", "multi_start_swap", "MULTI_STARTS", "budget_greedy", "budget_rounding", "heuristic_outcome"]
 
 
 def _conflict_matrix(model: CoverModel) -> sp.csr_matrix:
@@ -98,7 +98,11 @@ def greedy_swap(model: CoverModel, M: int, q: int = 1) -> np.ndarray:
     return swap_search(model, greedy(model, M, A=A, q=q), A=A, q=q)
 
 
-def multi_start_swap(model: CoverModel, M: int, *, starts: int = 24, seed: int = 0, start=None,
+#: seeded random starts of swap search offered with greedy + swap as a MILP's first incumbent
+MULTI_STARTS = 24
+
+
+def multi_start_swap(model: CoverModel, M: int, *, starts: int = MULTI_STARTS, seed: int = 0, start=None,
                      A: sp.csr_matrix | None = None) -> np.ndarray:
     """The best of ``start`` (default :func:`greedy_swap`) and ``starts`` swap searches from random
     conflict-free layouts of M columns (seeded: deterministic); ties keep the earlier layout."""
