@@ -19,7 +19,8 @@ the project's multi-start swap layout. SCIP's own separators and primal heuristi
 reliability branching trusts one strong-branching sample (``scip_defaults=False``, the default): on
 this master the LP carries thousands of dense Benders rows, so each general-purpose cut round, dive
 or strong-branching LP is expensive, and they closed little (docs/placement.md, "SCIP's settings":
-room 1 M = 8 certified in 73 s instead of 1.47 % open after 60 s; M = 10 open at 1.1 % instead of 2.1 %). When every row weight is an integer, every layout covers an
+room 1 M = 8 certified in 43 s where the first settings were 1.25 % open after 60 s; M = 10 open at
+1.31 % instead of 2.53 % after 60 s). When every row weight is an integer, every layout covers an
 integer weight and SCIP stops at an absolute gap of 0.999: the bound then rounds down to the
 incumbent, a proof (docs/placement.md, "Objective integrality"); with fractional weights the relative
 gap ``mip_rel_gap`` is used instead.
