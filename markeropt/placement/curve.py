@@ -32,11 +32,12 @@ def iter_coverage_curve(sc, Ms: Iterable[int], *, method: str = "milp", executor
                         **options) -> Iterator[Placement]:
     """:func:`coverage_curve`, yielding each Placement (in the order of ``Ms``) as soon as it is known.
 
-    ``share_cuts=True`` (run here, the MILP with ``solver="branch-and-cut"``): the solves share one cut pool — the Benders cuts
-    of a covering model do not depend on M, so every M starts from the cuts the earlier ones
-    separated (``info["pool_cuts"]``); the layouts and bounds are those of separate solves. Off by
-    default: on room 2, M = 1..6 it saved almost no LP solves and took 1.08× the time
-    (``python -m benchmarks.cut_pool``, docs/placement.md, "Sweeps").
+    ``share_cuts=True`` (run here, the MILP with ``solver="branch-and-cut"``): the solves share one cut
+    pool — the Benders cuts of a covering model do not depend on M, so every M starts from the cuts
+    the earlier ones separated (``info["pool_cuts"]``); the layouts and bounds are those of separate
+    solves. Off by default: on room 2, M = 1..6 it saved almost no LP solves and took 1.08× the time
+    (``python -m benchmarks.cut_pool``, docs/placement.md, "Sweeps"). With the default engine (SCIP's
+    tree) it does nothing: SCIP keeps its own cuts.
     """
     if share_cuts and _shares_cuts(sc, method, executor, options):
         options = {**options, "cut_pool": CutPool()}

@@ -184,8 +184,8 @@ def solve_refined(sc: "Scenario", M: int, *, solve_model: Callable, time_limit=N
     ``solve_model(model, M, start, time_limit=, mip_rel_gap=, progress=, faces=)`` solves one covering
     MILP with the engine of ``solver`` (placement/milp.py: branch-and-cut, SCIP's tree or HiGHS;
     ``faces``, the face of each column, keeps SCIP's window counts on one face). Each round solves
-    the fattened MILP over the current stretches (its proven bound is the continuous upper bound, the least over rounds is kept),
-    realises its solution as a layout (the lower bound, the best over rounds is kept) and splits the
+    the fattened MILP over the current stretches (its proven bound is the continuous upper bound,
+    the least over rounds is kept), realises its solution as a layout (the lower bound, the best over rounds is kept) and splits the
     chosen stretches that carry the gap. Stops when (bound − coverage)/coverage ≤ ``mip_rel_gap``
     (status "optimal", over the continuous problem), on the time limit ("time_limit") or after
     ``refine_iterations`` rounds or when no stretch can carry the gap ("node_limit").

@@ -131,8 +131,8 @@ def solve_placement(
         Called with a dict {"incumbent", "bound", "gap", "nodes", "time"} during a MILP solve.
     **options
         Method options: ``mip_rel_gap`` (default 1e-6), ``solver``, ``n_groups`` (θ's of the
-        multi-cut master, default 512 for branch-and-cut, 32 for SCIP), ``highs_options`` (dict of HiGHS options, with
-        ``solver="highs"``), ``formulation`` ("compact" or "literal"), ``candidates`` ("slots", default,
+        multi-cut master, default 512 for branch-and-cut, 32 for SCIP), ``highs_options`` (dict of
+        HiGHS options, with ``solver="highs"``), ``formulation`` ("compact" or "literal"), ``candidates`` ("slots", default,
         "exact": the maximal cells of the interval arrangement, or "refine": a layout over continuous
         positions with a proven continuous bound from refined fattened slots, docs/exact.md;
         ``info["guarantee"]`` says which problem ``bound`` bounds), ``refine_iterations`` (default 50),
