@@ -127,8 +127,9 @@ def separate(A, w, M, rounds, best_cols, family, x0) -> tuple[float, int]:
     """``rounds`` of LP + separation of ``family`` ("nw" or "lifted") from the LP point; (bound, cuts)."""
     cuts, x, value = [], x0, None
     tried = set()
+    model = _model(A, w)
     for _ in range(rounds):
-        sets = [np.argsort(-x)[:M], swap_search(_model(A, w), np.argsort(-x)[:M], max_rounds=20), best_cols]
+        sets = [np.argsort(-x)[:M], swap_search(model, np.argsort(-x)[:M], max_rounds=20), best_cols]
         added = 0
         for S in sets:
             key = tuple(sorted(map(int, S)))
@@ -151,19 +152,13 @@ def _z(A, x):
     return np.minimum(1.0, A @ x)
 
 
-_MODELS: dict = {}
-
-
 def _model(A, w) -> CoverModel:
-    """A CoverModel of (A, w) for swap_search (cached per matrix)."""
-    key = id(A)
-    if key not in _MODELS:
-        A = A.tocsr()
-        row = np.repeat(np.arange(A.shape[0]), np.diff(A.indptr))
-        _MODELS[key] = CoverModel(weight=w, run_row=row, run_first=A.indices, run_stop=A.indices + 1,
-                                  columns=np.arange(A.shape[1]), conflicts=np.empty((0, 2), dtype=np.int64),
-                                  row_of_pose=np.arange(A.shape[0]), total_weight=float(w.sum()))
-    return _MODELS[key]
+    """A CoverModel of (A, w) for swap_search: each non-zero one run of one column."""
+    A = A.tocsr()
+    row = np.repeat(np.arange(A.shape[0]), np.diff(A.indptr))
+    return CoverModel(weight=w, run_row=row, run_first=A.indices, run_stop=A.indices + 1,
+                      columns=np.arange(A.shape[1]), conflicts=np.empty((0, 2), dtype=np.int64),
+                      row_of_pose=np.arange(A.shape[0]), total_weight=float(w.sum()))
 
 
 def study(room: str, M: int, rounds: int, best: dict) -> dict:
