@@ -175,3 +175,37 @@ def test_nested_windows_are_kept_once_and_the_longer_branched_first():
         by_len.setdefault(p, []).append(len(w))
     assert sorted(by_len) == [10, 11] and max(by_len[10]) <= 4 < max(by_len[11]) <= 8
     assert all(len(set(faces[w])) == 1 for w in wins)  # each window on one face
+
+
+def test_a_signal_whose_handler_raises_stops_scip_cleanly():
+    # the CLI's SIGTERM handler raises KeyboardInterrupt; raised inside a SCIP callback it used to
+    # become "SCIP: unspecified error!" — now SCIP is asked to stop, the layout and bound are kept,
+    # and the handler still gets the signal afterwards (the CLI's exit status 143 comes from it)
+    import os
+    import signal
+    import threading
+
+    got = []
+
+    def handler(signum, frame):
+        got.append(signum)
+        raise KeyboardInterrupt
+
+    sc = mo.load_scenario(ROOT / "models" / "room1.toml")
+    cand = slot_candidates(sc)
+    model = reduce_cover(cand)
+    start = multi_start_swap(model, 10, starts=4)
+    during = []  # the SIGTERM handler in force inside SCIP's callbacks (progress is called from them)
+    old = signal.signal(signal.SIGTERM, handler)
+    timer = threading.Timer(1.5, os.kill, (os.getpid(), signal.SIGTERM))
+    try:
+        timer.start()
+        out = scip_branch_and_cut(model, 10, start=start, time_limit=60, faces=cand.face[model.columns],
+                                  progress=lambda info: during.append(signal.getsignal(signal.SIGTERM)))
+    finally:
+        timer.cancel()
+        signal.signal(signal.SIGTERM, old)
+    assert during and all(h is not handler for h in during)  # no raising handler inside SCIP
+    assert got == [signal.SIGTERM]
+    assert out.status == "interrupted" and out.runtime_s < 30
+    assert out.bound >= out.objective >= model.covered_weight(start) - 1e-9

@@ -38,7 +38,10 @@ incumbent), a valid upper bound: every cut is valid for every layout.
 """
 from __future__ import annotations
 
+import signal
+import threading
 import time
+from contextlib import contextmanager
 from typing import Callable
 
 import numpy as np
@@ -303,11 +306,45 @@ def scip_branch_and_cut(
                                                 scip_defaults=scip_defaults)
     _add_start(m, model, cuts, x, theta, windows, counts, start)
     try:
-        m.optimize()
+        with _signals_stop(hdlr):
+            m.optimize()
     except KeyboardInterrupt:  # a Ctrl-C that reached Python rather than SCIP's handler
         hdlr.interrupted = True
     return _outcome(m, model, M, x, hdlr, windows, start, integral=integral, mip_rel_gap=mip_rel_gap, W=W, G=cuts.G, t0=t0)
 
+
+
+@contextmanager
+def _signals_stop(hdlr: "_BendersHandler"):
+    """While SCIP solves, a SIGINT or SIGTERM whose Python handler would raise (the CLI's, Python's
+    default Ctrl-C) asks SCIP to stop instead: an exception raised inside a SCIP callback becomes a
+    SCIP error, not an interrupt. After the solve the signal goes to the handler it was meant for
+    (a ``KeyboardInterrupt`` it raises is the stop already made), so the CLI still records it."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    came, old = [], {}
+
+    def stop(signum, frame):
+        came.append(signum)
+        hdlr.interrupted = True
+        hdlr.model.interruptSolve()
+
+    for s in (signal.SIGINT, signal.SIGTERM):
+        prev = signal.getsignal(s)
+        if callable(prev):  # SIG_IGN / SIG_DFL stay as they are
+            old[s] = prev
+            signal.signal(s, stop)
+    try:
+        yield
+    finally:
+        for s, prev in old.items():
+            signal.signal(s, prev)
+        for signum in came[:1]:
+            try:
+                old[signum](signum, None)
+            except KeyboardInterrupt:
+                pass
 
 
 class _BendersHandler(Conshdlr):
