@@ -33,7 +33,7 @@ that some row sees together (:func:`wall_windows`).
 
 Statuses: "optimal" only when SCIP stops proven (status optimal, or the gap limit under the
 integrality argument above); "time_limit" / "node_limit" with SCIP's dual bound otherwise;
-"interrupted" on Ctrl-C (SCIP's ``userinterrupt``). ``bound`` is SCIP's dual bound (never below the
+"interrupted" on Ctrl-C or SIGTERM (their Python handler asks SCIP to stop: ``userinterrupt``). ``bound`` is SCIP's dual bound (never below the
 incumbent), a valid upper bound: every cut is valid for every layout.
 """
 from __future__ import annotations
@@ -159,7 +159,9 @@ def _build(model, M, cuts, *, time_limit, threads, mip_rel_gap, integral, node_l
     m.setPresolve(SCIP_PARAMSETTING.OFF)  # SCIP keeps every variable: the handler sees the model as built
     _settings(m, scip_defaults)
     m.setParam("timing/clocktype", 2)  # wall clock
-    m.setParam("misc/catchctrlc", True)
+    # Ctrl-C goes to Python's handler (_signals_stop), not SCIP's: the caller (the CLI) must learn
+    # of it too, or a sweep would go on to its next M
+    m.setParam("misc/catchctrlc", False)
     if time_limit is not None:
         m.setParam("limits/time", max(0.01, float(time_limit)))
     if node_limit is not None:
@@ -308,7 +310,7 @@ def scip_branch_and_cut(
     try:
         with _signals_stop(hdlr):
             m.optimize()
-    except KeyboardInterrupt:  # a Ctrl-C that reached Python rather than SCIP's handler
+    except KeyboardInterrupt:  # raised outside the solve's callbacks (a handler installed meanwhile)
         hdlr.interrupted = True
     return _outcome(m, model, M, x, hdlr, windows, start, integral=integral, mip_rel_gap=mip_rel_gap, W=W, G=cuts.G, t0=t0)
 
