@@ -64,9 +64,8 @@ def levers(rooms, Ms, time_limit, threads=None):
 
     import numpy as np
 
-    from markeropt.placement.milp import MULTI_STARTS
     from markeropt.solvers.benders import branch_and_cut
-    from markeropt.solvers.greedy import greedy_swap, multi_start_swap, swap_search
+    from markeropt.solvers.greedy import MULTI_STARTS, greedy_swap, multi_start_swap, swap_search
 
     print(f"{'room':<6} {'M':>2} | {'greedy':>7} {'multi':>7} {'ms s':>5} | {'old':<10} {'gap %':>7} {'s':>6} {'nodes':>6} | "
           f"{'new':<10} {'gap %':>7} {'s':>6} {'nodes':>6} | {'t new/old':>9} {'n new/old':>9} {'gap new/old':>11}")
@@ -119,8 +118,7 @@ def scip_settings(rooms, Ms, time_limit):
     other: status, gap, nodes, seconds, and each time over the old one's."""
     import time
 
-    from markeropt.placement.milp import MULTI_STARTS
-    from markeropt.solvers.greedy import greedy_swap, multi_start_swap
+    from markeropt.solvers.greedy import MULTI_STARTS, greedy_swap, multi_start_swap
     from markeropt.solvers.scip_bc import scip_branch_and_cut
 
     print(f"{'room':<6} {'M':>2} | " + " | ".join(f"{k[:10]:<10} {'gap %':>7} {'nodes':>6} {'s':>6} {'t/old':>5}"

@@ -118,3 +118,11 @@ def test_no_file_names_a_folder_of_one_machine():
                 if re.search(r"/(work|root|home)/[A-Za-z]", p.read_text(encoding="utf-8", errors="replace")):
                     bad.append(str(p.relative_to(ROOT)))
     assert not bad, bad
+
+
+def test_ci_runs_the_readme_test_command_as_written():
+    # CI's last line is README's second command, character for character, with no environment added
+    block = ROOT.joinpath("README.md").read_text().split("```bash\n", 1)[1].split("```", 1)[0].splitlines()
+    ci = [ln for ln in ROOT.joinpath(".ci", "run").read_text().splitlines() if ln.strip() and not ln.startswith("#")]
+    assert ci[-1] == block[1]
+    assert not any(ln.startswith("export ") for ln in ci)

@@ -61,8 +61,8 @@ except ImportError:  # pragma: no cover - the solver refuses to run, the module 
 __all__ = ["scip_branch_and_cut", "wall_windows", "SCIP_STATUS", "N_GROUPS"]
 
 #: θ's (row groups) of solver="scip" when none are asked for: fewer, denser cuts keep its LPs small
-#: (room 1 M = 10 after 60 s: 1.12 % open with 32, 1.22 % with 64; room 2 M = 10 certified in 13 s
-#: with 32, 16 s with 64; docs/placement.md, "SCIP's settings")
+#: (exploratory runs, docs/placement.md "SCIP's settings": 32 slightly ahead of 64, 128 and 256; the
+#: committed before/after of all the settings: ``python -m benchmarks.milp --scip-settings``)
 N_GROUPS = 32
 
 #: SCIP's status → markeropt's status, when the stop is not a proof of optimality
