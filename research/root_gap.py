@@ -78,12 +78,6 @@ def lp_bound(A: sp.csr_matrix, w: np.ndarray, M: int, cuts=()) -> tuple[float, n
     return -float(res.fun), res.x[:C], res.x[C:]
 
 
-def coverage(A: sp.csr_matrix, w: np.ndarray, cols) -> float:
-    x = np.zeros(A.shape[1])
-    x[np.asarray(cols, dtype=np.int64)] = 1.0
-    return float(w[A @ x > 0.5].sum())
-
-
 def marginals(A: sp.csr_matrix, w: np.ndarray, S) -> tuple[float, np.ndarray, np.ndarray]:
     """f(S); ρ_j(S) for every j (0 on S); ρ_j(V ∖ {j}) for every j: the weight of the rows that j alone
     sees (used for j in S: it is at most ρ_j(S ∪ T ∖ {j}) for every T, which keeps the cut valid)."""
@@ -177,7 +171,7 @@ def study(room: str, M: int, rounds: int, best: dict) -> dict:
     As, ws = A[single], w[single]
     v1, x1, _ = lp_bound(As, ws, M)
     frac = float(np.max(np.abs(x1 - np.round(x1)))) if len(x1) else 0.0
-    ip1 = coverage(As, ws, np.flatnonzero(x1 > 0.5))
+    ip1 = _model(As, ws).covered_weight(np.flatnonzero(x1 > 0.5))
     nw, n_nw = separate(A, w, M, rounds, best_cols, "nw", x0)
     lifted, n_lift = separate(A, w, M, rounds, best_cols, "lifted", x0)
     nw = root if nw is None else nw
