@@ -4,7 +4,7 @@
     python -m benchmarks.milp --levers [--rooms room1,room2] [--M 6,8,10] [--time-limit 20]
     python -m benchmarks.milp --engines [--rooms room1,room2] [--M 1:20] [--time-limit 60] [--json benchmarks/engines.json]
     python -m benchmarks.milp --engines --table [--json benchmarks/engines.json]
-    python -m benchmarks.milp --scip-settings [--rooms room1,room2] [--M 6,8,10] [--time-limit 60] [--json benchmarks/scip_settings.json]
+    python -m benchmarks.milp --scip-settings [--settings "old;new;new, windows of 4"] [--rooms room1,room2] [--M 6,8,10] [--time-limit 60] [--json benchmarks/scip_settings.json]
 
 Textbook: the covering model of paper eqs. 12–13 over the slots exactly as written — one row per
 pose, no reductions, no start — handed to HiGHS's MIP solver. markeropt: ``solve_placement``
@@ -111,18 +111,21 @@ ENGINES = ("scip", "branch-and-cut", "highs")
 SCIP_SETTINGS = {"old": {"scip_defaults": True, "n_groups": 512}, "new": {}, "new, windows of 4": {"window": 4}}
 
 
-def scip_settings(rooms, Ms, time_limit):
+def scip_settings(rooms, Ms, time_limit, names=tuple(SCIP_SETTINGS)):
     """solver="scip" with its first settings (SCIP's separators, heuristics and reliability branching,
     512 θ's) against the present ones (those off, one strong-branching sample, 32 θ's) and the present
     ones with windows of 4 slots instead of 8, on the same reduced model and start, one after the
-    other: status, gap, nodes, seconds, and each time over the old one's."""
+    other: status, gap, nodes, seconds, and each time over the first setting's (``names``: which of
+    :data:`SCIP_SETTINGS`, in order)."""
     import time
 
     from markeropt.solvers.greedy import MULTI_STARTS, greedy_swap, multi_start_swap
     from markeropt.solvers.scip_bc import scip_branch_and_cut
 
-    print(f"{'room':<6} {'M':>2} | " + " | ".join(f"{k[:10]:<10} {'gap %':>7} {'nodes':>6} {'s':>6} {'t/old':>5}"
-                                                for k in SCIP_SETTINGS))
+    settings = {k: SCIP_SETTINGS[k] for k in names}
+    first = names[0]
+    print(f"{'room':<6} {'M':>2} | " + " | ".join(f"{k[:10]:<10} {'gap %':>7} {'nodes':>6} {'s':>6} {'t/1st':>5}"
+                                                for k in settings))
     rows = []
     for room in rooms:
         sc = mo.load_scenario(ROOT / "models" / f"{room}.toml")
@@ -131,15 +134,15 @@ def scip_settings(rooms, Ms, time_limit):
         for M in Ms:
             start = multi_start_swap(model, M, starts=MULTI_STARTS, start=greedy_swap(model, M))
             row = {"room": room, "M": M, "time_limit": time_limit}
-            for name, kw in SCIP_SETTINGS.items():
+            for name, kw in settings.items():
                 t = time.perf_counter()
                 out = scip_branch_and_cut(model, M, start=start, time_limit=time_limit, faces=cand.face[model.columns], **kw)
                 row[name] = {"status": out.status, "gap": out.gap, "nodes": out.nodes, "time_s": time.perf_counter() - t}
-                row[name]["time_ratio"] = row[name]["time_s"] / row["old"]["time_s"]
+                row[name]["time_ratio"] = row[name]["time_s"] / row[first]["time_s"]
             rows.append(row)
             print(f"{room:<6} {M:2d} | " + " | ".join(
                 f"{row[k]['status']:<10} {100 * row[k]['gap']:7.3f} {row[k]['nodes']:6d} {row[k]['time_s']:6.1f} "
-                f"{row[k]['time_ratio']:5.2f}" for k in SCIP_SETTINGS), flush=True)
+                f"{row[k]['time_ratio']:5.2f}" for k in settings), flush=True)
     return rows
 
 
@@ -208,6 +211,8 @@ def main(argv=None):
     ap.add_argument("--threads", type=int, help="HiGHS threads for the node LPs (--levers)")
     ap.add_argument("--engines", action="store_true", help="scip vs branch-and-cut vs highs, side by side")
     ap.add_argument("--scip-settings", action="store_true", help="solver='scip': first settings vs present, side by side")
+    ap.add_argument("--settings", default=";".join(SCIP_SETTINGS),
+                    help=f"--scip-settings: which, separated by ';', the first the reference ({'; '.join(SCIP_SETTINGS)})")
     ap.add_argument("--table", action="store_true", help="--engines: print the --json file as a markdown table")
     args = ap.parse_args(argv)
     if args.engines:
@@ -217,7 +222,11 @@ def main(argv=None):
         print(engines_table(json.loads(Path(path).read_text())))
         return
     if args.scip_settings:
-        rows = scip_settings(args.rooms.split(","), parse_m(args.M), args.time_limit)
+        names = tuple(n.strip() for n in args.settings.split(";"))
+        unknown = [n for n in names if n not in SCIP_SETTINGS]
+        if unknown:
+            ap.error(f"--settings: unknown {'; '.join(unknown)}; known: {'; '.join(SCIP_SETTINGS)}")
+        rows = scip_settings(args.rooms.split(","), parse_m(args.M), args.time_limit, names)
         if args.json:
             Path(args.json).write_text(json.dumps(rows, indent=2) + "\n")
         return

@@ -14,12 +14,14 @@ sent scenarios or plain arrays; a worker maps equal copies to one (:func:`marker
 from __future__ import annotations
 
 import contextlib
-from concurrent.futures import Executor
+import multiprocessing
+import signal
+from concurrent.futures import Executor, ProcessPoolExecutor
 from typing import Callable, Iterable, Iterator, Sequence
 
 from markeropt.errors import MarkeroptError
 
-__all__ = ["map_ordered", "imap_ordered", "check_executor", "executor_workers", "dask_executor"]
+__all__ = ["map_ordered", "imap_ordered", "check_executor", "executor_workers", "dask_executor", "process_executor"]
 
 
 def check_executor(executor) -> Executor | None:
@@ -93,3 +95,33 @@ def dask_executor(address: str | None) -> Iterator[Executor | None]:
         yield client.get_executor()
     finally:
         client.close()
+
+
+def _ignore_sigint() -> None:
+    # a terminal's Ctrl-C reaches the whole process group: only the caller decides what stops
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+@contextlib.contextmanager
+def process_executor(workers: int | None) -> Iterator[Executor | None]:
+    """A pool of ``workers`` local processes (None for ``workers`` None or 1): the cores a sweep is given.
+
+    Workers are started fresh (``spawn``: no copy of a parent's solver threads) and ignore SIGINT.
+    On a normal exit the pool is waited for; when the block raises (Ctrl-C or SIGTERM in the caller,
+    an error) the workers are terminated at once — the tasks in flight are dropped, not waited for.
+    """
+    if workers is None or workers <= 1:
+        yield None
+        return
+    pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"), initializer=_ignore_sigint)
+    try:
+        yield pool
+    except BaseException:
+        procs = list((getattr(pool, "_processes", None) or {}).values())
+        pool.shutdown(wait=False, cancel_futures=True)
+        for proc in procs:
+            proc.terminate()
+        for proc in procs:
+            proc.join(timeout=10)
+        raise
+    pool.shutdown(wait=True)

@@ -319,3 +319,38 @@ def test_progress_lines_on_stderr_and_quiet_silences(tmp_path):
     assert [ln.split()[0] for ln in r.stdout.splitlines()] == ["M", "3", "4"]  # results only
     r = _run("-q", "curve", ROOM1, "--M", "3,4", "--time-limit", "none", env=env, cwd=tmp_path)
     assert r.returncode == 0 and r.stderr == "", r.stderr
+
+
+# 5. the curve on the cores it is given ------------------------------------------------------------------
+
+def test_curve_on_workers_equals_the_serial_curve(tmp_path):
+    serial, par = tmp_path / "serial.json", tmp_path / "workers.json"
+    assert main(["curve", str(BOX), "--M", "1:4", "--time-limit", "none", "--json", str(serial)]) == 0
+    assert main(["curve", str(BOX), "--M", "1:4", "--time-limit", "none", "--workers", "2", "--json", str(par)]) == 0
+    a, b = (json.loads(p.read_text()) for p in (serial, par))
+    assert a["status"] == b["status"] == "complete"
+    key = ("M", "coverage", "bound", "status")
+    assert [[r[k] for k in key] for r in a["results"]] == [[r[k] for k in key] for r in b["results"]]
+    assert all(r["status"] == "optimal" for r in b["results"])
+
+
+@pytest.mark.parametrize("extra, part", [(["--workers", "0"], "--workers: must be a whole number ≥ 1"),
+                                         (["--workers", "2", "--dask", "tcp://127.0.0.1:1"], "--workers: runs the values")])
+def test_curve_workers_bad_values(tmp_path, capsys, extra, part):
+    assert main(["curve", str(BOX), "--M", "1:2", *extra]) == 2
+    assert part in _one_line(capsys.readouterr().err)
+
+
+def test_ctrl_c_stops_the_workers_and_keeps_the_part_done(tmp_path):
+    out = tmp_path / "curve.json"
+    proc = _start(["curve", ROOM1, "--M", "3,12,13,14", "--workers", "2", "--threads", "1", "--json", out], tmp_path)
+    _wait_for(proc.stdout, "optimal")  # M = 3 is done; M = 12 and 13 run
+    time.sleep(1.5)
+    t0 = time.time()
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, stderr
+    assert time.time() - t0 < 20  # the workers were stopped, not waited for
+    assert "Traceback" not in stderr
+    data = json.loads(out.read_text())
+    assert data["status"] == "interrupted" and [r["M"] for r in data["results"]] == [3]

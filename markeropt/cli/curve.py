@@ -30,7 +30,7 @@ def _plot_curve(args, sc, rows, plot_path) -> None:
 
 def cmd_curve(args) -> int:
     from markeropt.placement.curve import coverage_curve
-    from markeropt.parallel import dask_executor
+    from markeropt.parallel import dask_executor, process_executor
     from markeropt.io.scenario_file import load_scenario
 
     from markeropt.cli.progress import heartbeat
@@ -40,6 +40,11 @@ def cmd_curve(args) -> int:
     check_seed(args.seed)
     if args.threads is not None and args.threads < 1:
         raise MarkeroptError(f"must be a whole number ≥ 1, not {args.threads}", key="--threads")
+    if args.workers < 1:
+        raise MarkeroptError(f"must be a whole number ≥ 1, not {args.workers}", key="--workers")
+    if args.workers > 1 and args.dask:
+        raise MarkeroptError("runs the values of M in local processes; --dask runs them on a scheduler: give one of the two",
+                             key="--workers")
     json_path = out_path(args.json, "--json", stdout=True)
     plot_path = out_path(args.plot, "--plot", plot=True)
     time_limit = time_limit_of(args)
@@ -60,7 +65,8 @@ def cmd_curve(args) -> int:
             signals.check()  # the first Ctrl-C / SIGTERM ends the sweep after this M, not just this M
 
         try:
-            with dask_executor(args.dask) as executor:  # one task per M on Dask
+            with dask_executor(args.dask) as on_dask, process_executor(args.workers) as local:
+                executor = on_dask or local  # one task per M, on Dask or on --workers processes
                 coverage_curve(sc, Ms, method=args.method, executor=executor, on_result=row,
                                time_limit=time_limit, threads=args.threads, seed=args.seed)
         except (KeyboardInterrupt, signals.Interrupted):
@@ -91,5 +97,8 @@ def register(subparsers) -> None:
     s.add_argument("--seed", type=int, default=None)
     s.add_argument("--json", metavar="FILE", help='write {"scenario", "method", "status", "results"} (\'-\' for stdout)')
     s.add_argument("--plot", metavar="PNG", help="draw coverage and bound vs M")
+    s.add_argument("--workers", type=int, default=1, metavar="N",
+                   help="solve N values of M at a time in local processes (default 1); on Ctrl-C the ones in flight "
+                        "are dropped and those done are kept")
     add_dask_option(s)
     s.set_defaults(func=cmd_curve)

@@ -124,7 +124,8 @@ def _polished(sc, res: Placement, t0: float) -> Placement:
     What is proven does not change: ``bound`` is the MILP's bound over its candidates. Its scope
     (``bound_scope``) says over what: "slots" (the slots or the exact candidates with conflicts) —
     then ``gap`` and ``status`` stay those of the candidate layout, the best proven over that scope,
-    ``info["slot_coverage"]`` (the polished layout may exceed ``bound``: it is not on the slots) —
+    ``info["slot_coverage"]`` and ``info["slot_markers"]`` (the polished layout may exceed ``bound``: it
+    is not on the slots) —
     or "continuous" (exact candidates that are continuous-exact) — then the bound covers the
     polished layout too and ``gap`` is taken to it.
     """
@@ -134,6 +135,7 @@ def _polished(sc, res: Placement, t0: float) -> Placement:
                 for a, b in zip(res.markers, markers))
     info = dict(res.info)
     info.update({"slot_coverage": res.coverage, "slot_covered_weight": res.covered_weight,
+                 "slot_markers": [m.to_dict() for m in res.markers],  # the layout the certificate is about
                  "polish": {"moved": int(moved), "time_s": round(time.perf_counter() - t1, 4)}})
     out = assemble(sc, markers, M=res.M, claimed=res.covered_weight, agree="at_least", bound=res.bound, gap=res.gap,
                    status=res.status, method=res.method, runtime_s=time.perf_counter() - t0, message=res.message,
