@@ -111,12 +111,12 @@ ENGINES = ("scip", "branch-and-cut", "highs")
 SCIP_SETTINGS = {"old": {"scip_defaults": True, "n_groups": 512}, "new": {}, "new, windows of 4": {"window": 4}}
 
 
-def scip_settings(rooms, Ms, time_limit, names=tuple(SCIP_SETTINGS)):
+def scip_settings(rooms, Ms, time_limit, names=tuple(SCIP_SETTINGS), path=None):
     """solver="scip" with its first settings (SCIP's separators, heuristics and reliability branching,
     512 θ's) against the present ones (those off, one strong-branching sample, 32 θ's) and the present
     ones with windows of 4 slots instead of 8, on the same reduced model and start, one after the
     other: status, gap, nodes, seconds, and each time over the first setting's (``names``: which of
-    :data:`SCIP_SETTINGS`, in order)."""
+    :data:`SCIP_SETTINGS`, in order). With ``path`` the rows so far are written there after each instance."""
     import time
 
     from markeropt.solvers.greedy import MULTI_STARTS, greedy_swap, multi_start_swap
@@ -137,9 +137,13 @@ def scip_settings(rooms, Ms, time_limit, names=tuple(SCIP_SETTINGS)):
             for name, kw in settings.items():
                 t = time.perf_counter()
                 out = scip_branch_and_cut(model, M, start=start, time_limit=time_limit, faces=cand.face[model.columns], **kw)
-                row[name] = {"status": out.status, "gap": out.gap, "nodes": out.nodes, "time_s": time.perf_counter() - t}
+                row[name] = {"status": out.status, "gap": out.gap, "nodes": out.nodes, "time_s": time.perf_counter() - t,
+                             "coverage": out.objective / model.total_weight,
+                             "bound": min(1.0, out.bound / model.total_weight)}
                 row[name]["time_ratio"] = row[name]["time_s"] / row[first]["time_s"]
             rows.append(row)
+            if path is not None:
+                Path(path).write_text(json.dumps(rows, indent=2) + "\n")
             print(f"{room:<6} {M:2d} | " + " | ".join(
                 f"{row[k]['status']:<10} {100 * row[k]['gap']:7.3f} {row[k]['nodes']:6d} {row[k]['time_s']:6.1f} "
                 f"{row[k]['time_ratio']:5.2f}" for k in settings), flush=True)
@@ -226,9 +230,7 @@ def main(argv=None):
         unknown = [n for n in names if n not in SCIP_SETTINGS]
         if unknown:
             ap.error(f"--settings: unknown {'; '.join(unknown)}; known: {'; '.join(SCIP_SETTINGS)}")
-        rows = scip_settings(args.rooms.split(","), parse_m(args.M), args.time_limit, names)
-        if args.json:
-            Path(args.json).write_text(json.dumps(rows, indent=2) + "\n")
+        scip_settings(args.rooms.split(","), parse_m(args.M), args.time_limit, names, path=args.json)
         return
     if args.levers:
         rows = levers(args.rooms.split(","), parse_m(args.M), args.time_limit, args.threads)

@@ -209,3 +209,26 @@ def test_a_signal_whose_handler_raises_stops_scip_cleanly():
     assert got == [signal.SIGTERM]
     assert out.status == "interrupted" and out.runtime_s < 30
     assert out.bound >= out.objective >= model.covered_weight(start) - 1e-9
+
+
+@pytest.mark.parametrize("W", [1.0, 100.0, 11664.0, 1e5, 4e5, 9.98e5])
+def test_a_stop_within_scips_absolute_gap_is_a_proof(W):
+    from markeropt.solvers.scip_bc import _absgap, _int_margin
+
+    # SCIP stops when dual ≤ best + absgap; the proof needs ⌊dual + margin⌋ ≤ best (best an integer)
+    best = np.floor(0.9 * W)
+    gap = _absgap(W)
+    assert gap > 0 and np.floor(best + gap + _int_margin(W)) == best
+    assert _absgap(2e6) == 0.0  # the margin would eat the weight unit: the relative gap instead
+
+
+def test_room1_at_the_whycon_range_m10_is_certified_not_an_error():
+    # SCIP once stopped at its absolute gap 0.999 here, 0.995 above the incumbent: within SCIP's
+    # limit, not within the proof's margin (1e-6·W = 0.012), and the status came back "error"
+    from dataclasses import replace
+
+    sc = mo.load_scenario(ROOT / "models" / "room1.toml")
+    sc = replace(sc, camera=replace(sc.camera, range_m=13.181))
+    r = mo.solve_placement(sc, 10, threads=1, polish=False)
+    assert r.status == "optimal" and r.info["scip_status"] == "gaplimit"
+    assert r.bound == r.coverage and r.covered_weight == 10802

@@ -16,7 +16,8 @@ STATUSES = {
     "time_limit": "the time limit stopped the solver: the layout is the best found, `bound` is proven",
     "interrupted": ("the user interrupted the solver (Ctrl-C, SIGTERM): the layout is the best found; `bound`, when the "
                     "method has one, is proven"),
-    "node_limit": "a node or iteration limit stopped the solver: the layout is the best found, `bound` is proven",
+    "node_limit": ("a node, iteration or gap limit of the solver stopped it short of a proof: the layout is the best "
+                   "found, `bound` is proven"),
     "heuristic": "a heuristic found the layout: no bound is known",
     "infeasible": "no layout satisfies the constraints",
     "error": "the solver failed; see `message`",

@@ -67,7 +67,10 @@ N_GROUPS = 32
 
 #: SCIP's status → markeropt's status, when the stop is not a proof of optimality
 SCIP_STATUS = {"timelimit": "time_limit", "userinterrupt": "interrupted", "nodelimit": "node_limit",
-               "totalnodelimit": "node_limit", "stallnodelimit": "node_limit", "infeasible": "infeasible"}
+               "totalnodelimit": "node_limit", "stallnodelimit": "node_limit", "infeasible": "infeasible",
+               # SCIP's gap limit met on its own numbers, but not our proof's: a limit, not a certificate
+               # (SCIP's limits are set inside the proof's tolerances so that this should not happen)
+               "gaplimit": "node_limit"}
 
 
 class _Cuts:
@@ -134,6 +137,19 @@ def _integral(w: np.ndarray) -> bool:
     return bool(len(w) == 0 or np.all(np.abs(w - np.round(w)) <= 1e-9 * np.maximum(1.0, np.abs(w))))
 
 
+def _int_margin(W: float) -> float:
+    """The LP-tolerance margin of the integrality proof, as in benders: far below one weight unit, far above LP tolerances."""
+    return 1e-6 * max(1.0, W)
+
+
+def _absgap(W: float) -> float:
+    """SCIP's absolute gap limit with integral weights. A stop within it must be a proof for
+    :func:`_outcome` — ⌊dual + margin⌋ ≤ best — so gap + margin stays 1e-3 below one weight unit
+    (room for SCIP's own tolerances on θ); 0.999 alone is not (room 1 at 13.181 m, M = 10: SCIP
+    stopped 0.995 above the incumbent, within 0.999 yet not within the proof's margin)."""
+    return max(0.0, 0.999 - _int_margin(W))
+
+
 def _settings(m, scip_defaults: bool) -> None:
     """SCIP's separators and heuristics off, reliability branching on one sample — unless ``scip_defaults``
     (the module docstring says why). The Benders cuts are our constraint handler's, not a separator's,
@@ -168,11 +184,13 @@ def _build(model, M, cuts, *, time_limit, threads, mip_rel_gap, integral, node_l
         m.setParam("limits/nodes", int(node_limit))
     if threads is not None:
         m.setParam("lp/threads", int(threads))
-    if integral:
-        m.setParam("limits/absgap", 0.999)
+    if integral and _absgap(W) > 0:
+        m.setParam("limits/absgap", _absgap(W))
         m.setParam("limits/gap", 0.0)
-    else:
-        m.setParam("limits/gap", float(mip_rel_gap))
+    else:  # fractional weights, or so much total weight that the margin eats the weight unit
+        # half the tolerance: SCIP measures its gap to its own primal value (θ within its tolerances),
+        # _outcome to the layout's evaluated coverage
+        m.setParam("limits/gap", 0.5 * float(mip_rel_gap))
 
     x = [m.addVar(f"x{c}", vtype="B", obj=0.0) for c in range(C)]
     theta = [m.addVar(f"t{g}", vtype="C", lb=0.0, ub=float(cuts.group_weight[g]), obj=1.0) for g in range(G)]
@@ -229,7 +247,7 @@ def _outcome(m, model, M, x, hdlr, windows, start, *, integral, mip_rel_gap, W, 
     if not np.isfinite(dual):
         dual = W
     dual = min(dual, W)
-    margin = 1e-6 * max(1.0, W)  # as in benders: far below one weight unit, far above LP tolerances
+    margin = _int_margin(W)
     int_proof = integral and np.floor(dual + margin) <= np.round(best)
     rel_proof = dual <= best + max(1e-9 * max(1.0, W), mip_rel_gap * best)
     if hdlr.interrupted or scip_status == "userinterrupt":
