@@ -159,6 +159,28 @@ def test_polish_improves_a_bad_layout_to_the_m1_optimum():
     on_face = single_weights(sc, [p for p in fine_offsets(sc, 0.01) if p[0] == f]).max()
     assert evaluate_coverage(sc, out) >= on_face - 1e-12
     assert evaluate_coverage(sc, out) > evaluate_coverage(sc, [worst])
+    # moving to any face, a single marker's best relocation is the continuous M = 1 optimum
+    assert evaluate_coverage(sc, out) == pytest.approx(best, abs=1e-12)
+    # kept on its face, it reaches that face's best point only
+    own = polish_layout(sc, [worst], any_face=False)
+    assert evaluate_coverage(sc, own) == pytest.approx(on_face, abs=1e-12)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_polish_is_a_local_optimum_for_single_moves(seed):
+    # after polishing no single marker can move to any point of any face (a fine grid here) and cover more
+    sc = tiny(headings=6)
+    rng = np.random.default_rng(seed)
+    pts = fine_offsets(sc, 0.05)
+    start = [pts[i] for i in rng.choice(len(pts), 3, replace=False)]
+    sep = sc.markers.min_separation_m
+    layout = [(mo.site_of(sc).faces.index(m.wall, m.face), m.offset_m) for m in polish_layout(sc, start)]
+    base = evaluate_coverage(sc, layout)
+    for i in range(len(layout)):
+        rest = layout[:i] + layout[i + 1:]
+        for f, o in pts:
+            if all(g != f or abs(o - q) >= sep - 1e-9 for g, q in rest):
+                assert evaluate_coverage(sc, rest + [(f, o)]) <= base + 1e-12
 
 
 def micro(K=6, seed=5):

@@ -171,31 +171,37 @@ def _best_point(sc: "Scenario", f: int, free: np.ndarray, others: np.ndarray,
     return float(pts[k]), float(gain[k])
 
 
-def polish_layout(sc: "Scenario", markers: Iterable, *, rounds: int = 3) -> list[Marker]:
-    """Move each marker, the others fixed, to the best point of its face; never lowers coverage.
+def polish_layout(sc: "Scenario", markers: Iterable, *, rounds: int = 20, any_face: bool = True) -> list[Marker]:
+    """Move each marker, the others fixed, to the best point of any face (``any_face=False``: of its
+    own face); never lowers coverage.
 
-    The best point is exact: among all offsets in [m, W − m] at least ``min_separation_m`` from the
-    other markers on that face, the one seeing the most weight of poses no other marker covers. A
-    move is kept only when the re-evaluated coverage (eq. 13) strictly rises, so ties keep the old
-    position. Up to ``rounds`` passes over the markers, stopping early when nothing moves.
+    The best point is exact: among all offsets in [m, W − m] of a face at least ``min_separation_m``
+    from the other markers on that face, the one seeing the most weight of poses no other marker
+    covers; over every face, the best single-marker relocation (a continuous 1-swap). A move is kept
+    only when the re-evaluated coverage (eq. 13) strictly rises, so ties keep the old position. Up to
+    ``rounds`` passes over the markers, stopping early when nothing moves.
     """
     face, offset = resolve_markers(sc, markers)
     face, offset = face.copy(), offset.copy()
     current = evaluate_coverage(sc, list(zip(face, offset)), detail=True).covered_weight
+    n_faces = len(site_of(sc).faces.length)
     for _ in range(rounds):
         moved = False
         for i in range(len(face)):
             rest = np.arange(len(face)) != i
             free = marker_views(sc, list(zip(face[rest], offset[rest]))) == 0
-            others = offset[rest & (face == face[i])]
-            x, _ = _best_point(sc, int(face[i]), free, others)
-            if not np.isfinite(x) or abs(x - offset[i]) <= TOL:
+            best_f, best_x, best_gain = int(face[i]), float("nan"), -1.0
+            for f in (range(n_faces) if any_face else (int(face[i]),)):
+                x, gain = _best_point(sc, f, free, offset[rest & (face == f)])
+                if np.isfinite(x) and (gain > best_gain or (gain == best_gain and f == face[i])):
+                    best_f, best_x, best_gain = f, x, gain
+            if not np.isfinite(best_x) or (best_f == face[i] and abs(best_x - offset[i]) <= TOL):
                 continue
-            trial = offset.copy()
-            trial[i] = x
-            cw = evaluate_coverage(sc, list(zip(face, trial)), detail=True).covered_weight
+            trial_f, trial = face.copy(), offset.copy()
+            trial_f[i], trial[i] = best_f, best_x
+            cw = evaluate_coverage(sc, list(zip(trial_f, trial)), detail=True).covered_weight
             if cw > current + 1e-9 * max(1.0, current):
-                offset, current, moved = trial, cw, True
+                face, offset, current, moved = trial_f, trial, cw, True
         if not moved:
             break
     return [marker_on_face(sc, int(f), float(o)) for f, o in zip(face, offset)]
