@@ -21,7 +21,7 @@ this master the LP carries thousands of dense Benders rows, so each general-purp
 or strong-branching LP is expensive, and they closed little (docs/placement.md, "SCIP's settings":
 room 1 M = 8 certified in 43 s where the first settings were 1.25 % open after 60 s; M = 10 open at
 1.31 % instead of 2.53 % after 60 s). When every row weight is an integer, every layout covers an
-integer weight and SCIP stops at an absolute gap of 0.999: the bound then rounds down to the
+integer weight and SCIP stops at an absolute gap of 0.999 less the margin (:func:`_absgap`): the bound then rounds down to the
 incumbent, a proof (docs/placement.md, "Objective integrality"); with fractional weights the relative
 gap ``mip_rel_gap`` is used instead.
 
@@ -304,7 +304,7 @@ def scip_branch_and_cut(
     n_groups : number of θ's (row groups); None: :data:`N_GROUPS`.
     window : length of the window-count variables branched on before x, or several lengths (nested
         windows, the longer branched on first); None or < 2: none.
-    integral : stop at an absolute gap of 0.999 (every layout's value is an integer); None: when every
+    integral : stop at an absolute gap of 0.999 less the margin (every layout's value is an integer); None: when every
         row weight is integral within 1e-9, False: the relative gap only.
     node_limit : SCIP's node limit; None for none.
     faces : (C,) face of each column: windows stay on one face (see :func:`wall_windows`).
