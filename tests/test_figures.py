@@ -40,9 +40,11 @@ def test_landscape_is_the_coverage_of_one_marker_at_each_slot(sc):
     s = mo.site_of(sc).slots
     brute = [evaluate_coverage(sc, [(int(f), float(o))]) for f, o in zip(s.face, s.offset)]
     assert ls.coverage == pytest.approx(brute, abs=1e-12)
-    # the best slot is the exact optimum for M = 1 (the MILP proves it)
+    # the best slot is the exact slot optimum for M = 1 (the MILP proves it); the polished default
+    # moves it to the best point of any face, never below it
     res = solve_placement(sc, 1)
-    assert res.status == "optimal" and res.coverage == pytest.approx(ls.coverage[ls.best], abs=1e-9)
+    assert res.status == "optimal" and res.info["slot_coverage"] == pytest.approx(ls.coverage[ls.best], abs=1e-9)
+    assert res.coverage >= ls.coverage[ls.best] - 1e-12
     # unrolled positions increase within each face and faces follow each other
     for f in range(len(mo.site_of(sc).faces)):
         lo, hi = s.face_ptr[f], s.face_ptr[f + 1]
