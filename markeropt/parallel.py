@@ -117,6 +117,7 @@ def process_executor(workers: int | None) -> Iterator[Executor | None]:
     try:
         yield pool
     except BaseException:
+        # the pool offers no public way to stop tasks already running: its worker processes are stopped
         procs = list((getattr(pool, "_processes", None) or {}).values())
         pool.shutdown(wait=False, cancel_futures=True)
         for proc in procs:

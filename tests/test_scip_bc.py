@@ -213,12 +213,13 @@ def test_a_signal_whose_handler_raises_stops_scip_cleanly():
 
 @pytest.mark.parametrize("W", [1.0, 100.0, 11664.0, 1e5, 4e5, 9.98e5])
 def test_a_stop_within_scips_absolute_gap_is_a_proof(W):
-    from markeropt.solvers.scip_bc import _absgap, _int_margin
+    from markeropt.solvers.benders import integrality_margin
+    from markeropt.solvers.scip_bc import _absgap
 
     # SCIP stops when dual ≤ best + absgap; the proof needs ⌊dual + margin⌋ ≤ best (best an integer)
     best = np.floor(0.9 * W)
     gap = _absgap(W)
-    assert gap > 0 and np.floor(best + gap + _int_margin(W)) == best
+    assert gap > 0 and np.floor(best + gap + integrality_margin(W)) == best
     assert _absgap(2e6) == 0.0  # the margin would eat the weight unit: the relative gap instead
 
 

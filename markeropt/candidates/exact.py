@@ -146,13 +146,18 @@ def _best_point(sc: "Scenario", f: int, free: np.ndarray, others: np.ndarray,
     the weight of ``free`` poses seen, at least ``sep`` from every offset in ``others``; (nan, -1)
     when no point is allowed."""
     iv = site_of(sc).visibility
+    sel = (iv.face == f) & free[iv.pose]
+    return _best_point_on(sc, f, iv.lo[sel], iv.hi[sel], site_of(sc).poses.weight[iv.pose[sel]], others, within)
+
+
+def _best_point_on(sc: "Scenario", f: int, lo: np.ndarray, hi: np.ndarray, w: np.ndarray, others: np.ndarray,
+                   within: tuple[float, float] | None = None) -> tuple[float, float]:
+    """:func:`_best_point` given the seen intervals [lo, hi] of face f that count, with their weights."""
     m, sep = sc.markers.edge_margin_m, sc.markers.min_separation_m
     W = float(site_of(sc).faces.length[f])
     a, b = min(m, W / 2.0), max(W - m, W / 2.0)
     if within is not None:
         a, b = max(a, within[0]), min(b, within[1])
-    sel = (iv.face == f) & free[iv.pose]
-    lo, hi, w = iv.lo[sel], iv.hi[sel], site_of(sc).poses.weight[iv.pose[sel]]
     # gain is piecewise constant and upper semicontinuous, so its maximum over a closed feasible set
     # is at an interval endpoint or at a boundary of the feasible set (docs/exact.md)
     pts = np.concatenate([lo, hi, [a, b], others - sep, others + sep])
@@ -171,6 +176,30 @@ def _best_point(sc: "Scenario", f: int, free: np.ndarray, others: np.ndarray,
     return float(pts[k]), float(gain[k])
 
 
+def _relocation(sc: "Scenario", free: np.ndarray, face: np.ndarray, offset: np.ndarray, i: int,
+                any_face: bool) -> tuple[int, float, float]:
+    """(face, offset, gain) of the best point for marker i, the others fixed: on any face or on its own.
+
+    The free poses' intervals are selected once and split by face; a face none of them reaches gains
+    nothing, so besides the marker's own face only the faces they reach are searched.
+    """
+    iv, weight = site_of(sc).visibility, site_of(sc).poses.weight
+    rest = np.arange(len(face)) != i
+    own = int(face[i])
+    sel = free[iv.pose] & ((iv.face == own) | any_face)
+    fs, lo, hi, w = iv.face[sel], iv.lo[sel], iv.hi[sel], weight[iv.pose[sel]]
+    order = np.argsort(fs, kind="stable")
+    fs, lo, hi, w = fs[order], lo[order], hi[order], w[order]
+    faces = np.unique(np.append(fs, own))
+    starts, stops = np.searchsorted(fs, faces, side="left"), np.searchsorted(fs, faces, side="right")
+    best = (own, float("nan"), -1.0)
+    for f, a, b in zip(faces.tolist(), starts, stops):
+        x, gain = _best_point_on(sc, f, lo[a:b], hi[a:b], w[a:b], offset[rest & (face == f)])
+        if np.isfinite(x) and (gain > best[2] or (gain == best[2] and f == own)):
+            best = (f, x, gain)
+    return best
+
+
 def polish_layout(sc: "Scenario", markers: Iterable, *, rounds: int = 20, any_face: bool = True) -> list[Marker]:
     """Move each marker, the others fixed, to the best point of any face (``any_face=False``: of its
     own face); never lowers coverage.
@@ -184,17 +213,12 @@ def polish_layout(sc: "Scenario", markers: Iterable, *, rounds: int = 20, any_fa
     face, offset = resolve_markers(sc, markers)
     face, offset = face.copy(), offset.copy()
     current = evaluate_coverage(sc, list(zip(face, offset)), detail=True).covered_weight
-    n_faces = len(site_of(sc).faces.length)
     for _ in range(rounds):
         moved = False
         for i in range(len(face)):
             rest = np.arange(len(face)) != i
             free = marker_views(sc, list(zip(face[rest], offset[rest]))) == 0
-            best_f, best_x, best_gain = int(face[i]), float("nan"), -1.0
-            for f in (range(n_faces) if any_face else (int(face[i]),)):
-                x, gain = _best_point(sc, f, free, offset[rest & (face == f)])
-                if np.isfinite(x) and (gain > best_gain or (gain == best_gain and f == face[i])):
-                    best_f, best_x, best_gain = f, x, gain
+            best_f, best_x, _ = _relocation(sc, free, face, offset, i, any_face)
             if not np.isfinite(best_x) or (best_f == face[i] and abs(best_x - offset[i]) <= TOL):
                 continue
             trial_f, trial = face.copy(), offset.copy()

@@ -40,6 +40,17 @@ __all__ = ["BranchAndCutResult", "CutPool", "branch_and_cut"]
 BranchAndCutResult = SolveOutcome
 
 
+def integral_weights(w: np.ndarray) -> bool:
+    """Whether every row weight is an integer (within 1e-9): then every layout covers an integer weight."""
+    return bool(len(w) == 0 or np.all(np.abs(w - np.round(w)) <= 1e-9 * np.maximum(1.0, np.abs(w))))
+
+
+def integrality_margin(W: float) -> float:
+    """The margin of the integrality prune and proof, ⌊b + margin⌋ ≤ best: a bound may sit below its
+    exact value by the LP tolerances; far below one weight unit, far above the LPs' tolerances."""
+    return 1e-6 * max(1.0, W)
+
+
 def _row_groups(model: CoverModel, n_groups: int) -> np.ndarray:
     """Group rows by the columns they see (rows of one group share most columns): the first column
     of each row, cut into ``n_groups`` contiguous ranges of equal weight along the walls."""
@@ -158,12 +169,9 @@ class _Search:
         self.W = W = float(w.sum())
         self.C = C = model.n_cols
         self.tol = 1e-9 * max(1.0, W)
-        if integral is None:
-            integral = bool(np.all(np.abs(w - np.round(w)) <= 1e-9 * np.maximum(1.0, np.abs(w))))
-        self.integral = bool(integral)
-        # a node LP's bound may sit below its exact value by the LP tolerances: prune b only when
-        # b + margin < v + 1 (the margin is far below one weight unit yet far above HiGHS's tolerances)
-        self.int_margin = 1e-6 * max(1.0, W)
+        self.integral = integral_weights(w) if integral is None else bool(integral)
+        # prune a node's bound b only when b + margin < v + 1
+        self.int_margin = integrality_margin(W)
         self.conflicts = np.asarray(model.conflicts, dtype=np.int64).reshape(-1, 2)
         group = _row_groups(model, max(1, min(n_groups, model.n_rows)))
         self.G = G = int(group.max()) + 1 if len(group) else 1

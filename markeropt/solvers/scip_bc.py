@@ -49,7 +49,7 @@ import scipy.sparse as sp
 
 from markeropt.errors import SolverError
 from markeropt.formulations.cover import CoverModel
-from markeropt.solvers.benders import _row_groups, _Search
+from markeropt.solvers.benders import _row_groups, _Search, integral_weights, integrality_margin
 from markeropt.solvers.outcome import SolveOutcome
 
 try:  # pyscipopt is a dependency (pyproject.toml); without it only solver="scip" refuses to run
@@ -133,21 +133,12 @@ def _nested_windows(model: CoverModel, window, faces) -> tuple[list[np.ndarray],
     return out, prio
 
 
-def _integral(w: np.ndarray) -> bool:
-    return bool(len(w) == 0 or np.all(np.abs(w - np.round(w)) <= 1e-9 * np.maximum(1.0, np.abs(w))))
-
-
-def _int_margin(W: float) -> float:
-    """The LP-tolerance margin of the integrality proof, as in benders: far below one weight unit, far above LP tolerances."""
-    return 1e-6 * max(1.0, W)
-
-
 def _absgap(W: float) -> float:
     """SCIP's absolute gap limit with integral weights. A stop within it must be a proof for
     :func:`_outcome` — ⌊dual + margin⌋ ≤ best — so gap + margin stays 1e-3 below one weight unit
     (room for SCIP's own tolerances on θ); 0.999 alone is not (room 1 at 13.181 m, M = 10: SCIP
     stopped 0.995 above the incumbent, within 0.999 yet not within the proof's margin)."""
-    return max(0.0, 0.999 - _int_margin(W))
+    return max(0.0, 0.999 - integrality_margin(W))
 
 
 def _settings(m, scip_defaults: bool) -> None:
@@ -247,7 +238,7 @@ def _outcome(m, model, M, x, hdlr, windows, start, *, integral, mip_rel_gap, W, 
     if not np.isfinite(dual):
         dual = W
     dual = min(dual, W)
-    margin = _int_margin(W)
+    margin = integrality_margin(W)
     int_proof = integral and np.floor(dual + margin) <= np.round(best)
     rel_proof = dual <= best + max(1e-9 * max(1.0, W), mip_rel_gap * best)
     if hdlr.interrupted or scip_status == "userinterrupt":
@@ -317,7 +308,7 @@ def scip_branch_and_cut(
     t0 = time.perf_counter()
     cuts = _Cuts(model, N_GROUPS if n_groups is None else n_groups)
     if integral is None:
-        integral = _integral(model.weight)
+        integral = integral_weights(model.weight)
     W = float(model.weight.sum())
 
     m, x, theta, windows, counts, hdlr = _build(model, M, cuts, time_limit=time_limit, threads=threads,
@@ -360,9 +351,9 @@ def _signals_stop(hdlr: "_BendersHandler"):
     finally:
         for s, prev in old.items():
             signal.signal(s, prev)
-        for signum in came[:1]:
+        if came:
             try:
-                old[signum](signum, None)
+                old[came[0]](came[0], None)
             except KeyboardInterrupt:
                 pass
 
