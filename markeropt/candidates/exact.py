@@ -17,8 +17,9 @@ losing coverage. The argument (docs/exact.md):
   starts (with no interval ending in between) and end where one ends: kept once each, represented
   by the centre of the stretch.
 
-:func:`polish_layout` moves the markers of any layout one at a time to their best point of their
-face, computed exactly from the same intervals, never lowering coverage.
+:func:`polish_layout` moves the markers of any layout one at a time to their best point of any face,
+computed exactly from the same intervals, never lowering coverage. A moved marker goes to the middle
+of an open cell at least ``MIN_CELL_M`` wide, never to the end of a seen interval.
 """
 from __future__ import annotations
 
@@ -35,7 +36,11 @@ from markeropt.site.site import site_of
 if TYPE_CHECKING:
     from markeropt.model.scenario import Scenario
 
-__all__ = ["maximal_cells", "exact_candidates", "polish_layout"]
+__all__ = ["maximal_cells", "exact_candidates", "polish_layout", "MIN_CELL_M"]
+
+#: The narrowest open cell (m) a moved marker is put in, at its middle: the coverage it claims then
+#: holds a millimetre either side — at the position the kit prints, rounded to the millimetre.
+MIN_CELL_M = 0.002
 
 
 def _clipped(sc: "Scenario"):
@@ -152,18 +157,26 @@ def _best_point(sc: "Scenario", f: int, free: np.ndarray, others: np.ndarray,
 
 def _best_point_on(sc: "Scenario", f: int, lo: np.ndarray, hi: np.ndarray, w: np.ndarray, others: np.ndarray,
                    within: tuple[float, float] | None = None) -> tuple[float, float]:
-    """:func:`_best_point` given the seen intervals [lo, hi] of face f that count, with their weights."""
+    """:func:`_best_point` given the seen intervals [lo, hi] of face f that count, with their weights.
+
+    The point is the middle of the best open cell at least :data:`MIN_CELL_M` wide — never the end of
+    a seen interval, where a marker hung a hair away loses the poses that end counts (a knife edge)."""
     m, sep = sc.markers.edge_margin_m, sc.markers.min_separation_m
     W = float(site_of(sc).faces.length[f])
     a, b = min(m, W / 2.0), max(W - m, W / 2.0)
     if within is not None:
         a, b = max(a, within[0]), min(b, within[1])
-    # gain is piecewise constant and upper semicontinuous, so its maximum over a closed feasible set
-    # is at an interval endpoint or at a boundary of the feasible set (docs/exact.md)
-    pts = np.concatenate([lo, hi, [a, b], others - sep, others + sep])
-    pts = pts[(pts >= a - TOL) & (pts <= b + TOL)]
-    pts = np.clip(pts, a, b)
-    if len(others):
+    if a > b + TOL:
+        return float("nan"), -1.0
+    if b - a < MIN_CELL_M:  # one placeable point (W = 2m) or a sliver of a stretch: its middle
+        pts = np.array([(a + b) / 2.0])
+    else:
+        # the gain is constant on each open cell between consecutive interval ends, range ends and
+        # separation limits: the middles of the cells wide enough are the candidates (docs/marker_model.md)
+        cuts = np.unique(np.clip(np.concatenate([lo, hi, [a, b], others - sep, others + sep]), a, b))
+        wide = np.diff(cuts) >= MIN_CELL_M
+        pts = ((cuts[:-1] + cuts[1:]) / 2.0)[wide]
+    if len(others) and len(pts):
         pts = pts[np.all(np.abs(pts[:, None] - others[None, :]) >= sep - TOL, axis=1)]
     if not len(pts):
         return float("nan"), -1.0
@@ -204,9 +217,11 @@ def polish_layout(sc: "Scenario", markers: Iterable, *, rounds: int = 20, any_fa
     """Move each marker, the others fixed, to the best point of any face (``any_face=False``: of its
     own face); never lowers coverage.
 
-    The best point is exact: among all offsets in [m, W − m] of a face at least ``min_separation_m``
-    from the other markers on that face, the one seeing the most weight of poses no other marker
-    covers; over every face, the best single-marker relocation (a continuous 1-swap). A move is kept
+    The best point is exact over the robust positions: among the middles of the open cells at least
+    :data:`MIN_CELL_M` wide of a face, at least ``min_separation_m`` from the other markers on that
+    face, the one seeing the most weight of poses no other marker covers; over every face, the best
+    single-marker relocation (a continuous 1-swap). It is never the end of a seen interval, so the
+    coverage it claims holds at the position written, rounded to the millimetre. A move is kept
     only when the re-evaluated coverage (eq. 13) strictly rises, so ties keep the old position. Up to
     ``rounds`` passes over the markers, stopping early when nothing moves.
     """

@@ -31,6 +31,7 @@ from markeropt.model.scenario import (
     SightSettings,
     ThinWall,
     Trajectory,
+    VISIBILITY_MODELS,
     Zone,
     ZONE_KINDS,
 )
@@ -129,13 +130,32 @@ def _marker_settings(data, path) -> MarkerSettings:
     """``[markers]``: edge margin (paper eq. 3's ε), separation, slot spacing, mounting height, side."""
     mk_t = Table(data.get("markers", {}), path, "markers")
     mk_t.check_keys({f.name for f in fields(MarkerSettings)})
-    return MarkerSettings(
+    out = MarkerSettings(
         edge_margin_m=mk_t.number("edge_margin_m", MarkerSettings.edge_margin_m, nonneg=True),
         min_separation_m=mk_t.number("min_separation_m", MarkerSettings.min_separation_m, nonneg=True),
         slot_spacing_m=mk_t.number("slot_spacing_m", MarkerSettings.slot_spacing_m, positive=True),
         height_m=mk_t.number("height_m", MarkerSettings.height_m, nonneg=True),
         size_m=mk_t.number("size_m", MarkerSettings.size_m, positive=True),
+        visibility=mk_t.string("visibility", MarkerSettings.visibility, VISIBILITY_MODELS),
+        install_tolerance_m=mk_t.number("install_tolerance_m", MarkerSettings.install_tolerance_m, nonneg=True),
     )
+    if out.size_m > 5.0:
+        mk_t.fail("size_m", f"is the printed side of a marker in metres; {out.size_m:g} m looks like millimetres "
+                            f"(0.15 is a 15 cm marker)")
+    if out.install_tolerance_m > 0.5:
+        mk_t.fail("install_tolerance_m", f"is in metres; {out.install_tolerance_m:g} m looks like millimetres or "
+                                         f"centimetres (0.01 is ±1 cm)")
+    _check_margin(mk_t, out, out.size_m, "size_m")
+    return out
+
+
+def _check_margin(t: Table, mk: MarkerSettings, size_m: float, key: str) -> None:
+    """A whole marker must fit inside the edge margin: m ≥ half its side (docs/marker_model.md)."""
+    if mk.visibility == "whole" and mk.edge_margin_m < 0.5 * size_m - 1e-12:
+        t.fail(key if key != "size_m" else "edge_margin_m",
+               f"{mk.edge_margin_m:g} m is less than half the marker's side ({key} = {size_m:g} m): a marker centred "
+               f"inside the margin would hang over the wall's end; use edge_margin_m >= {0.5 * size_m:g}, or "
+               f"visibility = 'point' for the paper's point markers")
 
 
 def _sight_settings(data, path) -> SightSettings:
@@ -232,7 +252,7 @@ def scenario_from_dict(data: dict, path=None) -> Scenario:
     trajectories = _trajectories(data, path, boundary)
     zones = [_zone(t, i) for i, t in enumerate(array_of_tables(data, "zone", path))]
     _trajectories_avoid(trajectories, zones, path)
-    marker_types = _marker_types(data, path)
+    marker_types = _marker_types(data, path, markers)
 
     sc = Scenario(
         boundary=boundary,
@@ -268,11 +288,12 @@ def _trajectories_avoid(trajectories, zones, path) -> None:
             raise ScenarioError(f"{where} is inside never-fly zone[{j}] ({z.name})", path=path, key=f"trajectory[{i}].waypoints")
 
 
-def _marker_types(data, path) -> tuple[MarkerType, ...]:
-    """The ``[[marker_type]]`` tables: unique names, ranges > 0 (or "inf"), costs > 0."""
+def _marker_types(data, path, markers: MarkerSettings) -> tuple[MarkerType, ...]:
+    """The ``[[marker_type]]`` tables: unique names, ranges > 0 (or "inf"), costs > 0, sizes > 0 that
+    fit the edge margin."""
     out, seen = [], {}
     for t in array_of_tables(data, "marker_type", path):
-        t.check_keys({"name", "range_m", "cost"})
+        t.check_keys({"name", "range_m", "cost", "size_m"})
         if "name" not in t.data:
             t.fail("name", "is required")
         name = t.string("name", None).strip()
@@ -284,7 +305,10 @@ def _marker_types(data, path) -> tuple[MarkerType, ...]:
         if "range_m" not in t.data and name.lower() not in BUILTIN_RANGES_M:
             t.fail("range_m", f"is required (only {', '.join(sorted(BUILTIN_RANGES_M))} have a default range)")
         rng = t.number("range_m", BUILTIN_RANGES_M.get(name.lower()), positive=True, allow_inf=True)
-        out.append(MarkerType(name=name, range_m=rng, cost=t.number("cost", 1.0, positive=True)))
+        size = t.number("size_m", None, positive=True)
+        if size is not None:
+            _check_margin(t, markers, size, "size_m")
+        out.append(MarkerType(name=name, range_m=rng, cost=t.number("cost", 1.0, positive=True), size_m=size))
     return tuple(out)
 
 
@@ -367,7 +391,7 @@ def scenario_to_dict(sc: Scenario, relative_to: Path | None = None) -> dict:
             for tr in sc.trajectories
         ],
         "marker_type": [{"name": t.name, "range_m": "inf" if math.isinf(t.range_m) else t.range_m, "cost": t.cost}
-                        for t in sc.marker_types],
+                        | ({} if t.size_m is None else {"size_m": t.size_m}) for t in sc.marker_types],
     }
     return {k: v for k, v in out.items() if v != []}
 

@@ -7,7 +7,7 @@ the poses, the slots and what each pose sees — belongs to its :class:`markerop
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +17,8 @@ __all__ = [
     "Camera",
     "MarkerType",
     "MarkerSettings",
+    "VISIBILITY_MODELS",
+    "paper_model",
     "SightSettings",
     "PoseSettings",
     "Polygon",
@@ -71,6 +73,7 @@ class MarkerType:
     name: str
     range_m: float
     cost: float = 1.0
+    size_m: float | None = None  # printed side of this type's markers; None: ``[markers] size_m``
 
 
 @dataclass(frozen=True)
@@ -82,6 +85,17 @@ class MarkerSettings:
     slot_spacing_m: float = 0.25
     height_m: float = 1.5  # mounting height, used by the marker kit's 3-D maps only
     size_m: float = 0.15  # printed side of a marker (black edge to black edge): the corner measurement's scale
+    #: "whole" (default): a pose counts a marker only when it sees all of it; "point": the paper's
+    #: point at the marker's centre (docs/marker_model.md)
+    visibility: str = "whole"
+    #: how far (m) along the wall a marker may be hung from its printed position and still count
+    install_tolerance_m: float = 0.01
+
+    def half_width(self, size_m: float | None = None) -> float:
+        """h (m): a marker at offset λ counts only if the pose sees every point of [λ − h, λ + h] —
+        half the side plus the installation tolerance ("whole"), the tolerance alone ("point")."""
+        size = self.size_m if size_m is None else size_m
+        return (0.5 * size if self.visibility == "whole" else 0.0) + self.install_tolerance_m
 
 
 @dataclass(frozen=True)
@@ -158,6 +172,11 @@ class Trajectory:
     yaw_rate_deg_s: float = 0.0
 
 
+#: When a pose counts a marker (docs/marker_model.md): "whole" — every point of the printed marker,
+#: wherever it is hung within the installation tolerance; "point" — the paper's eqs. 4–12 at its centre.
+VISIBILITY_MODELS = ("whole", "point")
+
+
 #: What a ``[[zone]]`` does (docs/objectives.md).
 ZONE_KINDS = ("never_fly", "must_cover")
 
@@ -205,3 +224,10 @@ class Scenario:
     def base_dir(self) -> Path:
         """Folder that relative paths in the scenario (the pose file) are resolved against."""
         return Path(self.source).parent if self.source is not None else Path.cwd()
+
+
+def paper_model(sc: Scenario) -> Scenario:
+    """``sc`` under the paper's marker model: a point at the marker's centre (eqs. 4–12), hung exactly
+    (``visibility = "point"``, ``install_tolerance_m = 0``) — what the literal formulation and the
+    paper-reproduction notebooks solve (docs/marker_model.md)."""
+    return replace(sc, markers=replace(sc.markers, visibility="point", install_tolerance_m=0.0))

@@ -1,7 +1,9 @@
 """The exact interval kernel: for every pose and mountable face, the offsets where a marker is seen.
 
 For a pose and a mountable face, the set of offsets o ∈ [m, W − m] at which a marker is seen is a
-short union of closed intervals (docs/reference/visibility.md, paper eqs. 4–12):
+short union of closed intervals (docs/reference/visibility.md, paper eqs. 4–12). The rules below give
+the seen *points* of the whole face; the marker model (docs/marker_model.md) then keeps the centres
+whose whole marker, hung anywhere within the installation tolerance, is seen (:func:`_erode`):
 
 1. *front / incidence*: (P − X)·n = h does not depend on o, so the front rule keeps a face whole or
    drops it; the incidence limit |u − o| ≤ h·tan θ (u the projection of P on the wall) is an interval;
@@ -90,15 +92,15 @@ def _halfline_interval(alpha, beta, lo, hi, strict: bool):
 
 
 def _base_intervals(sc: "KernelSite", positions: np.ndarray):
-    """Per (position, face): the offsets allowed by the margin, the front/incidence rule and the
+    """Per (position, face): the offsets of the face allowed by the front/incidence rule and the
     range reach, before the view is cut by walls or the heading. Returns flat pair arrays."""
     faces, cam = sc.faces, sc.camera
-    m = sc.markers.edge_margin_m
     rel = positions[:, None, :] - faces.start[None, :, :]  # P − I_f, (N, F, 2)
     h = np.einsum("nfk,fk->nf", rel, faces.normal)  # (P − X)·n, the same for every o
     u = np.einsum("nfk,fk->nf", rel, faces.direction)  # P's projection along the face
-    lo = np.broadcast_to(np.full(len(faces), m), h.shape).copy()
-    hi = np.broadcast_to(faces.length - m, h.shape).copy()
+    # the whole face: the marker's width is taken off the seen set before the margin clips it (_erode)
+    lo = np.zeros(h.shape)
+    hi = np.broadcast_to(faces.length, h.shape).copy()
     ok = h > TOL
     if cam.max_incidence_deg < 90.0:
         half = h * np.tan(np.radians(cam.max_incidence_deg))
@@ -279,8 +281,25 @@ def _block(site: KernelSite, cull: bool, P, ptr, k, xy, yaw):
     j = np.repeat(ptr[p_of], count) + np.arange(len(rep)) - np.repeat(np.cumsum(count) - count, count)
     f = face[pid][rep]
     lo, hi = _fov_intervals(site, xy[j], yaw[j], f, s_lo[rep], s_hi[rep])
+    lo, hi = _erode(site, f, lo, hi)
     keep = lo <= hi
     return k[j][keep], f[keep], lo[keep], hi[keep]
+
+
+def _erode(site: "KernelSite", face, lo, hi):
+    """The marker model (docs/marker_model.md): the centres λ whose whole span [λ − h, λ + h] is seen,
+    h = :meth:`MarkerSettings.half_width <markeropt.model.scenario.MarkerSettings.half_width>` — each
+    seen interval [lo, hi] becomes [lo + h, hi − h] (exact: the seen set of a pose on a face is the
+    union of disjoint closed intervals, and a span lies in the union iff it lies in one of them) —
+    then clipped to the placeable range [m, W − m] (the one point W/2 when W = 2m).
+
+    Erosion comes first: clipping first would erode the margin too and lose every end slot."""
+    mk = site.markers
+    hw = mk.half_width()
+    W = site.faces.length[face]
+    a = np.minimum(mk.edge_margin_m, W / 2.0)
+    b = np.maximum(W - mk.edge_margin_m, W / 2.0)
+    return np.maximum(lo + hw, a), np.minimum(hi - hw, b)
 
 
 def _run_blocks(site: KernelSite, blocks, cull: bool = True) -> tuple[np.ndarray, ...]:

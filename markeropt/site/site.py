@@ -52,7 +52,7 @@ class Site:
     visibility : SeenIntervals
         The exact seen intervals of every pose on every face (paper eqs. 4–12).
     type_scenarios : dict of str to Scenario
-        Per ``[[marker_type]]``, the scenario seen through that type's range; their sites share
+        Per ``[[marker_type]]``, the scenario seen through that type's range and size; their sites share
         this site's walls, faces, poses and slots.
 
     Notes
@@ -123,10 +123,12 @@ class Site:
             sc = self.scenario
             out = {}
             for t in sc.marker_types:
-                if t.range_m == sc.camera.range_m:
+                size = sc.markers.size_m if t.size_m is None else t.size_m
+                if t.range_m == sc.camera.range_m and size == sc.markers.size_m:
                     out[t.name] = sc
                     continue
-                sub = dataclasses.replace(sc, camera=dataclasses.replace(sc.camera, range_m=t.range_m), marker_types=())
+                sub = dataclasses.replace(sc, camera=dataclasses.replace(sc.camera, range_m=t.range_m),
+                                          markers=dataclasses.replace(sc.markers, size_m=size), marker_types=())
                 # what the range does not change is shared, not recomputed
                 _register(sub, Site(sub, walls=self.walls, faces=self.faces, poses=self.poses, slots=self.slots, _weak=True))
                 out[t.name] = sub

@@ -1,0 +1,70 @@
+"""A second evaluation of a layout, written apart from the interval kernel: sampled points along each
+marker, each tested by the literal point rules (:func:`markeropt.site.visibility.sees`).
+
+The kernel (:mod:`markeropt.site.kernel`) computes, per pose and face, the exact set of centres λ whose
+span [λ − h, λ + h] is seen (docs/marker_model.md) and every placement method counts coverage from
+it. This module asks the same question the slow way — at ``samples`` points spread over the span,
+each with its own line of sight, field of view and range test, none of them sharing code with the
+kernel — so that a coverage a solver prints can be checked at the coordinates it writes out.
+
+Sampling can only miss a shadow narrower than the spacing of the samples; it never counts a pose the
+model would not (up to the tolerance both allow on boundaries).
+"""
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Iterable
+
+import numpy as np
+
+from markeropt.coverage.evaluate import CoverageResult
+from markeropt.site.markers import resolve_markers, resolve_types
+from markeropt.site.site import site_of
+from markeropt.site.visibility import sees
+
+if TYPE_CHECKING:
+    from markeropt.model.scenario import Scenario
+
+__all__ = ["sampled_views", "evaluate_sampled", "SAMPLES"]
+
+#: Points tested along each marker's span (its two ends included).
+SAMPLES = 41
+
+
+def _span_views(sc: "Scenario", f: int, offset: float, samples: int, half: float) -> np.ndarray:
+    """(K,) bool: does each pose see every one of ``samples`` points of [offset − half, offset + half]
+    on face f? False for every pose when the span leaves the face."""
+    faces = site_of(sc).faces
+    K = len(site_of(sc).poses)
+    if offset - half < -1e-9 or offset + half > faces.length[f] + 1e-9:
+        return np.zeros(K, dtype=bool)
+    o = np.linspace(offset - half, offset + half, samples) if half > 0 else np.array([offset])
+    xy = faces.start[f] + o[:, None] * faces.direction[f]
+    seen = sees(sc, xy, np.repeat(faces.normal[f][None, :], len(o), axis=0), np.full(len(o), faces.wall[f]))
+    return seen.all(axis=1)
+
+
+def sampled_views(sc: "Scenario", markers: Iterable, *, samples: int = SAMPLES, half_width: float | None = None) -> np.ndarray:
+    """(K,) number of markers each pose sees, by sampling: a pose sees a marker at λ when it sees all
+    ``samples`` points of [λ − h, λ + h] by the point rules. ``half_width`` is h; by default the
+    scenario's marker model (:meth:`~markeropt.model.scenario.MarkerSettings.half_width`, each
+    marker's type with its own size)."""
+    markers = list(markers)
+    face, offset = resolve_markers(sc, markers)
+    kind = resolve_types(sc, markers)
+    site = site_of(sc)
+    views = np.zeros(len(site.poses), dtype=np.int64)
+    for f, o, t in zip(face, offset, kind):
+        view = sc if t < 0 else site.type_scenarios[sc.marker_types[t].name]
+        h = view.markers.half_width() if half_width is None else half_width
+        views += _span_views(view, int(f), float(o), samples, h)
+    return views
+
+
+def evaluate_sampled(sc: "Scenario", markers: Iterable, *, samples: int = SAMPLES, half_width: float | None = None,
+                     min_views: int = 1) -> CoverageResult:
+    """The coverage of ``markers`` by :func:`sampled_views`: the check of a claimed coverage by an
+    evaluation that shares no code with the kernel (``evaluate_coverage`` is the kernel's)."""
+    views = sampled_views(sc, markers, samples=samples, half_width=half_width)
+    w = site_of(sc).poses.weight
+    covered, total = float(w[views >= min_views].sum()), float(w.sum())
+    return CoverageResult(covered / total, covered, total, views)
