@@ -7,7 +7,8 @@ over the slots, and the coverage and relative gap of SA (best of ten, seed 0) an
 * the MILP optimum moves by more than ``OPTIMUM_TOL`` (coverage), or is no longer certified optimal;
 * the MILP's proven bound is below its coverage, differs from it on a record marked optimal (beyond
   the relative ``mip_rel_gap`` of 1e-6), or is below the brute-force optimum over the slots (computed
-  independently of the MILP from the pose × slot matrix, for M ≤ ``BRUTE_MAX_M``);
+  independently of the MILP and of the kernel, from the whole-marker test ``mo.sees_marker`` at
+  every slot, for M ≤ ``BRUTE_MAX_M``);
 * the MILP becomes much slower: wall time above ``SLOWDOWN`` × the recorded time (at least
   ``RUNTIME_FLOOR_S``, the machines are noisy), or branch-and-cut nodes above ``SLOWDOWN`` × the
   recorded count (at least ``NODE_FLOOR``);
@@ -15,6 +16,10 @@ over the slots, and the coverage and relative gap of SA (best of ten, seed 0) an
 
 The gap is (optimum − heuristic) / optimum against the *slot* optimum. SA searches continuous
 positions, so its gap can be negative (it beat the discretisation); see docs/sa.md.
+
+The instances are solved in the scenarios' own marker model — the default, ``visibility = "whole"``
+with ``install_tolerance_m = 0.01`` (docs/marker_model.md) — so the recorded optima are those of the
+whole-marker model, not the paper's point markers (``mo.paper_model``).
 
 Usage::
 
@@ -59,18 +64,21 @@ def brute_force_optimum(sc: mo.Scenario, M: int) -> float | None:
     """The best coverage of any M slots, by enumerating every subset; None when M > BRUTE_MAX_M or
     some slots conflict (the enumeration knows no spacing rule).
 
-    Independent of the MILP: it reads the pose × slot matrix of :func:`coverage_matrix` (not the
-    reduced covering model) and sums pose weights. For M = 3 it fixes the first slot and takes the
+    Independent of the MILP and of the interval kernel: the pose × slot matrix is
+    :func:`mo.sees_marker <markeropt.coverage.sampled.sees_marker>` at the slots — the scenario's own
+    marker model (the default: the whole marker, ``[markers] visibility = "whole"``), sampled along
+    each marker's span by the literal point test — not the kernel's :func:`coverage_matrix` nor the
+    reduced covering model; it sums pose weights. For M = 3 it fixes the first slot and takes the
     best pair over the poses that slot leaves uncovered: w(A_i ∪ A_j ∪ A_k) = w(A_i) + w'(A_j ∪ A_k)
     with w' = w · [pose not seen by i].
     """
     from markeropt.candidates.candidates import slot_candidates
-    from markeropt.coverage.evaluate import coverage_matrix
 
     if M > BRUTE_MAX_M or len(slot_candidates(sc).conflicts):
         return None
-    A = coverage_matrix(sc).toarray().astype(bool)
-    w = np.asarray(mo.site_of(sc).poses.weight, dtype=float)
+    site = mo.site_of(sc)
+    A = np.asarray(mo.sees_marker(sc, site.slots.face, site.slots.offset), dtype=bool)
+    w = np.asarray(site.poses.weight, dtype=float)
     total = float(w.sum())
     n = A.shape[1]
     if M >= n:

@@ -1,17 +1,18 @@
-"""The continuous optimum certified (or the gap left) by refined fattened slots, against the slots.
+"""The default path's certificate, measured: the slot certificate and the bound over continuous positions.
 
     python -m benchmarks.continuous [--models models/room1.toml,models/room2.toml] [--M 1-20]
-                                    [--time-limit 40] [--slot-time-limit 15] [--grids 0.6,0.45,0.3,0.2]
+                                    [--time-limit 60] [--grids 0.6,0.45,0.3,0.2]
                                     [--threads 1] [--json out.json]
     python -m benchmarks.continuous --table benchmarks/continuous.json   # the markdown tables
     python -m benchmarks.continuous --M 1-10 --grids none --json benchmarks/continuous.json   # rerun rows in place
 
-For each model and M: the MILP over the default slots (status, coverage, proven slot bound) and
-``candidates="refine"`` (status, coverage, proven continuous bound, gap, rounds, stretches), each
-with its own time limit; what the slot optimum loses is bracketed by [refine coverage − slot bound,
-refine bound − slot coverage] (one number when both are optimal). Then, per model, how the exact
-candidate set (maximal cells) grows with the pose count: the pose grid swept over ``--grids`` (m),
-the other settings kept.
+For each model and M, one ``solve_placement`` (the default path: the slot MILP with half the time
+limit, the polish, then the continuous bound of markeropt/placement/continuous.py with the rest):
+the slot certificate (status, coverage, proven slot bound), the layout printed, its bound over
+continuous positions and the gap, and the route's figures (the Lagrangian bound from the LP duals,
+the LP's time, the cell columns left by reduced-cost fixing, the engine's status). Then, per model,
+how the exact candidate set (maximal cells) grows with the pose count: the pose grid swept over
+``--grids`` (m), the other settings kept.
 """
 from __future__ import annotations
 
@@ -51,26 +52,16 @@ def sweep(sc, grids) -> list[dict]:
     return out
 
 
-def _loss(slots: dict, refine: dict) -> tuple[float, float]:
-    """What the slot optimum loses against the continuous optimum, bracketed by what is proven:
-    [continuous layout − slot bound, continuous bound − slot layout]."""
-    return max(0.0, refine["coverage"] - slots["bound"]), refine["bound"] - slots["coverage"]
-
-
 def table(report: dict) -> str:
     """The results as the markdown tables of docs/exact.md."""
-    out = ["| model | M | engine | slots (status) | refine: coverage | continuous bound | gap | status | rounds | "
-           "stretches | first bound | slots lose (points) |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    out = ["| model | M | slots: coverage (status) | slot bound | printed | continuous bound | gap | status | "
+           "Lagrangian bound | LP s | cells kept | time s |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in report["rows"]:
-        s, f = r["slots"], r["refine"]
-        lo, hi = _loss(s, f)
-        lose = f"{100 * lo:.2f}" if f["status"] == s["status"] == "optimal" else f"{100 * lo:.2f}–{100 * hi:.2f}"
-        # rows before the engine was recorded were solved by branch-and-cut, the default then
-        out.append(f"| {Path(r['model']).stem} | {r['M']} | {r.get('engine', 'branch-and-cut')} | "
-                   f"{s['coverage']:.5f} ({s['status']}) | "
-                   f"{f['coverage']:.5f} | "
-                   f"{f['bound']:.5f} | {100 * f['gap']:.2f} % | {f['status']} | {f['rounds']} | {f['stretches']} | "
-                   f"{f['first_bound']:.5f} | {lose} |")
+        s, c = r["slots"], r["continuous"]
+        out.append(f"| {Path(r['model']).stem} | {r['M']} | {s['coverage']:.5f} ({s['status']}) | {s['bound']:.5f} | "
+                   f"{c['coverage']:.5f} | {c['bound']:.5f} | {100 * c['gap']:.3f} % | {c['status']} | "
+                   f"{c['lagrangian_bound']:.5f} | {c['lp_time_s']:.1f} | {c['kept_columns']} of {c['cells']} | "
+                   f"{r['time_s']:.1f} |")
     out += ["", "| model | pose grid (m) | poses | seen intervals | slots | exact candidates | conflicting pairs |",
             "|---|---|---|---|---|---|---|"]
     for model, rows in report["sweep"].items():
@@ -93,8 +84,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--models", default="models/room1.toml,models/room2.toml")
     ap.add_argument("--M", default="1-20")
-    ap.add_argument("--time-limit", type=float, default=40.0)
-    ap.add_argument("--slot-time-limit", type=float, default=15.0)
+    ap.add_argument("--time-limit", type=float, default=60.0)
     ap.add_argument("--grids", default="0.6,0.45,0.3,0.2",
                     help="pose grids of the candidate-count sweep; 'none': no sweep, and with --json the rows run "
                          "replace those of the file (same model and M), its sweep kept")
@@ -105,28 +95,24 @@ def main(argv=None) -> int:
     if args.table:
         print(table(json.loads(args.table.read_text())))
         return 0
-    report = {"time_limit": args.time_limit, "slot_time_limit": args.slot_time_limit, "rows": [], "sweep": {}}
+    report = {"time_limit": args.time_limit, "rows": [], "sweep": {}}
     merge = args.grids == "none" and args.json is not None and args.json.exists()
     old = json.loads(args.json.read_text()) if merge else None
     for path in args.models.split(","):
         sc = mo.load_scenario(path)
         mo.site_of(sc).visibility  # computed once, outside the timed solves
         for M in _ms(args.M):
+            t = time.perf_counter()
+            r = mo.solve_placement(sc, M, time_limit=args.time_limit, threads=args.threads)
+            c = r.info["continuous"]
             row = {"model": path, "M": M, "engine": DEFAULT_SOLVER, "time_limit": args.time_limit,
-                   "slot_time_limit": args.slot_time_limit}
-            t = time.perf_counter()
-            s = mo.solve_placement(sc, M, time_limit=args.slot_time_limit, threads=args.threads)
-            # the slot layout the bound is about (the polished one may pass the slot bound)
-            row["slots"] = {"status": s.status, "coverage": s.info.get("slot_coverage", s.coverage), "bound": s.bound,
-                            "time_s": round(time.perf_counter() - t, 2)}
-            t = time.perf_counter()
-            r = mo.solve_placement(sc, M, candidates="refine", time_limit=args.time_limit, threads=args.threads)
-            last = r.info["rounds"][-1]
-            row["refine"] = {"status": r.status, "coverage": r.coverage, "bound": r.bound, "gap": r.gap,
-                             "guarantee": r.info["guarantee"], "rounds": len(r.info["rounds"]),
-                             "stretches": last["stretches"], "conflicts": last["conflicts"],
-                             "first_bound": r.info["rounds"][0]["bound"], "time_s": round(time.perf_counter() - t, 2)}
-            row["slot_loss"] = list(_loss(row["slots"], row["refine"]))
+                   "slots": {"status": r.info["slot_status"], "coverage": r.info["slot_coverage"],
+                             "bound": r.info["slot_bound"]},
+                   "continuous": {"status": r.status, "coverage": r.coverage, "bound": r.bound, "gap": r.gap,
+                                  "lagrangian_bound": c["lagrangian_bound"], "lp_time_s": c["lp_time_s"],
+                                  "kept_columns": c["kept_columns"], "cells": c["cells"],
+                                  "engine_status": c.get("engine_status")},
+                   "time_s": round(time.perf_counter() - t, 2)}
             print(json.dumps(row), flush=True)
             report["rows"].append(row)
         if args.grids != "none":

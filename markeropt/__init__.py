@@ -8,10 +8,11 @@
 from markeropt.coverage.evaluate import coverage_matrix, evaluate_coverage
 from markeropt.errors import LayoutError, LocalizationError, MarkeroptError, ScenarioError, SolverError
 from markeropt.coverage.fine import fine_coverage
+from markeropt.coverage.sampled import evaluate_sampled, sees_marker
 from markeropt.model.marker import Marker
 from markeropt.placement.solve import solve_placement
 from markeropt.placement.result import Placement
-from markeropt.model.scenario import Scenario
+from markeropt.model.scenario import Scenario, paper_model
 from markeropt.io.scenario_file import load_scenario, save_scenario
 from markeropt.site.site import Site, site_of
 from markeropt.site.visibility import seen_intervals, sees
@@ -28,6 +29,9 @@ __all__ = [
     "solve_placement",
     "Placement",
     "evaluate_coverage",
+    "evaluate_sampled",
+    "sees_marker",
+    "paper_model",
     "fine_coverage",
     "coverage_matrix",
     "seen_intervals",

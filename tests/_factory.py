@@ -24,15 +24,21 @@ def scenario(extra: dict | None = None, path=None, **tables):
     return scenario_from_dict(d, path)
 
 
-def micro(K: int = 6, seed: int = 1):
-    """A triangular room (3 walls) with K random poses: small enough for SCIP's continuous MINLP."""
-    return scenario_from_dict({
+def micro(K: int = 6, seed: int = 1, paper: bool = False):
+    """A triangular room (3 walls) with K random poses: small enough for SCIP's continuous MINLP.
+    ``paper``: under the paper's point model (``mo.paper_model``), as the literal formulations need."""
+    sc = scenario_from_dict({
         "name": "micro",
         "camera": {"fov_deg": 94.0, "range_m": 3.0},
         "markers": {"slot_spacing_m": 0.5},
         "poses": {"random": K, "seed": seed, "clearance_m": 0.3},
         "boundary": [{"points": [[0, 0], [4, 0], [3.2, 3]]}],
     })
+    if paper:
+        from markeropt.model.scenario import paper_model
+
+        sc = paper_model(sc)
+    return sc
 
 
 def cover_model(R=40, C=12, density=0.25, seed=0, weights=None, conflicts=()):

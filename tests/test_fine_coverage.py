@@ -15,13 +15,14 @@ from markeropt.io.scenario_file import save_scenario
 from _factory import scenario
 
 #: Unlimited range in a convex room: a pose sees a marker exactly when the bearing to it lies within
-#: ±FOV/2 of the heading, so with uniform headings every position sees it with probability FOV/360°.
+#: ±FOV/2 of the heading, so with uniform headings every position sees it with probability FOV/360° —
+#: for the paper's point marker (``mo.paper_model``; a whole marker needs both its ends in view).
 FOV = 94.0
 EXACT = FOV / 360.0
 
 
 def _open_box(**kw):
-    return scenario(camera={"fov_deg": FOV, "range_m": "inf"}, **kw)
+    return mo.paper_model(scenario(camera={"fov_deg": FOV, "range_m": "inf"}, **kw))
 
 
 def _centre_marker(sc, wall=0):
@@ -85,7 +86,7 @@ def test_seeded_repeatable_and_independent_of_the_optimisation_poses():
 
 
 def test_typed_markers_use_their_own_range_in_the_fine_sample():
-    sc = scenario(camera={"fov_deg": FOV, "range_m": 1.5}, marker_type=[{"name": "far", "range_m": "inf"}])
+    sc = mo.paper_model(scenario(camera={"fov_deg": FOV, "range_m": 1.5}, marker_type=[{"name": "far", "range_m": "inf"}]))
     f, o = _centre_marker(sc)[0]
     wall, side = int(mo.site_of(sc).faces.wall[f]), mo.site_of(sc).faces.side[f]
     far = fine_coverage(sc, [{"wall": wall, "face": side, "offset_m": o, "type": "far"}], 20_000, seed=3)
@@ -128,3 +129,13 @@ def test_cli_evaluate_fine(tmp_path, capsys):
     assert "5000 random poses" in text and "CI" in text
     assert main(["-q", "evaluate", str(path), str(layout), "--fine", "0"]) == 2
     assert "--fine: must be a number of poses ≥ 1" in capsys.readouterr().err
+
+
+def test_a_whole_marker_is_seen_from_fewer_fresh_poses_than_its_centre():
+    # the fine sample judges by the scenario's marker model, as the grid does
+    whole = scenario(camera={"fov_deg": FOV, "range_m": "inf"})
+    point = mo.paper_model(whole)
+    w = fine_coverage(whole, _centre_marker(whole), 20_000, seed=5)
+    p = fine_coverage(point, _centre_marker(point), 20_000, seed=5)
+    assert w.coverage < p.coverage and p.low <= EXACT <= p.high
+    assert w.grid_coverage == pytest.approx(mo.evaluate_coverage(whole, _centre_marker(whole)), abs=0)

@@ -2,7 +2,8 @@
 
 Fails when the certified MILP optimum moves by more than 1e-9 (coverage) or is no longer certified,
 when its bound is below its coverage, differs from it on an optimal record, or is below the
-brute-force optimum over the slots (M ≤ 3, enumerated independently of the MILP), when the MILP is
+brute-force optimum over the slots (M ≤ 3, enumerated independently of the MILP and of the kernel,
+from the default whole-marker model's ``mo.sees_marker``), when the MILP is
 more than ``SLOWDOWN`` × slower (wall time or nodes, with floors for noise), or when SA's (or
 greedy's) gap to it grows past the recorded gap plus the stated margin
 (``benchmarks.baseline.GAP_MARGIN``). The baseline is regenerated only by
@@ -67,10 +68,7 @@ def test_brute_force_is_the_best_subset_on_a_hand_made_matrix(monkeypatch):
     weights. Catches: the M = 3 decomposition using w instead of the uncovered weight w' (it would
     count pose 0 twice: 11/9 instead of 8/9), the union without its intersection term (M = 2 gives
     8/9), and conflicting slots enumerated as if free."""
-    import scipy.sparse as sp
-
     import markeropt.candidates.candidates as cand
-    import markeropt.coverage.evaluate as ev
 
     A = np.array([[1, 1, 0, 0],
                   [1, 0, 0, 0],
@@ -84,10 +82,18 @@ def test_brute_force_is_the_best_subset_on_a_hand_made_matrix(monkeypatch):
         class poses:
             weight = w
 
+        class slots:
+            face = np.zeros(4, dtype=np.int64)
+            offset = np.arange(4.0)
+
     class _Cand:
         conflicts = np.zeros((0, 2))
 
-    monkeypatch.setattr(ev, "coverage_matrix", lambda sc: sp.csr_matrix(A))
+    def sees_marker(sc, face, offset):  # the whole-marker test at the four slots: the matrix above
+        assert list(offset) == [0.0, 1.0, 2.0, 3.0]
+        return A.astype(bool)
+
+    monkeypatch.setattr(baseline.mo, "sees_marker", sees_marker)
     monkeypatch.setattr(cand, "slot_candidates", lambda sc: _Cand())
     monkeypatch.setattr(baseline.mo, "site_of", lambda sc: _Site())
     # by hand: slot 0 sees poses {0, 1} (weight 4), 1 {0, 2} (4), 2 {3, 4} (3), 3 {4, 5} (2);
@@ -96,6 +102,34 @@ def test_brute_force_is_the_best_subset_on_a_hand_made_matrix(monkeypatch):
     assert got == pytest.approx([4 / 9, 7 / 9, 8 / 9])
     _Cand.conflicts = np.array([[0, 1]])
     assert baseline.brute_force_optimum(object(), 2) is None  # conflicts: not enumerated
+
+
+def test_the_brute_force_counts_whole_markers(scenarios):
+    """The brute force's matrix is the default marker model's (``visibility = "whole"``, docs/marker_model.md),
+    computed apart from the kernel: ``mo.sees_marker`` at every slot (41 points along each marker's
+    span, each by the literal point test). On the CI instances it equals the kernel's eroded
+    coverage matrix entry for entry, and it is strictly below the paper's point model (the centre
+    alone, ``mo.paper_model``): a whole marker is seen from a subset of the poses that see its centre.
+    Catches: a brute force (or a baseline) computed in the point model, and a kernel whose erosion
+    disagrees with sampling."""
+    import markeropt as mo
+    from markeropt.coverage.evaluate import coverage_matrix
+
+    for rel, sc in scenarios.items():
+        assert sc.markers.visibility == "whole" and sc.markers.install_tolerance_m == 0.01, rel
+        slots = mo.site_of(sc).slots
+        whole = mo.sees_marker(sc, slots.face, slots.offset)
+        np.testing.assert_array_equal(whole, coverage_matrix(sc).toarray().astype(bool), err_msg=rel)
+        point = coverage_matrix(mo.paper_model(sc)).toarray().astype(bool)
+        assert np.all(whole <= point) and whole.sum() < point.sum(), rel
+    # and so the recorded optima are the whole model's, below the paper model's on every instance
+    for rel, Ms in baseline.INSTANCES:
+        sc = scenarios[rel]
+        paper = mo.paper_model(sc)
+        for M in Ms:
+            if M <= baseline.BRUTE_MAX_M:
+                r = baseline.recorded(RECORD, sc.name, M)
+                assert 0 < r["brute_force_optimum"] < baseline.brute_force_optimum(paper, M), (rel, M)
 
 
 @pytest.mark.parametrize("rel, M", CASES, ids=[f"{Path(r).stem}-M{M}" for r, M in CASES])

@@ -1,5 +1,10 @@
 """The paper's literal model (eqs. 2–13): γ's and flags against the kernel, Table 1, and the MILP
-optimum against the compact model's on tiny scenarios."""
+optimum against the compact model's on tiny scenarios.
+
+The literal model tests one point per marker, so every scenario here is under the paper's point model
+(``mo.paper_model``: ``visibility = "point"``, ``install_tolerance_m = 0``, docs/marker_model.md), where
+the kernel is the paper's point rule; on any other marker model the formulation refuses with one error
+(:func:`test_literal_on_another_marker_model_is_one_clear_error`)."""
 from __future__ import annotations
 
 import itertools
@@ -18,8 +23,9 @@ from markeropt.solvers.literal import literal_start
 from markeropt.site.visibility import sees
 
 
-def tiny(K=24, seed=1, spacing=1.0, camera=None, **extra):
-    """A 5 × 3.5 m room, one pillar, one partition: 9 walls (≤ 8 take markers), K random poses."""
+def tiny(K=24, seed=1, spacing=1.0, camera=None, paper=True, **extra):
+    """A 5 × 3.5 m room, one pillar, one partition: 9 walls (≤ 8 take markers), K random poses; under
+    the paper's point model unless ``paper=False`` (the file's defaults: the whole-marker model)."""
     d = {
         "name": "tiny",
         "camera": {"fov_deg": 94.0, "range_m": 4.0, **(camera or {})},
@@ -30,7 +36,8 @@ def tiny(K=24, seed=1, spacing=1.0, camera=None, **extra):
         "wall": [{"from": [3.6, 0.0], "to": [3.6, 1.6]}],
         **extra,
     }
-    return scenario_from_dict(d)
+    sc = scenario_from_dict(d)
+    return mo.paper_model(sc) if paper else sc
 
 
 @pytest.mark.parametrize(
@@ -93,13 +100,13 @@ TABLE_WALLS = [
 
 def _table_case(extra_walls):
     walls = [w for w, _, _ in TABLE_WALLS] + [w for w, _, _ in extra_walls]
-    sc = scenario_from_dict({
+    sc = mo.paper_model(scenario_from_dict({
         "camera": {"fov_deg": 94.0, "range_m": 10.0},
         "los": {"corner_clearance_m": 0.01},
         "poses": {"random": 1, "seed": 0},
         "boundary": [{"points": ROOM}],
         "wall": walls,
-    })
+    }))
     own = 4  # the first thin wall
     f = mo.site_of(sc).faces.index(own, "left")  # direction +y, left normal −x: faces the pose
     slots = SimpleNamespace(xy=np.array([[8.0, 5.0]]), normal=mo.site_of(sc).faces.normal[[f]], wall=np.array([own]), offset=np.array([2.0]))
@@ -239,3 +246,69 @@ def test_progress_reports_incumbent_below_bound_and_bad_strength_is_one_clear_er
     assert seen[-1]["incumbent"] == pytest.approx(res.covered_weight)
     with pytest.raises(mo.errors.SolverError, match="`strength` must be one of 'bigm', 'flags', 'cover', not 'strong'"):
         solve_literal(sc, 1, strength="strong")
+
+
+# --------------------------------------------------------------------------------------------------
+# The literal model is the paper's point model: on any other marker model, one clear error.
+# --------------------------------------------------------------------------------------------------
+
+_POINT_MODEL_ERROR = r"^formulation: the literal formulation \(the paper's eqs\. 2–13\) models a marker as a point"
+
+
+@pytest.mark.parametrize("markers", [{}, {"visibility": "point"}, {"visibility": "whole", "install_tolerance_m": 0.0}],
+                         ids=["default-whole", "point-with-tolerance", "whole-exact"])
+def test_literal_on_another_marker_model_is_one_clear_error(markers):
+    """The whole-marker default, and either half of the paper's model alone (a point hung within the
+    default 1 cm tolerance; a whole marker hung exactly), refuse the literal models — through
+    solve_placement, solve_literal, the continuous MINLP and the model builders — with one message
+    that says what to set in the file or call in Python. Catches the guard testing only one of the two
+    settings, and a path that builds the point model on a whole-marker scenario (its layout would be
+    re-evaluated by the other model and fail as an "error" far from the cause)."""
+    from markeropt.formulations.literal_continuous import build_continuous
+    from markeropt.placement.literal import solve_literal_continuous
+
+    sc = tiny(K=8, seed=5, spacing=1.0, paper=False, markers={"slot_spacing_m": 1.0, **markers})
+    assert sc.markers.visibility == markers.get("visibility", "whole")
+    calls = [lambda: mo.solve_placement(sc, 1, formulation="literal"), lambda: solve_literal(sc, 1),
+             lambda: solve_literal_continuous(sc, 1), lambda: build_literal(sc, 1), lambda: build_continuous(sc, 1),
+             lambda: literal_data(sc)]
+    for call in calls:
+        with pytest.raises(mo.SolverError, match=_POINT_MODEL_ERROR) as err:
+            call()
+        assert err.value.key == "formulation"
+        msg = str(err.value)
+        assert "\n" not in msg
+        assert f"visibility = {sc.markers.visibility!r}, install_tolerance_m = {sc.markers.install_tolerance_m:g}" in msg
+        assert '[markers] visibility = "point" and install_tolerance_m = 0' in msg and "mo.paper_model(sc)" in msg
+
+
+def test_literal_runs_on_the_point_model_set_in_the_file():
+    """The remedy the message names works: the two keys in the file give the paper's model (equal to
+    ``mo.paper_model``), and the literal optimum is then the compact one."""
+    sc = tiny(K=12, seed=3, spacing=1.0, paper=False,
+              markers={"slot_spacing_m": 1.0, "min_separation_m": 0.2, "visibility": "point", "install_tolerance_m": 0})
+    assert sc == mo.paper_model(tiny(K=12, seed=3, spacing=1.0, paper=False))
+    res = mo.solve_placement(sc, 1, formulation="literal", time_limit=60)
+    assert res.status == "optimal" and res.covered_weight == pytest.approx(mo.solve_placement(sc, 1, polish=False).covered_weight)
+
+
+def test_cli_prints_the_point_model_error_as_one_line(tmp_path, monkeypatch, capsys):
+    """``markeropt solve`` has no formulation flag, so the literal model is asked for by wrapping the
+    ``solve_placement`` the command calls: the SolverError reaches the user as one line on stderr
+    (``markeropt: error: formulation: …``), exit status 2, no traceback, nothing on stdout."""
+    import markeropt.placement.solve as solve_module
+    from markeropt.cli.main import main
+    from markeropt.io.scenario_file import save_scenario
+
+    real = solve_module.solve_placement
+    monkeypatch.setattr(solve_module, "solve_placement",
+                        lambda sc, M, **kw: real(sc, M, formulation="literal", time_limit=kw.get("time_limit")))
+    path = tmp_path / "tiny.toml"
+    save_scenario(tiny(K=8, seed=5, spacing=1.0, paper=False), path)
+    assert main(["-q", "solve", str(path), "-M", "1"]) == 2
+    out, err = capsys.readouterr()
+    assert out == ""
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in err
+    assert lines[0].startswith("markeropt: error: formulation: the literal formulation (the paper's eqs. 2–13) models a marker as a point")
+    assert lines[0].endswith("or mo.paper_model(sc) in Python (docs/marker_model.md)")

@@ -17,7 +17,10 @@ pytest.importorskip("pyscipopt")
 GAMMA = 20.0  # bounds on γP, γW of eq. 8 (docs/formulation.md: SCIP needs them; larger is slower)
 
 
-micro = _factory.micro  # a triangular room (3 walls), K random poses: SCIP proves it in 10–15 s (M = 1, 2)
+def micro():
+    """A triangular room (3 walls), K random poses: SCIP proves it in 10–15 s (M = 1, 2). Under the
+    paper's point model (``mo.paper_model``): the literal models test one point per marker."""
+    return _factory.micro(paper=True)
 
 
 def test_continuous_model_names_the_papers_components():

@@ -73,10 +73,13 @@ def test_measurements_follow_the_spec_visibility_rules(room1):
     # The independent side is the interval kernel (fly evaluates the point rules of `sees`): a pose
     # sees a marker when the marker's offset lies in one of the pose's seen intervals on its face.
     # Mutation guarded: fly counting markers behind a wall, or out of range, as seen.
+    # Flights detect by the point rules at the marker's centre (visible_markers), so the kernel is
+    # the point model's, mo.paper_model: room 1's own (default "whole") kernel erodes by the marker's
+    # half side + tolerance and differs from the flights at 1 step of flights 2 and 3 of this layout.
     from markeropt.site.markers import resolve_markers
 
     face, offset = resolve_markers(room1, res.markers)
-    iv = mo.seen_intervals(room1, poses=Poses.from_arrays(g.xy, g.yaw))
+    iv = mo.seen_intervals(mo.paper_model(room1), poses=Poses.from_arrays(g.xy, g.yaw))
     kernel = np.zeros(len(g.xy), dtype=np.int64)
     for fc, o in zip(face, offset):
         kernel[iv.contains(int(fc), float(o))] += 1
@@ -176,8 +179,10 @@ def test_consistency_on_a_study_flight_where_the_model_holds(room1):
     with a marker in view, no run left out (greedy M = 10 layout, seed 0).
 
     * With Q matched to the flight (σ → 0) and a first fix inside the linear range (P0 / 100:
-      2 cm, 0.1°), the NIS is inside its band at ≥ 50 % of the steps (0.91 at seed 0, 0.59–0.91
-      over seeds 0–3) and the NEES above it (overconfident) at ≤ 65 % (0.36; 0.36–0.59).
+      2 cm, 0.1°), the NIS is inside its band at ≥ 76 % of the steps (0.80 at seed 0, 0.64–0.80
+      over seeds 0–3) and the NEES above it (overconfident) at ≤ 36 % (0.32; 0.32–0.68 over seeds
+      0–3). Measured with the default marker model's greedy layout (whole markers, 25 in-view
+      steps); the paper model's layout (22 steps) gave 0.91 (0.59–0.91) and 0.36 (0.36–0.59).
     * With the study's settings — the paper's P0 (20 cm, 1°) against a 1 px sensor — the NEES is
       above its band at every step: the first fixes' linearisation error is far larger than the
       noise, the filter becomes overconfident and does not recover (docs/localization.md).
@@ -198,9 +203,11 @@ def test_consistency_on_a_study_flight_where_the_model_holds(room1):
     good, study = bands(matched), bands(FilterSettings(measurement="pixel"))
     in_sight = int(visible_markers(room1, marker_set(room1, layout.markers), truth[0].xy, truth[0].yaw).any(axis=1).sum())
     assert good["nees_steps"] == good["nis_steps"] == in_sight > 0  # the steps at which the layout is in sight
-    # seed 0 gives NIS inside at 20 of the 22 in-view steps (0.909) and NEES above at 8 (0.364); the
-    # margin is one step each way (the old bounds, 0.5 and 0.65, held for seeds 0–3 and caught little)
-    assert good["nis_in"] >= 19 / 22 - 1e-9 and good["nees_above"] <= 9 / 22 + 1e-9, good
+    # measured, default marker model ("whole"), greedy M = 10: seed 0 gives NIS inside at 20 of the
+    # 25 in-view steps (0.80) and NEES above at 8 (0.32); the margin is one step each way (the paper
+    # model's layout had 22 in-view steps: 20 and 8 of 22; the old bounds, 0.5 and 0.65, caught little)
+    assert in_sight == 25
+    assert good["nis_in"] >= 19 / 25 - 1e-9 and good["nees_above"] <= 9 / 25 + 1e-9, good
     assert study["nees_above"] >= 0.9, study
 
 
@@ -208,11 +215,13 @@ def test_implicit_second_order_imu_filter_is_the_most_consistent_on_the_study_fl
     """All five flights of room 1 (corners, tangent, fixed and spinning yaw, blind stretches), the
     preintegrated IMU, 30 runs, greedy M = 10 layout, every in-view step counted: fusing each pixel
     through its implicit equation with the second-order update puts the run-averaged NEES inside
-    its 95 % band at ≥ 75 % of the steps (0.79–0.86 over seeds 0–3) and the NIS at ≥ 85 %
-    (0.91–0.94); per state component the RMS normalised error eᵢ/√Pᵢᵢ is within [0.9, 1.15]
+    its 95 % band at ≥ 75 % of the steps (0.78–0.86 over seeds 0–3) and the NIS at ≥ 85 %
+    (0.89–0.90); per state component the RMS normalised error eᵢ/√Pᵢᵢ is within [0.9, 1.15]
     (0.97–1.07 over seeds 0–3). The second-order update of z − h(s) is overconfident much more
-    often: NEES above its band at ≥ 15 % of the steps (0.21–0.41), and inside at least 0.05 less
-    often (0.10–0.27 less)."""
+    often: NEES above its band at ≥ 15 % of the steps (0.22–0.34), and inside less often (0.04–0.28
+    less; 0.20 at seed 0). Measured with the default marker model's layout (whole markers, 135
+    in-view steps); the paper model's layout (138 steps) gave 0.79–0.86, 0.91–0.94, 0.21–0.41 and
+    0.10–0.27."""
     from markeropt.localization.study import consistency_bands
     from markeropt.localization.simulate import make_filter
 
@@ -225,10 +234,13 @@ def test_implicit_second_order_imu_filter_is_the_most_consistent_on_the_study_fl
         return consistency_bands(lr.nees, lr.nis, lr.n_seen)
 
     imp, exp = bands(implicit), bands(FilterSettings(measurement="pixel", imu=True, second_order=True))
-    # seed 0: the implicit filter's NEES inside at 118 of 138 in-view steps (0.855), NIS at 125 (0.906);
-    # the explicit one's NEES above at 29 (0.210), inside at 98 (0.710). Margin: two steps each.
-    assert imp["nees_in"] >= 116 / 138 - 1e-9 and imp["nis_in"] >= 123 / 138 - 1e-9, imp
-    assert exp["nees_above"] >= 27 / 138 - 1e-9 and exp["nees_in"] <= imp["nees_in"] - 0.12, exp
+    # measured, default marker model ("whole"), greedy M = 10, seed 0: the implicit filter's NEES inside
+    # at 112 of 135 in-view steps (0.830), NIS at 121 (0.896); the explicit one's NEES above at 39
+    # (0.289), inside at 85 (0.630). Margin: two steps each. (The paper model's layout: 138 steps,
+    # 118, 125, 29 and 98.)
+    assert imp["nees_steps"] == imp["nis_steps"] == 135
+    assert imp["nees_in"] >= 110 / 135 - 1e-9 and imp["nis_in"] >= 119 / 135 - 1e-9, imp
+    assert exp["nees_above"] >= 37 / 135 - 1e-9 and exp["nees_in"] <= imp["nees_in"] - 0.12, exp
     ms, ekf = marker_set(room1, layout), make_filter(room1, implicit)
     z = []
     for j, g in enumerate(truths):
@@ -282,9 +294,12 @@ def test_consistency_bands_hold_95_percent_of_chi2_draws():
 def test_batch_first_fix_makes_the_spinning_crossing_consistent_with_the_papers_p0(room1):
     """The flight and layout of the test above with Q matched (σ → 0) and the paper's P0 (20 cm,
     1°), 30 runs, seed 0: the EKF's NEES is above its band at every in-view step and its NIS inside
-    at 9 %; with the first 10 steps estimated by the batch Gauss–Newton first fix (then the IEKF,
-    5 iterations) the NIS is inside its band at ≥ 90 % of the in-view steps (measured 95.5 %) and the
-    NEES above it at ≤ 60 % (45 %; 27–55 % over seeds 0–2) — what the EKF reached only with P0 / 100."""
+    at 12 %; with the first 10 steps estimated by the batch Gauss–Newton first fix (then the IEKF,
+    5 iterations) the NIS is inside its band at ≥ 84 % of the in-view steps (measured 88 %, 22 of 25,
+    at seeds 0–2) and the NEES above it at ≤ 60 % (40 %; 32–60 % over seeds 0–2) — what the EKF
+    reached only with P0 / 100. Measured with the default marker model's layout (whole markers); the
+    paper model's layout (22 in-view steps) gave NIS inside at 95.5 % (21 of 22) and NEES above at
+    45 % (27–55 %), and the EKF's NIS inside at 9 %."""
     from markeropt.localization.study import consistency_bands
 
     truth = [sample_trajectory(room1.trajectories[3])]
@@ -296,8 +311,11 @@ def test_batch_first_fix_makes_the_spinning_crossing_consistent_with_the_papers_
         return consistency_bands(lr.nees, lr.nis, lr.n_seen)
 
     ekf, batch = bands(matched), bands(replace(matched, iterations=5, first_fix_steps=10))
-    assert ekf["nees_above"] == 1.0 and ekf["nis_in"] <= 0.2, ekf
-    assert batch["nis_in"] >= 0.9 and batch["nees_above"] <= 0.6, batch
+    assert ekf["nees_above"] == 1.0 and ekf["nis_in"] <= 0.2, ekf  # measured: 1.0 and 0.12 (3 of 25)
+    # measured, default marker model, seed 0: NIS inside at 22 of 25 in-view steps, NEES above at 10;
+    # the NIS margin is one step (the paper model's layout: 21 of 22 against 0.9)
+    assert batch["nis_steps"] == 25
+    assert batch["nis_in"] >= 21 / 25 - 1e-9 and batch["nees_above"] <= 0.6, batch
 
 
 @pytest.mark.parametrize("flags, settings", [

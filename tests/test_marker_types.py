@@ -1,5 +1,6 @@
-"""Marker types with their own range and cost under a budget: brute force optima, independent
-re-evaluation with the literal point test, the fixed-M special case, file validation, the CLI."""
+"""Marker types with their own range, size and cost under a budget: brute force optima, independent
+re-evaluation with the whole-marker test (``mo.sees_marker``: the literal point test sampled along the
+marker, apart from the kernel), the fixed-M special case, file validation, the CLI."""
 from __future__ import annotations
 
 import itertools
@@ -38,19 +39,23 @@ def _tiny(types=TYPES, **kw):
 
 
 def _literal_views(sc, markers) -> np.ndarray:
-    """(K,) markers seen per pose, by the literal point test, each marker with its own type's range."""
-    views = np.zeros(len(mo.site_of(sc).poses), dtype=np.int64)
+    """(K,) markers seen per pose, by the whole-marker test of the default model (``mo.sees_marker``:
+    the literal point test at points along the marker's span), each marker with its own type's range
+    and size (its typed scenario)."""
+    site = mo.site_of(sc)
+    views = np.zeros(len(site.poses), dtype=np.int64)
     for m in markers:
-        view = sc if m.type is None else mo.site_of(sc).type_scenarios[m.type]
-        views += mo.sees(view, [m.x, m.y], [m.nx, m.ny], [m.wall])[:, 0]
+        view = sc if m.type is None else site.type_scenarios[m.type]
+        views += mo.sees_marker(view, [site.faces.index(m.wall, m.face)], [m.offset_m])[:, 0]
     return views
 
 
 def _brute_force(sc, budget, M=None):
     """Best covered weight over every assignment slot → {nothing, type 0, type 1, ...} within the
-    budget (and count cap), respecting the minimum separation across types — literal point test."""
+    budget (and count cap), respecting the minimum separation across types — the whole-marker test of
+    the default model per typed scenario (``mo.sees_marker``), independent of the interval kernel."""
     slots, types, w = mo.site_of(sc).slots, sc.marker_types, mo.site_of(sc).poses.weight
-    seen = [mo.sees(mo.site_of(sc).type_scenarios[t.name], slots.xy, slots.normal, slots.wall) for t in types]  # T × (K, S)
+    seen = [mo.sees_marker(mo.site_of(sc).type_scenarios[t.name], slots.face, slots.offset) for t in types]  # T × (K, S)
     masks = [[sum(1 << k for k in np.flatnonzero(seen[t][:, s])) for s in range(len(slots))] for t in range(len(types))]
     near = {s: set() for s in range(len(slots))}
     for a, b in slots.conflicts(sc.markers.min_separation_m):
@@ -102,6 +107,30 @@ def test_min_separation_holds_across_types_and_optimum_is_brute_force():
     for offs in by_face.values():
         offs.sort()
         assert all(b - a >= 1.5 - 1e-9 for a, b in zip(offs, offs[1:]))
+
+
+def test_a_larger_marker_type_is_seen_from_fewer_poses_at_the_same_slot():
+    """Two types of one range, sides 0.10 and 0.20 m (the edge margin 0.10 holds a whole 0.20 m
+    marker): at every slot the larger is seen from a subset of the poses that see the smaller, from
+    strictly fewer at some, and each is exactly ``mo.sees_marker`` on its typed scenario (the span
+    ±(side/2 + tolerance), sampled by the point test). Catches: a type's ``size_m`` dropped (both
+    eroded by ``[markers] size_m``, 0.15), and a kernel whose per-type erosion disagrees with sampling."""
+    sc = _tiny(types=[{"name": "small", "range_m": 2.5, "size_m": 0.10}, {"name": "big", "range_m": 2.5, "size_m": 0.20}])
+    site = mo.site_of(sc)
+    small, big = site.type_scenarios["small"], site.type_scenarios["big"]
+    assert (small.markers.size_m, big.markers.size_m, sc.markers.size_m) == (0.10, 0.20, 0.15)
+    assert big.markers.half_width() == pytest.approx(0.11) and small.markers.half_width() == pytest.approx(0.06)
+    slots, faces = site.slots, site.faces
+    seen = {}
+    for name, view in (("small", small), ("big", big)):
+        layouts = [[{"wall": int(slots.wall[s]), "face": faces.side[slots.face[s]], "offset_m": float(slots.offset[s]),
+                     "type": name}] for s in range(len(slots))]
+        kernel = np.column_stack([mo.evaluate_coverage(sc, lay, detail=True).views > 0 for lay in layouts])
+        np.testing.assert_array_equal(kernel, mo.sees_marker(view, slots.face, slots.offset), err_msg=name)
+        seen[name] = kernel
+    assert np.all(seen["big"] <= seen["small"])  # a subset at every slot
+    fewer = seen["big"].sum(axis=0) < seen["small"].sum(axis=0)
+    assert fewer.any() and seen["big"].sum() < seen["small"].sum(), (seen["big"].sum(axis=0), seen["small"].sum(axis=0))
 
 
 def test_mixed_layout_is_reevaluated_with_each_markers_own_range():

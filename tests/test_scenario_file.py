@@ -177,6 +177,46 @@ def test_save_then_load_gives_an_equal_scenario(tmp_path, suffix):
     np.testing.assert_array_equal(mo.site_of(back2).poses.xy, mo.site_of(room2).poses.xy)
 
 
+@pytest.mark.parametrize("suffix", [".toml", ".json"])
+def test_marker_model_keys_load_and_round_trip(tmp_path, suffix):
+    """``[markers] visibility`` and ``install_tolerance_m`` and ``[[marker_type]] size_m``
+    (docs/reference/scenario_file.md, docs/marker_model.md): their defaults when absent, the values a
+    file gives, and save → load equal with the keys written out (a type without its own side writes
+    none). Catches a key the reader ignores (the scenario would equal the default one) or the writer
+    drops (the loaded copy would differ), and a type's size leaking to another type."""
+    plain = scenario()
+    assert (plain.markers.visibility, plain.markers.install_tolerance_m, plain.markers.size_m) == ("whole", 0.01, 0.15)
+    assert plain.markers.half_width() == pytest.approx(0.085)
+    for markers in ({"visibility": "point", "install_tolerance_m": 0.02, "edge_margin_m": 0.05},
+                    {"visibility": "whole", "install_tolerance_m": 0.0, "size_m": 0.12}):
+        sc = scenario(markers=markers, marker_type=[{"name": "ArUco", "size_m": 0.1}, {"name": "whycon", "cost": 3}])
+        for k, v in markers.items():
+            assert getattr(sc.markers, k) == v, k
+        assert [t.size_m for t in sc.marker_types] == [0.1, None]
+        sizes = {n: t.markers.size_m for n, t in mo.site_of(sc).type_scenarios.items()}
+        assert sizes == {"ArUco": 0.1, "whycon": sc.markers.size_m}
+        out = tmp_path / f"m{suffix}"
+        save_scenario(sc, out)
+        back = mo.load_scenario(out)
+        assert back == sc and back != plain
+        data = json.loads(out.read_text()) if suffix == ".json" else __import__("tomllib").loads(out.read_text())
+        assert data["markers"]["visibility"] == sc.markers.visibility
+        assert data["markers"]["install_tolerance_m"] == sc.markers.install_tolerance_m
+        assert [t.get("size_m") for t in data["marker_type"]] == [0.1, None]
+
+
+def test_marker_model_margin_rule_holds_under_whole_only():
+    """Under "whole" the edge margin must hold half the marker's side (the [markers] one and every
+    type's own); under "point" the same files load (the paper's point markers hang nowhere)."""
+    for markers, types in (({"edge_margin_m": 0.05}, ()), ({"size_m": 0.3}, ()),
+                           ({}, ({"name": "big", "range_m": 4.0, "size_m": 0.3},))):
+        sc = scenario(markers={**markers, "visibility": "point"}, marker_type=list(types))
+        assert sc.markers.visibility == "point" and sc.markers.half_width() == 0.01
+        with pytest.raises(mo.ScenarioError, match="less than half the marker's side"):
+            scenario(markers=markers, marker_type=list(types))
+    assert scenario(markers={"edge_margin_m": 0.075}).markers.edge_margin_m == 0.075  # exactly half: a whole marker fits
+
+
 def test_inf_range_round_trips(tmp_path):
     sc = scenario(camera={"range_m": "inf"})
     assert math.isinf(sc.camera.range_m)
@@ -202,6 +242,16 @@ BAD = [
     ({"camera": {"zoom": 2}}, "camera.zoom", "unknown key"),
     ({"colour": "red"}, "colour", "unknown key"),
     ({"boundary": []}, "boundary", "exactly one boundary polygon"),
+    # the marker model (docs/marker_model.md)
+    ({"markers": {"visibility": "corners"}}, "markers.visibility", "must be one of 'whole', 'point', not 'corners'"),
+    ({"markers": {"visibility": 1}}, "markers.visibility", "must be a string"),
+    ({"markers": {"install_tolerance_m": -0.01}}, "markers.install_tolerance_m", "must be ≥ 0"),
+    ({"markers": {"install_tolerance_m": 5}}, "markers.install_tolerance_m", "looks like millimetres"),
+    ({"markers": {"edge_margin_m": 0.05}}, "markers.edge_margin_m", "0.05 m is less than half the marker's side (size_m = 0.15 m)"),
+    ({"markers": {"size_m": 0.3}}, "markers.edge_margin_m", "use edge_margin_m >= 0.15, or visibility = 'point'"),
+    ({"marker_type": [{"name": "big", "range_m": 4.0, "size_m": 0.25}]}, "marker_type[0].size_m",
+     "0.1 m is less than half the marker's side (size_m = 0.25 m)"),
+    ({"marker_type": [{"name": "big", "range_m": 4.0, "size_m": 0}]}, "marker_type[0].size_m", "must be > 0"),
 ]
 
 

@@ -223,13 +223,32 @@ def test_a_stop_within_scips_absolute_gap_is_a_proof(W):
     assert _absgap(2e6) == 0.0  # the margin would eat the weight unit: the relative gap instead
 
 
-def test_room1_at_the_whycon_range_m10_is_certified_not_an_error():
-    # SCIP once stopped at its absolute gap 0.999 here, 0.995 above the incumbent: within SCIP's
-    # limit, not within the proof's margin (1e-6·W = 0.012), and the status came back "error"
+def test_room1_at_the_whycon_range_m7_is_certified_not_an_error(monkeypatch):
+    # SCIP once stopped at its absolute gap 0.999 on room 1, M = 10 (paper model), 0.995 above the
+    # incumbent: within SCIP's limit, not within the proof's margin (1e-6·W = 0.012), and the status
+    # came back "error". The case is a "gaplimit" stop whose dual bound is above the incumbent by more
+    # than the margin and the relative gap, so that only the integrality argument proves it: checked
+    # below on the dual SCIP returns. In the default marker model ("whole") M = 10 now closes
+    # ("optimal", dual = incumbent); M = 7 stops 0.615 above its incumbent 9987 (measured, threads = 1).
     from dataclasses import replace
 
+    import markeropt.solvers.scip_bc as S
+    from markeropt.solvers.benders import integrality_margin
+
+    seen = {}
+    outcome = S._outcome
+
+    def spy(m, model, M, x, *args, **kw):
+        out = outcome(m, model, M, x, *args, **kw)
+        seen.update(dual=float(m.getDualbound()), best=out.objective, W=kw["W"])
+        return out
+
+    monkeypatch.setattr(S, "_outcome", spy)
     sc = mo.load_scenario(ROOT / "models" / "room1.toml")
+    assert sc.markers.visibility == "whole"
     sc = replace(sc, camera=replace(sc.camera, range_m=13.181))
-    r = mo.solve_placement(sc, 10, threads=1, polish=False)
+    r = mo.solve_placement(sc, 7, threads=1, polish=False)
     assert r.status == "optimal" and r.info["scip_status"] == "gaplimit"
-    assert r.bound == r.coverage and r.covered_weight == 10802
+    over = seen["dual"] - seen["best"]  # the corner case: neither the margin nor the relative gap covers it
+    assert max(integrality_margin(seen["W"]), 1e-6 * seen["best"]) < over < S._absgap(seen["W"]), seen
+    assert r.bound == r.coverage and r.covered_weight == 9987

@@ -1,7 +1,13 @@
-"""The interval kernel against the literal point test of docs/reference/visibility.md, and one hand-made case per rule."""
+"""The interval kernel against the literal point test of docs/reference/visibility.md, and one hand-made case per rule.
+
+The point test ``sees`` is the paper's model (eqs. 4–12 at one point), so those comparisons run under
+``mo.paper_model`` (``visibility = "point"``, ``install_tolerance_m = 0``: the kernel's seen intervals
+are the points seen). Under the default whole-marker model (docs/marker_model.md) the kernel is checked
+against ``mo.sees_marker``, the sampled whole-marker test written apart from it, on the same rooms."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -16,8 +22,14 @@ from markeropt.site.visibility import seen_intervals, sees
 from _factory import scenario
 
 
-def _random_scenario(seed: int, range_model: str, finite: bool, incidence: float):
-    """A room with random pillars and partitions at generic (non-degenerate) coordinates."""
+def point_scenario(*args, **tables):
+    """``_factory.scenario`` under the paper's point model: the model the point test ``sees`` decides."""
+    return mo.paper_model(scenario(*args, **tables))
+
+
+def _random_scenario(seed: int, range_model: str, finite: bool, incidence: float, paper: bool = True):
+    """A room with random pillars and partitions at generic (non-degenerate) coordinates; under the
+    paper's point model unless ``paper=False`` (then the default whole-marker model)."""
     rng = np.random.default_rng(seed)
     W, H = rng.uniform(4, 9), rng.uniform(3, 7)
     obstacles, walls = [], []
@@ -33,7 +45,7 @@ def _random_scenario(seed: int, range_model: str, finite: bool, incidence: float
     boundary = [[0, 0], [W, 0], [W, H], [0, H]]
     if rng.integers(0, 2):
         boundary = boundary[::-1]  # clockwise outline
-    return scenario(
+    return (point_scenario if paper else scenario)(
         camera={
             "fov_deg": float(rng.uniform(40, 150)),
             "range_m": float(rng.uniform(1.5, 6)) if finite else "inf",
@@ -89,6 +101,59 @@ def _check_kernel_against_point_test(sc, seed, n_offsets=12):
     return compared
 
 
+def _check_kernel_against_whole_marker_test(sc, seed, n_offsets=12):
+    """Under the whole-marker model: the kernel's seen intervals (centres λ whose span [λ − h, λ + h]
+    is seen, eroded in ``site.kernel._erode``) against ``mo.sees_marker`` — 41 points of the span, each
+    by the point test ``sees`` — at random offsets of every face. Offsets within 1e-6 m of an interval
+    end (a span with an end on a boundary of the rules) are not compared.
+
+    Where the kernel counts a pose, the sampled test must too. The sampled test can miss a shadow
+    narrower than its spacing (2h/40 ≈ 4 mm: a wall standing on the face, a thin wall seen edge-on), so
+    where only it counts a pose the kernel must name a witness — the middle of a gap, narrower than the
+    spacing, in the pose's seen points on the span (the kernel's point model, no edge margin) — and the
+    point test ``sees`` must reject that point. Returns (pairs compared seen, such narrow shadows)."""
+    assert sc.markers.visibility == "whole" and sc.markers.half_width() > 0
+    h = sc.markers.half_width()
+    iv = seen_intervals(sc)
+    points = seen_intervals(replace(sc, markers=replace(sc.markers, visibility="point", install_tolerance_m=0.0,
+                                                        edge_margin_m=0.0)))
+    rng = np.random.default_rng(seed + 1)
+    faces = mo.site_of(sc).faces
+    K = len(mo.site_of(sc).poses)
+    compared = shadows = 0
+    for f in range(len(faces)):
+        m = sc.markers.edge_margin_m
+        if faces.length[f] <= 2 * m:
+            continue
+        offs = rng.uniform(m, faces.length[f] - m, size=n_offsets)
+        ref = mo.sees_marker(sc, np.full(len(offs), f), offs)
+        sel = iv.face == f
+        for i, o in enumerate(offs):
+            inside = sel & (iv.lo <= o) & (iv.hi >= o)
+            got = np.zeros(K, dtype=bool)
+            got[iv.pose[inside]] = True
+            near = sel & ((np.abs(iv.lo - o) < 1e-6) | (np.abs(iv.hi - o) < 1e-6))
+            ok = np.ones(K, dtype=bool)
+            ok[iv.pose[near]] = False
+            assert not np.any(got[ok] & ~ref[ok, i]), (seed, f, o, np.flatnonzero(ok & got & ~ref[:, i]))
+            for k in np.flatnonzero(ok & ref[:, i] & ~got):
+                mine = (points.face == f) & (points.pose == k) & (points.hi >= o - h) & (points.lo <= o + h)
+                gaps, at = [], o - h  # the parts of the span outside every seen interval
+                for lo, hi in sorted(zip(points.lo[mine], points.hi[mine])):
+                    if lo > at:
+                        gaps.append((at, lo))
+                    at = max(at, hi)
+                if at < o + h:
+                    gaps.append((at, o + h))
+                assert gaps and all(b - a < 2 * h / 40 for a, b in gaps), (seed, f, o, k, gaps)
+                a, b = gaps[0]
+                X = faces.point(np.array([f]), np.array([0.5 * (a + b)]))
+                assert not sees(sc, X, faces.normal[f][None], [faces.wall[f]])[k, 0], (seed, f, o, k, gaps)
+                shadows += 1
+            compared += int(ref[ok, i].sum())
+    return compared, shadows
+
+
 def _inside(poly, pts):
     """Ray casting: which of ``pts`` lie strictly inside the polygon ``poly`` (an (n, 2) array)."""
     pts = np.atleast_2d(pts)
@@ -113,11 +178,13 @@ def _outline(rng, shape):
     return [[x1, 0], [x2, 0], [x2, h], [W, h], [W, H], [0, H], [0, h], [x1, h]]
 
 
-def _nonconvex_scenario(seed: int, shape: str, rotate: bool, kinds: tuple[str, ...], range_model: str):
+def _nonconvex_scenario(seed: int, shape: str, rotate: bool, kinds: tuple[str, ...], range_model: str,
+                        paper: bool = True):
     """A non-convex room (L, U or T outline, maybe rotated by a random angle and clockwise) with
     interior walls of the requested kinds: "thin" (any angle), "tee" (a wall standing on the
     outline: a T-junction), "collinear" (two walls on one line with a gap), "touching" (two walls
-    sharing an end), "stem" (a wall standing on another wall's middle), and a rotated pillar."""
+    sharing an end), "stem" (a wall standing on another wall's middle), and a rotated pillar.
+    Under the paper's point model unless ``paper=False`` (then the default whole-marker model)."""
     rng = np.random.default_rng(seed)
     poly = np.array(_outline(rng, shape), dtype=float)
     if rotate:
@@ -183,7 +250,7 @@ def _nonconvex_scenario(seed: int, shape: str, rotate: bool, kinds: tuple[str, .
     boundary = poly.tolist()
     if rng.integers(0, 2):
         boundary = boundary[::-1]  # clockwise outline
-    return scenario(
+    return (point_scenario if paper else scenario)(
         camera={"fov_deg": float(rng.uniform(50, 150)), "range_m": float(rng.uniform(2, 7)), "range_model": range_model,
                 "max_incidence_deg": float(rng.choice([90.0, 75.0]))},
         los={"corner_clearance_m": float(rng.uniform(0, 0.05))},
@@ -218,6 +285,33 @@ def test_interval_kernel_agrees_with_point_test_in_nonconvex_rooms(seed, shape, 
     _check_kernel_against_point_test(sc, seed)
 
 
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    seed=st.integers(0, 10**6),
+    range_model=st.sampled_from(["triangle", "disc"]),
+    finite=st.booleans(),
+    incidence=st.sampled_from([90.0, 75.0, 45.0]),
+)
+def test_interval_kernel_agrees_with_whole_marker_test(seed, range_model, finite, incidence):
+    """The same rooms under the default whole-marker model: the kernel against ``mo.sees_marker``."""
+    _check_kernel_against_whole_marker_test(_random_scenario(seed, range_model, finite, incidence, paper=False), seed)
+
+
+@settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    seed=st.integers(0, 10**6),
+    shape=st.sampled_from(["L", "U", "T"]),
+    rotate=st.booleans(),
+    kinds=st.lists(st.sampled_from(_KINDS), min_size=0, max_size=4).map(tuple),
+    range_model=st.sampled_from(["triangle", "disc"]),
+)
+def test_interval_kernel_agrees_with_whole_marker_test_in_nonconvex_rooms(seed, shape, rotate, kinds, range_model):
+    """The non-convex rooms under the default whole-marker model: walls standing on a face and walls
+    touching it cast the narrow shadows the sampled test can miss, each witnessed by the point test
+    (300 fixed seeds of each generator: 132 such shadows in 332 008 seen pairs, none unwitnessed)."""
+    _check_kernel_against_whole_marker_test(_nonconvex_scenario(seed, shape, rotate, kinds, range_model, paper=False), seed)
+
+
 def test_nonconvex_generator_builds_what_it_says():
     """The strategy really produces the features: a reflex corner, and each kind of wall."""
     sc = _nonconvex_scenario(7, "U", True, _KINDS, "triangle")
@@ -239,6 +333,9 @@ def test_nonconvex_generator_builds_what_it_says():
         on.append((dist < 1e-9) & (t > 0) & (t < 1))
     assert np.any(on)
     assert _check_kernel_against_point_test(sc, 7) > 50  # and the comparison saw many seen pairs
+    whole = _nonconvex_scenario(7, "U", True, _KINDS, "triangle", paper=False)
+    assert whole.boundary == sc.boundary and whole.thin_walls == sc.thin_walls  # the same room, the default model
+    assert _check_kernel_against_whole_marker_test(whole, 7)[0] > 50
 
 
 @settings(max_examples=15, deadline=None)
@@ -269,7 +366,7 @@ def _seen(sc, poses, wall, side, offset):
 
 
 def test_front_face_and_both_faces_of_a_thin_wall():
-    sc = scenario(wall=[{"from": [3, 0.5], "to": [3, 3.5]}])  # wall 4, direction +y: left faces −x
+    sc = point_scenario(wall=[{"from": [3, 0.5], "to": [3, 3.5]}])  # wall 4, direction +y: left faces −x
     west, east = _one_pose(sc, 1.5, 2.0, 0.0), _one_pose(sc, 4.5, 2.0, 180.0)
     assert _seen(sc, west, 4, "right", 1.5) is False  # the right face points +x, away from a west pose
     assert _seen(sc, west, 4, "left", 1.5) is True
@@ -280,7 +377,7 @@ def test_front_face_and_both_faces_of_a_thin_wall():
 def test_incidence_limit():
     # pose at (1, 1) looking at the south wall's marker at (3.5, 0): incidence atan(2.5/1) ≈ 68°
     for theta, expect in ((90.0, True), (75.0, True), (60.0, False)):
-        sc = scenario(camera={"max_incidence_deg": theta, "fov_deg": 120, "range_m": 10})
+        sc = point_scenario(camera={"max_incidence_deg": theta, "fov_deg": 120, "range_m": 10})
         p = _one_pose(sc, 1.0, 1.0, -math.degrees(math.atan2(1, 2.5)))
         assert _seen(sc, p, 0, "left", 3.5) is expect, theta
 
@@ -292,11 +389,11 @@ def test_triangle_disc_and_infinite_range():
     px, py = 3.0 - d * math.sin(math.radians(30)), 4.0 - d * math.cos(math.radians(30))
     results = {}
     for model, rng in (("triangle", R), ("disc", R), ("triangle", "inf")):
-        sc = scenario(camera={"range_model": model, "range_m": rng, "fov_deg": 94})
+        sc = point_scenario(camera={"range_model": model, "range_m": rng, "fov_deg": 94})
         p = _one_pose(sc, px, py, 90.0)
         results[(model, rng)] = _seen(sc, p, 2, "left", 3.0)  # north wall runs 6 → 0: offset 3 is x = 3
     assert results == {("triangle", R): True, ("disc", R): False, ("triangle", "inf"): True}
-    sc = scenario(camera={"range_m": "inf"})
+    sc = point_scenario(camera={"range_m": "inf"})
     far = _one_pose(sc, 3.0, 0.5, 90.0)
     assert _seen(sc, far, 2, "left", 3.0) is True
 
@@ -304,7 +401,7 @@ def test_triangle_disc_and_infinite_range():
 def test_sight_line_within_corner_clearance_of_a_wall_end_is_blocked():
     # partition end at (3, 2); the sight line from (1, 0.5) to a north-wall point passes near it
     for eps, gap, expect in ((0.01, 0.005, False), (0.01, 0.02, True), (0.0, 0.005, True)):
-        sc = scenario(wall=[{"from": [3.0, 0.0], "to": [3.0, 2.0], "mountable": False}], los={"corner_clearance_m": eps},
+        sc = point_scenario(wall=[{"from": [3.0, 0.0], "to": [3.0, 2.0], "mountable": False}], los={"corner_clearance_m": eps},
                       camera={"range_m": "inf", "fov_deg": 170})
         P = np.array([1.0, 0.5])
         end = np.array([3.0, 2.0])
@@ -317,7 +414,7 @@ def test_sight_line_within_corner_clearance_of_a_wall_end_is_blocked():
 
 
 def test_unmountable_wall_blocks_sight_and_takes_no_marker():
-    sc = scenario(wall=[{"from": [1.0, 2.0], "to": [5.0, 2.0], "mountable": False}])
+    sc = point_scenario(wall=[{"from": [1.0, 2.0], "to": [5.0, 2.0], "mountable": False}])
     assert 4 not in set(mo.site_of(sc).faces.wall)
     pose = _one_pose(sc, 3.0, 1.0, 90.0)
     assert _seen(sc, pose, 2, "left", 3.0) is False  # the glass wall at y = 2 hides the north wall
@@ -325,14 +422,14 @@ def test_unmountable_wall_blocks_sight_and_takes_no_marker():
 
 
 def test_marker_own_wall_never_blocks_and_other_walls_behind_do_not_either():
-    sc = scenario(camera={"range_m": "inf"})
+    sc = point_scenario(camera={"range_m": "inf"})
     pose = _one_pose(sc, 3.0, 2.0, -90.0)
     for o in (0.5, 2.0, 3.0, 4.0, 5.5):
         assert _seen(sc, pose, 0, "left", o) is (abs(o - 3.0) <= 2.0 * math.tan(math.radians(47)))
 
 
 def test_clockwise_outline_markers_are_seen_from_inside():
-    sc = scenario(boundary=[{"points": [[0, 0], [0, 4], [6, 4], [6, 0]]}], camera={"range_m": "inf"})
+    sc = point_scenario(boundary=[{"points": [[0, 0], [0, 4], [6, 4], [6, 0]]}], camera={"range_m": "inf"})
     # edge 1 runs (0,4) → (6,4): the north wall, its inner face is "right"
     assert _seen(sc, _one_pose(sc, 3.0, 2.0, 90.0), 1, "right", 3.0) is True
 
@@ -343,7 +440,7 @@ def test_weighted_coverage_counts_weights():
     rectangle's geometry (x < 3 → 5, else 1), not from ``poses.weight``. Catches: coverage counted per
     pose instead of by weight, the interest weight applied to the wrong poses (e.g. ``x ≤ 3`` read as
     the east half), and covered weight summed from the kernel's views of a different face."""
-    sc = scenario(interest=[{"points": [[0, 0], [3, 0], [3, 4], [0, 4]], "weight": 5.0}])
+    sc = point_scenario(interest=[{"points": [[0, 0], [3, 0], [3, 4], [0, 4]], "weight": 5.0}])
     site = mo.site_of(sc)
     f = site.faces.index(3, "left")  # the west wall, running (0, 4) → (0, 0): offset 2 is (0, 2)
     assert np.allclose(site.faces.point(f, 2.0), [0.0, 2.0])
@@ -360,9 +457,41 @@ def test_weighted_coverage_counts_weights():
     assert ev.coverage > seen.mean()
 
 
+def test_weighted_coverage_counts_weights_of_whole_markers():
+    """The same room and marker under the default whole-marker model: which poses count comes from the
+    sampled whole-marker test ``mo.sees_marker`` (the point test along the 17 cm span), each weight from
+    the interest rectangle's geometry. A whole marker is seen from no more poses than its centre."""
+    sc = scenario(interest=[{"points": [[0, 0], [3, 0], [3, 4], [0, 4]], "weight": 5.0}])
+    assert sc.markers.visibility == "whole"
+    site = mo.site_of(sc)
+    f = site.faces.index(3, "left")
+    ev = mo.evaluate_coverage(sc, [(f, 2.0)], detail=True)
+    weight = np.where(site.poses.xy[:, 0] < 3.0, 5.0, 1.0)
+    seen = mo.sees_marker(sc, [f], [2.0])[:, 0]
+    centre = sees(sc, np.array([[0.0, 2.0]]), np.array([[1.0, 0.0]]), [3])[:, 0]
+    assert 0 < seen.sum() < centre.sum() and not np.any(seen & ~centre)
+    assert ev.covered_weight == pytest.approx(float(weight[seen].sum()), abs=1e-9)
+    assert ev.coverage == pytest.approx(float(weight[seen].sum() / weight.sum()), abs=1e-12)
+
+
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10**6))
+def test_sparse_matrix_agrees_with_whole_marker_test_at_the_slots(seed):
+    """Under the default whole-marker model: the coverage matrix is the kernel's single-marker views,
+    and at every slot it agrees with ``mo.sees_marker`` but for configurations on a boundary."""
+    sc = _random_scenario(seed, "triangle", True, 90.0, paper=False)
+    A = coverage_matrix(sc).toarray().astype(bool)
+    slots = mo.site_of(sc).slots
+    for s in range(0, len(slots), max(1, len(slots) // 25)):
+        views = marker_views(sc, [(int(slots.face[s]), float(slots.offset[s]))])
+        assert np.array_equal(views > 0, A[:, s])
+    ref = mo.sees_marker(sc, slots.face, slots.offset)
+    assert ref.any() and (A != ref).sum() <= 0.001 * A.size
+
+
 def test_marker_at_a_t_junction_is_hidden_from_both_sides():
     # partition standing on the south wall at x = 3: a marker exactly at its foot is inside the joint
-    sc = scenario(wall=[{"from": [3.0, 0.0], "to": [3.0, 2.0]}], camera={"range_m": "inf", "fov_deg": 120})
+    sc = point_scenario(wall=[{"from": [3.0, 0.0], "to": [3.0, 2.0]}], camera={"range_m": "inf", "fov_deg": 120})
     west, east = _one_pose(sc, 2.0, 1.0, -90.0), _one_pose(sc, 4.0, 1.0, -90.0)
     assert _seen(sc, west, 0, "left", 3.0) is False and _seen(sc, east, 0, "left", 3.0) is False
     assert _seen(sc, west, 0, "left", 2.9) is True and _seen(sc, east, 0, "left", 2.9) is False

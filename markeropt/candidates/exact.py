@@ -18,8 +18,8 @@ losing coverage. The argument (docs/exact.md):
   by the centre of the stretch.
 
 :func:`polish_layout` moves the markers of any layout one at a time to their best point of any face,
-computed exactly from the same intervals, never lowering coverage. A moved marker goes to the middle
-of an open cell at least ``MIN_CELL_M`` wide, never to the end of a seen interval.
+computed exactly from the same intervals, never lowering coverage. A moved marker goes to a robust
+point: on the millimetre grid the kit prints, inside an open cell, never on the end of a seen interval.
 """
 from __future__ import annotations
 
@@ -36,11 +36,24 @@ from markeropt.site.site import site_of
 if TYPE_CHECKING:
     from markeropt.model.scenario import Scenario
 
-__all__ = ["maximal_cells", "exact_candidates", "polish_layout", "MIN_CELL_M"]
+__all__ = ["maximal_cells", "robust_cells", "exact_candidates", "polish_layout", "robust_layout", "robust_points", "PRINT_STEP_M", "INSIDE_M"]
 
-#: The narrowest open cell (m) a moved marker is put in, at its middle: the coverage it claims then
-#: holds a millimetre either side — at the position the kit prints, rounded to the millimetre.
-MIN_CELL_M = 0.002
+#: A moved marker goes to a point of this grid along its face (m): the millimetre the kit prints, so
+#: the position written is the position printed, exactly.
+PRINT_STEP_M = 0.001
+
+#: ... at least this far (m) inside its open cell: never on the end of a seen interval (a knife edge).
+INSIDE_M = 1e-4
+
+
+def robust_points(c0: np.ndarray, c1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For open cells (c0, c1): the point of the :data:`PRINT_STEP_M` grid nearest each cell's middle
+    that lies at least :data:`INSIDE_M` inside it, and whether the cell has one (docs/marker_model.md)."""
+    step = PRINT_STEP_M
+    first = np.ceil((c0 + INSIDE_M) / step - 1e-9) * step
+    last = np.floor((c1 - INSIDE_M) / step + 1e-9) * step
+    x = np.clip(np.round((c0 + c1) / 2.0 / step) * step, first, last)
+    return np.round(x, 6), first <= last + 1e-12
 
 
 def _clipped(sc: "Scenario"):
@@ -87,6 +100,36 @@ def maximal_cells(sc: "Scenario") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return ef[i].astype(np.int64), ev[last_start[i]], ev[i]
 
 
+def robust_cells(sc: "Scenario") -> tuple[np.ndarray, np.ndarray]:
+    """The maximal *open* cells of every face that hold a robust point, as (face, point), sorted.
+
+    An open cell (e_j, e_{j+1}) between consecutive distinct endpoints of one face is seen by the
+    intervals with lo ≤ e_j and hi ≥ e_{j+1}; by the argument of the module docstring it is maximal
+    among open cells iff an interval starts at e_j and one ends at e_{j+1}. Each is represented by
+    its :func:`robust_points` point (the millimetre grid, inside the cell); a cell without one is
+    left out. Layouts on these points hold their coverage at the coordinates written.
+    """
+    _, face, lo, hi = _clipped(sc)
+    if not len(face):
+        return np.empty(0, dtype=np.int64), np.empty(0)
+    pf = np.concatenate([face, face])
+    pv = np.concatenate([lo, hi])
+    kind = np.concatenate([np.zeros(len(lo), bool), np.ones(len(hi), bool)])
+    order = np.lexsort((pv, pf))
+    pf, pv, kind = pf[order], pv[order], kind[order]
+    new = np.ones(len(pf), dtype=bool)
+    new[1:] = (pf[1:] != pf[:-1]) | (pv[1:] != pv[:-1])
+    pid = np.cumsum(new) - 1
+    ef, ev = pf[new], pv[new]
+    has_start = np.zeros(len(ef), dtype=bool)
+    has_end = np.zeros(len(ef), dtype=bool)
+    has_start[pid[~kind]] = True
+    has_end[pid[kind]] = True
+    j = np.flatnonzero((ef[:-1] == ef[1:]) & has_start[:-1] & has_end[1:])
+    x, ok = robust_points(ev[j], ev[j + 1])
+    return ef[j][ok].astype(np.int64), x[ok]
+
+
 def _runs(sc: "Scenario", face: np.ndarray, offset: np.ndarray, until: np.ndarray | None = None) -> SlotRuns:
     """Each seen interval as the run of candidates (sorted by face, offset) inside it, docs/reference/visibility.md tolerance.
 
@@ -124,24 +167,31 @@ def _conflicts(face: np.ndarray, offset: np.ndarray, sep: float, until: np.ndarr
     return np.stack([a, b], axis=1).astype(np.int64).reshape(-1, 2)
 
 
-def exact_candidates(sc: "Scenario") -> Candidates:
+def exact_candidates(sc: "Scenario", *, robust: bool = False) -> Candidates:
     """One candidate per maximal cell (its centre): the exact candidate set of the continuous problem.
 
     With no conflicts among the candidates (or ``min_separation_m = 0``), the covering MILP over
     them has the optimum of eq. 13 over all continuous positions: every continuous layout moves,
     marker by marker, into maximal cells without losing coverage, and distinct cells' centres are
     then never too close. With conflicts the MILP is still a valid lower bound (its layouts are
-    feasible), see docs/exact.md.
+    feasible), see docs/exact.md. A maximal cell can be a single point (a knife edge), so these
+    candidates bound; ``robust=True`` gives the candidates layouts are printed on instead — the
+    maximal open cells at their robust points (:func:`robust_cells`), kind "robust cells", whose
+    MILP is a lower bound on the continuous problem, never an upper one.
     """
-    face, start, end = maximal_cells(sc)
-    offset = (start + end) / 2.0
+    if robust:
+        face, offset = robust_cells(sc)
+        kind = "robust cells"
+    else:
+        face, start, end = maximal_cells(sc)
+        offset, kind = (start + end) / 2.0, "exact"
     return Candidates(
         face=face,
         offset=offset,
         runs=_runs(sc, face, offset),
         weight=site_of(sc).poses.weight,
         conflicts=_conflicts(face, offset, sc.markers.min_separation_m),
-        kind="exact",
+        kind=kind,
     )
 
 
@@ -159,8 +209,8 @@ def _best_point_on(sc: "Scenario", f: int, lo: np.ndarray, hi: np.ndarray, w: np
                    within: tuple[float, float] | None = None) -> tuple[float, float]:
     """:func:`_best_point` given the seen intervals [lo, hi] of face f that count, with their weights.
 
-    The point is the middle of the best open cell at least :data:`MIN_CELL_M` wide — never the end of
-    a seen interval, where a marker hung a hair away loses the poses that end counts (a knife edge)."""
+    The point is a robust point (:func:`robust_points`) of the best open cell that has one — never
+    the end of a seen interval, where a marker hung a hair away loses the poses that end counts."""
     m, sep = sc.markers.edge_margin_m, sc.markers.min_separation_m
     W = float(site_of(sc).faces.length[f])
     a, b = min(m, W / 2.0), max(W - m, W / 2.0)
@@ -168,14 +218,14 @@ def _best_point_on(sc: "Scenario", f: int, lo: np.ndarray, hi: np.ndarray, w: np
         a, b = max(a, within[0]), min(b, within[1])
     if a > b + TOL:
         return float("nan"), -1.0
-    if b - a < MIN_CELL_M:  # one placeable point (W = 2m) or a sliver of a stretch: its middle
+    if b - a < 2 * INSIDE_M:  # one placeable point (W = 2m): that point
         pts = np.array([(a + b) / 2.0])
     else:
         # the gain is constant on each open cell between consecutive interval ends, range ends and
-        # separation limits: the middles of the cells wide enough are the candidates (docs/marker_model.md)
+        # separation limits: one robust point of each cell that has one is a candidate
         cuts = np.unique(np.clip(np.concatenate([lo, hi, [a, b], others - sep, others + sep]), a, b))
-        wide = np.diff(cuts) >= MIN_CELL_M
-        pts = ((cuts[:-1] + cuts[1:]) / 2.0)[wide]
+        pts, ok = robust_points(cuts[:-1], cuts[1:])
+        pts = pts[ok]
     if len(others) and len(pts):
         pts = pts[np.all(np.abs(pts[:, None] - others[None, :]) >= sep - TOL, axis=1)]
     if not len(pts):
@@ -213,12 +263,34 @@ def _relocation(sc: "Scenario", free: np.ndarray, face: np.ndarray, offset: np.n
     return best
 
 
+#: How far (m) :func:`robust_layout` looks for a robust point around a marker.
+ROBUST_REACH_M = 0.002
+
+
+def robust_layout(sc: "Scenario", markers: Iterable) -> list[Marker]:
+    """``markers`` each moved to the best robust point within :data:`ROBUST_REACH_M` of it (the
+    others fixed, the separation kept): the layout of a method that places markers anywhere
+    (simulated annealing) written where it holds — on the millimetre grid, never on the end of a
+    seen interval. A marker with no robust point that near stays where it is."""
+    face, offset = resolve_markers(sc, markers)
+    face, offset = face.copy(), offset.copy()
+    for i in range(len(face)):
+        rest = np.arange(len(face)) != i
+        free = marker_views(sc, list(zip(face[rest], offset[rest]))) == 0
+        o = float(offset[i])
+        x, gain = _best_point(sc, int(face[i]), free, offset[rest & (face == face[i])],
+                              (o - ROBUST_REACH_M, o + ROBUST_REACH_M))
+        if np.isfinite(x):
+            offset[i] = x
+    return [marker_on_face(sc, int(f), float(o)) for f, o in zip(face, offset)]
+
+
 def polish_layout(sc: "Scenario", markers: Iterable, *, rounds: int = 20, any_face: bool = True) -> list[Marker]:
     """Move each marker, the others fixed, to the best point of any face (``any_face=False``: of its
     own face); never lowers coverage.
 
-    The best point is exact over the robust positions: among the middles of the open cells at least
-    :data:`MIN_CELL_M` wide of a face, at least ``min_separation_m`` from the other markers on that
+    The best point is exact over the robust positions: among the points of the open cells of a face
+    on the millimetre grid and inside the cell (:func:`robust_points`), at least ``min_separation_m`` from the other markers on that
     face, the one seeing the most weight of poses no other marker covers; over every face, the best
     single-marker relocation (a continuous 1-swap). It is never the end of a seen interval, so the
     coverage it claims holds at the position written, rounded to the millimetre. A move is kept

@@ -19,7 +19,9 @@ def _plot_curve(args, sc, rows, plot_path) -> None:
     ok = [r for r in rows if r["status"] != "infeasible"]  # no layout meets the must-cover zones: no point
     ax.plot([r["M"] for r in ok], [100 * r["coverage"] for r in ok], "o-", label=f"{args.method} layout")
     if ok and all(r["bound"] is not None for r in ok):
-        ax.plot([r["M"] for r in ok], [100 * r["bound"] for r in ok], "v--", ms=4, label="proven bound")
+        scopes = {r["bound_scope"] for r in ok}
+        over = f" (over {' / '.join(sorted(scopes))} positions)" if all(scopes) else ""
+        ax.plot([r["M"] for r in ok], [100 * r["bound"] for r in ok], "v--", ms=4, label=f"proven bound{over}")
     ax.set_xlabel("number of markers M")
     ax.set_ylabel("coverage of poses [%]")
     ax.set_title(f"{sc.name}: coverage vs number of markers")
@@ -51,14 +53,16 @@ def cmd_curve(args) -> int:
     sc = load_scenario(args.scenario)
     rows = []
     table = sys.stderr if str(json_path) == "-" else sys.stdout  # with --json -, stdout is the JSON alone
-    print(f"{'M':>3} {'coverage %':>11} {'bound %':>9} {'gap %':>8} {'status':<11} {'time s':>7}", file=table)
+    print(f"{'M':>3} {'coverage %':>11} {'bound %':>9} {'gap %':>8} {'status':<11} {'over':<11} {'time s':>7}", file=table)
 
     with heartbeat(args, f"solving M = {Ms[0]} ({args.method}), 0 of {len(Ms)} done") as hb:
         def row(r):
             rows.append(r.to_dict())
             b = "" if r.bound is None else f"{100 * r.bound:9.3f}"
             g = "" if r.gap is None else f"{100 * r.gap:8.4f}"
-            print(f"{r.M:3d} {100 * r.coverage:11.3f} {b:>9} {g:>8} {r.status:<11} {r.runtime_s:7.2f}", file=table, flush=True)
+            over = r.bound_scope or ""  # what the bound covers: "continuous" positions or the "slots"
+            print(f"{r.M:3d} {100 * r.coverage:11.3f} {b:>9} {g:>8} {r.status:<11} {over:<11} {r.runtime_s:7.2f}",
+                  file=table, flush=True)
             hb.touch()
             if len(rows) < len(Ms):
                 hb.say(f"solving M = {Ms[len(rows)]} ({args.method}), {len(rows)} of {len(Ms)} done")

@@ -38,6 +38,9 @@ def cmd_front(args) -> int:
     sc = load_scenario(args.scenario)
     q = args.min_views
     out = sys.stderr if str(json_path) == "-" else sys.stdout  # with --json -, stdout is the JSON alone
+    # the front is over the slots (both kinds of point compare on one problem): the header says so
+    print("the front over the slots (layouts and bounds on the slots; `markeropt curve` polishes and bounds over "
+          "continuous positions)", file=out)
     print(f"{'kind':<13}{'M':>3} {'target %':>9} {'coverage %':>11} {'bound':>9} {'status':<11} {'front':<6} {'time s':>7}", file=out)
     done, n = [], len(set(Ms)) + len(set(targets))
 

@@ -27,7 +27,7 @@ def progress_printer(args, hb=None):
         console = Console(stderr=True, highlight=False)
         emit = console.print
     except ImportError:  # pragma: no cover - rich is a dependency
-        def emit(s):
+        def emit(s, soft_wrap=True):
             print(s, file=sys.stderr)
 
     def progress(d):
@@ -40,9 +40,10 @@ def progress_printer(args, hb=None):
             lower = math.ceil(d["bound"] - 1e-6) if math.isfinite(d["bound"]) else "—"
             emit(f"  {d['time']:7.1f} s  markers {d['incumbent']:g}  proven ≥ {lower}  nodes {d['nodes']}")
             return
+        phase = f"{d['phase']:<10} " if d.get("phase") else ""  # what the bound is over: the slots, then continuous
         emit(
-            f"  {d['time']:7.1f} s  incumbent {100 * d['incumbent'] / tw:7.3f} %  bound {100 * min(d['bound'] / tw, 1):7.3f} %"
-            f"  gap {100 * d['gap']:7.3f} %  nodes {d['nodes']}"
+            f"  {d['time']:6.1f} s  {phase}incumbent {100 * d['incumbent'] / tw:7.3f} %  bound {100 * min(d['bound'] / tw, 1):7.3f} %"
+            f"  gap {100 * d['gap']:6.3f} %  nodes {d['nodes']}", soft_wrap=True
         )
 
     return progress

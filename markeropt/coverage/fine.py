@@ -9,7 +9,8 @@ layout is evaluated on N fresh poses drawn from the continuous pose model (docs/
 * weight of a pose: the product of the ``[[interest]]`` weights of the regions holding it (as the grid);
 * seeded, from a random stream separate from the one ``poses.random`` uses, so it never repeats the
   optimisation's poses;
-* seen: the literal point test :func:`markeropt.site.visibility.sees`, each marker with its type's range.
+* seen: by the marker model (docs/marker_model.md), the interval kernel on the fresh poses
+  (:func:`markeropt.site.visibility.markers_seen`), each marker with its type's range and size.
 
 The estimate is the weighted fraction p̂ = Σ w_i y_i / Σ w_i of poses seeing at least ``min_views``
 markers. Its interval is Wilson's score interval — with n the sample size when all weights are equal,
@@ -28,7 +29,7 @@ from markeropt.coverage.evaluate import evaluate_coverage
 from markeropt.errors import MarkeroptError
 from markeropt.site.markers import resolve_markers, resolve_types
 from markeropt.site.poses import Poses, _random_poses, interest_weight
-from markeropt.site.visibility import sees_typed
+from markeropt.site.visibility import markers_seen
 from markeropt.site.site import site_of
 
 if TYPE_CHECKING:
@@ -104,15 +105,13 @@ def fine_coverage(sc: "Scenario", markers: Iterable, n: int = 100_000, *, seed: 
     markers = list(markers)
     face, offset = resolve_markers(sc, markers)
     kind = resolve_types(sc, markers)
-    faces = site_of(sc).faces
-    xy, normal, wall = faces.point(face, offset).reshape(-1, 2), faces.normal[face].reshape(-1, 2), faces.wall[face]
     poses = fine_poses(sc, n, seed)
     step = max(1000, CHUNK_ELEMENTS // max(1, len(site_of(sc).walls)))
     sw = swy = sw2 = sw2y = 0.0
     for a in range(0, n, step):
         b = min(n, a + step)
         part = Poses(poses.xy[a:b], poses.yaw[a:b], poses.weight[a:b], poses.xy[a:b], np.arange(b - a))
-        views = sees_typed(sc, xy, normal, wall, kind, poses=part).sum(axis=1)
+        views = markers_seen(sc, face, offset, kind, poses=part).sum(axis=1)
         y = views >= min_views
         w = part.weight
         sw, swy, sw2, sw2y = sw + w.sum(), swy + w[y].sum(), sw2 + (w * w).sum(), sw2y + (w[y] ** 2).sum()

@@ -24,7 +24,7 @@ from markeropt.site.visibility import sees
 if TYPE_CHECKING:
     from markeropt.model.scenario import Scenario
 
-__all__ = ["sampled_views", "evaluate_sampled", "SAMPLES"]
+__all__ = ["sees_marker", "sampled_views", "evaluate_sampled", "SAMPLES"]
 
 #: Points tested along each marker's span (its two ends included).
 SAMPLES = 41
@@ -41,6 +41,19 @@ def _span_views(sc: "Scenario", f: int, offset: float, samples: int, half: float
     xy = faces.start[f] + o[:, None] * faces.direction[f]
     seen = sees(sc, xy, np.repeat(faces.normal[f][None, :], len(o), axis=0), np.full(len(o), faces.wall[f]))
     return seen.all(axis=1)
+
+
+def sees_marker(sc: "Scenario", face, offset, *, samples: int = SAMPLES, half_width: float | None = None) -> np.ndarray:
+    """Boolean (K, n): does pose k see the whole marker i at ``offset[i]`` on ``face[i]`` (by the
+    scenario's marker model, or the span ``half_width`` either side), sampled at ``samples`` points
+    by the literal point rules? The marker-model analogue of :func:`~markeropt.site.visibility.sees`,
+    for brute force and checks; markers of a ``[[marker_type]]`` go through its typed scenario."""
+    face, offset = np.atleast_1d(face), np.atleast_1d(np.asarray(offset, dtype=float))
+    h = sc.markers.half_width() if half_width is None else half_width
+    out = np.zeros((len(site_of(sc).poses), len(face)), dtype=bool)
+    for i, (f, o) in enumerate(zip(face, offset)):
+        out[:, i] = _span_views(sc, int(f), float(o), samples, h)
+    return out
 
 
 def sampled_views(sc: "Scenario", markers: Iterable, *, samples: int = SAMPLES, half_width: float | None = None) -> np.ndarray:

@@ -89,6 +89,8 @@ def _csr_to_runs(A: sp.csr_matrix):
     start[1:] = (row[1:] != row[:-1]) | (col[1:] != col[:-1] + 1)
     s = np.flatnonzero(start)
     e = np.append(s[1:], len(col))
+    if not len(col):  # no entry at all (no candidate, or none seen)
+        return row[:0], col[:0], col[:0]
     return row[s], col[s], col[e - 1] + 1
 
 

@@ -21,14 +21,16 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from markeropt.errors import SolverError
-from markeropt.formulations.literal_data import GAMMA_P_CLIP, LiteralData, big_m, literal_data, sight_flags
+from markeropt.formulations.literal_data import (GAMMA_P_CLIP, LiteralData, big_m, literal_data, require_point_model,
+                                                 sight_flags)
 from markeropt.model.geometry import TOL
 from markeropt.site.site import site_of
 
 if TYPE_CHECKING:
     from markeropt.model.scenario import Scenario
 
-__all__ = ["LiteralData", "literal_data", "sight_flags", "big_m", "build_literal", "model_size", "STRENGTHS"]
+__all__ = ["LiteralData", "literal_data", "sight_flags", "big_m", "build_literal", "model_size", "STRENGTHS",
+           "require_point_model"]
 
 
 #: Valid inequalities added to the big-M model (all exact on integer points; see docs/formulation.md).
@@ -49,7 +51,11 @@ def build_literal(sc: "Scenario", M: int, data: LiteralData | None = None, *, sy
     ``"bigm"`` none (the paper's rows only); ``"flags"`` (default) one indicator row per flag,
     flag ≤ Σ_{s where its condition holds} y_is — the convex hull of each flag's big-M row; ``"cover"``
     also q_ik ≤ Σ_{s seen from k} y_is (the compact model's covering row, per marker).
+
+    A marker is a point here: ``sc`` must be under the paper's point model, else
+    :class:`~markeropt.errors.SolverError` (:func:`require_point_model`, docs/marker_model.md).
     """
+    require_point_model(sc)
     if strength not in STRENGTHS:
         raise SolverError(f"`strength` must be one of {', '.join(map(repr, STRENGTHS))}, not {strength!r}", key="strength")
     import pyomo.environ as pyo

@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from markeropt.model.geometry import TOL, cross2
-from markeropt.formulations.literal import literal_data
+from markeropt.formulations.literal import literal_data, require_point_model
 from markeropt.site.site import site_of
 
 if TYPE_CHECKING:
@@ -74,8 +74,10 @@ def build_continuous(sc: "Scenario", M: int, *, gamma_bound: float | None = None
     """The paper's MINLP over continuous λ as a Pyomo ``ConcreteModel`` (nonconvex, polynomial).
 
     Component names follow the paper as in :func:`markeropt.formulations.literal.build_literal`;
-    every component's ``doc`` names its equation.
+    every component's ``doc`` names its equation. A marker is a point: ``sc`` must be under the
+    paper's point model (:func:`~markeropt.formulations.literal_data.require_point_model`).
     """
+    require_point_model(sc)
     import pyomo.environ as pyo
 
     faces, walls, poses, cam = site_of(sc).faces, site_of(sc).walls, site_of(sc).poses, sc.camera

@@ -8,6 +8,9 @@ the Pyomo model (:func:`build_literal`) only indexes them.
 
 The big-M constants (:func:`big_m`) are the largest violation any slot can produce for each row;
 how the model uses them: :mod:`markeropt.formulations.literal` and docs/formulation.md.
+
+The literal model is the paper's, a marker being a point: it is built only for a scenario under the
+paper's point model (:func:`require_point_model`, docs/marker_model.md).
 """
 from __future__ import annotations
 
@@ -16,13 +19,14 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from markeropt.errors import SolverError
 from markeropt.model.geometry import TOL, cross2
 from markeropt.site.site import site_of
 
 if TYPE_CHECKING:
     from markeropt.model.scenario import Scenario
 
-__all__ = ["GAMMA_P_CLIP", "LiteralData", "literal_data", "sight_flags", "big_m"]
+__all__ = ["GAMMA_P_CLIP", "LiteralData", "literal_data", "sight_flags", "big_m", "require_point_model"]
 
 #: γP is clipped to [−1, 2] and γW to [−1 − ε/W, 2 + ε/W]: only the side of 0, 1 (γP) and of
 #: −ε/W, 1 + ε/W (γW) matters to eq. 9, and near-parallel sight lines would otherwise give huge big-Ms.
@@ -80,12 +84,30 @@ class LiteralData:
         return self.gamma_p.shape
 
 
+def require_point_model(sc: "Scenario") -> None:
+    """Raise :class:`~markeropt.errors.SolverError` (key "formulation") unless ``sc`` is under the
+    paper's point model (``[markers] visibility = "point"``, ``install_tolerance_m = 0``): the literal
+    formulation's γ-constraints (eqs. 4–12) test one point per marker, so on any other marker model
+    its optimum and the evaluation of its layout would answer different questions."""
+    mk = sc.markers
+    if mk.visibility == "point" and mk.install_tolerance_m == 0:
+        return
+    raise SolverError(
+        "the literal formulation (the paper's eqs. 2–13) models a marker as a point, but this scenario's "
+        f"marker model is visibility = {mk.visibility!r}, install_tolerance_m = {mk.install_tolerance_m:g}: "
+        'solve it under the paper\'s point model — [markers] visibility = "point" and install_tolerance_m = 0 '
+        "in the scenario file, or mo.paper_model(sc) in Python (docs/marker_model.md)",
+        key="formulation",
+    )
+
+
 def literal_data(sc: "Scenario", slots=None, poses=None) -> LiteralData:
     """Evaluate eqs. 4–10 at every (slot, wall, pose), vectorised; the same arithmetic as ``sees()``.
 
     ``slots`` (an object with ``xy, normal, wall, offset``) and ``poses`` default to the scenario's.
-    Memory is O(S·L·K).
+    Memory is O(S·L·K). ``sc`` must be under the paper's point model (:func:`require_point_model`).
     """
+    require_point_model(sc)
     slots = site_of(sc).slots if slots is None else slots
     poses = site_of(sc).poses if poses is None else poses
     cam, walls, eps = sc.camera, site_of(sc).walls, float(sc.los.corner_clearance_m)

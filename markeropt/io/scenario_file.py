@@ -145,15 +145,16 @@ def _marker_settings(data, path) -> MarkerSettings:
     if out.install_tolerance_m > 0.5:
         mk_t.fail("install_tolerance_m", f"is in metres; {out.install_tolerance_m:g} m looks like millimetres or "
                                          f"centimetres (0.01 is ±1 cm)")
-    _check_margin(mk_t, out, out.size_m, "size_m")
+    _check_margin(mk_t, out, out.size_m, "edge_margin_m")
     return out
 
 
 def _check_margin(t: Table, mk: MarkerSettings, size_m: float, key: str) -> None:
-    """A whole marker must fit inside the edge margin: m ≥ half its side (docs/marker_model.md)."""
+    """A whole marker must fit inside the edge margin: m ≥ half its side (docs/marker_model.md); the
+    error names ``key`` of table ``t`` ([markers] edge_margin_m, or a [[marker_type]]'s size_m)."""
     if mk.visibility == "whole" and mk.edge_margin_m < 0.5 * size_m - 1e-12:
-        t.fail(key if key != "size_m" else "edge_margin_m",
-               f"{mk.edge_margin_m:g} m is less than half the marker's side ({key} = {size_m:g} m): a marker centred "
+        t.fail(key,
+               f"the edge margin {mk.edge_margin_m:g} m is less than half the marker's side (size_m = {size_m:g} m): a marker centred "
                f"inside the margin would hang over the wall's end; use edge_margin_m >= {0.5 * size_m:g}, or "
                f"visibility = 'point' for the paper's point markers")
 

@@ -5,6 +5,11 @@ The back ends are :func:`markeropt.solvers.literal.run_literal` and
 :func:`~markeropt.coverage.evaluate.evaluate_coverage`, independently of the model that chose them.
 Both models are solved to a feasibility tolerance, so a disagreement between the model and the
 evaluation does not raise: ``status`` "optimal" becomes "error" and ``message`` says so.
+
+Both model a marker as a point (the paper's eqs. 4–12 at its centre): a scenario not under the paper's
+point model raises :class:`~markeropt.errors.SolverError` before anything is built — use
+``mo.paper_model(sc)``, or ``[markers] visibility = "point"`` and ``install_tolerance_m = 0`` in the
+file (docs/marker_model.md).
 """
 from __future__ import annotations
 
@@ -12,6 +17,7 @@ import time
 from typing import Callable
 
 from markeropt.coverage.evaluate import marker_views
+from markeropt.formulations.literal_data import require_point_model
 from markeropt.placement.assemble import assemble, assemble_empty, evaluate_layout, outcome_markers
 from markeropt.placement.result import Placement
 from markeropt.site.site import site_of
@@ -31,7 +37,13 @@ def solve_literal(sc, M: int, *, time_limit: float | None = None, threads: int |
     Placement
         ``method`` "milp"; ``bound`` HiGHS's dual bound as coverage (``guarantee`` "slots"); ``info``
         the formulation, the model's size and the covered weight the model claims.
+
+    Raises
+    ------
+    SolverError
+        ``sc`` is not under the paper's point model (key "formulation"; ``mo.paper_model(sc)`` is).
     """
+    require_point_model(sc)
     t0 = time.perf_counter()
     out = run_literal(sc, M, time_limit=time_limit, threads=threads, progress=progress, mip_rel_gap=mip_rel_gap,
                       highs_options=highs_options, start=start, symmetry=symmetry, strength=strength)
@@ -53,7 +65,9 @@ def solve_literal_continuous(sc, M: int, *, time_limit: float | None = None, gam
     """Solve the paper's MINLP with continuous λ with SCIP, globally
     (:func:`~markeropt.solvers.literal.run_literal_continuous`). For tiny instances only (M ≤ 2, a few
     walls, tens of poses). ``bound`` is SCIP's dual bound as coverage; ``method`` is "minlp".
+    ``sc`` must be under the paper's point model, as for :func:`solve_literal`.
     """
+    require_point_model(sc)
     t0 = time.perf_counter()
     out = run_literal_continuous(sc, M, time_limit=time_limit, gamma_bound=gamma_bound, scip_options=scip_options)
     total = float(site_of(sc).poses.weight.sum())

@@ -15,13 +15,17 @@ from markeropt.candidates.candidates import Candidates, slot_candidates
 from markeropt.errors import SolverError
 from markeropt.formulations.cover import CoverModel, reduce_cover
 from markeropt.placement.assemble import assemble, assemble_columns, layout_markers
+from markeropt.placement.continuous import continuous_bound
 from markeropt.placement.options import DEFAULT_SOLVER, MILP_SOLVERS
 from markeropt.placement.result import Placement
 from markeropt.solvers.benders import branch_and_cut
 from markeropt.solvers.greedy import MULTI_STARTS, greedy_swap, multi_start_swap, swap_search
 from markeropt.solvers.highs import solve_cover_highs
 
-__all__ = ["solve_milp", "layout_markers", "assemble_placement"]
+__all__ = ["solve_milp", "layout_markers", "assemble_placement", "SLOT_SHARE"]
+
+#: Share of a time limit the slot MILP gets when its layout is polished; the continuous bound has the rest.
+SLOT_SHARE = 0.5
 
 
 def assemble_placement(sc, cand: Candidates, model: CoverModel, cols, M, **fields) -> Placement:
@@ -60,11 +64,13 @@ def solve_model(model: CoverModel, M, start, *, solver, time_limit, threads, mip
 
 def solve_milp(sc, M, *, time_limit, threads, progress, mip_rel_gap=1e-6, solver=DEFAULT_SOLVER, highs_options=None,
                 formulation="compact", n_groups=None, candidates="slots", polish=True, cut_pool=None, **opts):
-    """The covering MILP (compact, literal or refined). Over the slots or the exact candidates the
-    layout the MILP certifies is then polished along the walls (``polish=True``, default:
-    :func:`~markeropt.candidates.exact.polish_layout`, never lowers coverage); ``bound`` stays the
-    MILP's, over its candidates (``bound_scope`` "slots", unless they are continuous-exact), and
-    ``gap`` and ``status`` are those of that problem (:func:`_polished`, docs/exact.md). ``cut_pool``
+    """The covering MILP (compact or literal). Over the slots or the exact candidates the layout the
+    MILP certifies is then polished along the walls (``polish=True``, default:
+    :func:`~markeropt.candidates.exact.polish_layout`, never lowers coverage, to robust points) and
+    bounded over continuous positions (:mod:`markeropt.placement.continuous`): ``bound``, ``gap`` and
+    ``status`` are over every continuous layout, and the slot certificate stays in ``info``
+    (:func:`_polished`, docs/exact.md). With a time limit the slot MILP gets ``SLOT_SHARE`` of it.
+    ``polish=False``: the MILP's layout on its candidates with its bound over them. ``cut_pool``
     (a :class:`~markeropt.solvers.cut_pool.CutPool`, branch-and-cut only): cuts shared by the solves of
     one model for several M, as the coverage curve does."""
     if formulation == "literal":
@@ -77,18 +83,22 @@ def solve_milp(sc, M, *, time_limit, threads, progress, mip_rel_gap=1e-6, solver
         raise SolverError(f"`formulation` must be 'compact' or 'literal', not {formulation!r}", key="formulation")
     if solver not in MILP_SOLVERS:
         raise SolverError(f"`solver` must be one of {', '.join(map(repr, MILP_SOLVERS))}, not {solver!r}", key="solver")
-    if candidates not in ("slots", "exact", "refine"):
-        raise SolverError(f"`candidates` must be 'slots', 'exact' or 'refine', not {candidates!r}", key="candidates")
+    if candidates == "refine":
+        raise SolverError("candidates='refine' is gone: the default path (candidates='slots') now bounds the layout "
+                          "it prints over continuous positions (docs/exact.md)", key="candidates")
+    if candidates not in ("slots", "exact"):
+        raise SolverError(f"`candidates` must be 'slots' or 'exact', not {candidates!r}", key="candidates")
     solve = functools.partial(solve_model, solver=solver, threads=threads, n_groups=n_groups, highs_options=highs_options)
-    if candidates == "refine":  # a certified continuous gap by refining fattened slots (docs/exact.md)
-        from markeropt.placement.refine import solve_refined
-
-        return solve_refined(sc, M, solve_model=solve, time_limit=time_limit, mip_rel_gap=mip_rel_gap,
-                             progress=progress, **opts)
     if polish is not True and polish is not False:
         raise SolverError(f"`polish` must be True or False, not {polish!r}", key="polish")
     t0 = time.perf_counter()
-    cand = slot_candidates(sc) if candidates == "slots" else exact_candidates(sc)  # exact: docs/exact.md
+    full_limit = time_limit
+    if polish and time_limit is not None:  # the rest goes to the continuous bound (_polished)
+        time_limit = SLOT_SHARE * time_limit
+    # exact: the maximal open cells at robust points, so the layout holds where it is written (docs/exact.md)
+    cand = slot_candidates(sc) if candidates == "slots" else exact_candidates(sc, robust=True)
+    if not len(cand):  # no open cell holds a robust point (every seen stretch is under a millimetre): the slots
+        cand = slot_candidates(sc)
     model = reduce_cover(cand)
     start = greedy_swap(model, M)
     greedy_cov = float(model.covered_weight(start) / model.total_weight)
@@ -96,14 +106,15 @@ def solve_milp(sc, M, *, time_limit, threads, progress, mip_rel_gap=1e-6, solver
     info = {"model": dict(model.stats), "greedy_start": greedy_cov,
             "multi_start": float(model.covered_weight(start) / model.total_weight),
             "tolerance": mip_rel_gap, "solver": solver,
-            "candidates": {"kind": cand.kind, "count": len(cand), "conflicts": len(cand.conflicts),
-                           # exact over continuous positions only when no two candidates conflict (docs/exact.md)
-                           "continuous_exact": cand.kind == "exact" and (M == 1 or not len(cand.conflicts))}}
-    # what `bound` bounds: the continuous problem, or only layouts on these candidates
-    info["guarantee"] = "continuous" if info["candidates"]["continuous_exact"] else cand.kind
+            "candidates": {"kind": cand.kind, "count": len(cand), "conflicts": len(cand.conflicts)},
+            # what the MILP's `bound` bounds: layouts on these candidates (the continuous bound is _polished's)
+            "guarantee": cand.kind}
     if time_limit is not None:  # the time already spent on visibility, reductions and the start counts
         time_limit = max(0.05, time_limit - (time.perf_counter() - t0))
-    out = solve(model, M, start, time_limit=time_limit, mip_rel_gap=mip_rel_gap, progress=progress,
+    slot_progress = progress
+    if polish and progress is not None:  # the slot phase's figures are over the slots; the continuous phase's follow
+        slot_progress = functools.partial(_phase, progress, cand.kind)
+    out = solve(model, M, start, time_limit=time_limit, mip_rel_gap=mip_rel_gap, progress=slot_progress,
                 faces=cand.face[model.columns],  # solver="scip": its window counts stay on one face
                 cut_pool=cut_pool if solver == "branch-and-cut" else None)
     info.update(out.info)
@@ -114,33 +125,48 @@ def solve_milp(sc, M, *, time_limit, threads, progress, mip_rel_gap=1e-6, solver
         bound=min(1.0, out.bound / model.total_weight), gap=gap, status=out.status, method="milp",
         runtime_s=time.perf_counter() - t0, message=out.message, nodes=out.nodes, info=info,
     )
-    return _polished(sc, res, t0) if polish else res
+    if not polish:
+        return res
+    return _polished(sc, res, t0, solve=functools.partial(solve, cut_pool=None), time_limit=full_limit,
+                     mip_rel_gap=mip_rel_gap, threads=threads, progress=progress)
 
 
-def _polished(sc, res: Placement, t0: float) -> Placement:
-    """``res`` (the MILP's certified layout over its candidates) polished along the walls.
+def _phase(progress, phase: str, d: dict) -> None:
+    progress({**d, "phase": phase})
 
-    The polished layout is re-evaluated independently and may only cover more (``agree="at_least"``).
-    What is proven does not change: ``bound`` is the MILP's bound over its candidates. Its scope
-    (``bound_scope``) says over what: "slots" (the slots or the exact candidates with conflicts) —
-    then ``gap`` and ``status`` stay those of the candidate layout, the best proven over that scope,
-    ``info["slot_coverage"]`` and ``info["slot_markers"]`` (the polished layout may exceed ``bound``: it
-    is not on the slots) —
-    or "continuous" (exact candidates that are continuous-exact) — then the bound covers the
-    polished layout too and ``gap`` is taken to it.
+
+def _polished(sc, res: Placement, t0: float, *, solve, time_limit, mip_rel_gap, threads, progress) -> Placement:
+    """``res`` (the MILP's certified layout over its candidates) polished along the walls, with a
+    bound over continuous positions for the layout printed (:mod:`markeropt.placement.continuous`).
+
+    One bound for the layout printed: ``bound`` is proven over every continuous layout, so it is ≥
+    the coverage printed; ``gap`` is taken to that coverage, and ``status`` is "optimal" only when
+    that gap is within ``mip_rel_gap``. The certificate of the slot phase stays in ``info``:
+    ``slot_coverage``, ``slot_bound``, ``slot_status``, ``slot_gap`` and ``slot_markers``.
+
+    A solve interrupted during the slot phase returns the slot layout with its slot bound, unpolished.
     """
+    if res.status == "interrupted" or not res.markers:
+        return res
     t1 = time.perf_counter()
     markers = polish_layout(sc, res.markers)
     moved = sum(a.wall != b.wall or a.face != b.face or abs(a.offset_m - b.offset_m) > 1e-12
                 for a, b in zip(res.markers, markers))
+    polish = {"moved": int(moved), "time_s": round(time.perf_counter() - t1, 4)}
+    left = None if time_limit is None else max(0.05, time_limit - (time.perf_counter() - t0))
+    cb = continuous_bound(sc, res.M, markers, solve_model=solve, time_limit=left, mip_rel_gap=mip_rel_gap,
+                          threads=threads, progress=progress)
+    total = res.total_weight
     info = dict(res.info)
-    info.update({"slot_coverage": res.coverage, "slot_covered_weight": res.covered_weight,
-                 "slot_markers": [m.to_dict() for m in res.markers],  # the layout the certificate is about
-                 "polish": {"moved": int(moved), "time_s": round(time.perf_counter() - t1, 4)}})
-    out = assemble(sc, markers, M=res.M, claimed=res.covered_weight, agree="at_least", bound=res.bound, gap=res.gap,
-                   status=res.status, method=res.method, runtime_s=time.perf_counter() - t0, message=res.message,
-                   nodes=res.nodes, info=info, guarantee=res.guarantee)
-    if out.bound_scope == "continuous":  # the bound holds for every layout, the polished one included
-        gap = max(0.0, (out.bound - out.coverage) / max(out.coverage, 1e-12))
-        out = replace(out, gap=gap)
-    return out
+    info.update({"slot_coverage": res.coverage, "slot_covered_weight": res.covered_weight, "slot_bound": res.bound,
+                 "slot_gap": res.gap, "slot_status": res.status,
+                 "slot_markers": [m.to_dict() for m in res.markers],  # the layout the slot certificate is about
+                 "polish": polish, "continuous": {**cb.info, "status": cb.status, "nodes": cb.nodes},
+                 "guarantee": "continuous"})
+    bound = min(1.0, cb.bound / total)
+    gap = max(0.0, (cb.bound - cb.covered) / max(cb.covered, 1e-12))
+    slot = ("slots certified" if res.status == "optimal" else f"slots {res.status} at {100 * (res.gap or 0):.4f} %")
+    message = f"{res.message}; {slot}; continuous bound over {cb.info['cells']} cells: gap {100 * gap:.4f} %"
+    return assemble(sc, cb.markers, M=res.M, claimed=cb.covered, bound=bound, gap=gap, status=cb.status,
+                    method=res.method, runtime_s=time.perf_counter() - t0, message=message,
+                    nodes=(res.nodes or 0) + cb.nodes, info=info, guarantee="continuous")

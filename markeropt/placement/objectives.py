@@ -137,7 +137,8 @@ def solve_objective(sc, M, *, min_views=1, objective="coverage", redundancy_weig
         # needs two markers may need two in one cell, or a dominated one beside a maximal one
         raise SolverError("candidates='exact' is exact for coverage by one marker only; with min_views ≥ 2 "
                           "(or a must-cover zone's min_views ≥ 2) use the slots", key="candidates")
-    cand = slot_candidates(sc) if candidates == "slots" else exact_candidates(sc)
+    # exact: the maximal open cells at robust points, so every layout holds where it is written
+    cand = slot_candidates(sc) if candidates == "slots" else exact_candidates(sc, robust=True)
     model = multicover_model(cand, levels)
     if target_coverage is not None:
         return _min_markers(sc, cand, model, q, float(target_coverage), t0, remaining, threads, progress, highs_options)
@@ -258,9 +259,9 @@ def _greedy_prefix(model, floors, q=1):
 
 
 def _guarantee(cand, M) -> str:
-    """What ``bound`` bounds, as ``info["guarantee"]`` of a plain solve: the continuous problem only
-    when the exact candidates cannot conflict (docs/exact.md), else layouts on these candidates."""
-    return "continuous" if cand.kind == "exact" and (M == 1 or not len(cand.conflicts)) else cand.kind
+    """What ``bound`` bounds, as ``info["guarantee"]``: layouts on these candidates (the slots or the
+    robust cells; the objectives bound no continuous problem, docs/objectives.md)."""
+    return cand.kind
 
 
 def _min_markers(sc, cand, model, q, target, t0, remaining, threads, progress, highs_options) -> Placement:

@@ -34,7 +34,6 @@ PATHS: dict[str, tuple[str, tuple[str, ...]]] = {
     "milp": ("the compact covering MILP", _MILP + ("polish", "cut_pool")),
     "milp literal": ("formulation='literal'", ("formulation", "mip_rel_gap", "highs_options", "strength", "symmetry",
                                                "start")),
-    "milp refine": ("candidates='refine'", _MILP + ("refine_iterations", "pieces")),
     "objectives": ("min_views, objective, target_coverage or must-cover zones",
                    ("mip_rel_gap", "highs_options", "candidates", "solver", "redundancy_weight", "formulation")),
     "budget milp": ("a budget", ("mip_rel_gap", "solver", "highs_options", "n_groups", "hull")),
@@ -50,7 +49,7 @@ def milp_path(options: dict) -> str:
     """The path of method "milp" with these options (fixed M, plain coverage)."""
     if options.get("formulation", "compact") == "literal":
         return "milp literal"
-    return "milp refine" if options.get("candidates", "slots") == "refine" else "milp"
+    return "milp"
 
 
 def check_options(path: str, method: str, options) -> None:

@@ -41,7 +41,8 @@ def scope_of(guarantee: str | None, bound) -> str | None:
 
 
 #: How the result line names each guarantee ("optimal over the slots", …).
-_OVER = {"slots": "the slots", "exact": "the exact candidates", "typed slots": "the typed slots",
+_OVER = {"slots": "the slots", "exact": "the exact candidates", "robust cells": "the robust cells",
+         "typed slots": "the typed slots",
          "continuous": "continuous positions"}
 
 
@@ -55,15 +56,14 @@ class Placement:
     coverage : weight share of the poses that see at least one marker (paper eq. 13, normalised).
     covered_weight, total_weight : the numerator and denominator of ``coverage``.
     bound : a proven upper bound on the coverage of any layout of the same problem, or None — the
-        problem being that of ``bound_scope``: with "slots", layouts on the slots only, so a layout
-        that is not on them (the default MILP layout, polished along the walls) can exceed it.
-    gap : (bound − c) / c (relative), or None, where c is the coverage of the best layout *of the
-        scope* found: with ``bound_scope`` "continuous" the layout's own ``coverage``; with "slots"
-        the MILP's layout on its candidates before polishing (``info["slot_coverage"]``, equal to
-        ``coverage`` when nothing was polished, ``polish=False``). So ``gap`` says how far the problem
-        of the scope is from closed, never negative.
-    status : one of :data:`STATUSES`; "optimal" only over ``bound_scope``: a slot-certified layout,
-        polished or not, is "optimal" over the slots, never a continuous optimum.
+        problem being that of ``bound_scope``, which always contains the layout printed: so
+        ``bound ≥ coverage``. The default MILP layout (polished along the walls) has a bound over
+        continuous positions; the slot certificate stays in ``info`` (``slot_coverage``,
+        ``slot_bound``, ``slot_status``, ``slot_gap``, ``slot_markers``).
+    gap : (bound − coverage) / coverage, or None; never negative.
+    status : one of :data:`STATUSES`; "optimal" only when ``gap`` over ``bound_scope`` is within the
+        tolerance: a slot-certified, polished layout whose continuous gap is open is not "optimal"
+        (its status line says "slots certified; continuous gap X %").
     method : "milp", "sa", "greedy", ...
     runtime_s : wall time of the solve, seconds.
     scenario, M : the scenario's name and the number of markers.
@@ -150,10 +150,10 @@ class Placement:
         b = "—" if self.bound is None else f"{100 * self.bound:.3f} %"
         g = "—" if self.gap is None else f"{100 * self.gap:.4f} %"
         slot = self.info.get("slot_coverage")
-        over = _OVER.get(self.guarantee, "the candidates")
-        polished = (f"\n  polished along the walls from the {'optimum' if self.status == 'optimal' else 'best layout'} "
-                    f"on {over} ({100 * slot:.3f} %); bound and gap are over {over}"
-                    if slot is not None and self.coverage > slot + 1e-12 and self.bound_scope == "slots" else "")
+        sb = self.info.get("slot_bound")
+        polished = (f"\n  slot layout {100 * slot:.3f} %, slot bound {100 * sb:.3f} % ({self.info.get('slot_status')}); "
+                    f"polished along the walls; bound and gap are over continuous positions"
+                    if slot is not None and sb is not None and self.bound_scope == "continuous" else "")
         return (
             f"{self.method} on {self.scenario or 'scenario'}, M = {self.M}: {self.status_line()}\n"
             f"  {'coverage' if self.objective == 'coverage' else self.objective} {100 * self.coverage:.3f} %"
@@ -169,7 +169,11 @@ class Placement:
         if self.bound_scope is None or self.status not in ("optimal", "time_limit", "interrupted", "node_limit"):
             return self.status
         over = _OVER.get(self.guarantee, self.guarantee)
-        return f"optimal over {over}" if self.status == "optimal" else f"{self.status} (bound over {over})"
+        if self.status == "optimal":
+            return f"optimal over {over}"
+        if self.bound_scope == "continuous" and self.info.get("slot_status") == "optimal" and self.gap is not None:
+            return f"slots certified; continuous gap {100 * self.gap:.4f} % ({self.status})"
+        return f"{self.status} (bound over {over})"
 
 
 def _jsonable(v):

@@ -4,8 +4,8 @@
     over      M marker positions on mountable wall faces (eqs. 2–3), at least the minimum
               separation apart on one face, with z_k = 1 when pose k sees a marker (eqs. 4–12).
 
-Methods: ``"milp"`` (exact over the slots or the exact continuous candidates, with a proven bound;
-or, ``candidates="refine"``, a continuous layout with a proven continuous bound),
+Methods: ``"milp"`` (exact over the slots, the layout then polished along the walls with a proven
+bound over continuous positions),
 ``"sa"`` (the paper's simulated annealing, heuristic), ``"greedy"`` (greedy + swap, heuristic).
 """
 from __future__ import annotations
@@ -15,6 +15,7 @@ from typing import Callable
 
 
 from markeropt.candidates.candidates import slot_candidates
+from markeropt.candidates.exact import robust_layout
 from markeropt.errors import SolverError
 from markeropt.formulations.cover import reduce_cover
 from markeropt.placement.assemble import assemble, assemble_columns, evaluate_layout, outcome_markers
@@ -64,9 +65,16 @@ def _solve_sa(sc, M, *, time_limit=None, threads=None, seed=None, progress=None,
     out = solve_sa(sc, M, time_limit=time_limit, seed=seed, progress=progress, **opts)
     markers = outcome_markers(sc, out)
     ev = evaluate_layout(sc, markers)
+    if abs(ev.covered_weight - out.objective) > 1e-9 * max(1.0, ev.total_weight):
+        raise SolverError(f"internal error: annealing counts {out.objective} covered weight, the evaluation {ev.covered_weight}")
     info = {k: ([w / ev.total_weight for w in v] if k == "run_covered_weight" else v) for k, v in out.info.items()}
     info = {("run_coverage" if k == "run_covered_weight" else k): v for k, v in info.items()}
-    return assemble(sc, markers, M=M, evaluation=ev, claimed=out.objective, tol=1e-9, bound=None, gap=None,
+    if opts.get("positions", "continuous") != "slots":
+        # annealing over continuous positions places markers anywhere, even on the end of a seen
+        # interval: written at robust points (docs/marker_model.md)
+        info["sa_coverage"] = ev.coverage
+        markers = robust_layout(sc, markers)
+    return assemble(sc, markers, M=M, bound=None, gap=None,
                     status=out.status, method="sa", runtime_s=time.perf_counter() - t0, message=out.message,
                     info=info, guarantee=None)
 
@@ -132,10 +140,11 @@ def solve_placement(
     **options
         Method options: ``mip_rel_gap`` (default 1e-6), ``solver``, ``n_groups`` (θ's of the
         multi-cut master, default 512 for branch-and-cut, 32 for SCIP), ``highs_options`` (dict of
-        HiGHS options, with ``solver="highs"``), ``formulation`` ("compact" or "literal"), ``candidates`` ("slots", default,
-        "exact": the maximal cells of the interval arrangement, or "refine": a layout over continuous
-        positions with a proven continuous bound from refined fattened slots, docs/exact.md;
-        ``info["guarantee"]`` says which problem ``bound`` bounds), ``refine_iterations`` (default 50),
+        HiGHS options, with ``solver="highs"``), ``formulation`` ("compact" or "literal": the paper's
+        point model only), ``candidates`` ("slots", default, or "exact": the maximal cells of the
+        interval arrangement, docs/exact.md), ``polish`` (default True: the certified layout polished
+        along the walls and bounded over continuous positions; False: the layout on the candidates
+        with its bound over them),
         ``executor`` (a :class:`concurrent.futures.Executor`, e.g. Dask's: the visibility kernel's
         blocks and SA's restarts run as tasks, same result; docs/scaling.md). An option the chosen method
         does not use raises :class:`SolverError` naming it (markeropt/placement/options.py).
@@ -147,10 +156,11 @@ def solve_placement(
         ``bound_scope`` names), "time_limit" or "interrupted" (best layout found, bound proven),
         "heuristic" (no bound), or "infeasible" (must-cover zones or the target cannot be met;
         ``message`` says which). ``bound_scope`` is "slots" (the bound covers layouts on the slots)
-        or "continuous" (any positions on the walls); the default MILP layout is the slot optimum
-        polished along the walls (``polish=False``: the slot layout itself), so its coverage may
-        exceed a "slots" bound — ``info["slot_coverage"]`` is the certified slot layout's.
-        ``objective`` says what ``coverage`` and ``bound`` measure.
+        or "continuous" (any positions on the walls); it always contains the layout printed, so
+        ``bound ≥ coverage``. The default MILP layout is the slot optimum polished along the walls,
+        with a bound over continuous positions (``polish=False``: the slot layout itself, with its
+        slot bound); ``info["slot_coverage"]``, ``info["slot_bound"]`` and ``info["slot_status"]``
+        are the slot certificate's. ``objective`` says what ``coverage`` and ``bound`` measure.
 
     Raises
     ------
@@ -191,7 +201,7 @@ def request_path(sc, method: str = "milp", *, budget=None, min_views: int = 1, o
                  target_coverage=None, **options) -> str:
     """Which path of :data:`~markeropt.placement.options.PATHS` a :func:`solve_placement` request runs:
     "budget milp" / "budget greedy", "objectives" (min_views, objective, target_coverage or must-cover
-    zones), "milp", "milp literal", "milp refine", "sa" or "greedy" — the one dispatch rule, for the
+    zones), "milp", "milp literal", "sa" or "greedy" — the one dispatch rule, for the
     sweeps that adapt their options to it."""
     if budget is not None:
         return f"budget {method}"

@@ -15,14 +15,14 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from markeropt.model.geometry import TOL, cross2
-from markeropt.site.kernel import SeenIntervals, interval_kernel
+from markeropt.site.kernel import KernelSite, SeenIntervals, interval_kernel
 from markeropt.site.site import site_of
 
 if TYPE_CHECKING:
     from markeropt.model.scenario import Scenario
     from markeropt.site.poses import Poses
 
-__all__ = ["SeenIntervals", "seen_intervals", "sees", "sees_typed"]
+__all__ = ["SeenIntervals", "seen_intervals", "sees", "sees_typed", "markers_seen"]
 
 
 def sees(sc: "Scenario", xy, normal, own_wall, poses: "Poses | None" = None) -> np.ndarray:
@@ -137,3 +137,28 @@ def seen_intervals(sc: "Scenario", poses: "Poses | None" = None, *, executor=Non
     """
     site = site_of(sc)
     return interval_kernel(site.kernel_site, site.poses if poses is None else poses, executor=executor, cull=cull)
+
+
+def markers_seen(sc: "Scenario", face, offset, kind=None, poses: "Poses | None" = None, *, hung: bool = False) -> np.ndarray:
+    """Boolean (K, n): does pose k see marker i at ``offset[i]`` on ``face[i]`` by the marker model
+    (docs/marker_model.md)? By the interval kernel on ``poses`` (the scenario's by default), each
+    marker of a ``[[marker_type]]`` (``kind[i]`` ≥ 0) with its type's range and size.
+
+    ``hung=True``: the marker where it hangs — the installation tolerance left out (a flight's view
+    of a marker on the wall; the placement counts with it)."""
+    import dataclasses
+
+    site = site_of(sc)
+    poses = site.poses if poses is None else poses
+    face = np.atleast_1d(np.asarray(face, dtype=np.int64))
+    offset = np.atleast_1d(np.asarray(offset, dtype=float))
+    kind = np.full(len(face), -1) if kind is None else np.atleast_1d(np.asarray(kind))
+    out = np.zeros((len(poses), len(face)), dtype=bool)
+    for t in np.unique(kind):
+        view = sc if t < 0 else site.type_scenarios[sc.marker_types[t].name]
+        mk = dataclasses.replace(view.markers, install_tolerance_m=0.0) if hung else view.markers
+        iv = interval_kernel(KernelSite(site.walls, site.faces, view.camera, mk, view.los), poses)
+        for i in np.flatnonzero(kind == t):
+            hit = (iv.face == face[i]) & (iv.lo <= offset[i] + TOL) & (iv.hi >= offset[i] - TOL)
+            out[iv.pose[hit], i] = True
+    return out

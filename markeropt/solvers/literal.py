@@ -4,6 +4,9 @@ Both go through Pyomo (``pyomo.contrib.solver``: ``highs``, ``scip_direct``). Ea
 :class:`~markeropt.solvers.outcome.SolveOutcome` holding the layout as (face, offset) arrays and the
 covered weight the model claims; :mod:`markeropt.placement.literal` re-evaluates it independently
 (``status`` is "optimal" only when the solver proved it *and* the evaluation agrees with the model).
+Both models test one point per marker: a scenario not under the paper's point model raises
+:class:`~markeropt.errors.SolverError` when the model is built
+(:func:`~markeropt.formulations.literal_data.require_point_model`).
 """
 from __future__ import annotations
 

@@ -250,8 +250,10 @@ def _outcome(m, model, M, x, hdlr, windows, start, *, integral, mip_rel_gap, W, 
     bound = max(best, dual)
     if status == "optimal" and int_proof:
         bound = best  # every layout covers an integer ≤ ⌊dual⌋ = best
-    root = min(W, hdlr.root) if hdlr.root is not None else bound  # the last root LP value (W when none was solved)
-    root = max(root, best)
+    # the root LP's bound (the least value it reached as cuts came in); never below the final bound,
+    # which only falls from there (W when no root LP was solved)
+    root = min(W, hdlr.root) if hdlr.root is not None else W
+    root = max(root, bound)
     nodes = int(m.getNNodes())
     return SolveOutcome(
         columns=np.sort(best_cols), objective=float(best), bound=float(bound), status=status, nodes=nodes,
@@ -402,7 +404,8 @@ class _BendersHandler(Conshdlr):
     def _report(self):
         m = self.model
         if m.getDepth() == 0 and not m.inProbing() and m.getLPSolstat() == 1:  # LP optimal; the root LP only falls as cuts come in
-            v = float(m.getLPObjVal())
+            # SCIP's LP value is in its transformed space, a minimisation: the maximised coverage is minus it
+            v = -float(m.getLPObjVal()) + float(m.getObjoffset(original=False))
             self.root = v if self.root is None else min(self.root, v)
         if self.progress is None:
             return

@@ -1,0 +1,177 @@
+"""The bound over continuous wall positions for the layout the default path prints (docs/exact.md).
+
+The slot MILP certifies the best layout on the slots; the polish then moves its markers off the slots
+(:func:`~markeropt.candidates.exact.polish_layout`), so the slot bound no longer covers what is
+printed. This module proves a bound over *every* layout of M markers at continuous positions
+(paper eq. 3's λ), by the route of docs/exact.md, "The continuous bound":
+
+1. the maximal cells of the seen-interval arrangement (:func:`~markeropt.candidates.exact.maximal_cells`,
+   under the scenario's marker model) as columns, **the separation relaxed** — every continuous
+   layout moves marker by marker into maximal cells without losing a pose, so the covering MILP over
+   the cells without conflicts bounds the continuous problem (the layout printed keeps the
+   separation; the relaxation only bounds);
+2. the LP relaxation of that MILP by HiGHS's interior point method (prefix form), its duals u as
+   multipliers, and the Lagrangian bound D(u) (:mod:`markeropt.solvers.lagrangian`), valid for any u;
+3. reduced-cost fixing: the columns that cannot beat the printed layout are dropped (their best
+   layout is bounded by D_c(u));
+4. the engine (SCIP's tree with the group Benders cuts by default) on the columns left; its proven
+   bound, or the largest D_c(u) of a dropped column if that is higher, is a continuous bound, and so
+   is D(u): the lesser of the two is kept.
+
+A better layout the engine finds on the cells is realised at robust points (on the millimetre grid,
+inside the cell, docs/marker_model.md) and polished; it is kept only when it keeps the separation and
+covers more.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING, Callable
+
+import numpy as np
+
+from markeropt.candidates.candidates import Candidates
+from markeropt.candidates.exact import _best_point, exact_candidates, maximal_cells, polish_layout, robust_points
+from markeropt.coverage.evaluate import SlotRuns, evaluate_coverage
+from markeropt.formulations.cover import reduce_cover
+from markeropt.site.site import site_of
+from markeropt.solvers.benders import integral_weights, integrality_margin
+from markeropt.solvers.greedy import greedy_swap
+from markeropt.solvers.lagrangian import column_bounds, lagrangian_bound, lp_duals
+
+if TYPE_CHECKING:
+    from markeropt.model.scenario import Scenario
+
+__all__ = ["ContinuousBound", "continuous_bound", "relaxed_cells"]
+
+#: Half the window (m) in which a degenerate cell (a single point, a knife edge) is realised robustly.
+REALISE_WINDOW_M = 0.05
+
+
+@dataclass(frozen=True)
+class ContinuousBound:
+    """What :func:`continuous_bound` proves and finds, in covered weight.
+
+    ``bound`` ≥ the covered weight of every continuous layout of M markers; ``markers`` the best
+    layout known (the one given, or a better one found on the cells) and ``covered`` its weight;
+    ``status`` "optimal" when the bound is within the tolerance of ``covered``, else the engine's
+    ("time_limit", "interrupted", "node_limit"); ``info`` the route's figures."""
+
+    bound: float
+    covered: float
+    markers: tuple
+    status: str
+    nodes: int = 0
+    info: dict = field(default_factory=dict)
+
+
+def relaxed_cells(sc: "Scenario") -> Candidates:
+    """The maximal cells as covering columns with the separation relaxed (no conflicts): the MILP
+    over them is an upper bound on the continuous problem (module docstring, step 1)."""
+    return replace(exact_candidates(sc), conflicts=np.empty((0, 2), dtype=np.int64), kind="cells")
+
+
+def _restricted(cand: Candidates, keep: np.ndarray) -> Candidates:
+    """The candidates ``keep`` (a boolean mask) only. A run [first, stop) of consecutive columns stays
+    a run of the kept ones: ranks keep the order."""
+    rank = np.concatenate([[0], np.cumsum(keep)])
+    r = cand.runs
+    first, stop = rank[r.first], rank[r.stop]
+    live = stop > first
+    runs = SlotRuns(r.pose[live], first[live], stop[live], r.n_poses, int(keep.sum()))
+    return Candidates(face=cand.face[keep], offset=cand.offset[keep], runs=runs, weight=cand.weight,
+                      conflicts=np.empty((0, 2), dtype=np.int64), kind=cand.kind)
+
+
+def _proven(bound: float, covered: float, W: float, integral: bool, mip_rel_gap: float) -> bool:
+    """Is ``covered`` optimal within the tolerance given ``bound``? (The convention of the engines:
+    an integral proof ⌊bound + margin⌋ ≤ covered, or the relative gap.)"""
+    if integral and np.floor(bound + integrality_margin(W)) <= np.round(covered):
+        return True
+    return bound <= covered + max(1e-9 * max(1.0, W), mip_rel_gap * covered)
+
+
+def _realise(sc: "Scenario", face: np.ndarray, start: np.ndarray, end: np.ndarray,
+             cols: np.ndarray) -> list[tuple[int, float]] | None:
+    """The chosen cells [start, end] of ``face`` as a layout at robust points, or None when their
+    points cannot keep the separation: each at its robust point (on the millimetre grid, inside the
+    cell), or a cell without one at the best robust point near it."""
+    layout: list[tuple[int, float]] = []
+    everyone = np.ones(len(site_of(sc).poses), dtype=bool)
+    for c in cols:
+        f, a, b = int(face[c]), float(start[c]), float(end[c])
+        others = np.array([o for g, o in layout if g == f])
+        x, ok = robust_points(np.array([a]), np.array([b]))
+        x = float(x[0])
+        if not ok[0]:  # no robust point inside: the best robust point near the cell
+            x, _ = _best_point(sc, f, everyone, others, (a - REALISE_WINDOW_M, b + REALISE_WINDOW_M))
+        if not np.isfinite(x) or (len(others) and np.min(np.abs(others - x)) < sc.markers.min_separation_m - 1e-9):
+            return None
+        layout.append((f, x))
+    return layout
+
+
+def continuous_bound(sc: "Scenario", M: int, markers, *, solve_model: Callable, time_limit: float | None,
+                     mip_rel_gap: float, threads: int | None = None, progress=None) -> ContinuousBound:
+    """A proven bound over every continuous layout of M markers, and the best layout known (module
+    docstring). ``markers``: the layout to beat (the polished slot optimum); ``solve_model``: the
+    engine, as :func:`markeropt.placement.milp.solve_model` bound to its solver."""
+    t0 = time.perf_counter()
+    markers = tuple(markers)
+    total = float(site_of(sc).poses.weight.sum())
+    covered = evaluate_coverage(sc, markers, detail=True).covered_weight
+    cand = relaxed_cells(sc)
+    _, cell_start, cell_end = maximal_cells(sc)  # the same cells, in the same order
+    model = reduce_cover(cand, dominance=False)  # no dominance on cells: costly, and finds nothing
+    W = model.total_weight
+    integral = integral_weights(model.weight)
+    left = lambda: None if time_limit is None else max(0.05, time_limit - (time.perf_counter() - t0))  # noqa: E731
+    info: dict = {"cells": len(cand)}
+    if model.n_cols == 0:  # no pose sees any cell: nothing to cover
+        info.update({"lagrangian_bound": covered / total, "lp_time_s": 0.0, "kept_columns": 0, "time_s": 0.0})
+        return ContinuousBound(covered, covered, markers, "optimal", 0, info)
+    t_lp = time.perf_counter()
+    u = lp_duals(model, M, time_limit=left(), threads=threads)
+    D, g = lagrangian_bound(model, M, u)
+    Dc = column_bounds(D, g, M)
+    info.update({"lagrangian_bound": D / total, "lp_time_s": round(time.perf_counter() - t_lp, 3)})
+    if _proven(D, covered, W, integral, mip_rel_gap):
+        info.update({"kept_columns": 0, "time_s": round(time.perf_counter() - t0, 3)})
+        return ContinuousBound(covered, covered, markers, "optimal", 0, info)
+    # a column whose forced bound cannot beat the printed layout by a weight unit (or the gap) goes
+    need = covered + 1.0 - integrality_margin(W) if integral else covered * (1.0 + mip_rel_gap)
+    keep = Dc >= need
+    dropped_bound = float(Dc[~keep].max()) if (~keep).any() else 0.0
+    info["kept_columns"] = int(keep.sum())
+    sub = _restricted(cand, keep)
+    sub_model = reduce_cover(sub, dominance=False)
+    if sub_model.n_cols < M:  # fewer columns than markers: the columns left are a layout of their own
+        start = np.arange(sub_model.n_cols)
+    else:
+        start = greedy_swap(sub_model, M)  # the start only steers the engine: its bound is what counts
+    def report(p):  # the engine's figures as the printed layout's: its incumbent is the layout to beat
+        ub = max(min(D, max(p["bound"], dropped_bound)), covered)
+        progress({**p, "incumbent": covered, "bound": ub, "gap": (ub - covered) / max(covered, 1e-12),
+                  "phase": "continuous"})
+
+    out = solve_model(sub_model, min(M, max(1, sub_model.n_cols)), start, time_limit=left(), mip_rel_gap=mip_rel_gap,
+                      progress=None if progress is None else report, faces=sub.face[sub_model.columns])
+    # two valid bounds: the engine's over the kept columns (or a dropped column's D_c), and D(u)
+    bound = max(min(D, max(float(out.bound), dropped_bound)), covered)
+    info.update({"engine_status": out.status, "engine_bound": float(out.bound) / total})
+    best = markers
+    if out.objective > covered + 1e-9 * max(1.0, W):  # the cells hold a better layout: realise it robustly
+        kept_idx = np.flatnonzero(keep)[sub_model.columns[np.asarray(out.columns, dtype=np.int64)]]
+        layout = _realise(sc, cand.face, cell_start, cell_end, kept_idx)
+        if layout is not None and len(layout) == M:
+            trial = tuple(polish_layout(sc, layout))
+            value = evaluate_coverage(sc, trial, detail=True).covered_weight
+            if value > covered:
+                best, covered = trial, value
+                info["improved"] = True
+    status = "optimal" if _proven(bound, covered, W, integral, mip_rel_gap) else (
+        out.status if out.status in ("time_limit", "interrupted") else "node_limit")
+    if status == "optimal" and integral:
+        bound = max(covered, min(bound, np.floor(bound + integrality_margin(W))))
+    info["time_s"] = round(time.perf_counter() - t0, 3)
+    return ContinuousBound(bound, covered, best, status, int(out.nodes or 0), info)
