@@ -37,7 +37,8 @@ PARTITION = {"from": [3.6, 0.0], "to": [3.6, 1.6]}
 def instance(K: int, L: int):
     """The base room with L walls: 4 (empty), 8 (+ pillar), 9 (+ partition), 13 (+ second pillar)."""
     obstacles = [] if L < 8 else OBSTACLES[: 1 if L < 13 else 2]
-    return scenario_from_dict({
+    # the paper's point model: the literal formulation models a marker as a point (docs/marker_model.md)
+    return mo.paper_model(scenario_from_dict({
         "name": f"K{K}-L{L}",
         "camera": {"fov_deg": 94.0, "range_m": 4.0},
         "markers": {"slot_spacing_m": 0.5},
@@ -45,7 +46,7 @@ def instance(K: int, L: int):
         "boundary": [{"points": [[0, 0], [5, 0], [5, 3.5], [0, 3.5]]}],
         "obstacle": obstacles,
         "wall": [PARTITION] if L >= 9 else [],
-    })
+    }))
 
 
 def compact(sc, M, time_limit):
@@ -54,7 +55,7 @@ def compact(sc, M, time_limit):
     size = {"variables": layout["n_cols"], "constraints": layout["n_rows"], "nonzeros": int(h.getNumNz())}
     out = solve_cover_highs(model, M, time_limit=time_limit, threads=1)
     t = time.perf_counter()
-    ours = mo.solve_placement(sc, M, time_limit=time_limit, threads=1)
+    ours = mo.solve_placement(sc, M, time_limit=time_limit, threads=1, polish=False)  # the slot MILP, as the literal
     return {**size, "status": out.status, "coverage": out.objective / model.total_weight, "time_s": out.runtime_s,
             "solve_placement_s": time.perf_counter() - t, "solve_placement_coverage": ours.coverage}
 

@@ -1,5 +1,9 @@
 """The single-marker landscape (paper Fig. 6) and a layout heatmap for room 1, as PNG and SVG.
 
+Room 1 is loaded under the paper's point model, docs/marker_model.md (``mo.paper_model``: a marker is
+its centre, hung exactly), as the paper's figure is; ``markeropt figure fig6`` on the file draws the
+scenario's own (by default whole-marker) model instead.
+
     python examples/paper_figures.py [OUTPUT_FOLDER]
 """
 import sys
@@ -14,7 +18,7 @@ MODELS = Path(__file__).resolve().parent.parent / "models"
 out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(tempfile.mkdtemp(prefix="markeropt-"))
 out.mkdir(parents=True, exist_ok=True)
 
-sc = mo.load_scenario(MODELS / "room1.toml")
+sc = mo.paper_model(mo.load_scenario(MODELS / "room1.toml"))  # the paper's point model, docs/marker_model.md
 ls = single_marker_landscape(sc)
 s = mo.site_of(sc).slots
 print(f"best single marker: wall {s.wall[ls.best]}, offset {s.offset[ls.best]:.2f} m, covers {100 * ls.coverage[ls.best]:.2f} %")

@@ -344,7 +344,7 @@ def test_curve_workers_bad_values(tmp_path, capsys, extra, part):
 def test_ctrl_c_stops_the_workers_and_keeps_the_part_done(tmp_path):
     out = tmp_path / "curve.json"
     proc = _start(["curve", ROOM1, "--M", "3,12,13,14", "--workers", "2", "--threads", "1", "--json", out], tmp_path)
-    _wait_for(proc.stdout, "optimal")  # M = 3 is done; M = 12 and 13 run
+    _wait_for(proc.stdout, "continuous")  # M = 3's row (its bound's scope) is printed; M = 12 and 13 run
     time.sleep(1.5)
     t0 = time.time()
     proc.send_signal(signal.SIGINT)

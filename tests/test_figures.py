@@ -52,20 +52,26 @@ def test_landscape_is_the_coverage_of_one_marker_at_each_slot(sc):
         assert ls.face_start[f] <= ls.along[lo] and ls.along[hi - 1] <= ls.face_start[f + 1]
 
 
-def test_landscape_finer_spacing_refines_without_changing_coverage_at_shared_offsets(sc):
+@pytest.mark.parametrize("model, best", [("paper", (32, 33)), ("whole", (31, 31))])
+def test_landscape_finer_spacing_refines_without_changing_coverage_at_shared_offsets(sc, model, best):
     """At the 16 positions both spacings share, the coverage is the same (exactly: the same poses see
-    the same point); the maxima are what this scenario gives, 32/114 and 33/114 (114 poses of weight 1).
-    Catches: the finer landscape computed on a different pose set or face order (shared values
-    differ), ``spacing_m`` ignored (no finer maximum), and the old ``max ≥ max`` that passed when
-    every shared value changed."""
+    the same marker); the maxima are what this scenario gives (114 poses of weight 1): 32/114 and
+    33/114 under the paper's point model (``mo.paper_model``), 31/114 at both spacings under the
+    default whole-marker model (measured with single_marker_landscape; the 17 cm marker keeps no finer
+    peak). Catches: the finer landscape computed on a different pose set or face order (shared values
+    differ), ``spacing_m`` ignored (no finer maximum, point model), the landscape drawn under another
+    marker model than the scenario's, and the old ``max ≥ max`` that passed when every shared value changed."""
+    sc = mo.paper_model(sc) if model == "paper" else sc
+    assert sc.markers.visibility == ("point" if model == "paper" else "whole")
     coarse = single_marker_landscape(sc)
     fine = single_marker_landscape(sc, spacing_m=sc.markers.slot_spacing_m / 2)
+    assert fine.scenario.markers.visibility == sc.markers.visibility
     assert len(fine.coverage) > len(coarse.coverage)
     i, j = np.nonzero(np.abs(coarse.along[:, None] - fine.along[None, :]) < 1e-9)
     assert len(i) == 16  # the faces' ends and the positions where both grids meet
     assert np.array_equal(coarse.coverage[i], fine.coverage[j])
-    assert coarse.coverage.max() == pytest.approx(32 / 114, abs=1e-12)
-    assert fine.coverage.max() == pytest.approx(33 / 114, abs=1e-12)
+    assert coarse.coverage.max() == pytest.approx(best[0] / 114, abs=1e-12)
+    assert fine.coverage.max() == pytest.approx(best[1] / 114, abs=1e-12)
 
 
 def test_figures_are_labelled(sc):
@@ -99,10 +105,11 @@ def test_cli_fig6_landscape_png_and_svg(sc, tmp_path, capsys):
     data = json.loads(capsys.readouterr().out)
     _check_png_svg(base)
     # independent of single_marker_landscape (which the command calls): the point each JSON row names,
-    # evaluated by evaluate_coverage; and the maximum this scenario gives (32 of 114 poses)
+    # evaluated by evaluate_coverage; and the maximum this scenario gives under the file's (default,
+    # whole-marker) model: 31 of 114 poses, measured (32 under the paper's point model, below)
     # Catches: the command reporting another slot's coverage as "best", or rows off by one slot.
     faces = mo.site_of(sc).faces
-    assert data["best"]["coverage"] == pytest.approx(32 / 114, abs=1e-12)
+    assert data["best"]["coverage"] == pytest.approx(31 / 114, abs=1e-12)
     assert data["best"]["coverage"] == max(r["coverage"] for r in data["slots"])
     assert len(data["slots"]) == len(mo.site_of(sc).slots)
     # (a row names its wall but not its face: a thin wall's two faces share (wall, offset), so the row
@@ -110,6 +117,22 @@ def test_cli_fig6_landscape_png_and_svg(sc, tmp_path, capsys):
     for r in data["slots"][::5] + [data["best"]]:
         got = [evaluate_coverage(sc, [(int(f), r["offset_m"])]) for f in np.flatnonzero(faces.wall == r["wall"])]
         assert min(abs(g - r["coverage"]) for g in got) < 1e-12, (r, got)
+
+
+def test_cli_fig6_draws_the_files_marker_model(tmp_path, capsys):
+    """The same room with the paper's point model set in the file (``[markers] visibility = "point"``,
+    ``install_tolerance_m = 0``): the command's best slot is the paper model's 32 of 114 poses, the
+    point test ``mo.sees`` at that slot. Catches the command drawing one model whatever the file says."""
+    p = tmp_path / "ell_point.toml"
+    p.write_text(SCENARIO + '[markers]\nvisibility = "point"\ninstall_tolerance_m = 0\n')
+    sc = load_scenario(p)
+    assert main(["-q", "figure", "fig6", str(p), "-o", str(tmp_path / "fig6.svg"), "--json", "-"]) == 0
+    best = json.loads(capsys.readouterr().out)["best"]
+    assert best["coverage"] == pytest.approx(32 / 114, abs=1e-12)
+    faces = mo.site_of(sc).faces
+    seen = [mo.sees(sc, faces.point(np.array([f]), np.array([best["offset_m"]])), faces.normal[[f]], [best["wall"]])[:, 0].sum()
+            for f in np.flatnonzero(faces.wall == best["wall"])]
+    assert 32 in seen
 
 
 def test_cli_curve_solves_or_reads_a_curve_file(sc, tmp_path, capsys):

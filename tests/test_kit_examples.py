@@ -34,9 +34,13 @@ OUTPUTS = {
 
 #: what each example is for, in its printed output (the numbers its scenario gives): a regex per line
 PURPOSE = {
-    # the MILP proves the optimum (56.25 % = baseline.json's box4x3 M = 2) and greedy gives no bound
-    "quickstart.py": [r"box4x3: 192 poses, 60 slots on 4 mountable faces", r"M = 2: optimal over the slots",
-                      r"coverage 56\.250 %  bound 56\.250 %", r"greedy on room1, M = 10: heuristic \(no bound\)"],
+    # the MILP proves the optimum and greedy gives no bound. Under the default whole-marker model
+    # (docs/marker_model.md) box4x3's M = 2 optimum over continuous positions is 52.083 % (100 of 192
+    # poses), the certified slot layout 51.042 % (98), measured by running examples/quickstart.py; the
+    # paper's point model gave 56.25 % over the slots
+    "quickstart.py": [r"box4x3: 192 poses, 60 slots on 4 mountable faces", r"M = 2: optimal over continuous positions",
+                      r"coverage 52\.083 %  bound 52\.083 %", r"slot layout 51\.042 %, slot bound 51\.042 % \(optimal\)",
+                      r"greedy on room1, M = 10: heuristic \(no bound\)"],
     # the answer the example exists to give: the smallest M reaching the target
     "choosing_m.py": [r"smallest M reaching 50 %: 7\b"],
     # the map's free room and cabinet in metres (see test_rosmap_example_imports_the_room_and_cabinet_in_metres)
@@ -226,11 +230,13 @@ def test_marker_kit_example_maps_place_each_id_at_its_marker(tmp_path_factory):
 def test_paper_figures_best_single_marker_is_the_brute_force_one(tmp_path_factory):
     """The best single slot the example prints (and Fig. 6 stars) is the argmax of the literal point
     test :func:`mo.sees` over every slot and every pose of room 1 (not the kernel the landscape uses),
-    and its coverage is that slot's share of the pose weight. Catches the landscape's argmin/off-by-one
+    and its coverage is that slot's share of the pose weight. The example loads room 1 under the
+    paper's point model (``mo.paper_model``), the model ``mo.sees`` decides. Catches the landscape's argmin/off-by-one
     slot, coverage normalised by the wrong total (counts instead of weights), a kernel that disagrees
     with the literal rule at the best slot. (≈ 2 s: 11664 poses × 198 slots.)"""
     g, _, _ = _run("paper_figures.py", tmp_path_factory)
     sc, ls = g["sc"], g["ls"]
+    assert sc == mo.paper_model(mo.load_scenario(EXAMPLES.parent / "models" / "room1.toml"))
     site = mo.site_of(sc)
     s, w = site.slots, site.poses.weight
     share = (mo.sees(sc, s.xy, s.normal, s.wall) * w[:, None]).sum(axis=0) / w.sum()

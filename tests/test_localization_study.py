@@ -128,7 +128,10 @@ def test_blind_fraction_is_the_share_of_steps_without_a_marker(room1):
     ms = marker_set(room1, res.markers)
     xy = np.vstack([t.xy for t in truths])
     yaw = np.concatenate([t.yaw for t in truths])
-    blind = ~mo.sees(room1, ms.xy, ms.normal, ms.wall, poses=Poses.from_arrays(xy, yaw)).any(axis=1)
+    # the flight sees by the marker model, the marker where it hangs (its whole side, no tolerance):
+    # checked by the sampled evaluation, written apart from the kernel
+    seen = mo.sees_marker(room1, ms.face, ms.offset, half_width=room1.markers.size_m / 2, poses=Poses.from_arrays(xy, yaw))
+    blind = ~seen.any(axis=1)
     assert st.layouts["given"].summary()["blind_fraction"] == pytest.approx(blind.mean())
 
 
@@ -219,8 +222,8 @@ def test_implicit_second_order_imu_filter_is_the_most_consistent_on_the_study_fl
     (0.89–0.90); per state component the RMS normalised error eᵢ/√Pᵢᵢ is within [0.9, 1.15]
     (0.97–1.07 over seeds 0–3). The second-order update of z − h(s) is overconfident much more
     often: NEES above its band at ≥ 15 % of the steps (0.22–0.34), and inside less often (0.04–0.28
-    less; 0.20 at seed 0). Measured with the default marker model's layout (whole markers, 135
-    in-view steps); the paper model's layout (138 steps) gave 0.79–0.86, 0.91–0.94, 0.21–0.41 and
+    less; 0.27 at seed 0). Measured with the default marker model's layout, the flights seeing
+    whole markers (133 in-view steps at seed 0; the seed ranges above from the layout alone, 135 steps); the paper model's layout (138 steps) gave 0.79–0.86, 0.91–0.94, 0.21–0.41 and
     0.10–0.27."""
     from markeropt.localization.study import consistency_bands
     from markeropt.localization.simulate import make_filter
@@ -234,13 +237,13 @@ def test_implicit_second_order_imu_filter_is_the_most_consistent_on_the_study_fl
         return consistency_bands(lr.nees, lr.nis, lr.n_seen)
 
     imp, exp = bands(implicit), bands(FilterSettings(measurement="pixel", imu=True, second_order=True))
-    # measured, default marker model ("whole"), greedy M = 10, seed 0: the implicit filter's NEES inside
-    # at 112 of 135 in-view steps (0.830), NIS at 121 (0.896); the explicit one's NEES above at 39
-    # (0.289), inside at 85 (0.630). Margin: two steps each. (The paper model's layout: 138 steps,
-    # 118, 125, 29 and 98.)
-    assert imp["nees_steps"] == imp["nis_steps"] == 135
-    assert imp["nees_in"] >= 110 / 135 - 1e-9 and imp["nis_in"] >= 119 / 135 - 1e-9, imp
-    assert exp["nees_above"] >= 37 / 135 - 1e-9 and exp["nees_in"] <= imp["nees_in"] - 0.12, exp
+    # measured, default marker model ("whole"; the flights see a marker's whole side), greedy M = 10,
+    # seed 0: the implicit filter's NEES inside at 112 of 133 in-view steps (0.842), NIS at 116
+    # (0.872); the explicit one's NEES above at 47 (0.353), inside at 76 (0.571). Margin: two steps
+    # each. (The paper model's layout and point flights: 138 steps, 118, 125, 29 and 98.)
+    assert imp["nees_steps"] == imp["nis_steps"] == 133
+    assert imp["nees_in"] >= 110 / 133 - 1e-9 and imp["nis_in"] >= 114 / 133 - 1e-9, imp
+    assert exp["nees_above"] >= 45 / 133 - 1e-9 and exp["nees_in"] <= imp["nees_in"] - 0.12, exp
     ms, ekf = marker_set(room1, layout), make_filter(room1, implicit)
     z = []
     for j, g in enumerate(truths):

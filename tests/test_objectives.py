@@ -348,5 +348,6 @@ def test_pose_file_rows_in_never_fly_zones_are_dropped_and_evaluate_reports_zone
 def test_exact_candidates_are_refused_for_two_views(sc):
     with pytest.raises(mo.SolverError, match="candidates='exact' is exact for coverage by one marker only"):
         mo.solve_placement(sc, 3, min_views=2, candidates="exact")
-    res = mo.solve_placement(sc, target_coverage=0.8, candidates="exact")  # q = 1: the arrangement is exact
-    assert res.status == "optimal" and res.info["candidates"]["kind"] == "exact" and res.M <= 3
+    res = mo.solve_placement(sc, target_coverage=0.8, candidates="exact")  # q = 1: the robust cells
+    assert res.status == "optimal" and res.info["candidates"]["kind"] == "robust cells" and res.M <= 3
+    assert res.guarantee == "robust cells" and res.bound_scope == "slots"  # over those candidates only

@@ -36,7 +36,6 @@ def _message(option, method, what, takes):
     ("milp", dict(M=2, candidates="exact"), "refine_iterations", "milp"),
     ("milp literal", dict(M=2, formulation="literal"), "candidates", "milp"),
     ("milp literal", dict(M=2, formulation="literal"), "solver", "milp"),
-    ("milp refine", dict(M=2, candidates="refine"), "restarts", "milp"),
     ("objectives", dict(M=2, min_views=2), "n_groups", "milp"),
     ("objectives", dict(M=2, min_views=2), "restarts", "milp"),
     ("budget milp", dict(budget=2.0), "restarts", "milp"),
@@ -72,10 +71,12 @@ def test_declared_options_are_taken(sc, kwargs):
 
 def test_guarantee_field_mirrors_info(sc):
     milp = mo.solve_placement(sc, 2)
-    assert milp.guarantee == milp.info["guarantee"] == "slots"
-    assert milp.to_dict()["guarantee"] == "slots"
-    exact = mo.solve_placement(sc, 1, candidates="exact")
-    assert exact.guarantee == exact.info["guarantee"] == "continuous"
+    assert milp.guarantee == milp.info["guarantee"] == "continuous"  # the polished layout's bound
+    assert milp.to_dict()["guarantee"] == "continuous"
+    plain = mo.solve_placement(sc, 2, polish=False)
+    assert plain.guarantee == plain.info["guarantee"] == "slots"
+    exact = mo.solve_placement(sc, 1, candidates="exact", polish=False)
+    assert exact.guarantee == exact.info["guarantee"] == "robust cells"
     greedy = mo.solve_placement(sc, 2, method="greedy")
     assert greedy.guarantee is None and greedy.to_dict()["guarantee"] is None
     sa = mo.solve_placement(sc, 2, method="sa", restarts=1, iterations=50)

@@ -27,12 +27,15 @@ def test_milp_optimum_equals_brute_force(M):
     sc = _tiny()
     assert len(mo.site_of(sc).slots) <= 60
     res = mo.solve_placement(sc, M)
-    assert res.status == "optimal" and res.success and res.bound_scope == "slots"
-    # the slot optimum is certified; the layout returned is it polished along the walls (never less)
+    assert res.info["slot_status"] == "optimal" and res.bound_scope == "continuous"
+    # the slot optimum is certified; the layout returned is it polished along the walls (never less),
+    # with a bound over continuous positions (never below it)
     slot = res.info["slot_coverage"]
     assert res.info["slot_covered_weight"] == pytest.approx(_brute_force(sc, M), abs=1e-9)
+    assert res.info["slot_bound"] == pytest.approx(slot, rel=1e-6)
     assert res.covered_weight >= res.info["slot_covered_weight"] - 1e-9
-    assert res.bound >= slot - 1e-12
+    assert res.bound >= res.coverage >= slot - 1e-12
+    assert res.success == (res.status == "optimal") and (res.status != "optimal" or res.gap <= 1e-6)
     assert res.bound - slot <= 1e-6 * slot + 1e-12
     plain = mo.solve_placement(sc, M, polish=False)
     assert plain.covered_weight == pytest.approx(_brute_force(sc, M), abs=1e-9)
@@ -193,10 +196,12 @@ def test_curve_tabulates_certified_coverage(tmp_path, capsys):
     assert main(["-q", "curve", str(sc_path), "--M", "1:3", "--json", str(out), "--plot", str(tmp_path / "c.png")]) == 0
     rows = json.loads(out.read_text())["results"]
     cov = [r["coverage"] for r in rows]
-    assert [r["M"] for r in rows] == [1, 2, 3] and all(r["status"] == "optimal" for r in rows)
+    assert [r["M"] for r in rows] == [1, 2, 3] and all(r["info"]["slot_status"] == "optimal" for r in rows)
     assert cov == sorted(cov)  # more markers never cover less
     assert rows[2]["info"]["slot_covered_weight"] == pytest.approx(_brute_force(_tiny(), 3), abs=1e-9)
-    assert all(r["bound_scope"] == "slots" and r["coverage"] >= r["info"]["slot_coverage"] - 1e-12 for r in rows)
+    # one bound per row, over continuous positions: never below the coverage printed beside it
+    assert all(r["bound_scope"] == "continuous" and r["bound"] >= r["coverage"] >= r["info"]["slot_coverage"] - 1e-12
+               for r in rows)
 
 
 def test_prefix_sum_model_has_the_same_optimum():

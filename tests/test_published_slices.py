@@ -19,6 +19,11 @@ docs table edited by hand away from its JSON.
 
 The MILP's default may polish its layout off the slots (coverage ≥ the slot optimum); the JSON
 records the slot optimum, so the MILP runs with ``polish=False``.
+
+Every number here was published under the paper's point model (a marker is its centre, hung exactly:
+``mo.paper_model``, docs/marker_model.md) — the model the notebooks that made them load — so each
+scenario is loaded with ``mo.paper_model``. Under the default whole-marker model these coverages are
+lower; those tables can only be kept by the point model and are not re-run here.
 """
 from __future__ import annotations
 
@@ -41,7 +46,7 @@ def milp_vs_sa():
 
 @pytest.fixture(scope="module")
 def room1_aruco():
-    sc = mo.load_scenario(ROOT / "models/room1.toml")
+    sc = mo.paper_model(mo.load_scenario(ROOT / "models/room1.toml"))  # the paper's point model, as the notebook
     return replace(sc, camera=replace(sc.camera, range_m=4.4))  # as the notebook builds it
 
 
@@ -80,7 +85,7 @@ def test_milp_vs_sa_room1_aruco_slice(milp_vs_sa, room1_aruco, M):
 @pytest.mark.parametrize("room, pct", [("room1", "79.59"), ("room2", "72.44")])
 def test_published_layouts_reevaluate_to_their_coverage(room, pct):
     rec = json.loads((ROOT / f"docs/img/layout_{room}.json").read_text(encoding="utf-8"))
-    sc = mo.load_scenario(ROOT / f"models/{room}.toml")
+    sc = mo.paper_model(mo.load_scenario(ROOT / f"models/{room}.toml"))  # as benchmarks/localization.ipynb solved it
     ev = mo.evaluate_coverage(sc, _layout(sc, rec["markers"]), detail=True)
     assert len(rec["markers"]) == rec["M"]
     assert ev.covered_weight == rec["covered_weight"] and ev.total_weight == rec["total_weight"]
@@ -98,8 +103,8 @@ def test_published_layouts_reevaluate_to_their_coverage(room, pct):
 
 def test_room1_greedy_layout_for_ten_markers_is_the_published_one():
     """docs/studies/paper_filter.md compares the MILP layout with greedy's: 79.59 vs 78.97 %;
-    docs/placement.md prints greedy's 78.969 %."""
-    sc = mo.load_scenario(ROOT / "models/room1.toml")
+    docs/placement.md prints greedy's 78.969 %: both under the paper's point model."""
+    sc = mo.paper_model(mo.load_scenario(ROOT / "models/room1.toml"))
     g = mo.solve_placement(sc, 10, method="greedy")
     assert f"{100 * g.coverage:.2f}" == "78.97" and f"{100 * g.coverage:.3f}" == "78.969"
     assert "79.59 vs 78.97 %" in (ROOT / "docs/studies/paper_filter.md").read_text(encoding="utf-8")

@@ -167,7 +167,7 @@ def test_curve_and_sa_restarts_on_dask_equal_serial(dask_client):
     ex = dask_client.get_executor()
     serial, dist = coverage_curve(sc, [1, 3]), coverage_curve(sc, [1, 3], executor=ex)
     for a, b in zip(serial, dist):
-        assert a.status == b.status == "optimal"
+        assert a.status == b.status and a.info["slot_status"] == b.info["slot_status"] == "optimal"
         assert (a.markers, a.coverage, a.bound) == (b.markers, b.coverage, b.bound)
     best1, runs1 = simulated_annealing(sc, 3, restarts=4, iterations=300, seed=5)
     best2, runs2 = simulated_annealing(sc, 3, restarts=4, iterations=300, seed=5, executor=ex)

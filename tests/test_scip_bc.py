@@ -38,7 +38,7 @@ _model, _brute, _frac = cover_model, brute_force_optimum, half_weights  # tests/
 @pytest.mark.parametrize("M", [1, 2, 3])
 def test_scip_equals_brute_force_on_a_tiny_room(M):
     sc = _tiny()
-    res = mo.solve_placement(sc, M, solver="scip")
+    res = mo.solve_placement(sc, M, solver="scip", polish=False)  # the engine on the slot MILP
     assert res.status == "optimal" and res.info["solver"] == "scip"
     assert _slot(res) == pytest.approx(_brute_force(sc, M), abs=1e-9)
     assert _slot(res, "coverage") - 1e-12 <= res.bound <= _slot(res, "coverage") * (1 + 1e-6) + 1e-12
@@ -84,8 +84,8 @@ def test_fractional_interest_weight_turns_off_the_absolute_gap():
                                     ("models/room2.toml", 3)])
 def test_scip_and_branch_and_cut_agree_on_the_optimum(path, M):
     sc = mo.load_scenario(ROOT / path)
-    a = mo.solve_placement(sc, M, solver="scip", time_limit=120)
-    b = mo.solve_placement(sc, M, solver="branch-and-cut", time_limit=120)
+    a = mo.solve_placement(sc, M, solver="scip", time_limit=120, polish=False)  # the engines on the slot MILP
+    b = mo.solve_placement(sc, M, solver="branch-and-cut", time_limit=120, polish=False)
     assert a.status == b.status == "optimal"
     assert _slot(a) == pytest.approx(_slot(b), abs=1e-9)
 

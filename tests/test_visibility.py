@@ -194,16 +194,17 @@ def _nonconvex_scenario(seed: int, shape: str, rotate: bool, kinds: tuple[str, .
     lo, hi = poly.min(axis=0), poly.max(axis=0)
     walls, obstacles = [], []
 
-    def fits(a, b, skip_ends=False):  # the segment a→b lies inside the room (ends on the outline allowed)
-        ts = np.linspace(0.03, 0.97, 12) if skip_ends else np.linspace(0.0, 1.0, 12)
+    def fits(a, b, skip_start=False):  # the segment a→b lies inside the room (its start may be on a wall)
+        # (the far end is always tested: a tee or stem ending outside the room is not a valid scenario)
+        ts = np.linspace(0.03, 1.0, 12) if skip_start else np.linspace(0.0, 1.0, 12)
         return bool(np.all(_inside(poly, a + ts[:, None] * (b - a))))
 
     def direction(angle=None):
         t = rng.uniform(0, 2 * math.pi) if angle is None else angle
         return np.array([math.cos(t), math.sin(t)])
 
-    def add(a, b, skip_ends=False):
-        if fits(a, b, skip_ends) and np.linalg.norm(b - a) > 0.3:
+    def add(a, b, skip_start=False):
+        if fits(a, b, skip_start) and np.linalg.norm(b - a) > 0.3:
             walls.append({"from": a.tolist(), "to": b.tolist(), "mountable": bool(rng.integers(0, 4) > 0)})
             return True
         return False
@@ -221,7 +222,7 @@ def _nonconvex_scenario(seed: int, shape: str, rotate: bool, kinds: tuple[str, .
                 if not _inside(poly, a + 0.05 * n)[0]:
                     n = -n
                 ok = add(a, a + rng.uniform(0.6, 1.5) * (n + rng.uniform(-0.5, 0.5) * (q - p) / np.linalg.norm(q - p)),
-                         skip_ends=True)
+                         skip_start=True)
             elif kind == "collinear":
                 d = direction()
                 l1, gap, l2 = rng.uniform(0.5, 1.2), rng.uniform(0.3, 0.8), rng.uniform(0.5, 1.2)
@@ -235,7 +236,7 @@ def _nonconvex_scenario(seed: int, shape: str, rotate: bool, kinds: tuple[str, .
                 p, q = np.array(w["from"]), np.array(w["to"])
                 a = p + rng.uniform(0.3, 0.7) * (q - p)
                 n = np.array([-(q - p)[1], (q - p)[0]]) / np.linalg.norm(q - p)
-                ok = add(a, a + rng.choice([-1.0, 1.0]) * rng.uniform(0.5, 1.2) * n, skip_ends=True)
+                ok = add(a, a + rng.choice([-1.0, 1.0]) * rng.uniform(0.5, 1.2) * n, skip_start=True)
             elif kind == "pillar":
                 s, t = rng.uniform(0.2, 0.5), rng.uniform(0, math.pi / 2)
                 sq = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) * s / 2 @ np.array(
@@ -308,7 +309,7 @@ def test_interval_kernel_agrees_with_whole_marker_test(seed, range_model, finite
 def test_interval_kernel_agrees_with_whole_marker_test_in_nonconvex_rooms(seed, shape, rotate, kinds, range_model):
     """The non-convex rooms under the default whole-marker model: walls standing on a face and walls
     touching it cast the narrow shadows the sampled test can miss, each witnessed by the point test
-    (300 fixed seeds of each generator: 132 such shadows in 332 008 seen pairs, none unwitnessed)."""
+    (seeds 0–299 of both generators: 132 such shadows among 332 008 seen pairs, each witnessed)."""
     _check_kernel_against_whole_marker_test(_nonconvex_scenario(seed, shape, rotate, kinds, range_model, paper=False), seed)
 
 

@@ -67,15 +67,10 @@ def _clipped(sc: "Scenario"):
     return iv.pose[keep], iv.face[keep], lo[keep], hi[keep]
 
 
-def maximal_cells(sc: "Scenario") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The maximal constant stretches of every face: (face, start, end), sorted by (face, start).
-
-    Every point of [start, end] is seen by the same pose set, and no point of the same face is seen
-    by a strict superset of it (module docstring). Vectorised over all faces at once.
-    """
+def _endpoints(sc: "Scenario") -> tuple[np.ndarray, ...]:
+    """The distinct interval endpoints of every face, sorted by (face, value): (face, value, an
+    interval starts there, an interval ends there) — clipped to the placeable range."""
     _, face, lo, hi = _clipped(sc)
-    if not len(face):
-        return np.empty(0, dtype=np.int64), np.empty(0), np.empty(0)
     pf = np.concatenate([face, face])
     pv = np.concatenate([lo, hi])
     kind = np.concatenate([np.zeros(len(lo), bool), np.ones(len(hi), bool)])  # False: start, True: end
@@ -84,13 +79,23 @@ def maximal_cells(sc: "Scenario") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     new = np.ones(len(pf), dtype=bool)
     new[1:] = (pf[1:] != pf[:-1]) | (pv[1:] != pv[:-1])
     pid = np.cumsum(new) - 1  # index of the distinct endpoint (face, value)
-    n = int(pid[-1]) + 1
-    ef, ev = pf[new], pv[new]
-    has_start = np.zeros(n, dtype=bool)
-    has_end = np.zeros(n, dtype=bool)
+    has_start = np.zeros(int(new.sum()), dtype=bool)
+    has_end = np.zeros(int(new.sum()), dtype=bool)
     has_start[pid[~kind]] = True
     has_end[pid[kind]] = True
-    idx = np.arange(n)
+    return pf[new], pv[new], has_start, has_end
+
+
+def maximal_cells(sc: "Scenario") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The maximal constant stretches of every face: (face, start, end), sorted by (face, start).
+
+    Every point of [start, end] is seen by the same pose set, and no point of the same face is seen
+    by a strict superset of it (module docstring). Vectorised over all faces at once.
+    """
+    ef, ev, has_start, has_end = _endpoints(sc)
+    if not len(ef):
+        return np.empty(0, dtype=np.int64), np.empty(0), np.empty(0)
+    idx = np.arange(len(ef))
     last_start = np.maximum.accumulate(np.where(has_start, idx, -1))  # latest start at or before i
     ends = np.maximum.accumulate(np.where(has_end, idx, -1))
     prev_end = np.concatenate([[-1], ends[:-1]])  # latest end strictly before i
@@ -107,24 +112,11 @@ def robust_cells(sc: "Scenario") -> tuple[np.ndarray, np.ndarray]:
     intervals with lo ≤ e_j and hi ≥ e_{j+1}; by the argument of the module docstring it is maximal
     among open cells iff an interval starts at e_j and one ends at e_{j+1}. Each is represented by
     its :func:`robust_points` point (the millimetre grid, inside the cell); a cell without one is
-    left out. Layouts on these points hold their coverage at the coordinates written.
+    left out — and with it the wider cells it dominates, so a robust point of such a neighbour can
+    be missed here (the polish, which searches every cell, still finds it). Layouts on these points
+    hold their coverage at the coordinates written.
     """
-    _, face, lo, hi = _clipped(sc)
-    if not len(face):
-        return np.empty(0, dtype=np.int64), np.empty(0)
-    pf = np.concatenate([face, face])
-    pv = np.concatenate([lo, hi])
-    kind = np.concatenate([np.zeros(len(lo), bool), np.ones(len(hi), bool)])
-    order = np.lexsort((pv, pf))
-    pf, pv, kind = pf[order], pv[order], kind[order]
-    new = np.ones(len(pf), dtype=bool)
-    new[1:] = (pf[1:] != pf[:-1]) | (pv[1:] != pv[:-1])
-    pid = np.cumsum(new) - 1
-    ef, ev = pf[new], pv[new]
-    has_start = np.zeros(len(ef), dtype=bool)
-    has_end = np.zeros(len(ef), dtype=bool)
-    has_start[pid[~kind]] = True
-    has_end[pid[kind]] = True
+    ef, ev, has_start, has_end = _endpoints(sc)
     j = np.flatnonzero((ef[:-1] == ef[1:]) & has_start[:-1] & has_end[1:])
     x, ok = robust_points(ev[j], ev[j + 1])
     return ef[j][ok].astype(np.int64), x[ok]

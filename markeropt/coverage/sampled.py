@@ -7,8 +7,10 @@ it. This module asks the same question the slow way — at ``samples`` points sp
 each with its own line of sight, field of view and range test, none of them sharing code with the
 kernel — so that a coverage a solver prints can be checked at the coordinates it writes out.
 
-Sampling can only miss a shadow narrower than the spacing of the samples; it never counts a pose the
-model would not (up to the tolerance both allow on boundaries).
+Sampling can miss a shadow narrower than the spacing of the samples (a thin column that hides the
+middle of a marker between two samples): there it counts a pose the exact kernel rightly does not. So
+it checks a claim from one side — a pose the kernel counts and the samples do not is an error of the
+kernel (or of a knife-edge position); a pose only the samples count needs a denser look.
 """
 from __future__ import annotations
 
@@ -30,29 +32,31 @@ __all__ = ["sees_marker", "sampled_views", "evaluate_sampled", "SAMPLES"]
 SAMPLES = 41
 
 
-def _span_views(sc: "Scenario", f: int, offset: float, samples: int, half: float) -> np.ndarray:
+def _span_views(sc: "Scenario", f: int, offset: float, samples: int, half: float, poses=None) -> np.ndarray:
     """(K,) bool: does each pose see every one of ``samples`` points of [offset − half, offset + half]
     on face f? False for every pose when the span leaves the face."""
     faces = site_of(sc).faces
-    K = len(site_of(sc).poses)
+    K = len(site_of(sc).poses if poses is None else poses)
     if offset - half < -1e-9 or offset + half > faces.length[f] + 1e-9:
         return np.zeros(K, dtype=bool)
     o = np.linspace(offset - half, offset + half, samples) if half > 0 else np.array([offset])
     xy = faces.start[f] + o[:, None] * faces.direction[f]
-    seen = sees(sc, xy, np.repeat(faces.normal[f][None, :], len(o), axis=0), np.full(len(o), faces.wall[f]))
+    seen = sees(sc, xy, np.repeat(faces.normal[f][None, :], len(o), axis=0), np.full(len(o), faces.wall[f]), poses=poses)
     return seen.all(axis=1)
 
 
-def sees_marker(sc: "Scenario", face, offset, *, samples: int = SAMPLES, half_width: float | None = None) -> np.ndarray:
+def sees_marker(sc: "Scenario", face, offset, *, samples: int = SAMPLES, half_width: float | None = None,
+                poses=None) -> np.ndarray:
     """Boolean (K, n): does pose k see the whole marker i at ``offset[i]`` on ``face[i]`` (by the
     scenario's marker model, or the span ``half_width`` either side), sampled at ``samples`` points
-    by the literal point rules? The marker-model analogue of :func:`~markeropt.site.visibility.sees`,
-    for brute force and checks; markers of a ``[[marker_type]]`` go through its typed scenario."""
+    by the literal point rules, from the scenario's poses or ``poses``? The marker-model analogue of :func:`~markeropt.site.visibility.sees`,
+    for brute force and checks. Markers of a ``[[marker_type]]``: pass its typed scenario,
+    ``site_of(sc).type_scenarios[name]`` (its range and size)."""
     face, offset = np.atleast_1d(face), np.atleast_1d(np.asarray(offset, dtype=float))
     h = sc.markers.half_width() if half_width is None else half_width
-    out = np.zeros((len(site_of(sc).poses), len(face)), dtype=bool)
+    out = np.zeros((len(site_of(sc).poses if poses is None else poses), len(face)), dtype=bool)
     for i, (f, o) in enumerate(zip(face, offset)):
-        out[:, i] = _span_views(sc, int(f), float(o), samples, h)
+        out[:, i] = _span_views(sc, int(f), float(o), samples, h, poses)
     return out
 
 

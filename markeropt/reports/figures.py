@@ -8,6 +8,10 @@
 
 Every figure has a title, axis units and a legend; save it with
 :func:`markeropt.reports.plotting.save_figure` (PNG, SVG or PDF by extension).
+
+Each figure is drawn under the scenario's own marker model (by default the whole marker); the paper's
+figures are of the paper's point model, docs/marker_model.md — pass ``mo.paper_model(sc)`` to
+reproduce them (examples/paper_figures.py does).
 """
 from __future__ import annotations
 
@@ -66,7 +70,8 @@ def _face_label(sc, f: int) -> str:
 
 
 def figure_landscape(sc: "Scenario", spacing_m: float | None = None, *, title: str | None = None):
-    """Figs. 6–7: the share of poses covered by one marker, on the plan (top) and along the walls (bottom)."""
+    """Figs. 6–7: the share of poses covered by one marker, on the plan (top) and along the walls (bottom),
+    under ``sc``'s marker model (the paper's figures: ``mo.paper_model(sc)``)."""
     plt = _mpl()
     ls = single_marker_landscape(sc, spacing_m)
     sc2 = ls.scenario
