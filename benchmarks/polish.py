@@ -1,8 +1,12 @@
-"""The default MILP layout (the slot optimum polished along the walls) against the slot optimum and
-the paper's simulated annealing, in one run (issue 19, item 3; docs/exact.md).
+"""The default MILP layout (the slot optimum polished along the walls, with its bound over continuous
+positions) against the slot optimum and the paper's simulated annealing, in one run (docs/exact.md).
+
+Both are judged by the scenario's marker model (the whole marker, within the installation
+tolerance, docs/marker_model.md) at the coordinates they write out (robust points).
 
 Per model and M: ``solve_placement(sc, M, time_limit=T, threads=1)`` (the default: slots, then
-polished), whose ``info["slot_coverage"]`` is the MILP's slot layout before polishing; then SA
+polished, then the continuous bound), whose ``info["slot_coverage"]`` is the MILP's slot layout
+before polishing; then SA
 (``method="sa"``, the paper's continuous λ, best of ``--restarts`` seeded runs) twice: with the MILP's
 wall time as its time limit (equal or less wall time) and, when that cut its runs short, with its own
 default length too.
@@ -37,7 +41,8 @@ def run_model(rel: str, Ms, time_limit: float, restarts: int, seed: int) -> list
         cut = equal.info["time_limit_hit"]  # cut short: also the runs at their own length
         own = mo.solve_placement(sc, M, method="sa", seed=seed, restarts=restarts) if cut else equal
         rows.append({"model": sc.name, "M": M, "status": r.status, "bound_scope": r.bound_scope,
-                     "slot_coverage": r.info["slot_coverage"], "polished": r.coverage, "slot_bound": r.bound,
+                     "slot_status": r.info["slot_status"], "slot_coverage": r.info["slot_coverage"],
+                     "polished": r.coverage, "slot_bound": r.info["slot_bound"], "bound": r.bound,
                      "gap": r.gap, "moved": r.info["polish"]["moved"], "polish_s": r.info["polish"]["time_s"],
                      "milp_s": round(r.runtime_s, 2), "sa_equal": equal.coverage, "sa_equal_s": round(equal.runtime_s, 2), "sa_cut": bool(cut),
                      "sa_own": own.coverage, "sa_own_s": round(own.runtime_s, 2)})
@@ -46,15 +51,15 @@ def run_model(rel: str, Ms, time_limit: float, restarts: int, seed: int) -> list
 
 
 def table(rows) -> str:
-    head = ("| model | M | MILP status (slots) | slot optimum | polished (default) | slot bound | polish moved | MILP s "
+    head = ("| model | M | slots (status) | slot bound | polished (default) | continuous bound | status | MILP s "
             "| SA ≤ MILP time | SA s | SA own | SA own s | polished − best SA (points) |\n"
             "|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     lines = [head]
     for r in rows:
         best_sa = max(r["sa_equal"], r["sa_own"])
-        lines.append(f"| {r['model']} | {r['M']} | {r['status']} | {r['slot_coverage']:.5f} | {r['polished']:.5f} "
-                     f"| {r['slot_bound']:.5f} | {r['moved']} | {r['milp_s']:.1f} | {r['sa_equal']:.5f} | {r['sa_equal_s']:.1f} "
-                     f"| {r['sa_own']:.5f} | {r['sa_own_s']:.1f} | {100 * (r['polished'] - best_sa):+.3f} |")
+        lines.append(f"| {r['model']} | {r['M']} | {r['slot_coverage']:.5f} ({r['slot_status']}) | {r['slot_bound']:.5f} "
+                     f"| {r['polished']:.5f} | {r['bound']:.5f} | {r['status']} | {r['milp_s']:.1f} | {r['sa_equal']:.5f} "
+                     f"| {r['sa_equal_s']:.1f} | {r['sa_own']:.5f} | {r['sa_own_s']:.1f} | {100 * (r['polished'] - best_sa):+.3f} |")
     return "\n".join(lines)
 
 

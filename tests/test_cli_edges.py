@@ -147,7 +147,7 @@ def test_sigterm_during_solve_writes_the_layout_and_exits_143(tmp_path):
 def test_ctrl_c_stops_the_whole_curve_and_keeps_the_part_done(tmp_path):
     out = tmp_path / "curve.json"
     proc = _start(["curve", ROOM1, "--M", "3,12,13,14", "--json", out], tmp_path)
-    _wait_for(proc.stdout, "optimal")  # M = 3 is done; M = 12 runs
+    _wait_for(proc.stdout, "continuous")  # M = 3's row (its bound's scope) is printed; M = 12 runs
     time.sleep(1.5)
     t0 = time.time()
     proc.send_signal(signal.SIGINT)

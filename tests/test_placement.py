@@ -36,7 +36,6 @@ def test_milp_optimum_equals_brute_force(M):
     assert res.covered_weight >= res.info["slot_covered_weight"] - 1e-9
     assert res.bound >= res.coverage >= slot - 1e-12
     assert res.success == (res.status == "optimal") and (res.status != "optimal" or res.gap <= 1e-6)
-    assert res.bound - slot <= 1e-6 * slot + 1e-12
     plain = mo.solve_placement(sc, M, polish=False)
     assert plain.covered_weight == pytest.approx(_brute_force(sc, M), abs=1e-9)
     assert plain.bound - plain.coverage <= 1e-6 * plain.coverage + 1e-12
