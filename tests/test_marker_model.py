@@ -220,3 +220,21 @@ def test_coverage_curve_bound_at_least_coverage():
         assert r.bound_scope == "continuous" and r.bound >= r.coverage
         assert mo.evaluate_sampled(sc, printed(r.markers)).covered_weight == r.covered_weight
     assert curve[0].coverage < curve[1].coverage < curve[2].coverage
+
+
+def test_cli_evaluate_sampled_checks_the_layout_apart_from_the_kernel(tmp_path, capsys):
+    import json as _json
+
+    from markeropt.cli.main import main
+    from markeropt.io.scenario_file import save_scenario
+
+    path, lay, out = tmp_path / "tiny.json", tmp_path / "layout.json", tmp_path / "eval.json"
+    save_scenario(_factory.tiny_room(), path)
+    assert main(["-q", "solve", str(path), "-M", "3", "--json", str(lay)]) == 0
+    claimed = _json.loads(lay.read_text())["covered_weight"]
+    capsys.readouterr()
+    assert main(["-q", "evaluate", str(path), str(lay), "--sampled", "--json", str(out)]) == 0
+    assert "checked apart from the kernel" in capsys.readouterr().out
+    data = _json.loads(out.read_text())
+    assert data["sampled"]["covered_weight"] == data["covered_weight"] == claimed
+    assert data["sampled"]["poses_only_kernel"] == data["sampled"]["poses_only_sampled"] == 0

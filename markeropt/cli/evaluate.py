@@ -50,6 +50,15 @@ def cmd_evaluate(args) -> int:
             out["fine"] = fine.to_dict()
         except KeyboardInterrupt:  # keep the grid's coverage, which is done
             out["fine"] = None
+    sampled = None
+    if args.sampled and not signals.received():
+        from markeropt.coverage.sampled import evaluate_sampled
+
+        with heartbeat(args, "checking by sampled points along each marker"):
+            sampled = evaluate_sampled(sc, markers, min_views=args.min_views)
+        out["sampled"] = {"coverage": sampled.coverage, "covered_weight": sampled.covered_weight,
+                          "poses_only_sampled": int(((sampled.views >= args.min_views) & (ev.views < args.min_views)).sum()),
+                          "poses_only_kernel": int(((ev.views >= args.min_views) & (sampled.views < args.min_views)).sum())}
     interrupted = signals.received() is not None
     if interrupted:
         out["status"] = "interrupted"
@@ -66,6 +75,11 @@ def cmd_evaluate(args) -> int:
         print(f"  on {fine.n} random poses (seed {fine.seed}): {100 * fine.coverage:.3f} %, {100 * fine.confidence:g} % CI "
               f"[{100 * fine.low:.3f}, {100 * fine.high:.3f}] %; grid − fine = {100 * (ev.coverage - fine.coverage):+.3f} points",
               file=text)
+    if sampled is not None:
+        sm = out["sampled"]
+        print(f"  checked apart from the kernel (41 points along each marker, the point rules): {100 * sampled.coverage:.3f} %"
+              f" ({sm['poses_only_kernel']} poses counted only by the kernel, {sm['poses_only_sampled']} only by the samples)",
+              file=text)
     if interrupted:
         print(f"markeropt: {signals.name()} during --fine: the grid's coverage is written, the fine one is not", file=sys.stderr)
         return signals.exit_code()
@@ -77,10 +91,13 @@ def register(subparsers) -> None:
                               epilog="example: markeropt evaluate models/room1.toml layout.json --fine 100000 --json out.json")
     s.add_argument("scenario")
     s.add_argument("layout")
-    s.add_argument("--json", metavar="FILE", help='write {"coverage", "covered_weight", "total_weight"[, "fine"]} (\'-\' for stdout)')
+    s.add_argument("--json", metavar="FILE", help='write {"coverage", "covered_weight", "total_weight"[, "fine", "sampled"]} (\'-\' for stdout)')
     s.add_argument("--min-views", type=int, default=1, metavar="Q", help="count the poses that see at least Q markers (default 1)")
     s.add_argument("--fine", type=int, default=None, metavar="N",
                    help="also evaluate on N fresh random poses and report that coverage with a confidence interval")
+    s.add_argument("--sampled", action="store_true",
+                   help="also check the coverage by an evaluation written apart from the kernel: 41 points along each "
+                        "marker, each by the literal point rules (docs/marker_model.md)")
     s.add_argument("--seed", type=int, default=0, help="seed of the --fine sample (default 0)")
     s.add_argument("--confidence", type=float, default=0.95, help="level of the --fine interval (default 0.95)")
     s.set_defaults(func=cmd_evaluate)
