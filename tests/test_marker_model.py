@@ -238,3 +238,20 @@ def test_cli_evaluate_sampled_checks_the_layout_apart_from_the_kernel(tmp_path, 
     data = _json.loads(out.read_text())
     assert data["sampled"]["covered_weight"] == data["covered_weight"] == claimed
     assert data["sampled"]["poses_only_kernel"] == data["sampled"]["poses_only_sampled"] == 0
+
+
+def test_a_relative_gap_proof_does_not_lower_the_bound():
+    from markeropt.placement.continuous import _proven_bound
+
+    # integral weights, an integral proof: every layout covers a whole number ≤ ⌊bound⌋ = covered
+    assert _proven_bound(4001.4, 4001.0, 11664.0, True) == 4001.0
+    # a proof by the relative gap only (bound a weight unit or more above): the bound stays what is proven
+    assert _proven_bound(4002.0000003, 4001.0, 11664.0, True) == 4002.0000003
+    assert _proven_bound(10.3, 10.25, 30.0, False) == 10.3
+    # and on a solve: with a loose tolerance the reported bound is never below the Lagrangian bound
+    # unless the integral proof holds
+    sc = _factory.tiny_room()
+    res = mo.solve_placement(sc, 3, mip_rel_gap=0.05)
+    W = res.total_weight
+    D = res.info["continuous"]["lagrangian_bound"] * W
+    assert res.bound * W >= min(D, np.floor(D + 1e-6 * W)) - 1e-9 and res.bound >= res.coverage

@@ -57,4 +57,6 @@ def visible_markers(sc: "Scenario", ms: MarkerSet, xy, yaw) -> np.ndarray:
     docstring; :func:`~markeropt.site.visibility.markers_seen`)."""
     if len(ms) == 0:
         return np.zeros((len(yaw), 0), dtype=bool)
+    if ms.face is None or ms.offset is None:
+        raise ValueError("a MarkerSet needs the faces and offsets of its markers to be seen: build it with marker_set()")
     return markers_seen(sc, ms.face, ms.offset, ms.kind, Poses.from_arrays(xy, yaw), hung=True)

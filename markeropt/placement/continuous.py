@@ -44,6 +44,9 @@ if TYPE_CHECKING:
 
 __all__ = ["ContinuousBound", "continuous_bound", "relaxed_cells"]
 
+#: Seconds the engine needs at least to be worth starting; with less left, D(u) is the bound.
+ENGINE_MIN_S = 1.0
+
 #: Half the window (m) in which a degenerate cell (a single point, a knife edge) is realised robustly.
 REALISE_WINDOW_M = 0.05
 
@@ -89,6 +92,15 @@ def _proven(bound: float, covered: float, W: float, integral: bool, mip_rel_gap:
     if integral and np.floor(bound + integrality_margin(W)) <= np.round(covered):
         return True
     return bound <= covered + max(1e-9 * max(1.0, W), mip_rel_gap * covered)
+
+
+def _proven_bound(bound: float, covered: float, W: float, integral: bool) -> float:
+    """The bound to report once ``covered`` is proven optimal within the tolerance: with integral
+    weights and an integral proof, ⌊bound + margin⌋ (= ``covered``: every layout covers a whole
+    number); else ``bound`` itself — a relative-gap proof does not lower it."""
+    if integral and np.floor(bound + integrality_margin(W)) <= np.round(covered):
+        return covered
+    return max(bound, covered)
 
 
 def _realise(sc: "Scenario", face: np.ndarray, start: np.ndarray, end: np.ndarray,
@@ -137,12 +149,17 @@ def continuous_bound(sc: "Scenario", M: int, markers, *, solve_model: Callable, 
     info.update({"lagrangian_bound": D / total, "lp_time_s": round(time.perf_counter() - t_lp, 3)})
     if _proven(D, covered, W, integral, mip_rel_gap):
         info.update({"kept_columns": 0, "time_s": round(time.perf_counter() - t0, 3)})
-        return ContinuousBound(covered, covered, markers, "optimal", 0, info)
+        return ContinuousBound(_proven_bound(D, covered, W, integral), covered, markers, "optimal", 0, info)
     # a column whose forced bound cannot beat the printed layout by a weight unit (or the gap) goes
     need = covered + 1.0 - integrality_margin(W) if integral else covered * (1.0 + mip_rel_gap)
     keep = Dc >= need
     dropped_bound = float(Dc[~keep].max()) if (~keep).any() else 0.0
     info["kept_columns"] = int(keep.sum())
+    if time_limit is not None and left() < ENGINE_MIN_S:  # no time for the engine: D(u) is the bound
+        bound = max(D, covered)
+        status = "optimal" if _proven(bound, covered, W, integral, mip_rel_gap) else "time_limit"
+        info.update({"engine_status": "skipped", "time_s": round(time.perf_counter() - t0, 3)})
+        return ContinuousBound(bound, covered, markers, status, 0, info)
     sub = _restricted(cand, keep)
     sub_model = reduce_cover(sub, dominance=False)
     if sub_model.n_cols < M:  # fewer columns than markers: the columns left are a layout of their own
@@ -169,9 +186,13 @@ def continuous_bound(sc: "Scenario", M: int, markers, *, solve_model: Callable, 
             if value > covered:
                 best, covered = trial, value
                 info["improved"] = True
-    status = "optimal" if _proven(bound, covered, W, integral, mip_rel_gap) else (
-        out.status if out.status in ("time_limit", "interrupted") else "node_limit")
-    if status == "optimal" and integral:
-        bound = max(covered, min(bound, np.floor(bound + integrality_margin(W))))
+    if _proven(bound, covered, W, integral, mip_rel_gap):
+        status, bound = "optimal", _proven_bound(bound, covered, W, integral)
+    elif out.status in ("time_limit", "interrupted"):
+        status = out.status
+    else:  # the engine closed the cells, but their optimum needs a cell no printed layout can use
+        status = "node_limit"
+        info["unrealised"] = "the cell optimum needs a cell narrower than the printed millimetre" \
+            if out.status == "optimal" else out.status
     info["time_s"] = round(time.perf_counter() - t0, 3)
     return ContinuousBound(bound, covered, best, status, int(out.nodes or 0), info)

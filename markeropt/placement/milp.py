@@ -154,8 +154,13 @@ def _polished(sc, res: Placement, t0: float, *, solve, time_limit, mip_rel_gap, 
                 for a, b in zip(res.markers, markers))
     polish = {"moved": int(moved), "time_s": round(time.perf_counter() - t1, 4)}
     left = None if time_limit is None else max(0.05, time_limit - (time.perf_counter() - t0))
-    cb = continuous_bound(sc, res.M, markers, solve_model=solve, time_limit=left, mip_rel_gap=mip_rel_gap,
-                          threads=threads, progress=progress)
+    try:
+        cb = continuous_bound(sc, res.M, markers, solve_model=solve, time_limit=left, mip_rel_gap=mip_rel_gap,
+                              threads=threads, progress=progress)
+    except KeyboardInterrupt:  # Ctrl-C outside the engine (the LP, the polish): the slot certificate stands
+        return replace(res, status="interrupted", runtime_s=time.perf_counter() - t0,
+                       message=f"{res.message}; interrupted while bounding the polished layout: the slot layout "
+                               f"and its slot bound ({res.status} over the slots)")
     total = res.total_weight
     info = dict(res.info)
     info.update({"slot_coverage": res.coverage, "slot_covered_weight": res.covered_weight, "slot_bound": res.bound,

@@ -151,8 +151,9 @@ class Placement:
         g = "—" if self.gap is None else f"{100 * self.gap:.4f} %"
         slot = self.info.get("slot_coverage")
         sb = self.info.get("slot_bound")
+        moved = self.info.get("polish", {}).get("moved")
         polished = (f"\n  slot layout {100 * slot:.3f} %, slot bound {100 * sb:.3f} % ({self.info.get('slot_status')}); "
-                    f"polished along the walls; bound and gap are over continuous positions"
+                    f"polished along the walls ({moved} moved); bound and gap are over continuous positions"
                     if slot is not None and sb is not None and self.bound_scope == "continuous" else "")
         return (
             f"{self.method} on {self.scenario or 'scenario'}, M = {self.M}: {self.status_line()}\n"

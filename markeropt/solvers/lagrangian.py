@@ -62,6 +62,6 @@ def lp_duals(model: CoverModel, M: int, *, time_limit: float | None = None, thre
     sol = h.getSolution()
     if not sol.dual_valid:
         return np.zeros(model.n_rows)
-    dual = np.asarray(sol.row_dual[: model.n_rows], dtype=float)
+    dual = np.nan_to_num(np.asarray(sol.row_dual[: model.n_rows], dtype=float))  # an unconverged IPM: 0 is valid
     # a maximisation's ≤ row has a dual of one sign; its magnitude is the multiplier
     return np.clip(np.abs(dual), 0.0, model.weight)

@@ -404,8 +404,9 @@ class _BendersHandler(Conshdlr):
     def _report(self):
         m = self.model
         if m.getDepth() == 0 and not m.inProbing() and m.getLPSolstat() == 1:  # LP optimal; the root LP only falls as cuts come in
-            # SCIP's LP value is in its transformed space, a minimisation: the maximised coverage is minus it
-            v = -float(m.getLPObjVal()) + float(m.getObjoffset(original=False))
+            # SCIP's LP value is in its transformed space, a minimisation of minus the objective with its
+            # own offset: back to the maximised coverage (objective scale 1)
+            v = float(m.getObjoffset(original=True)) - (float(m.getLPObjVal()) + float(m.getObjoffset(original=False)))
             self.root = v if self.root is None else min(self.root, v)
         if self.progress is None:
             return
