@@ -62,8 +62,9 @@ def table(report: dict) -> str:
                    f"{c['coverage']:.5f} | {c['bound']:.5f} | {100 * c['gap']:.3f} % | {c['status']} | "
                    f"{c['lagrangian_bound']:.5f} | {c['lp_time_s']:.1f} | {c['kept_columns']} of {c['cells']} | "
                    f"{r['time_s']:.1f} |")
-    out += ["", "| model | pose grid (m) | poses | seen intervals | slots | exact candidates | conflicting pairs |",
-            "|---|---|---|---|---|---|---|"]
+    if report["sweep"]:
+        out += ["", "| model | pose grid (m) | poses | seen intervals | slots | exact candidates | conflicting pairs |",
+                "|---|---|---|---|---|---|---|"]
     for model, rows in report["sweep"].items():
         for r in rows:
             out.append(f"| {Path(model).stem} | {r['grid_m']} | {r['poses']} | {r['intervals']} | {r['slots']} | "
