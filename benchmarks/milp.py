@@ -4,6 +4,7 @@
     python -m benchmarks.milp --levers [--rooms room1,room2] [--M 6,8,10] [--time-limit 20]
     python -m benchmarks.milp --engines [--rooms room1,room2] [--M 1:20] [--time-limit 60] [--json benchmarks/engines.json]
     python -m benchmarks.milp --engines --table [--json benchmarks/engines.json]
+    python -m benchmarks.milp --engines --engine-list scip --M 1:20 --time-limit 60 --json benchmarks/slots_scip.json
     python -m benchmarks.milp --scip-settings [--settings "old;new;new, windows of 4"] [--rooms room1,room2] [--M 6,8,10] [--time-limit 60] [--json benchmarks/scip_settings.json]
 
 Textbook: the covering model of paper eqs. 12–13 over the slots exactly as written — one row per
@@ -150,21 +151,22 @@ def scip_settings(rooms, Ms, time_limit, names=tuple(SCIP_SETTINGS), path=None):
     return rows
 
 
-def engines(rooms, Ms, time_limit, threads=None, path=None):
-    """The engines side by side; with ``path`` each instance's row is merged into that file as soon
-    as it is done (a long run keeps what it measured)."""
+def engines(rooms, Ms, time_limit, threads=None, path=None, which=ENGINES):
+    """The engines side by side on the slot MILP (``polish=False``: what each engine certifies); with
+    ``path`` each instance's row is merged into that file as soon as it is done (a long run keeps
+    what it measured). ``which``: the engines to run."""
     import time
 
-    print(f"{'room':<6} {'M':>2} | " + " | ".join(f"{e:<14} {'status':<10} {'s':>6} {'nodes':>7} {'gap %':>7}" for e in ENGINES))
+    print(f"{'room':<6} {'M':>2} | " + " | ".join(f"{e:<14} {'status':<10} {'s':>6} {'nodes':>7} {'gap %':>7}" for e in which))
     rows = []
     for room in rooms:
         sc = mo.load_scenario(ROOT / "models" / f"{room}.toml")
         for M in Ms:
             row = {"room": room, "M": M, "time_limit": time_limit}
-            for e in ENGINES:
+            for e in which:
                 t = time.perf_counter()
-                r = mo.solve_placement(sc, M, solver=e, time_limit=time_limit, threads=threads)
-                slot_cov = r.info.get("slot_coverage", r.coverage)  # the layout the bound is about
+                r = mo.solve_placement(sc, M, solver=e, time_limit=time_limit, threads=threads, polish=False)
+                slot_cov = r.coverage  # the slot layout the bound is about
                 row[e] = {"status": r.status, "time_s": time.perf_counter() - t, "nodes": r.nodes,
                           "coverage": slot_cov, "bound": r.bound,
                           "gap": max(0.0, (r.bound - slot_cov) / slot_cov) if r.bound is not None else None}
@@ -173,17 +175,18 @@ def engines(rooms, Ms, time_limit, threads=None, path=None):
                 merge_rows(path, [row])
             print(f"{room:<6} {M:2d} | " + " | ".join(
                 f"{'':<14} {row[e]['status']:<10} {row[e]['time_s']:6.1f} {row[e]['nodes'] or 0:7d} {100 * row[e]['gap']:7.3f}"
-                for e in ENGINES), flush=True)
+                for e in which), flush=True)
     return rows
 
 
 def engines_table(rows):
     """The rows as the markdown table of docs/placement.md."""
-    head = "| room | M | " + " | ".join(f"{e} status | {e} s | {e} nodes | {e} gap %" for e in ENGINES) + " |"
-    lines = [head, "|" + "---|" * (2 + 4 * len(ENGINES))]
+    which = [e for e in ENGINES if rows and e in rows[0]]
+    head = "| room | M | " + " | ".join(f"{e} status | {e} s | {e} nodes | {e} gap %" for e in which) + " |"
+    lines = [head, "|" + "---|" * (2 + 4 * len(which))]
     for r in sorted(rows, key=lambda r: (r["room"], r["M"])):
         cells = []
-        for e in ENGINES:
+        for e in which:
             o = r[e]
             st = f"**{o['status']}**" if o["status"] == "optimal" else o["status"]
             cells += [st, f"{o['time_s']:.1f}", str(o["nodes"]), f"{100 * o['gap']:.3f}"]
@@ -214,6 +217,7 @@ def main(argv=None):
     ap.add_argument("--levers", action="store_true", help="old vs new branch-and-cut settings, side by side")
     ap.add_argument("--threads", type=int, help="HiGHS threads for the node LPs (--levers)")
     ap.add_argument("--engines", action="store_true", help="scip vs branch-and-cut vs highs, side by side")
+    ap.add_argument("--engine-list", default=",".join(ENGINES), help="--engines: which of them (default all three)")
     ap.add_argument("--scip-settings", action="store_true", help="solver='scip': first settings vs present, side by side")
     ap.add_argument("--settings", default=";".join(SCIP_SETTINGS),
                     help=f"--scip-settings: which, separated by ';', the first the reference ({'; '.join(SCIP_SETTINGS)})")
@@ -222,7 +226,8 @@ def main(argv=None):
     if args.engines:
         path = args.json or str(ROOT / "benchmarks" / "engines.json")
         if not args.table:
-            engines(args.rooms.split(","), parse_m(args.M), args.time_limit, args.threads, path=path)
+            engines(args.rooms.split(","), parse_m(args.M), args.time_limit, args.threads, path=path,
+                    which=tuple(args.engine_list.split(",")))
         print(engines_table(json.loads(Path(path).read_text())))
         return
     if args.scip_settings:
