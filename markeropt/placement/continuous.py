@@ -166,6 +166,7 @@ def continuous_bound(sc: "Scenario", M: int, markers, *, solve_model: Callable, 
         start = np.arange(sub_model.n_cols)
     else:
         start = greedy_swap(sub_model, M)  # the start only steers the engine: its bound is what counts
+
     def report(p):  # the engine's figures as the printed layout's: its incumbent is the layout to beat
         ub = max(min(D, max(p["bound"], dropped_bound)), covered)
         progress({**p, "incumbent": covered, "bound": ub, "gap": (ub - covered) / max(covered, 1e-12),
@@ -186,6 +187,7 @@ def continuous_bound(sc: "Scenario", M: int, markers, *, solve_model: Callable, 
             if value > covered:
                 best, covered = trial, value
                 info["improved"] = True
+    bound = max(bound, covered)  # valid for every layout: within the LP tolerance of the one just found
     if _proven(bound, covered, W, integral, mip_rel_gap):
         status, bound = "optimal", _proven_bound(bound, covered, W, integral)
     elif out.status in ("time_limit", "interrupted"):
