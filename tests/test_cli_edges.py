@@ -354,3 +354,18 @@ def test_ctrl_c_stops_the_workers_and_keeps_the_part_done(tmp_path):
     assert "Traceback" not in stderr
     data = json.loads(out.read_text())
     assert data["status"] == "interrupted" and [r["M"] for r in data["results"]] == [3]
+
+
+def test_every_marker_count_takes_both_spellings(tmp_path, capsys):
+    # -M and --M alike on solve, curve and front (a newcomer's `curve -M 1:3` was refused)
+    from markeropt.cli.main import main as cli
+
+    box = str(ROOT / "models" / "ci" / "box4x3.toml")
+    outs = []
+    for args in (["solve", box, "-M", "2"], ["solve", box, "--M", "2"], ["curve", box, "-M", "1:2"],
+                 ["curve", box, "--M", "1:2"], ["front", box, "-M", "1:2"], ["front", box, "--M", "1:2"]):
+        assert cli(["-q", *args, "--json", str(tmp_path / "out.json")]) == 0, args
+        outs.append(json.loads((tmp_path / "out.json").read_text()))
+    assert outs[0]["coverage"] == outs[1]["coverage"] and outs[0]["M"] == outs[1]["M"] == 2
+    assert [r["M"] for r in outs[2]["results"]] == [r["M"] for r in outs[3]["results"]] == [1, 2]
+    assert outs[4]["points"] == outs[5]["points"]

@@ -94,7 +94,7 @@ def register(subparsers) -> None:
                                           "Ctrl-C or SIGTERM stops the sweep; the values so far are written.",
                               epilog="example: markeropt curve models/room1.toml --M 1:20 --time-limit 60 --plot curve.png")
     s.add_argument("scenario")
-    s.add_argument("--M", default="1:20", help="A:B or a comma list (default 1:20)")
+    s.add_argument("-M", "--M", dest="M", default="1:20", help="A:B or a comma list (default 1:20); -M and --M alike")
     s.add_argument("--method", default="milp")
     add_time_limit_option(s, "each M ")
     s.add_argument("--threads", type=int, default=None)

@@ -137,7 +137,7 @@ def register(sub) -> None:
                                    "says which points are proven.",
                        epilog="example: markeropt front models/room1.toml --M 1:8 --targets 0.5,0.7 --time-limit 60 --json front.json")
     s.add_argument("scenario")
-    s.add_argument("--M", default="1:10", help="A:B or a comma list (default 1:10)")
+    s.add_argument("-M", "--M", dest="M", default="1:10", help="A:B or a comma list (default 1:10); -M and --M alike")
     s.add_argument("--targets", default=None, metavar="T,T", help="target coverages for the fewest-markers points, e.g. 0.5,0.8")
     s.add_argument("--min-views", type=int, default=1, metavar="Q", help="coverage by at least Q markers (default 1)")
     add_time_limit_option(s, "each solve ")

@@ -188,7 +188,8 @@ def register(subparsers) -> None:
                               epilog="example: markeropt solve models/room1.toml -M 10 --time-limit 60 --json layout.json --plot layout.png\n"
                                      "(default time limit 300 s: the best layout so far and its bound; --time-limit none for no limit)")
     s.add_argument("scenario")
-    s.add_argument("-M", type=int, default=None, help="number of markers (or --target; with --budget: an optional cap)")
+    s.add_argument("-M", "--M", dest="M", type=int, default=None,
+                   help="number of markers (or --target; with --budget: an optional cap); -M and --M alike")
     s.add_argument("--min-views", type=int, default=1, metavar="Q", help="maximise the weight of poses seeing at least Q markers (default 1)")
     s.add_argument("--objective", default="coverage", choices=("coverage", "weighted", "lexicographic"),
                    help="with --min-views Q ≥ 2: coverage≥Q alone (default), coverage + λ·coverage≥Q (weighted), "
