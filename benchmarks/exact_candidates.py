@@ -48,8 +48,7 @@ def main(argv=None) -> int:
                 t = time.perf_counter()
                 r = mo.solve_placement(sc, M, candidates=kind, time_limit=args.time_limit)
                 row[kind] = {"status": r.status, "coverage": r.coverage, "bound": r.bound,
-                             "time_s": round(time.perf_counter() - t, 2),
-                             "continuous_exact": r.info["candidates"].get("continuous_exact", False)}
+                             "time_s": round(time.perf_counter() - t, 2)}
                 if kind == "slots":  # the slot optimum, polished over continuous positions
                     t = time.perf_counter()
                     row["slots"]["polished"] = evaluate_coverage(sc, polish_layout(sc, r.markers))

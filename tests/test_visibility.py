@@ -60,13 +60,17 @@ def _random_scenario(seed: int, range_model: str, finite: bool, incidence: float
     )
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(
+#: The random convex-ish rooms of _random_scenario, as hypothesis strategies (point and whole model alike).
+ROOMS = dict(
     seed=st.integers(0, 10**6),
     range_model=st.sampled_from(["triangle", "disc"]),
     finite=st.booleans(),
     incidence=st.sampled_from([90.0, 75.0, 45.0]),
 )
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(**ROOMS)
 def test_interval_kernel_agrees_with_point_test(seed, range_model, finite, incidence):
     _check_kernel_against_point_test(_random_scenario(seed, range_model, finite, incidence), seed)
 
@@ -264,15 +268,18 @@ def _nonconvex_scenario(seed: int, shape: str, rotate: bool, kinds: tuple[str, .
 
 _KINDS = ("thin", "tee", "collinear", "touching", "stem", "pillar")
 
-
-@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(
+#: The non-convex rooms of _nonconvex_scenario, as hypothesis strategies.
+NONCONVEX_ROOMS = dict(
     seed=st.integers(0, 10**6),
     shape=st.sampled_from(["L", "U", "T"]),
     rotate=st.booleans(),
     kinds=st.lists(st.sampled_from(_KINDS), min_size=0, max_size=4).map(tuple),
     range_model=st.sampled_from(["triangle", "disc"]),
 )
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(**NONCONVEX_ROOMS)
 def test_interval_kernel_agrees_with_point_test_in_nonconvex_rooms(seed, shape, rotate, kinds, range_model):
     """Non-convex rooms: inward corners of the outline occlude, rotated and thin walls, T-junctions
     on the outline and on walls, collinear walls with a gap, walls touching at their ends.
@@ -287,25 +294,14 @@ def test_interval_kernel_agrees_with_point_test_in_nonconvex_rooms(seed, shape, 
 
 
 @settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(
-    seed=st.integers(0, 10**6),
-    range_model=st.sampled_from(["triangle", "disc"]),
-    finite=st.booleans(),
-    incidence=st.sampled_from([90.0, 75.0, 45.0]),
-)
+@given(**ROOMS)
 def test_interval_kernel_agrees_with_whole_marker_test(seed, range_model, finite, incidence):
     """The same rooms under the default whole-marker model: the kernel against ``mo.sees_marker``."""
     _check_kernel_against_whole_marker_test(_random_scenario(seed, range_model, finite, incidence, paper=False), seed)
 
 
 @settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(
-    seed=st.integers(0, 10**6),
-    shape=st.sampled_from(["L", "U", "T"]),
-    rotate=st.booleans(),
-    kinds=st.lists(st.sampled_from(_KINDS), min_size=0, max_size=4).map(tuple),
-    range_model=st.sampled_from(["triangle", "disc"]),
-)
+@given(**NONCONVEX_ROOMS)
 def test_interval_kernel_agrees_with_whole_marker_test_in_nonconvex_rooms(seed, shape, rotate, kinds, range_model):
     """The non-convex rooms under the default whole-marker model: walls standing on a face and walls
     touching it cast the narrow shadows the sampled test can miss, each witnessed by the point test

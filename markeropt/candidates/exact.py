@@ -36,7 +36,7 @@ from markeropt.site.site import site_of
 if TYPE_CHECKING:
     from markeropt.model.scenario import Scenario
 
-__all__ = ["maximal_cells", "robust_cells", "exact_candidates", "polish_layout", "robust_layout", "robust_points", "PRINT_STEP_M", "INSIDE_M"]
+__all__ = ["maximal_cells", "robust_cells", "exact_candidates", "cell_candidates", "polish_layout", "robust_layout", "robust_points", "PRINT_STEP_M", "INSIDE_M"]
 
 #: A moved marker goes to a point of this grid along its face (m): the millimetre the kit prints, so
 #: the position written is the position printed, exactly.
@@ -173,16 +173,23 @@ def exact_candidates(sc: "Scenario", *, robust: bool = False) -> Candidates:
     """
     if robust:
         face, offset = robust_cells(sc)
-        kind = "robust cells"
-    else:
-        face, start, end = maximal_cells(sc)
-        offset, kind = (start + end) / 2.0, "exact"
+        return cell_candidates(sc, face, offset, kind="robust cells")
+    face, start, end = maximal_cells(sc)
+    return cell_candidates(sc, face, (start + end) / 2.0)
+
+
+def cell_candidates(sc: "Scenario", face: np.ndarray, offset: np.ndarray, *, kind: str = "exact",
+                    separated: bool = True) -> Candidates:
+    """Points of the arrangement (sorted by face, offset) as covering candidates: their runs and, when
+    ``separated``, the pairs closer than ``min_separation_m`` (``separated=False``: none — the
+    relaxation the continuous bound solves, docs/exact.md)."""
+    none = np.empty((0, 2), dtype=np.int64)
     return Candidates(
         face=face,
         offset=offset,
         runs=_runs(sc, face, offset),
         weight=site_of(sc).poses.weight,
-        conflicts=_conflicts(face, offset, sc.markers.min_separation_m),
+        conflicts=_conflicts(face, offset, sc.markers.min_separation_m) if separated else none,
         kind=kind,
     )
 

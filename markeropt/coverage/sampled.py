@@ -70,12 +70,11 @@ def sampled_views(sc: "Scenario", markers: Iterable, *, samples: int = SAMPLES, 
     kind = resolve_types(sc, markers)
     site = site_of(sc)
     views = np.zeros(len(site.poses), dtype=np.int64)
-    for f, o, t in zip(face, offset, kind):
+    for t in np.unique(kind):
         view = sc if t < 0 else site.type_scenarios[sc.marker_types[t].name]
-        h = view.markers.half_width() if half_width is None else half_width
-        views += _span_views(view, int(f), float(o), samples, h)
+        k = kind == t
+        views += sees_marker(view, face[k], offset[k], samples=samples, half_width=half_width).sum(axis=1)
     return views
-
 
 def evaluate_sampled(sc: "Scenario", markers: Iterable, *, samples: int = SAMPLES, half_width: float | None = None,
                      min_views: int = 1) -> CoverageResult:

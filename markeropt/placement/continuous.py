@@ -25,13 +25,13 @@ covers more.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
 from markeropt.candidates.candidates import Candidates
-from markeropt.candidates.exact import _best_point, exact_candidates, maximal_cells, polish_layout, robust_points
+from markeropt.candidates.exact import _best_point, cell_candidates, maximal_cells, polish_layout, robust_points
 from markeropt.coverage.evaluate import SlotRuns, evaluate_coverage
 from markeropt.formulations.cover import reduce_cover
 from markeropt.site.site import site_of
@@ -68,10 +68,12 @@ class ContinuousBound:
     info: dict = field(default_factory=dict)
 
 
-def relaxed_cells(sc: "Scenario") -> Candidates:
-    """The maximal cells as covering columns with the separation relaxed (no conflicts): the MILP
-    over them is an upper bound on the continuous problem (module docstring, step 1)."""
-    return replace(exact_candidates(sc), conflicts=np.empty((0, 2), dtype=np.int64), kind="cells")
+def relaxed_cells(sc: "Scenario") -> tuple[Candidates, np.ndarray, np.ndarray]:
+    """The maximal cells as covering columns with the separation relaxed (no conflicts), kind
+    "cells", and each cell's [start, end]: the MILP over them is an upper bound on the continuous
+    problem (module docstring, step 1)."""
+    face, start, end = maximal_cells(sc)
+    return cell_candidates(sc, face, (start + end) / 2.0, kind="cells", separated=False), start, end
 
 
 def _restricted(cand: Candidates, keep: np.ndarray) -> Candidates:
@@ -132,8 +134,7 @@ def continuous_bound(sc: "Scenario", M: int, markers, *, solve_model: Callable, 
     markers = tuple(markers)
     total = float(site_of(sc).poses.weight.sum())
     covered = evaluate_coverage(sc, markers, detail=True).covered_weight
-    cand = relaxed_cells(sc)
-    _, cell_start, cell_end = maximal_cells(sc)  # the same cells, in the same order
+    cand, cell_start, cell_end = relaxed_cells(sc)
     model = reduce_cover(cand, dominance=False)  # no dominance on cells: costly, and finds nothing
     W = model.total_weight
     integral = integral_weights(model.weight)

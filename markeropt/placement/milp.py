@@ -1,6 +1,6 @@
 """The covering MILP over candidates (paper eqs. 12–13): build, reduce, start, solve exactly, and
 assemble the :class:`~markeropt.placement.result.Placement` — shared by :func:`markeropt.solve_placement`, the
-objectives beyond eq. 13 (objectives.py) and the continuous refinement (refine.py)."""
+objectives beyond eq. 13 (objectives.py) and the continuous bound (continuous.py)."""
 
 from __future__ import annotations
 

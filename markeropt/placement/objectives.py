@@ -149,7 +149,7 @@ def solve_objective(sc, M, *, min_views=1, objective="coverage", redundancy_weig
                 "lexicographic": f"coverage≥{q} among the layouts of optimal 1-coverage"}[objective]
     info = {"objective": describe, "min_views": q, "model": dict(model.stats), "tolerance": mip_rel_gap,
             "candidates": {"kind": cand.kind, "count": len(cand), "conflicts": len(cand.conflicts)},
-            "guarantee": _guarantee(cand, M)}
+            "guarantee": cand.kind}  # layouts on these candidates (docs/objectives.md)
     floors = _floors(sc, model)
     why = _unreachable(model, floors, M)
     if why:
@@ -258,19 +258,13 @@ def _greedy_prefix(model, floors, q=1):
     return order[:lo]
 
 
-def _guarantee(cand, M) -> str:
-    """What ``bound`` bounds, as ``info["guarantee"]``: layouts on these candidates (the slots or the
-    robust cells; the objectives bound no continuous problem, docs/objectives.md)."""
-    return cand.kind
-
-
 def _min_markers(sc, cand, model, q, target, t0, remaining, threads, progress, highs_options) -> Placement:
     """Set-cover form: min Σ x  s.t.  weight seeing ≥ q markers ≥ target × total (and the zones)."""
     name = "min_markers"
     info = {"objective": f"fewest markers so that ≥ {100 * target:g} % of the weight sees ≥ {q} marker{'s' * (q > 1)}",
             "target_coverage": target, "min_views": q, "model": dict(model.stats),
             "candidates": {"kind": cand.kind, "count": len(cand), "conflicts": len(cand.conflicts)},
-            "guarantee": _guarantee(cand, None)}
+            "guarantee": cand.kind}
     floors = _floors(sc, model, target, q)
     why = _unreachable(model, floors)
     if why:

@@ -65,19 +65,18 @@ def _solve_sa(sc, M, *, time_limit=None, threads=None, seed=None, progress=None,
     out = solve_sa(sc, M, time_limit=time_limit, seed=seed, progress=progress, **opts)
     markers = outcome_markers(sc, out)
     ev = evaluate_layout(sc, markers)
-    if abs(ev.covered_weight - out.objective) > 1e-9 * max(1.0, ev.total_weight):
-        raise SolverError(f"internal error: annealing counts {out.objective} covered weight, the evaluation {ev.covered_weight}")
     info = {k: ([w / ev.total_weight for w in v] if k == "run_covered_weight" else v) for k, v in out.info.items()}
     info = {("run_coverage" if k == "run_covered_weight" else k): v for k, v in info.items()}
-    if opts.get("positions", "continuous") != "slots":
-        # annealing over continuous positions places markers anywhere, even on the end of a seen
-        # interval: written at robust points (docs/marker_model.md)
-        info["sa_coverage"] = ev.coverage
-        markers = robust_layout(sc, markers)
-    return assemble(sc, markers, M=M, bound=None, gap=None,
-                    status=out.status, method="sa", runtime_s=time.perf_counter() - t0, message=out.message,
-                    info=info, guarantee=None)
-
+    fields = dict(M=M, bound=None, gap=None, status=out.status, method="sa", message=out.message, guarantee=None)
+    # the incremental count and the evaluation must agree on the layout the annealing ended with
+    res = assemble(sc, markers, evaluation=ev, claimed=out.objective, tol=1e-9, runtime_s=time.perf_counter() - t0,
+                   info=info, **fields)
+    if opts.get("positions", "continuous") == "slots":
+        return res
+    # annealing over continuous positions places markers anywhere, even on the end of a seen
+    # interval: written at robust points (docs/marker_model.md)
+    return assemble(sc, robust_layout(sc, markers), runtime_s=time.perf_counter() - t0,
+                    info={**info, "sa_coverage": res.coverage}, **fields)
 
 METHODS: dict[str, Callable[..., Placement]] = {"milp": solve_milp, "greedy": _solve_greedy, "sa": _solve_sa}
 

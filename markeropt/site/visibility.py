@@ -159,6 +159,5 @@ def markers_seen(sc: "Scenario", face, offset, kind=None, poses: "Poses | None" 
         mk = dataclasses.replace(view.markers, install_tolerance_m=0.0) if hung else view.markers
         iv = interval_kernel(KernelSite(site.walls, site.faces, view.camera, mk, view.los), poses)
         for i in np.flatnonzero(kind == t):
-            hit = (iv.face == face[i]) & (iv.lo <= offset[i] + TOL) & (iv.hi >= offset[i] - TOL)
-            out[iv.pose[hit], i] = True
+            out[iv.contains(int(face[i]), float(offset[i])), i] = True
     return out
