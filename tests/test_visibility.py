@@ -75,6 +75,17 @@ def test_interval_kernel_agrees_with_point_test(seed, range_model, finite, incid
     _check_kernel_against_point_test(_random_scenario(seed, range_model, finite, incidence), seed)
 
 
+def _kernel_at(iv, sel, o, K):
+    """The kernel's answer at offset ``o`` of the intervals ``sel`` (one face): which poses see it, and
+    which are compared — points within 1e-6 m of an interval end sit on a boundary of the rules."""
+    got = np.zeros(K, dtype=bool)
+    got[iv.pose[sel & (iv.lo <= o) & (iv.hi >= o)]] = True
+    near = sel & ((np.abs(iv.lo - o) < 1e-6) | (np.abs(iv.hi - o) < 1e-6))
+    ok = np.ones(K, dtype=bool)
+    ok[iv.pose[near]] = False
+    return got, ok
+
+
 def _check_kernel_against_point_test(sc, seed, n_offsets=12):
     """The interval kernel (``seen_intervals``) against the literal point test (``sees``) at random
     offsets of every face: two independent implementations of docs/reference/visibility.md."""
@@ -93,13 +104,7 @@ def _check_kernel_against_point_test(sc, seed, n_offsets=12):
         ref = sees(sc, X, np.repeat(faces.normal[f][None], len(offs), 0), np.full(len(offs), faces.wall[f]))
         sel = iv.face == f
         for i, o in enumerate(offs):
-            inside = sel & (iv.lo <= o) & (iv.hi >= o)
-            got = np.zeros(K, dtype=bool)
-            got[iv.pose[inside]] = True
-            # Points within 1e-6 m of an interval end sit on a boundary of the rules: not compared.
-            near = sel & ((np.abs(iv.lo - o) < 1e-6) | (np.abs(iv.hi - o) < 1e-6))
-            ok = np.ones(K, dtype=bool)
-            ok[iv.pose[near]] = False
+            got, ok = _kernel_at(iv, sel, o, K)
             assert np.array_equal(got[ok], ref[ok, i]), (seed, f, o, np.flatnonzero(got != ref[:, i]))
             compared += int(ref[ok, i].sum())
     return compared
@@ -133,12 +138,7 @@ def _check_kernel_against_whole_marker_test(sc, seed, n_offsets=12):
         ref = mo.sees_marker(sc, np.full(len(offs), f), offs)
         sel = iv.face == f
         for i, o in enumerate(offs):
-            inside = sel & (iv.lo <= o) & (iv.hi >= o)
-            got = np.zeros(K, dtype=bool)
-            got[iv.pose[inside]] = True
-            near = sel & ((np.abs(iv.lo - o) < 1e-6) | (np.abs(iv.hi - o) < 1e-6))
-            ok = np.ones(K, dtype=bool)
-            ok[iv.pose[near]] = False
+            got, ok = _kernel_at(iv, sel, o, K)
             assert not np.any(got[ok] & ~ref[ok, i]), (seed, f, o, np.flatnonzero(ok & got & ~ref[:, i]))
             for k in np.flatnonzero(ok & ref[:, i] & ~got):
                 mine = (points.face == f) & (points.pose == k) & (points.hi >= o - h) & (points.lo <= o + h)
