@@ -109,7 +109,9 @@ def levers(rooms, Ms, time_limit, threads=None):
 ENGINES = ("scip", "branch-and-cut", "highs")
 
 
-SCIP_SETTINGS = {"old": {"scip_defaults": True, "n_groups": 512}, "new": {}, "new, windows of 4": {"window": 4}}
+SCIP_SETTINGS = {"old": {"scip_defaults": True, "n_groups": 512}, "new": {}, "new, windows of 4": {"window": 4},
+                 # a count per wall segment (a window longer than any face), branched on before the windows of 8
+                 "new, face counts": {"window": (8, 1_000_000)}}
 
 
 def scip_settings(rooms, Ms, time_limit, names=tuple(SCIP_SETTINGS), path=None):

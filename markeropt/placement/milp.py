@@ -18,7 +18,9 @@ from markeropt.placement.assemble import assemble, assemble_columns, layout_mark
 from markeropt.placement.continuous import continuous_bound
 from markeropt.placement.options import DEFAULT_SOLVER, MILP_SOLVERS
 from markeropt.placement.result import Placement
+from markeropt.site.site import site_of
 from markeropt.solvers.benders import branch_and_cut
+from markeropt.solvers.decompose import solve_decomposed, weighted_parts
 from markeropt.solvers.greedy import MULTI_STARTS, greedy_swap, multi_start_swap, swap_search
 from markeropt.solvers.highs import solve_cover_highs
 
@@ -63,7 +65,8 @@ def solve_model(model: CoverModel, M, start, *, solver, time_limit, threads, mip
 
 
 def solve_milp(sc, M, *, time_limit, threads, progress, mip_rel_gap=1e-6, solver=DEFAULT_SOLVER, highs_options=None,
-                formulation="compact", n_groups=None, candidates="slots", polish=True, cut_pool=None, **opts):
+                formulation="compact", n_groups=None, candidates="slots", polish=True, cut_pool=None, decompose=None,
+                executor=None, **opts):
     """The covering MILP (compact or literal). Over the slots or the exact candidates the layout the
     MILP certifies is then polished along the walls (``polish=True``, default:
     :func:`~markeropt.candidates.exact.polish_layout`, never lowers coverage, to robust points) and
@@ -72,7 +75,10 @@ def solve_milp(sc, M, *, time_limit, threads, progress, mip_rel_gap=1e-6, solver
     (:func:`_polished`, docs/exact.md). With a time limit the slot MILP gets ``SLOT_SHARE`` of it.
     ``polish=False``: the MILP's layout on its candidates with its bound over them. ``cut_pool``
     (a :class:`~markeropt.solvers.cut_pool.CutPool`, branch-and-cut only): cuts shared by the solves of
-    one model for several M, as the coverage curve does."""
+    one model for several M, as the coverage curve does. ``decompose`` (None: when the model splits
+    into two or more parts some pose sees; True, False): solve part by part and share M among the
+    parts' curves exactly (:mod:`markeropt.solvers.decompose`), the parts' solves as tasks on
+    ``executor``."""
     if formulation == "literal":
         opts.pop("seed", None)  # the literal model is solved deterministically
         from markeropt.placement.literal import solve_literal  # the paper's eqs. 2–13, linearised (big-M)
@@ -100,24 +106,34 @@ def solve_milp(sc, M, *, time_limit, threads, progress, mip_rel_gap=1e-6, solver
     if not len(cand):  # no open cell holds a robust point (every seen stretch is under a millimetre): the slots
         cand = slot_candidates(sc)
     model = reduce_cover(cand)
-    start = greedy_swap(model, M)
-    greedy_cov = float(model.covered_weight(start) / model.total_weight)
-    start = multi_start_swap(model, M, starts=MULTI_STARTS, start=start)  # seeded: deterministic
-    info = {"model": dict(model.stats), "greedy_start": greedy_cov,
-            "multi_start": float(model.covered_weight(start) / model.total_weight),
-            "tolerance": mip_rel_gap, "solver": solver,
+    if decompose not in (None, True, False):
+        raise SolverError(f"`decompose` must be None, True or False, not {decompose!r}", key="decompose")
+    parts = weighted_parts(model) if decompose is not False else []
+    split = len(parts) >= 2 or (decompose is True and len(parts) >= 1)
+    info = {"model": dict(model.stats)}
+    if not split:  # one part: the whole model's start (a split model starts each part from its own)
+        start = greedy_swap(model, M)
+        info["greedy_start"] = float(model.covered_weight(start) / model.total_weight)
+        start = multi_start_swap(model, M, starts=MULTI_STARTS, start=start)  # seeded: deterministic
+        info["multi_start"] = float(model.covered_weight(start) / model.total_weight)
+    info.update({"tolerance": mip_rel_gap, "solver": solver,
             "candidates": {"kind": cand.kind, "count": len(cand), "conflicts": len(cand.conflicts)},
             # what the MILP's `bound` bounds: layouts on these candidates (the continuous bound is _polished's)
-            "guarantee": cand.kind}
+            "guarantee": cand.kind})
     if time_limit is not None:  # the time already spent on visibility, reductions and the start counts
         time_limit = max(0.05, time_limit - (time.perf_counter() - t0))
     slot_progress = progress
     if polish and progress is not None:  # the slot phase's figures are over the slots; the continuous phase's follow
         slot_progress = functools.partial(_phase, progress, cand.kind)
-    out = solve(model, M, start, time_limit=time_limit, mip_rel_gap=mip_rel_gap, progress=slot_progress,
-                faces=cand.face[model.columns],  # solver="scip": its window counts stay on one face
-                cut_pool=cut_pool if solver == "branch-and-cut" else None)
-    info.update(out.info)
+    if split:
+        out = solve_decomposed(model, M, solve, time_limit=time_limit, mip_rel_gap=mip_rel_gap,
+                               faces=cand.face[model.columns], executor=executor, progress=slot_progress, parts=parts)
+        info["decomposition"] = {**out.info, "parts": _part_rows(sc, cand, parts, out.info["parts"])}
+    else:
+        out = solve(model, M, start, time_limit=time_limit, mip_rel_gap=mip_rel_gap, progress=slot_progress,
+                    faces=cand.face[model.columns],  # solver="scip": its window counts stay on one face
+                    cut_pool=cut_pool if solver == "branch-and-cut" else None)
+        info.update(out.info)
     gap = max(0.0, (out.bound - out.objective) / max(out.objective, 1e-12))
     # the model and the independent evaluation must agree on the layout the solver returned
     res = assemble_columns(
@@ -129,6 +145,20 @@ def solve_milp(sc, M, *, time_limit, threads, progress, mip_rel_gap=1e-6, solver
         return res
     return _polished(sc, res, t0, solve=functools.partial(solve, cut_pool=None), time_limit=full_limit,
                      mip_rel_gap=mip_rel_gap, threads=threads, progress=progress)
+
+
+def _part_rows(sc, cand: Candidates, parts, rows) -> list[dict]:
+    """Each part's row of ``info["decomposition"]["parts"]`` with the walls its candidates lie on,
+    and its values as coverage of the whole scenario."""
+    faces = site_of(sc).faces
+    total = parts[0].model.total_weight if parts else 1.0
+    out = []
+    for p, r in zip(parts, rows):
+        f = np.unique(cand.face[p.model.columns])
+        out.append({"walls": sorted({int(w) for w in faces.wall[f]}), "slots": r["columns"], "rows": r["rows"],
+                    "weight": r["weight"] / total, "markers": r["markers"], "coverage": r["covered"] / total,
+                    "bound": r["bound"] / total, "engine_runs": r["engine_runs"]})
+    return out
 
 
 def _phase(progress, phase: str, d: dict) -> None:

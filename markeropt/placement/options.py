@@ -30,8 +30,9 @@ _MILP = ("mip_rel_gap", "solver", "n_groups", "highs_options", "formulation", "c
 
 #: The options each path takes (besides the arguments of solve_placement itself), and its description.
 PATHS: dict[str, tuple[str, tuple[str, ...]]] = {
-    # polish: the certified layout along the walls; cut_pool: cuts kept across the M of a curve
-    "milp": ("the compact covering MILP", _MILP + ("polish", "cut_pool")),
+    # polish: the certified layout along the walls; cut_pool: cuts kept across the M of a curve;
+    # decompose: part by part when the model splits (a floor's rooms)
+    "milp": ("the compact covering MILP", _MILP + ("polish", "cut_pool", "decompose")),
     "milp literal": ("formulation='literal'", ("formulation", "mip_rel_gap", "highs_options", "strength", "symmetry",
                                                "start")),
     "objectives": ("min_views, objective, target_coverage or must-cover zones",

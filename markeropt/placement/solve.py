@@ -186,8 +186,8 @@ def solve_placement(
                                 target_coverage=target_coverage, time_limit=time_limit, threads=threads, seed=seed,
                                 progress=progress, **options)
     M = _validate(scenario, M, method, time_limit, threads)
-    if executor is not None and method == "sa":
-        options["executor"] = executor  # SA's restarts as tasks
+    if executor is not None and (method == "sa" or milp_path(options) == "milp" and method == "milp"):
+        options["executor"] = executor  # SA's restarts, or the parts of a floor, as tasks
     check_options(milp_path(options) if method == "milp" else method, method, options)
     return METHODS[method](scenario, M, time_limit=time_limit, threads=threads, seed=seed, progress=progress, **options)
 

@@ -1,0 +1,245 @@
+"""The covering MILP of a model that splits into independent parts, solved exactly part by part.
+
+A floor plan's pose–candidate incidence falls apart into parts (rooms behind closed doors, corridors,
+stretches of wall no pose sees: :func:`~markeropt.formulations.components.model_parts`). Parts share
+no pose and no conflict, so with c_i(m) the optimum of part i with m markers (paper eqs. 12–13 on the
+part), the floor's optimum is
+
+    max Σ_i c_i(m_i)   s.t.  Σ_i m_i ≤ M,  m_i ∈ {0, 1, ...}
+
+— a multiple-choice knapsack over the parts' curves, solved exactly by dynamic programming
+(:func:`allocate`). The c_i(m) are not all needed: each part keeps a lower curve (the best layout
+known for each m: greedy's prefixes, then the engine's) and an upper curve (proven bounds), the DP
+over the upper curves bounds the floor and the DP over the lower curves gives its layout, and only
+the (part, m) pairs the upper allocation uses and that are still open go to the engine. The upper
+curve is valid for every m from what is proven anywhere on it:
+
+* ``hi(m) ≤ Σ`` of the m heaviest columns (a union covers at most the sum), ``≤`` the part's weight;
+* without conflicts, ``hi(m) ≤ greedy(m) / (1 − (1 − 1/m)^m)`` (Nemhauser, Wolsey & Fisher 1978;
+  with conflicts greedy has no such guarantee and this bound is not used);
+* ``c(m) ≤ c(m + 1)`` (one marker more never lowers it), ``c(j + k) ≤ c(j) + c(k)`` (split a
+  layout in two), ``c(m′) ≤ c(m)·m′/m`` for m′ > m (the best m of m′ markers keep at least m/m′ of
+  their coverage: averaging over the m-subsets of a coverage function).
+
+The floor is ``optimal`` when the two DPs meet within the tolerance; otherwise its bound is the upper
+DP's. The sub-solves are tasks for an executor (:mod:`markeropt.parallel`): the parts of one round
+run side by side, and the result is the serial one.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from markeropt.formulations.components import Part, model_parts
+from markeropt.formulations.cover import CoverModel
+from markeropt.parallel import executor_workers, map_ordered
+from markeropt.solvers.benders import integral_weights, integrality_margin
+from markeropt.solvers.greedy import greedy, greedy_swap
+from markeropt.solvers.outcome import SolveOutcome
+
+__all__ = ["allocate", "solve_decomposed", "Curve", "weighted_parts"]
+
+
+def allocate(curves: list[np.ndarray], M: int) -> tuple[float, np.ndarray]:
+    """The exact best sharing of M markers among parts with values ``curves[i][m]`` (m = 0..len − 1,
+    nondecreasing): (value, m_i). Dynamic programming over the parts, O(parts · M · max m)."""
+    n = len(curves)
+    best = np.zeros(M + 1)  # best[k]: the best value of the parts so far with at most k markers
+    choice = np.zeros((n, M + 1), dtype=np.int64)
+    k = np.arange(M + 1)
+    for i, f in enumerate(curves):
+        f = np.asarray(f, dtype=float)[: M + 1]
+        j = np.arange(len(f))
+        # cand[k, j] = best[k − j] + f[j] for j ≤ k
+        cand = np.where(j[None, :] <= k[:, None], best[np.maximum(k[:, None] - j[None, :], 0)] + f[None, :], -np.inf)
+        choice[i] = np.argmax(cand, axis=1)  # ties: the fewest markers
+        best = cand[k, choice[i]]
+    m = np.zeros(n, dtype=np.int64)
+    left = M
+    for i in range(n - 1, -1, -1):
+        m[i] = choice[i, left]
+        left -= m[i]
+    return float(best[M]), m
+
+
+@dataclass(eq=False)
+class Curve:
+    """What is known of one part's coverage curve, for m = 0..cap (cap = the most markers that can
+    help: its columns, or M): ``lo[m]`` the best layout known (``cols[m]``), ``hi[m]`` a proven bound,
+    ``solved[m]`` how often the engine has run at m."""
+
+    lo: np.ndarray
+    hi: np.ndarray
+    cols: list
+    solved: np.ndarray
+    conflicts: bool
+    status: dict = field(default_factory=dict)
+    model: CoverModel | None = None
+
+    #: Seconds the engine gets at a pair the first time; each rerun of a pair still open gets 4×.
+    FIRST_S = 2.0
+
+    @classmethod
+    def start(cls, model: CoverModel, M: int) -> "Curve":
+        """Greedy's prefixes as the lower curve and the closed-form bounds as the upper one."""
+        cap = min(M, model.n_cols)
+        A = model.matrix().tocsc()
+        order = greedy(model, cap, A=A.tocsr())
+        # greedy(m) = the first m columns of one greedy run: each row counts from its first column in the order
+        at = np.full(model.n_cols, cap + 1, dtype=np.int64)
+        at[order] = np.arange(1, len(order) + 1)
+        first = np.full(model.n_rows, cap + 1, dtype=np.int64)
+        Ac = A.tocoo()
+        np.minimum.at(first, Ac.row, at[Ac.col])
+        lo = np.bincount(np.minimum(first, cap + 1), weights=model.weight, minlength=cap + 2)[: cap + 1].cumsum()
+        cols = [np.asarray(order[:m], dtype=np.int64) for m in range(cap + 1)]
+        for m in range(len(order) + 1, cap + 1):  # greedy stopped (conflicts block the rest): its layout stands
+            cols[m] = cols[len(order)]
+        colw = np.sort(np.asarray(A.T @ model.weight).ravel())[::-1]
+        hi = np.minimum(np.r_[0.0, np.cumsum(colw)][: cap + 1], float(model.weight.sum()))
+        conflicts = len(model.conflicts) > 0
+        if not conflicts:
+            m = np.arange(1, cap + 1)
+            hi[1:] = np.minimum(hi[1:], lo[1:] / (1.0 - (1.0 - 1.0 / m) ** m))
+        hi[1] = colw[0] if len(colw) else 0.0  # one marker: the heaviest column, exactly
+        c = cls(lo, np.maximum(hi, lo), cols, np.zeros(cap + 1, dtype=np.int64), conflicts, model=model)
+        c.tighten()
+        return c
+
+    @property
+    def cap(self) -> int:
+        return len(self.lo) - 1
+
+    def value(self, which: str, M: int) -> np.ndarray:
+        """The lower or upper curve for m = 0..min(M, cap) (beyond cap nothing more is gained)."""
+        return (self.lo if which == "lo" else self.hi)[: M + 1]
+
+    def budget(self, m: int) -> float:
+        """The engine's time at m: FIRST_S, four times more for each earlier run left open."""
+        return self.FIRST_S * 4.0 ** int(self.solved[m])
+
+    def start_at(self, m: int) -> np.ndarray:
+        """The engine's start at m: the best layout known there, greedy + swap if it has fewer than m."""
+        cols = self.cols[m]
+        return cols if len(cols) == m else greedy_swap(self.model, m)
+
+    def record(self, m: int, out: SolveOutcome) -> None:
+        """The engine's result at m: its layout if better, its bound."""
+        self.solved[m] += 1
+        self.status[m] = out.status
+        if out.objective > self.lo[m] and out.columns is not None and len(out.columns):
+            self.lo[m] = float(out.objective)
+            self.cols[m] = np.asarray(out.columns, dtype=np.int64)
+        if out.bound is not None:
+            self.hi[m] = min(self.hi[m], float(out.bound))
+        self.tighten()
+
+    def tighten(self) -> None:
+        """Propagate along the curve (module docstring): monotone lower curve, and the upper curve by
+        monotonicity, subadditivity and the ratio bound."""
+        lo, hi = self.lo, self.hi
+        for m in range(1, len(lo)):
+            if lo[m - 1] > lo[m]:  # the layout for m − 1 is one for m too
+                lo[m], self.cols[m] = lo[m - 1], self.cols[m - 1]
+        n = len(hi)
+        for _ in range(2):
+            for m in range(2, n):
+                hi[m] = min(hi[m], min(hi[j] + hi[m - j] for j in range(1, m // 2 + 1)))
+            ratio = np.array([min(hi[j] * m / j for j in range(1, m + 1)) for m in range(1, n)])
+            hi[1:] = np.minimum(hi[1:], ratio)
+            hi[:] = np.minimum.accumulate(hi[::-1])[::-1]  # hi(m) ≤ hi(m + 1)
+        np.maximum(hi, lo, out=hi)
+
+
+def weighted_parts(model: CoverModel) -> list[Part]:
+    """The parts of ``model`` some pose sees (the others are worth nothing), heaviest first."""
+    return [p for p in model_parts(model) if p.weight > 0]
+
+
+def _floor_proven(ub: float, lb: float, W: float, integral: bool, mip_rel_gap: float) -> bool:
+    if integral and math.floor(ub + integrality_margin(W)) <= round(lb):
+        return True
+    return ub <= lb + max(1e-9 * max(1.0, W), mip_rel_gap * lb)
+
+
+def _solve_part(solve_part: Callable, model: CoverModel, m: int, start, budget, deadline, mip_rel_gap: float, faces):
+    """One (part, m) task: the engine for ``budget`` seconds, but not past ``deadline`` (wall-clock
+    epoch seconds, so that tasks queued behind others on a busy executor keep the command's limit)."""
+    limit = budget
+    if deadline is not None:
+        limit = min(budget, deadline - time.time())
+        if limit <= 0.05:  # the floor's time is up: the start stands, nothing proven
+            return SolveOutcome(columns=np.asarray(start, dtype=np.int64), objective=model.covered_weight(start),
+                                bound=None, status="time_limit", message="not run: the time limit was reached")
+    return solve_part(model, m, start, time_limit=limit, mip_rel_gap=mip_rel_gap, progress=None, faces=faces)
+
+
+def solve_decomposed(model: CoverModel, M: int, solve_part: Callable, *, time_limit: float | None = None,
+                     mip_rel_gap: float = 1e-6, faces: np.ndarray | None = None, executor=None,
+                     progress: Callable | None = None, parts: list[Part] | None = None) -> SolveOutcome:
+    """The covering MILP of ``model`` with M markers, part by part (module docstring): a
+    :class:`SolveOutcome` in covered weight, its columns those of ``model``.
+
+    ``solve_part(sub_model, m, start, *, time_limit, mip_rel_gap, progress, faces)`` is the engine
+    for one part (as :func:`markeropt.placement.milp.solve_model`, bound to its solver; it must
+    pickle to run on ``executor``); ``faces``: each model column's face, for engines that use them.
+    ``info["parts"]`` lists each weighted part: its columns, weight, markers and values."""
+    t0 = time.perf_counter()
+    parts = weighted_parts(model) if parts is None else parts
+    W = model.total_weight
+    integral = integral_weights(model.weight)
+    curves = [Curve.start(p.model, M) for p in parts]
+    workers = max(1, executor_workers(executor))
+    rounds, solves, nodes, status = 0, 0, 0, "optimal"
+    tol = 1e-9 * max(1.0, W)
+    while True:
+        lb, lo_alloc = allocate([c.value("lo", M) for c in curves], M)
+        ub, hi_alloc = allocate([c.value("hi", M) for c in curves], M)
+        if progress is not None:
+            progress({"incumbent": lb, "bound": ub, "gap": (ub - lb) / max(lb, 1e-12), "nodes": nodes,
+                      "time": time.perf_counter() - t0, "phase": "parts"})
+        if _floor_proven(ub, lb, W, integral, mip_rel_gap):
+            status = "optimal"
+            break
+        todo = [(i, int(m)) for i, m in enumerate(hi_alloc) if m > 0 and curves[i].hi[m] > curves[i].lo[m] + tol]
+        left = None if time_limit is None else time_limit - (time.perf_counter() - t0)
+        if left is not None and left <= 0.05:
+            status = "time_limit"
+            break
+        if not todo:  # cannot happen: the upper allocation's pairs are all closed, so the DPs meet
+            status = "node_limit"
+            break
+        # the pairs of a round run side by side; a pair left open runs again with four times the time
+        deadline = None if left is None else time.time() + left
+        tasks = [(solve_part, parts[i].model, m, curves[i].start_at(m), None if left is None else curves[i].budget(m),
+                  deadline, mip_rel_gap, None if faces is None else faces[parts[i].cols]) for i, m in todo]
+        for (i, m), out in zip(todo, map_ordered(_solve_part, tasks, executor)):
+            curves[i].record(m, out)
+            nodes += int(out.nodes or 0)
+            if out.status == "interrupted":
+                status = "interrupted"
+        rounds += 1
+        solves += len(todo)
+        if status == "interrupted":
+            break
+    lb, lo_alloc = allocate([c.value("lo", M) for c in curves], M)
+    ub = max(ub, lb)
+    if status == "optimal":
+        ub = lb if integral and math.floor(ub + integrality_margin(W)) <= round(lb) else ub
+    columns = np.concatenate([p.cols[c.cols[m]] for p, c, m in zip(parts, curves, lo_alloc) if m > 0]
+                             or [np.empty(0, dtype=np.int64)]).astype(np.int64)
+    if len(columns) < min(M, model.n_cols):  # markers the allocation does not need: anywhere they fit
+        columns = greedy(model, M, start=columns)
+    info = {"parts": [{"columns": len(p.cols), "rows": len(p.rows), "weight": p.weight, "markers": int(m),
+                       "covered": float(c.lo[m]), "bound": float(c.hi[m]), "engine_runs": int(c.solved.sum())}
+                      for p, c, m in zip(parts, curves, lo_alloc)],
+            "rounds": rounds, "part_solves": solves}
+    msg = (f"{len(parts)} independent parts; {solves} part solves in {rounds} rounds; "
+           f"allocation {'proven' if status == 'optimal' else 'open'}")
+    return SolveOutcome(columns=columns, objective=float(model.covered_weight(columns)) if len(columns) else 0.0,
+                        bound=float(ub), status=status, nodes=nodes, message=msg, info=info,
+                        gap=max(0.0, (ub - lb) / max(lb, 1e-12)), runtime_s=time.perf_counter() - t0)

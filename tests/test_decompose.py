@@ -1,0 +1,149 @@
+"""A floor solved part by part (markeropt/solvers/decompose.py): the parts are independent, the exact
+allocation of M equals brute force, the upper curves bound the parts' true curves, the decomposed
+optimum equals the monolithic MILP's and brute force over the slots, and parts on an executor give
+the serial result."""
+from __future__ import annotations
+
+import functools
+import itertools
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+import pytest
+
+import markeropt as mo
+from markeropt.candidates.candidates import slot_candidates
+from markeropt.formulations.components import model_parts
+from markeropt.formulations.cover import reduce_cover
+from markeropt.placement.milp import solve_model
+from markeropt.solvers.decompose import Curve, allocate, solve_decomposed, weighted_parts
+from markeropt.solvers.greedy import greedy_swap
+
+from tests._factory import scenario
+
+ENGINE = functools.partial(solve_model, solver="scip", threads=1, n_groups=None, highs_options=None)
+
+
+def rooms(n: int, *, gap_walls=()):
+    """n rooms of 3 x 3 m in a row, each wall between two rooms closed (or with an opening in
+    ``gap_walls``: [y0, y1] of the opening)."""
+    walls = []
+    for i in range(1, n):
+        x = 3.0 * i
+        opening = dict(gap_walls).get(i)
+        if opening is None:
+            walls.append({"from": [x, 0.0], "to": [x, 3.0]})
+        else:
+            walls += [{"from": [x, 0.0], "to": [x, opening[0]]}, {"from": [x, opening[1]], "to": [x, 3.0]}]
+    return scenario(boundary=[{"points": [[0, 0], [3.0 * n, 0], [3.0 * n, 3], [0, 3]]}],
+                    markers={"slot_spacing_m": 0.6, "edge_margin_m": 0.1, "min_separation_m": 0.2}, wall=walls,
+                    poses={"grid_m": 0.6, "headings": 6, "clearance_m": 0.3})
+
+
+@pytest.fixture(scope="module")
+def three():
+    sc = rooms(3)
+    cand = slot_candidates(sc)
+    return sc, cand, reduce_cover(cand)
+
+
+def brute(model, M):
+    """The best covered weight of any M columns (no conflicts in these models), by enumeration."""
+    A = model.matrix().toarray() > 0
+    best = 0.0
+    for cols in itertools.combinations(range(model.n_cols), M):
+        best = max(best, float(model.weight[A[:, list(cols)].any(axis=1)].sum()))
+    return best
+
+
+def test_parts_are_independent_and_cover_the_model(three):
+    _, _, model = three
+    parts = model_parts(model)
+    heavy = weighted_parts(model)
+    assert len(heavy) == 3  # three closed rooms
+    rows = np.concatenate([p.rows for p in parts])
+    cols = np.concatenate([p.cols for p in parts])
+    assert sorted(rows.tolist()) == list(range(model.n_rows)) and sorted(cols.tolist()) == list(range(model.n_cols))
+    A = model.matrix()
+    for p in parts:  # a part's rows see its columns only, and its model is the restriction
+        outside = np.setdiff1d(np.arange(model.n_cols), p.cols)
+        assert A[p.rows][:, outside].nnz == 0
+        assert (p.model.matrix() != A[p.rows][:, p.cols]).nnz == 0
+        assert p.model.weight.sum() == pytest.approx(p.weight)
+    assert sum(p.weight for p in parts) == pytest.approx(model.weight.sum())
+
+
+def test_allocation_equals_brute_force():
+    rng = np.random.default_rng(3)
+    for _ in range(30):
+        n, M = int(rng.integers(1, 5)), int(rng.integers(0, 7))
+        curves = [np.r_[0.0, np.cumsum(rng.integers(0, 9, int(rng.integers(0, 5))))] for _ in range(n)]
+        value, m = allocate(curves, M)
+        best = max(sum(c[k] for c, k in zip(curves, ks))
+                   for ks in itertools.product(*[range(len(c)) for c in curves]) if sum(ks) <= M)
+        assert value == best
+        assert m.sum() <= M and sum(c[k] for c, k in zip(curves, m)) == value
+
+
+def test_upper_curves_bound_the_true_curves(three):
+    _, _, model = three
+    for p in weighted_parts(model):
+        c = Curve.start(p.model, 4)
+        for m in range(1, min(4, p.model.n_cols) + 1):
+            exact = brute(p.model, m)
+            assert c.lo[m] <= exact + 1e-9 <= c.hi[m] + 2e-9, (m, c.lo[m], exact, c.hi[m])
+        # a part solved at m: what propagates to the other m stays valid
+        out = ENGINE(p.model, 2, greedy_swap(p.model, 2), time_limit=None, mip_rel_gap=1e-9, progress=None)
+        c.record(2, out)
+        for m in range(1, min(4, p.model.n_cols) + 1):
+            assert brute(p.model, m) <= c.hi[m] + 2e-9
+
+
+@pytest.mark.parametrize("M", [1, 2, 3])
+def test_decomposed_optimum_equals_brute_force(three, M):
+    _, cand, model = three
+    out = solve_decomposed(model, M, ENGINE, mip_rel_gap=1e-9, faces=cand.face[model.columns])
+    assert out.status == "optimal"
+    assert out.objective == out.bound == brute(model, M)
+    assert len(out.columns) == M and model.covered_weight(out.columns) == out.objective
+
+
+@pytest.mark.parametrize("M", [4, 7, 10])
+def test_decomposed_optimum_equals_the_monolithic_milp(three, M):
+    _, cand, model = three
+    faces = cand.face[model.columns]
+    out = solve_decomposed(model, M, ENGINE, mip_rel_gap=1e-9, faces=faces)
+    mono = ENGINE(model, M, greedy_swap(model, M), time_limit=None, mip_rel_gap=1e-9, progress=None, faces=faces)
+    assert out.status == mono.status == "optimal"
+    assert out.objective == mono.objective and len(out.columns) == M
+
+
+def test_parts_on_an_executor_give_the_serial_result(three):
+    _, cand, model = three
+    faces = cand.face[model.columns]
+    serial = solve_decomposed(model, 6, ENGINE, mip_rel_gap=1e-9, faces=faces)
+    with ProcessPoolExecutor(2) as pool:
+        parallel = solve_decomposed(model, 6, ENGINE, mip_rel_gap=1e-9, faces=faces, executor=pool)
+    assert parallel.objective == serial.objective and parallel.bound == serial.bound
+    assert np.array_equal(parallel.columns, serial.columns) and parallel.info == serial.info
+
+
+def test_solve_placement_splits_a_floor_and_agrees_with_the_whole(three):
+    sc, _, _ = three
+    split = mo.solve_placement(sc, 5, time_limit=60)
+    whole = mo.solve_placement(sc, 5, time_limit=60, decompose=False)
+    assert "3 independent parts" in split.message and "independent parts" not in whole.message
+    assert split.info["slot_status"] == whole.info["slot_status"] == "optimal"
+    assert split.info["slot_coverage"] == pytest.approx(whole.info["slot_coverage"], abs=1e-12)
+    assert split.coverage >= split.info["slot_coverage"] and split.bound >= split.coverage
+    rows = split.info["decomposition"]["parts"]
+    assert len(rows) == 3 and sum(r["markers"] for r in rows) <= 5
+    assert sum(r["coverage"] for r in rows) == pytest.approx(split.info["slot_coverage"], abs=1e-12)
+
+
+def test_decompose_option_is_checked(three):
+    sc, _, _ = three
+    with pytest.raises(mo.SolverError, match="decompose"):
+        mo.solve_placement(sc, 2, decompose="yes")
+    with pytest.raises(mo.SolverError, match="decompose"):
+        mo.solve_placement(sc, 2, method="greedy", decompose=True)
