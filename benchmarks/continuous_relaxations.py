@@ -43,7 +43,8 @@ import numpy as np
 import markeropt as mo
 from markeropt.formulations.cover import reduce_cover
 from markeropt.io.atomic import write_atomic
-from markeropt.placement.continuous import _restricted, relaxed_cells
+from markeropt.formulations.cover import restrict_columns
+from markeropt.placement.continuous import relaxed_cells
 from markeropt.solvers.highs_model import build_highs
 from markeropt.solvers.lagrangian import column_bounds, lagrangian_bound
 
@@ -89,14 +90,14 @@ def separation_rows(face, start, end, sep, y0):
     return rows
 
 
-def face_values(cand, face_of_col, k_max: int, M: int, time_limit: float = 20.0) -> dict[int, np.ndarray]:
+def face_values(model, face_of_col, k_max: int, M: int, time_limit: float = 20.0) -> dict[int, np.ndarray]:
     """U_f(0..M): an upper bound on the best coverage of k markers on face f alone (exact by HiGHS
     for k ≤ k_max where it finishes), made subadditive and capped by the face's total."""
     out = {}
     for f, (a, b) in _face_blocks(face_of_col).items():
         keep = np.zeros(len(face_of_col), dtype=bool)
         keep[a:b] = True
-        sub = reduce_cover(_restricted(cand, keep))
+        sub = restrict_columns(model, keep)
         U = np.zeros(M + 1)
         Wf = float(sub.weight.sum())
         for k in range(1, min(k_max, M) + 1):
@@ -274,7 +275,7 @@ def run_case(path: str, M: int, best: float, face_k: int, engine_time: float = 0
 
 def _face_rows(cand, model, face, face_k, M, W, closed):
     t = time.perf_counter()
-    U = face_values(cand, face, face_k, M)
+    U = face_values(model, face, face_k, M)
     t_faces = time.perf_counter() - t
     h3, lay3 = build_highs(model, M, prefix=True)
     nv, nr = add_face_rows(h3, lay3, model, face, U)
@@ -335,13 +336,12 @@ def _engine(cand, model, M, D, g, best_w, engine_time, lp, W, closed):
     out_all = {"time_limit": engine_time, "kept_columns": int(keep.sum())}
     if keep.sum() < M:  # fixing leaves too few columns to beat the best layout: D(u) and the dropped D_c decide
         return out_all
-    sub = _restricted(cand, keep)
-    sub_model = reduce_cover(sub, dominance=False)
+    sub_model = restrict_columns(model, keep)
     start_cols = greedy_swap(sub_model, M)
     for name, window in (("windows of 8", 8), ("windows of 8 + face counts", (8, 1_000_000))):
         t = time.perf_counter()
         out = scip_branch_and_cut(sub_model, M, start=start_cols, time_limit=engine_time,
-                                  faces=sub.face[sub_model.columns], window=window, threads=1)
+                                  faces=cand.face[sub_model.columns], window=window, threads=1)
         b = max(min(D, max(float(out.bound), dropped)), best_w)
         out_all[name] = {"status": out.status, "bound": b / W, "closed": closed(b), "nodes": out.nodes,
                          "s": round(time.perf_counter() - t, 1)}

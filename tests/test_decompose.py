@@ -14,7 +14,8 @@ import pytest
 import markeropt as mo
 from markeropt.candidates.candidates import slot_candidates
 from markeropt.formulations.components import model_parts
-from markeropt.formulations.cover import reduce_cover
+from markeropt.formulations.cover import reduce_cover, restrict_columns
+from markeropt.placement.continuous import continuous_bound
 from markeropt.placement.milp import solve_model
 from markeropt.solvers.decompose import Curve, allocate, solve_decomposed, weighted_parts
 from markeropt.solvers.greedy import greedy_swap
@@ -147,3 +148,28 @@ def test_decompose_option_is_checked(three):
         mo.solve_placement(sc, 2, decompose="yes")
     with pytest.raises(mo.SolverError, match="decompose"):
         mo.solve_placement(sc, 2, method="greedy", decompose=True)
+
+
+@pytest.mark.parametrize("M", [2, 7])
+def test_continuous_bound_split_agrees_with_the_whole(three, M):
+    sc, _, _ = three
+    res = mo.solve_placement(sc, M, time_limit=60, decompose=False)
+    split = continuous_bound(sc, M, res.markers, solve_model=ENGINE, time_limit=60, mip_rel_gap=1e-9)
+    whole = continuous_bound(sc, M, res.markers, solve_model=ENGINE, time_limit=60, mip_rel_gap=1e-9,
+                             decompose=False)
+    assert split.info["decomposition"]["parts"] == 3 and "decomposition" not in whole.info
+    assert split.status == whole.status == "optimal"
+    assert split.bound == whole.bound >= split.covered == mo.evaluate_coverage(sc, split.markers, detail=True).covered_weight
+
+
+def test_restricted_columns_keep_the_optimum_over_them(three):
+    _, _, model = three
+    keep = np.zeros(model.n_cols, dtype=bool)
+    keep[::3] = True
+    sub = restrict_columns(model, keep)
+    assert np.array_equal(sub.columns, model.columns[keep]) and sub.total_weight == model.total_weight
+    full = model.matrix().toarray()[:, keep] > 0
+    for M in (1, 2, 3):
+        best = max(float(model.weight[full[:, list(c)].any(axis=1)].sum())
+                   for c in itertools.combinations(range(int(keep.sum())), M))
+        assert brute(sub, M) == best

@@ -23,7 +23,7 @@ import scipy.sparse as sp
 
 from markeropt.candidates.candidates import Candidates
 
-__all__ = ["CoverModel", "reduce_cover"]
+__all__ = ["CoverModel", "reduce_cover", "restrict_columns"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -186,3 +186,22 @@ def reduce_cover(cand: Candidates, *, aggregate: bool = True, dominance: bool = 
     )
 
 
+def restrict_columns(model: CoverModel, keep: np.ndarray) -> CoverModel:
+    """``model`` with only the columns ``keep`` (a boolean mask), in order: rows that see none of them
+    dropped, identical rows merged again. ``columns`` maps to the original candidates, as before;
+    the optimum over the kept columns is unchanged."""
+    keep = np.asarray(keep, dtype=bool)
+    A = model.matrix()[:, np.flatnonzero(keep)]
+    seen = np.flatnonzero(A.getnnz(axis=1) > 0)
+    A, w, group = _aggregate_rows(A[seen], model.weight[seen])
+    row = np.full(model.n_rows, -1, dtype=np.int64)
+    row[seen] = group
+    row_of_pose = np.where(model.row_of_pose >= 0, row[np.maximum(model.row_of_pose, 0)], -1)
+    rank = np.cumsum(keep) - 1
+    cf = model.conflicts.reshape(-1, 2)
+    cf = rank[cf[keep[cf].all(axis=1)]] if len(cf) else cf
+    run_row, run_first, run_stop = _csr_to_runs(A)
+    return CoverModel(weight=w, run_row=run_row, run_first=run_first, run_stop=run_stop,
+                      columns=model.columns[keep], conflicts=np.asarray(cf, dtype=np.int64).reshape(-1, 2),
+                      row_of_pose=row_of_pose, total_weight=model.total_weight,
+                      stats={"rows": A.shape[0], "columns": int(keep.sum()), "nonzeros": int(A.nnz)})

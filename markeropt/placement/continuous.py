@@ -24,6 +24,7 @@ covers more.
 """
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Callable
@@ -33,16 +34,18 @@ import numpy as np
 from markeropt.candidates.candidates import Candidates
 from markeropt.candidates.exact import _best_point, cell_candidates, maximal_cells, polish_layout, robust_points
 from markeropt.coverage.evaluate import SlotRuns, evaluate_coverage
-from markeropt.formulations.cover import reduce_cover
+from markeropt.formulations.cover import CoverModel, reduce_cover, restrict_columns
 from markeropt.site.site import site_of
 from markeropt.solvers.benders import integral_weights, integrality_margin
+from markeropt.solvers.decompose import solve_decomposed, weighted_parts
 from markeropt.solvers.greedy import greedy_swap
 from markeropt.solvers.lagrangian import column_bounds, lagrangian_bound, lp_duals
+from markeropt.solvers.outcome import SolveOutcome
 
 if TYPE_CHECKING:
     from markeropt.model.scenario import Scenario
 
-__all__ = ["ContinuousBound", "continuous_bound", "relaxed_cells"]
+__all__ = ["ContinuousBound", "continuous_bound", "relaxed_cells", "cell_route", "part_route"]
 
 #: Seconds the engine needs at least to be worth starting; with less left, D(u) is the bound.
 ENGINE_MIN_S = 1.0
@@ -74,18 +77,6 @@ def relaxed_cells(sc: "Scenario") -> tuple[Candidates, np.ndarray, np.ndarray]:
     problem (module docstring, step 1)."""
     face, start, end = maximal_cells(sc)
     return cell_candidates(sc, face, (start + end) / 2.0, kind="cells", separated=False), start, end
-
-
-def _restricted(cand: Candidates, keep: np.ndarray) -> Candidates:
-    """The candidates ``keep`` (a boolean mask) only. A run [first, stop) of consecutive columns stays
-    a run of the kept ones: ranks keep the order."""
-    rank = np.concatenate([[0], np.cumsum(keep)])
-    r = cand.runs
-    first, stop = rank[r.first], rank[r.stop]
-    live = stop > first
-    runs = SlotRuns(r.pose[live], first[live], stop[live], r.n_poses, int(keep.sum()))
-    return Candidates(face=cand.face[keep], offset=cand.offset[keep], runs=runs, weight=cand.weight,
-                      conflicts=np.empty((0, 2), dtype=np.int64), kind=cand.kind)
 
 
 def _proven(bound: float, covered: float, W: float, integral: bool, mip_rel_gap: float) -> bool:
@@ -125,11 +116,75 @@ def _realise(sc: "Scenario", face: np.ndarray, start: np.ndarray, end: np.ndarra
     return layout
 
 
+def cell_route(model: CoverModel, M: int, covered: float, *, solve_model: Callable, faces, time_limit: float | None,
+               mip_rel_gap: float, threads: int | None = None, progress=None) -> SolveOutcome:
+    """Steps 2–4 of the module docstring on the cell MILP ``model``, to beat a layout of ``covered``
+    weight: a :class:`SolveOutcome` whose ``bound`` is proven over every layout of M columns,
+    ``columns`` (model columns) and ``objective`` the best cell layout the engine found (None and
+    ``covered`` when it did not run), ``info`` the route's figures in covered weight."""
+    t0 = time.perf_counter()
+    W = model.total_weight
+    integral = integral_weights(model.weight)
+    left = lambda: None if time_limit is None else max(0.05, time_limit - (time.perf_counter() - t0))  # noqa: E731
+    u = lp_duals(model, M, time_limit=left(), threads=threads)
+    D, g = lagrangian_bound(model, M, u)
+    Dc = column_bounds(D, g, M)
+    info: dict = {"lagrangian_bound": D, "lp_time_s": round(time.perf_counter() - t0, 3)}
+    if _proven(D, covered, W, integral, mip_rel_gap):
+        info["kept_columns"] = 0
+        return SolveOutcome(objective=covered, bound=_proven_bound(D, covered, W, integral), status="optimal", info=info)
+    # a column whose forced bound cannot beat the layout by a weight unit (or the gap) goes
+    need = covered + 1.0 - integrality_margin(W) if integral else covered * (1.0 + mip_rel_gap)
+    keep = Dc >= need
+    dropped_bound = float(Dc[~keep].max()) if (~keep).any() else 0.0
+    info["kept_columns"] = int(keep.sum())
+    if (time_limit is not None and left() < ENGINE_MIN_S) or not keep.any():  # D(u), or no column can do better
+        bound = max(min(D, dropped_bound) if not keep.any() else D, covered)
+        status = "optimal" if _proven(bound, covered, W, integral, mip_rel_gap) else "time_limit"
+        info["engine_status"] = "skipped"
+        return SolveOutcome(objective=covered, bound=bound, status=status, info=info)
+    sub = restrict_columns(model, keep)
+    kept = np.flatnonzero(keep)
+    # the start only steers the engine: its bound is what counts
+    start = np.arange(sub.n_cols) if sub.n_cols < M else greedy_swap(sub, M)
+
+    def report(p):  # the engine's figures as the layout's: its incumbent is the layout to beat
+        ub = max(min(D, max(p["bound"], dropped_bound)), covered)
+        progress({**p, "incumbent": covered, "bound": ub, "gap": (ub - covered) / max(covered, 1e-12),
+                  "phase": "continuous"})
+
+    out = solve_model(sub, min(M, max(1, sub.n_cols)), start, time_limit=left(), mip_rel_gap=mip_rel_gap,
+                      progress=None if progress is None else report, faces=faces[kept])
+    # two valid bounds: the engine's over the kept columns (or a dropped column's D_c), and D(u)
+    bound = max(min(D, max(float(out.bound), dropped_bound)), covered)
+    info.update({"engine_status": out.status, "engine_bound": float(out.bound)})
+    cols = kept[np.asarray(out.columns, dtype=np.int64)] if out.columns is not None else None
+    return SolveOutcome(columns=cols, objective=float(out.objective), bound=bound, status=out.status,
+                        nodes=out.nodes, info=info)
+
+
+def part_route(model: CoverModel, M: int, start, *, time_limit, mip_rel_gap, progress=None, faces=None,
+               solve_model: Callable, threads: int | None = None) -> SolveOutcome:
+    """:func:`cell_route` as the engine of one part of a floor (:mod:`markeropt.solvers.decompose`):
+    to beat ``start``, the part's best cell layout known."""
+    covered = model.covered_weight(start) if len(start) else 0.0
+    out = cell_route(model, M, covered, solve_model=solve_model, faces=faces, time_limit=time_limit,
+                     mip_rel_gap=mip_rel_gap, threads=threads)
+    if out.columns is None or out.objective < covered:
+        return SolveOutcome(columns=np.asarray(start, dtype=np.int64), objective=covered, bound=out.bound,
+                            status=out.status, nodes=out.nodes, info=out.info)
+    return out
+
+
 def continuous_bound(sc: "Scenario", M: int, markers, *, solve_model: Callable, time_limit: float | None,
-                     mip_rel_gap: float, threads: int | None = None, progress=None) -> ContinuousBound:
+                     mip_rel_gap: float, threads: int | None = None, progress=None, executor=None,
+                     decompose: bool | None = None) -> ContinuousBound:
     """A proven bound over every continuous layout of M markers, and the best layout known (module
     docstring). ``markers``: the layout to beat (the polished slot optimum); ``solve_model``: the
-    engine, as :func:`markeropt.placement.milp.solve_model` bound to its solver."""
+    engine, as :func:`markeropt.placement.milp.solve_model` bound to its solver. When the cells
+    split into independent parts (a floor), each part is bounded by the same route and M shared
+    among them exactly (:mod:`markeropt.solvers.decompose`), the parts as tasks on ``executor``
+    (``decompose=False``: the whole model at once)."""
     t0 = time.perf_counter()
     markers = tuple(markers)
     total = float(site_of(sc).poses.weight.sum())
@@ -143,45 +198,23 @@ def continuous_bound(sc: "Scenario", M: int, markers, *, solve_model: Callable, 
     if model.n_cols == 0:  # no pose sees any cell: nothing to cover
         info.update({"lagrangian_bound": covered / total, "lp_time_s": 0.0, "kept_columns": 0, "time_s": 0.0})
         return ContinuousBound(covered, covered, markers, "optimal", 0, info)
-    t_lp = time.perf_counter()
-    u = lp_duals(model, M, time_limit=left(), threads=threads)
-    D, g = lagrangian_bound(model, M, u)
-    Dc = column_bounds(D, g, M)
-    info.update({"lagrangian_bound": D / total, "lp_time_s": round(time.perf_counter() - t_lp, 3)})
-    if _proven(D, covered, W, integral, mip_rel_gap):
-        info.update({"kept_columns": 0, "time_s": round(time.perf_counter() - t0, 3)})
-        return ContinuousBound(_proven_bound(D, covered, W, integral), covered, markers, "optimal", 0, info)
-    # a column whose forced bound cannot beat the printed layout by a weight unit (or the gap) goes
-    need = covered + 1.0 - integrality_margin(W) if integral else covered * (1.0 + mip_rel_gap)
-    keep = Dc >= need
-    dropped_bound = float(Dc[~keep].max()) if (~keep).any() else 0.0
-    info["kept_columns"] = int(keep.sum())
-    if time_limit is not None and left() < ENGINE_MIN_S:  # no time for the engine: D(u) is the bound
-        bound = max(D, covered)
-        status = "optimal" if _proven(bound, covered, W, integral, mip_rel_gap) else "time_limit"
-        info.update({"engine_status": "skipped", "time_s": round(time.perf_counter() - t0, 3)})
-        return ContinuousBound(bound, covered, markers, status, 0, info)
-    sub = _restricted(cand, keep)
-    sub_model = reduce_cover(sub, dominance=False)
-    if sub_model.n_cols < M:  # fewer columns than markers: the columns left are a layout of their own
-        start = np.arange(sub_model.n_cols)
+    faces = cand.face[model.columns]
+    parts = weighted_parts(model) if decompose is not False else []
+    if len(parts) >= 2:
+        engine = functools.partial(part_route, solve_model=solve_model, threads=threads)
+        out = solve_decomposed(model, M, engine, time_limit=left(), mip_rel_gap=mip_rel_gap, faces=faces,
+                               executor=executor, parts=parts, target=covered,
+                               progress=None if progress is None else functools.partial(_continuous_phase, progress, covered))
+        info["decomposition"] = {k: v for k, v in out.info.items() if k != "parts"}
+        info["decomposition"]["parts"] = len(parts)
     else:
-        start = greedy_swap(sub_model, M)  # the start only steers the engine: its bound is what counts
-
-    def report(p):  # the engine's figures as the printed layout's: its incumbent is the layout to beat
-        ub = max(min(D, max(p["bound"], dropped_bound)), covered)
-        progress({**p, "incumbent": covered, "bound": ub, "gap": (ub - covered) / max(covered, 1e-12),
-                  "phase": "continuous"})
-
-    out = solve_model(sub_model, min(M, max(1, sub_model.n_cols)), start, time_limit=left(), mip_rel_gap=mip_rel_gap,
-                      progress=None if progress is None else report, faces=sub.face[sub_model.columns])
-    # two valid bounds: the engine's over the kept columns (or a dropped column's D_c), and D(u)
-    bound = max(min(D, max(float(out.bound), dropped_bound)), covered)
-    info.update({"engine_status": out.status, "engine_bound": float(out.bound) / total})
+        out = cell_route(model, M, covered, solve_model=solve_model, faces=faces, time_limit=left(),
+                         mip_rel_gap=mip_rel_gap, threads=threads, progress=progress)
+        info.update({k: (v / total if k in ("lagrangian_bound", "engine_bound") else v) for k, v in out.info.items()})
+    bound = max(float(out.bound), covered)
     best = markers
-    if out.objective > covered + 1e-9 * max(1.0, W):  # the cells hold a better layout: realise it robustly
-        kept_idx = np.flatnonzero(keep)[sub_model.columns[np.asarray(out.columns, dtype=np.int64)]]
-        layout = _realise(sc, cand.face, cell_start, cell_end, kept_idx)
+    if out.columns is not None and out.objective > covered + 1e-9 * max(1.0, W):  # a better layout: realise it robustly
+        layout = _realise(sc, cand.face, cell_start, cell_end, model.columns[np.asarray(out.columns, dtype=np.int64)])
         if layout is not None and len(layout) == M:
             trial = tuple(polish_layout(sc, layout))
             value = evaluate_coverage(sc, trial, detail=True).covered_weight
@@ -199,3 +232,9 @@ def continuous_bound(sc: "Scenario", M: int, markers, *, solve_model: Callable, 
             if out.status == "optimal" else out.status
     info["time_s"] = round(time.perf_counter() - t0, 3)
     return ContinuousBound(bound, covered, best, status, int(out.nodes or 0), info)
+
+
+def _continuous_phase(progress, covered: float, p: dict) -> None:
+    """A floor's continuous progress: the bound of the parts' allocation against the printed layout."""
+    ub = max(p["bound"], covered)
+    progress({**p, "incumbent": covered, "bound": ub, "gap": (ub - covered) / max(covered, 1e-12), "phase": "continuous"})

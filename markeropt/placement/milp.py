@@ -144,7 +144,7 @@ def solve_milp(sc, M, *, time_limit, threads, progress, mip_rel_gap=1e-6, solver
     if not polish:
         return res
     return _polished(sc, res, t0, solve=functools.partial(solve, cut_pool=None), time_limit=full_limit,
-                     mip_rel_gap=mip_rel_gap, threads=threads, progress=progress)
+                     mip_rel_gap=mip_rel_gap, threads=threads, progress=progress, decompose=decompose, executor=executor)
 
 
 def _part_rows(sc, cand: Candidates, parts, rows) -> list[dict]:
@@ -165,7 +165,8 @@ def _phase(progress, phase: str, d: dict) -> None:
     progress({**d, "phase": phase})
 
 
-def _polished(sc, res: Placement, t0: float, *, solve, time_limit, mip_rel_gap, threads, progress) -> Placement:
+def _polished(sc, res: Placement, t0: float, *, solve, time_limit, mip_rel_gap, threads, progress, decompose=None,
+              executor=None) -> Placement:
     """``res`` (the MILP's certified layout over its candidates) polished along the walls, with a
     bound over continuous positions for the layout printed (:mod:`markeropt.placement.continuous`).
 
@@ -186,7 +187,7 @@ def _polished(sc, res: Placement, t0: float, *, solve, time_limit, mip_rel_gap, 
     left = None if time_limit is None else max(0.05, time_limit - (time.perf_counter() - t0))
     try:
         cb = continuous_bound(sc, res.M, markers, solve_model=solve, time_limit=left, mip_rel_gap=mip_rel_gap,
-                              threads=threads, progress=progress)
+                              threads=threads, progress=progress, decompose=decompose, executor=executor)
     except KeyboardInterrupt:  # Ctrl-C outside the engine (the LP, the polish): the slot certificate stands
         return replace(res, status="interrupted", runtime_s=time.perf_counter() - t0,
                        message=f"{res.message}; interrupted while bounding the polished layout: the slot layout "

@@ -180,14 +180,17 @@ def _solve_part(solve_part: Callable, model: CoverModel, m: int, start, budget, 
 
 def solve_decomposed(model: CoverModel, M: int, solve_part: Callable, *, time_limit: float | None = None,
                      mip_rel_gap: float = 1e-6, faces: np.ndarray | None = None, executor=None,
-                     progress: Callable | None = None, parts: list[Part] | None = None) -> SolveOutcome:
+                     progress: Callable | None = None, parts: list[Part] | None = None,
+                     target: float | None = None) -> SolveOutcome:
     """The covering MILP of ``model`` with M markers, part by part (module docstring): a
     :class:`SolveOutcome` in covered weight, its columns those of ``model``.
 
     ``solve_part(sub_model, m, start, *, time_limit, mip_rel_gap, progress, faces)`` is the engine
     for one part (as :func:`markeropt.placement.milp.solve_model`, bound to its solver; it must
     pickle to run on ``executor``); ``faces``: each model column's face, for engines that use them.
-    ``info["parts"]`` lists each weighted part: its columns, weight, markers and values."""
+    ``info["parts"]`` lists each weighted part: its columns, weight, markers and values. ``target``:
+    a covered weight known to be reachable (a layout found elsewhere): the search also stops, "optimal",
+    once the upper allocation proves nothing beats it."""
     t0 = time.perf_counter()
     parts = weighted_parts(model) if parts is None else parts
     W = model.total_weight
@@ -202,7 +205,7 @@ def solve_decomposed(model: CoverModel, M: int, solve_part: Callable, *, time_li
         if progress is not None:
             progress({"incumbent": lb, "bound": ub, "gap": (ub - lb) / max(lb, 1e-12), "nodes": nodes,
                       "time": time.perf_counter() - t0, "phase": "parts"})
-        if _floor_proven(ub, lb, W, integral, mip_rel_gap):
+        if _floor_proven(ub, max(lb, target or 0.0), W, integral, mip_rel_gap):
             status = "optimal"
             break
         todo = [(i, int(m)) for i, m in enumerate(hi_alloc) if m > 0 and curves[i].hi[m] > curves[i].lo[m] + tol]
@@ -228,8 +231,8 @@ def solve_decomposed(model: CoverModel, M: int, solve_part: Callable, *, time_li
             break
     lb, lo_alloc = allocate([c.value("lo", M) for c in curves], M)
     ub = max(ub, lb)
-    if status == "optimal":
-        ub = lb if integral and math.floor(ub + integrality_margin(W)) <= round(lb) else ub
+    if status == "optimal" and integral and math.floor(ub + integrality_margin(W)) <= round(lb):
+        ub = lb
     columns = np.concatenate([p.cols[c.cols[m]] for p, c, m in zip(parts, curves, lo_alloc) if m > 0]
                              or [np.empty(0, dtype=np.int64)]).astype(np.int64)
     if len(columns) < min(M, model.n_cols):  # markers the allocation does not need: anywhere they fit
