@@ -41,9 +41,8 @@ from pathlib import Path
 import numpy as np
 
 import markeropt as mo
-from markeropt.formulations.cover import reduce_cover
+from markeropt.formulations.cover import reduce_cover, restrict_columns
 from markeropt.io.atomic import write_atomic
-from markeropt.formulations.cover import restrict_columns
 from markeropt.placement.continuous import relaxed_cells
 from markeropt.solvers.highs_model import build_highs
 from markeropt.solvers.lagrangian import column_bounds, lagrangian_bound

@@ -5,6 +5,7 @@ import argparse
 import json
 import sys
 
+from markeropt.cli import signals
 from markeropt.cli.common import EXIT_OK, add_dask_option, check_seed, out_path, write_json
 from markeropt.errors import MarkeroptError
 
@@ -134,12 +135,14 @@ def _measurement(args) -> str:
 def _load(args):
     """The scenario and the layout's markers; the layout must have a marker and the scenario a trajectory."""
     from markeropt.io.scenario_file import load_scenario
-    from markeropt.io.layout_file import read_layout
+    from markeropt.io.layout_file import layout_problems, read_layout_file
     from markeropt.site.markers import resolve_markers
 
     sc = load_scenario(args.scenario)
-    markers = read_layout(args.layout)
+    markers, doc = read_layout_file(args.layout)
     resolve_markers(sc, markers, where=args.layout)  # errors name the layout file
+    for problem in layout_problems(sc, markers, doc, where=args.layout):  # as evaluate does: fly, but say so
+        print(f"markeropt: warning: {args.layout}: {problem}", file=sys.stderr)
     if not markers:
         raise MarkeroptError("the layout has no marker", path=args.layout, key="markers")
     if not sc.trajectories:
@@ -178,7 +181,7 @@ def _mode(args) -> str:
 
 def _print_table(args, sc, markers, doc) -> None:
     """The header line, one row per layout and, with ``--twin``, one consistency row per layout, on stdout."""
-    print(f"{sc.name}: M = {len(markers)}, {args.runs} runs, {_mode(args)}, Δt = {args.dt:g} s, lost = position error > {args.lost_m:g} m")
+    print(f"{sc.name}: M = {len(markers)}, {doc['runs']} runs, {_mode(args)}, Δt = {args.dt:g} s, lost = position error > {args.lost_m:g} m")
     print(f"  {'layout':<7} {'pos. error m (95% CI)':>24} {'median':>7} {'yaw error ° (95% CI)':>24} {'blind':>6} {'≥2 seen':>7} "
           f"{'lost':>6} {'t-lost':>6} {'recov':>6}")
     for name, s in doc["layouts"].items():
@@ -202,6 +205,7 @@ def _print_table(args, sc, markers, doc) -> None:
 
 def cmd_simulate(args) -> int:
     from markeropt.localization.study import run_study
+    from markeropt.cli.progress import heartbeat
     from markeropt.parallel import dask_executor
 
     json_path = out_path(args.json, "--json", stdout=True)
@@ -213,25 +217,32 @@ def cmd_simulate(args) -> int:
     if not args.quiet:
         print(f"markeropt: {len(sc.trajectories)} trajectories × {args.runs} runs × {len(layouts)} layouts, "
               f"M = {len(markers)}", file=sys.stderr)
-    with dask_executor(args.dask) as executor:  # the Monte-Carlo runs as tasks
+    with dask_executor(args.dask) as executor, heartbeat(args, f"flying, 0 of {args.runs} runs done") as hb:
+        def progress(p):  # the heartbeat says how far the runs are
+            hb.say(f"flying, {p['runs_done']} of {p['runs']} runs of each layout done")
+
+        # the Monte-Carlo runs as tasks; Ctrl-C keeps the runs every layout has flown
         study = run_study(sc, markers, runs=args.runs, seed=args.seed, settings=settings, executor=executor,
-                          twin_draws=args.twin, layouts=layouts)
+                          twin_draws=args.twin, layouts=layouts, progress=progress)
     doc = study.to_dict()
     doc["layout_file"] = str(args.layout)
-    if json_path:
-        write_json(json_path, json.dumps(doc, indent=2))
-    if plot_path:
-        from markeropt.cli.signals import holding
-        from markeropt.reports.figures_flight import plot_study
-        from markeropt.reports.plotting import save_figure
+    with signals.holding():  # a second Ctrl-C waits for the files
+        if json_path:
+            write_json(json_path, json.dumps(doc, indent=2))
+        if plot_path:
+            from markeropt.reports.figures_flight import plot_study
+            from markeropt.reports.plotting import save_figure
 
-        with holding():
             save_figure(plot_study(sc, study), plot_path)
     if str(json_path) == "-":  # the JSON is the result on stdout: the table goes to stderr
         from contextlib import redirect_stdout
 
         with redirect_stdout(sys.stderr):
             _print_table(args, sc, markers, doc)
-        return EXIT_OK
-    _print_table(args, sc, markers, doc)
+    else:
+        _print_table(args, sc, markers, doc)
+    if study.status == "interrupted":
+        print(f"markeropt: {signals.name()} after {study.runs} of {args.runs} runs of each layout"
+              + (f"; the runs done are in {json_path}" if json_path and str(json_path) != "-" else ""), file=sys.stderr)
+        return signals.exit_code()
     return EXIT_OK

@@ -184,7 +184,7 @@ def cmd_solve(args) -> int:
 
 
 def register(subparsers) -> None:
-    s = subparsers.add_parser("solve", help="place M markers", description="Place M markers; MILP results carry HiGHS's proven bound.",
+    s = subparsers.add_parser("solve", help="place M markers", description="Place M markers; MILP results carry the exact solver's proven bound (by default SCIP's tree with our Benders cuts).",
                               epilog="example: markeropt solve models/room1.toml -M 10 --time-limit 60 --json layout.json --plot layout.png\n"
                                      "(default time limit 300 s: the best layout so far and its bound; --time-limit none for no limit)")
     s.add_argument("scenario")
@@ -201,7 +201,7 @@ def register(subparsers) -> None:
                    help="choose marker types ([[marker_type]]) and positions with total cost ≤ B instead of a fixed M")
     s.add_argument("--method", default="milp", help="milp (exact, default), greedy, sa")
     add_time_limit_option(s)
-    s.add_argument("--threads", type=int, default=None, help="solver threads (HiGHS MIP)")
+    s.add_argument("--threads", type=int, default=None, help="solver threads: the LP solver's in SCIP and our branch-and-cut (their tree search is sequential), HiGHS MIP's own")
     s.add_argument("--solver", default=None, choices=MILP_SOLVERS,
                    help="exact solver of the milp method: our Benders cuts in SCIP's tree (scip, the default for -M), "
                         "our branch-and-Benders-cut on HiGHS LPs (branch-and-cut, the default for the other objectives), "

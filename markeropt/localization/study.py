@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 from scipy import stats
@@ -275,12 +275,18 @@ class Study:
     settings: FilterSettings
     seed: int
     info: dict = field(default_factory=dict)
+    #: "complete", or "interrupted": Ctrl-C stopped the study and the runs done are kept
+    status: str = "complete"
+    #: runs flown of each layout (fewer than asked when interrupted)
+    runs: int = 0
 
     def to_dict(self) -> dict:
         """The ``--json`` document: ``{"layouts": {NAME: {...}}}`` plus the setup."""
         return {
             "scenario": self.scenario,
             "M": self.M,
+            "status": self.status,
+            "runs": self.runs,
             "seed": self.seed,
             "trajectories": [t.name for t in self.truths],
             "settings": {k: getattr(self.settings, k) for k in self.settings.__dataclass_fields__},
@@ -340,7 +346,7 @@ def _fly_runs(sc: "Scenario", name: str, runs, M: int, fixed, seed: int, setting
 
 def run_study(sc: "Scenario", markers, *, runs: int = 50, seed: int = 0, settings: FilterSettings | None = None,
               truths: list[GroundTruth] | None = None, layouts=("given", "random", "even"), executor=None,
-              twin_draws: int = 0) -> Study:
+              twin_draws: int = 0, progress: Callable[[dict], None] | None = None) -> Study:
     """Fly every trajectory ``runs`` times with the given, random and even layouts of M = len(markers).
 
     ``markers``: a :class:`~markeropt.placement.result.Placement`, :class:`~markeropt.site.markers.Marker` objects,
@@ -350,7 +356,10 @@ def run_study(sc: "Scenario", markers, *, runs: int = 50, seed: int = 0, setting
     random layout of run r from ``default_rng([seed, r, 2**31 - 1])``. Every flight depends on its
     seeds only, so with ``executor`` (any :class:`concurrent.futures.Executor`, e.g. Dask's) the runs
     of each layout are split into tasks and the study is the same as the serial one (the twins' run
-    sums up to rounding: they are added in task order).
+    sums up to rounding: they are added in task order). Ctrl-C (``KeyboardInterrupt``) stops the
+    study: it returns with ``status = "interrupted"`` and the spans of runs every layout has flown
+    (``runs`` says how many), or re-raises when there is none. ``progress``, if given, is called
+    with ``{"runs_done", "runs"}`` each time every layout has flown another span of runs.
 
     ``twin_draws`` = B > 0: every flight also records its filter's linearisation and draws B
     linear-Gaussian twins (:mod:`~markeropt.localization.twin`, own seeds ``[seed, r, trajectory,
@@ -358,7 +367,7 @@ def run_study(sc: "Scenario", markers, *, runs: int = 50, seed: int = 0, setting
     keeps inside the χ² bands on these flights (needs ``iterations = 1``, no batch first fix).
     """
     from markeropt.errors import LocalizationError
-    from markeropt.parallel import executor_workers, map_ordered
+    from markeropt.parallel import executor_workers, imap_ordered
 
     settings = settings or FilterSettings()
     if truths is None:
@@ -373,18 +382,31 @@ def run_study(sc: "Scenario", markers, *, runs: int = 50, seed: int = 0, setting
     given = [marker_on_face(sc, int(f), float(o), t) for f, o, t in zip(face, offset, types)]
     M = len(given)
     fixed = {"given": given, "even": even_layout(sc, M, types) if M else []}
-    # serially one task per layout; on an executor about four per worker over all layouts
-    pieces = 1 if executor is None else max(1, min(runs, -(-4 * executor_workers(executor) // max(1, len(layouts)))))
+    # spans of runs (ten serially, about four per worker on an executor), each flown by every layout in
+    # turn: a study stopped by Ctrl-C keeps the spans every layout has flown, so the layouts still
+    # compare run for run
+    per = 10 if executor is None else -(-4 * executor_workers(executor) // max(1, len(layouts)))
+    pieces = max(1, min(runs, per))
     bounds = np.linspace(0, runs, pieces + 1).round().astype(int)
     spans = [range(a, b) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
     if isinstance(twin_draws, bool) or not isinstance(twin_draws, (int, np.integer)) or twin_draws < 0:
         raise LocalizationError(f"must be a whole number ≥ 0, not {twin_draws!r}", key="twin_draws")
     tasks = [(sc, name, rs, M, fixed.get(name), seed, settings, truths, types, int(twin_draws))
-             for name in layouts for rs in spans]
-    parts = map_ordered(_fly_runs, tasks, executor)
+             for rs in spans for name in layouts]
+    parts, status = [], "complete"
+    try:
+        for p in imap_ordered(_fly_runs, tasks, executor):
+            parts.append(p)
+            if progress is not None and len(parts) % len(layouts) == 0:
+                progress({"runs_done": spans[len(parts) // len(layouts) - 1].stop, "runs": runs})
+    except KeyboardInterrupt:
+        status = "interrupted"
+    done = len(parts) // len(layouts)
+    if done == 0 and status == "interrupted":
+        raise KeyboardInterrupt  # not one span flown by every layout: nothing to report
     out = {}
     for i, name in enumerate(layouts):
-        mine = parts[i * len(spans) : (i + 1) * len(spans)]
+        mine = parts[i : done * len(layouts) : len(layouts)]
         stack = {k: [np.array([a for p in mine for a in p[k][j]]) for j in range(len(truths))]
                  for k in ("pos", "yaw", "n", "nees", "nis", "rec", "rej")}
         first = mine[0]["first"] if mine else None
@@ -393,4 +415,4 @@ def run_study(sc: "Scenario", markers, *, runs: int = 50, seed: int = 0, setting
                                stack["nees"], stack["nis"], settings.lost_m, *twins,
                                recoveries=stack["rec"] if settings.recovering else None,
                                rejected=stack["rej"] if settings.gating else None)
-    return Study(sc.name, M, tuple(truths), out, settings, seed)
+    return Study(sc.name, M, tuple(truths), out, settings, seed, status=status, runs=spans[done - 1].stop if done else 0)
