@@ -10,6 +10,9 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+from scipy import stats
+
 from markeropt.cli.main import main
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -70,3 +73,22 @@ def test_ctrl_c_during_simulate_keeps_the_runs_done(tmp_path):
     assert {s["runs"] for s in doc["layouts"].values()} == {doc["runs"]}  # the layouts compare run for run
     assert f"after {doc['runs']} of 200 runs of each layout; the runs done are in {out}" in stderr
     assert f"{doc['runs']} runs" in stdout
+
+
+# 4. intervals within the quantity's support --------------------------------------------------------
+
+def test_mean_intervals_stay_within_what_runs_can_take():
+    from markeropt.localization.study import _mean_interval
+
+    skewed = np.array([0.01] * 9 + [10.0])  # one runaway flight: the t-interval goes below zero
+    t_half = stats.t.ppf(0.975, 9) * skewed.std(ddof=1) / np.sqrt(10)
+    assert skewed.mean() - t_half < 0
+    lo, hi = _mean_interval(skewed)
+    assert 0 < lo <= skewed.mean() <= hi <= 10.0
+    assert _mean_interval(skewed) == [lo, hi]  # seeded: the same data, the same interval
+    frac = np.array([0.0, 0.0, 0.0, 1.0])
+    lo, hi = _mean_interval(frac)
+    assert 0.0 <= lo <= 0.25 <= hi <= 1.0
+    assert _mean_interval(np.array([0.3, 0.3])) == [0.3, 0.3]
+    lo, hi = _mean_interval(np.array([0.2, np.inf]))
+    assert lo == 0.2 and hi == np.inf

@@ -115,11 +115,11 @@ class LayoutRuns:
         nees_ok, nis_ok = self.consistency()
         return {
             "mean_position_error_m": float(pos.mean()),
-            "mean_position_error_ci95_m": _t_interval(pos),
+            "mean_position_error_ci95_m": _mean_interval(pos),
             "median_position_error_m": float(np.median(all_pos)),
             "position_error_var_m2": float(all_pos.var()),
             "mean_yaw_error_deg": float(yaw.mean()),
-            "mean_yaw_error_ci95_deg": _t_interval(yaw),
+            "mean_yaw_error_ci95_deg": _mean_interval(yaw),
             "median_yaw_error_deg": float(np.median(all_yaw)),
             "yaw_error_var_deg2": float(all_yaw.var()),
             "blind_fraction": float(blind.mean()),
@@ -127,13 +127,13 @@ class LayoutRuns:
             "median_position_error_in_view_m": _median(all_pos[all_n > 0]),
             "mean_markers_in_view": float(all_n.mean()),
             "two_or_more_in_view_fraction": float((all_n >= 2).mean()),
-            "blind_fraction_ci95": _t_interval(blind),
+            "blind_fraction_ci95": _mean_interval(blind),
             "lost_fraction": n_lost / n_flights,
             "lost_fraction_ci95": _wilson(n_lost, n_flights),
             "ever_lost_fraction": n_ever / n_flights,
             "ever_lost_fraction_ci95": _wilson(n_ever, n_flights),
             "time_lost_fraction": float(time_lost.mean()),
-            "time_lost_fraction_ci95": _t_interval(time_lost),
+            "time_lost_fraction_ci95": _mean_interval(time_lost),
             "recoveries": int(rec.sum()),
             "recoveries_per_flight": float(rec.mean()),
             "recovered_flights_fraction": float((rec > 0).mean()),
@@ -246,13 +246,24 @@ def _median(v: np.ndarray) -> float | None:
     return float(np.median(v)) if v.size else None
 
 
-def _t_interval(per_run: np.ndarray) -> list[float]:
+def _mean_interval(per_run: np.ndarray) -> list[float]:
+    """95 % interval of the mean of ``per_run``: the bias-corrected and accelerated bootstrap (9,999
+    resamples, seeded: the same data give the same interval). Its ends are quantiles of resampled
+    means, so an error or a fraction never gets an interval outside what its runs can take (a
+    t-interval on a skewed error went below zero)."""
     n = len(per_run)
-    m = float(per_run.mean())
-    if n < 2:
+    m = float(per_run.mean()) if n else math.nan
+    if n < 2 or np.ptp(per_run) == 0:
         return [m, m]
-    half = float(stats.t.ppf(0.975, n - 1) * per_run.std(ddof=1) / math.sqrt(n))
-    return [m - half, m + half]
+    if not np.isfinite(per_run).all():  # an overflowed filter: the mean is unbounded above
+        return [float(np.min(per_run)), math.inf]
+    with np.errstate(all="ignore"):
+        res = stats.bootstrap((per_run,), np.mean, n_resamples=9999, confidence_level=0.95, method="BCa",
+                              vectorized=True, random_state=np.random.default_rng(0))
+        lo, hi = float(res.confidence_interval.low), float(res.confidence_interval.high)
+    if not (math.isfinite(lo) and math.isfinite(hi)):  # BCa undefined (e.g. one run apart): percentiles
+        lo, hi = np.percentile(np.mean(np.random.default_rng(0).choice(per_run, (9999, n)), axis=1), [2.5, 97.5])
+    return [min(float(lo), m), max(float(hi), m)]
 
 
 def _wilson(k: int, n: int, z: float = 1.959963984540054) -> list[float]:
