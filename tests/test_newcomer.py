@@ -68,11 +68,12 @@ def test_ctrl_c_during_simulate_keeps_the_runs_done(tmp_path):
     proc.send_signal(signal.SIGINT)
     stdout, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 130, seen + stderr
+    assert out.exists(), seen + stderr
     doc = json.loads(out.read_text())
-    assert doc["status"] == "interrupted" and 0 < doc["runs"] < 200
+    assert doc["status"] == "interrupted" and 0 < doc["runs"] < 200, seen + stderr
     assert {s["runs"] for s in doc["layouts"].values()} == {doc["runs"]}  # the layouts compare run for run
-    assert f"after {doc['runs']} of 200 runs of each layout; the runs done are in {out}" in stderr
-    assert f"{doc['runs']} runs" in stdout
+    assert f"after {doc['runs']} of 200 runs of each layout; the runs done are in {out}" in stderr, stderr
+    assert f"{doc['runs']} runs" in stdout, stdout
 
 
 # 4. intervals within the quantity's support --------------------------------------------------------
@@ -92,3 +93,27 @@ def test_mean_intervals_stay_within_what_runs_can_take():
     assert _mean_interval(np.array([0.3, 0.3])) == [0.3, 0.3]
     lo, hi = _mean_interval(np.array([0.2, np.inf]))
     assert lo == 0.2 and hi == np.inf
+
+
+# 5. a runaway estimate is a lost filter: restarted and counted -------------------------------------
+
+def test_runaway_estimates_restart_and_are_counted():
+    import markeropt as mo
+    from markeropt.localization import FilterSettings, fly, marker_set, sample_trajectory
+
+    room1 = mo.load_scenario(ROOM1)
+    ms = marker_set(room1, mo.solve_placement(room1, 8, method="greedy").markers)
+    g = sample_trajectory(room1.trajectories[1])  # blind at its first step: the guard acts before any fix
+    pts = np.asarray(room1.boundary.points, dtype=float)
+    diag = float(np.hypot(*(pts.max(axis=0) - pts.min(axis=0))))
+    for shift in ([1000.0, 0, 0, 0, 0, 0], [0, 0, 40.0, 0, 0, 0]):  # far outside the plan; faster than any flight
+        x0 = g.s[0] + np.array(shift)
+        f = fly(room1, ms, g, FilterSettings(), np.random.default_rng(0), x0=x0)
+        assert f.runaway[0] and f.runaways >= 1
+        assert f.position_error.max() < diag  # never again outside the room
+        k = int(np.flatnonzero(f.n_seen > 0)[0])  # the first markers in view re-initialise it
+        assert f.recovered[k] and f.position_error[k] < 0.1
+        paper = fly(room1, ms, g, FilterSettings(measurement="pixel"), np.random.default_rng(0), x0=x0)
+        assert paper.runaway is None and paper.runaways == 0  # the paper's filter has no guard
+    calm = fly(room1, ms, sample_trajectory(room1.trajectories[0]), FilterSettings(), np.random.default_rng(0))
+    assert calm.runaways == 0  # lost in blind stretches (CV) but inside the plan: never restarted

@@ -183,7 +183,7 @@ def _print_table(args, sc, markers, doc) -> None:
     """The header line, one row per layout and, with ``--twin``, one consistency row per layout, on stdout."""
     print(f"{sc.name}: M = {len(markers)}, {doc['runs']} runs, {_mode(args)}, Δt = {args.dt:g} s, lost = position error > {args.lost_m:g} m")
     print(f"  {'layout':<7} {'pos. error m (95% CI)':>24} {'median':>7} {'yaw error ° (95% CI)':>24} {'blind':>6} {'≥2 seen':>7} "
-          f"{'lost':>6} {'t-lost':>6} {'recov':>6}")
+          f"{'lost':>6} {'t-lost':>6} {'recov':>6} {'runaway':>7}")
     for name, s in doc["layouts"].items():
         lo, hi = s["mean_position_error_ci95_m"]
         ylo, yhi = s["mean_yaw_error_ci95_deg"]
@@ -191,8 +191,9 @@ def _print_table(args, sc, markers, doc) -> None:
         yaw = f"{_g(s['mean_yaw_error_deg'])} [{_g(ylo)}, {_g(yhi)}]"
         print(f"  {name:<7} {pos:>24} {_g(s['median_position_error_m']):>7} {yaw:>24} {s['blind_fraction']:6.3f}"
               f" {s['two_or_more_in_view_fraction']:7.3f} {s['lost_fraction']:6.3f} {s['time_lost_fraction']:6.3f}"
-              f" {s['recoveries']:6d}")
-    print("  lost: flights that end lost; t-lost: steps lost; recov: re-initialisations from a PnP fix")
+              f" {s['recoveries']:6d} {s['runaway_restarts']:7d}")
+    print("  lost: flights that end lost; t-lost: steps lost; recov: re-initialisations from a PnP fix; "
+          "runaway: restarts of an estimate that left the plan or outran any flight")
     if args.twin:
         print(f"  consistency (in-view steps inside the 95 % χ² band; a consistent filter: mean and 5 % quantile of "
               f"{args.twin} twins; p one-sided)")

@@ -25,6 +25,8 @@ class Flight:
         its linear-Gaussian twin (:mod:`~markeropt.localization.twin`); None otherwise.
     rejected : (N,) markers in view the χ² gate rejected at each step (None: no gate).
     recovered : (N,) bool, the steps at which the filter re-initialised from a PnP fix (None: no recovery).
+    runaway : (N,) bool, the steps at which the estimate left the plan or outran any flight and the
+        filter restarted (None: no guard; ``FilterSettings.runaway``).
     """
 
     truth: GroundTruth
@@ -35,11 +37,17 @@ class Flight:
     linearization: Linearization | None = None
     rejected: np.ndarray | None = None
     recovered: np.ndarray | None = None
+    runaway: np.ndarray | None = None
 
     @property
     def recoveries(self) -> int:
         """How many times the filter re-initialised from a PnP fix."""
         return 0 if self.recovered is None else int(self.recovered.sum())
+
+    @property
+    def runaways(self) -> int:
+        """How many times the estimate ran away (left the plan or outran any flight) and the filter restarted."""
+        return 0 if self.runaway is None else int(self.runaway.sum())
 
     @property
     def error(self) -> np.ndarray:

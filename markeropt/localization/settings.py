@@ -77,6 +77,12 @@ class FilterSettings:
         0.03 of 1920 px is a perimeter of 58 px, a side of 14 px frontally; 12 px = 2 px per cell of
         a 4×4 marker with its border). ``corners`` only.
     lost_m : a flight has lost track once its position error exceeds this, m.
+    runaway : a lost filter's guard: an estimate outside the plan (its bounding box widened by
+        ``lost_m``) or faster than ``max_speed_m_s`` is a filter that lost track — it restarts at
+        the plan's centre at rest, its position as uncertain as the plan is wide (the next markers in
+        view re-initialise it from their fix), and is counted (``Flight.runaways``). None
+        (default): with ``recovery``; the paper's filter has none.
+    max_speed_m_s : the speed no flight reaches, m/s; None (default): the flight's top speed + 2 m/s.
     jit : compile the filter's steps to machine code (needs a C compiler).
     iterations : linearisations per update, 1 = the paper's EKF, k > 1 the iterated EKF
         (``ExtendedKalmanFilter``; docs/localization.md, Consistency).
@@ -110,6 +116,8 @@ class FilterSettings:
     recovery_velocity_var: float = 0.25
     min_side_px: float = 12.0
     lost_m: float = 1.0
+    runaway: bool | None = None
+    max_speed_m_s: float | None = None
     jit: bool = False
     iterations: int = 1
     second_order: bool = False
@@ -161,6 +169,11 @@ class FilterSettings:
     def recovering(self) -> bool:
         """Whether a lost filter re-initialises from a PnP fix (``recovery``, None: with ``corners``)."""
         return self.measurement == "corners" if self.recovery is None else bool(self.recovery)
+
+    @property
+    def guarding(self) -> bool:
+        """Whether a runaway estimate restarts the filter (``runaway``, None: with ``recovering``)."""
+        return self.recovering if self.runaway is None else bool(self.runaway)
 
     @property
     def P0(self) -> np.ndarray:

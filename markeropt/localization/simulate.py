@@ -81,6 +81,7 @@ def fly(sc: "Scenario", ms: MarkerSet, truth: GroundTruth, settings: FilterSetti
     window = {"u": [], "U": [], "z": [], "X": [], "theta": None}  # the batch first fix's data so far
     # the χ² bound serves the gate and the recovery's check of an update (recovery also runs without the gate)
     gate = gate_threshold(settings.gate_prob, meas.dim_z) if settings.gating or settings.recovering else None
+    guard = _Guard(sc, truth, settings) if settings.guarding else None
     for k in range(N):
         if k > 0:
             _predict(ekf, k, inputs, track, window if k < W else None)
@@ -94,6 +95,8 @@ def fly(sc: "Scenario", ms: MarkerSet, truth: GroundTruth, settings: FilterSetti
         _fuse(ekf, meas, z, X, b > a, settings, gate, track, k)
         if k < W:  # the batch estimate of step k from all measurements of steps 0 … k replaces the filter's
             _first_fix(ekf, window, z, params[m_idx[a:b]], x0, P0, settings)
+        if guard is not None and guard.restart(ekf):
+            track.runaway[k] = True
         track.x[k], track.P[k] = ekf.x, ekf.P
     return track.flight(truth, np.diff(ptr))
 
@@ -108,10 +111,47 @@ class _Track:
         self.rec = rec
         self.rejected = np.zeros(N, dtype=int) if settings.gating else None
         self.recovered = np.zeros(N, dtype=bool) if settings.recovering else None
+        self.runaway = np.zeros(N, dtype=bool) if settings.guarding else None
 
     def flight(self, truth: GroundTruth, n_seen: np.ndarray) -> Flight:
         linearization = self.rec.linearization() if self.rec is not None else None
-        return Flight(truth, self.x, self.P, n_seen, self.nis, linearization, self.rejected, self.recovered)
+        return Flight(truth, self.x, self.P, n_seen, self.nis, linearization, self.rejected, self.recovered,
+                      self.runaway)
+
+
+class _Guard:
+    """A lost filter's guard (``FilterSettings.runaway``): an estimate outside the plan's bounding box
+    widened by ``lost_m``, faster than ``max_speed_m_s`` or not finite is no estimate of a drone in
+    this room. The filter restarts at the plan's centre at rest, its position variance that of a
+    uniform position over the box (the next markers in view then re-initialise it from their fix:
+    its standard deviation exceeds ``recovery_sigma_m`` on any room a drone flies), yaw kept."""
+
+    def __init__(self, sc: "Scenario", truth: GroundTruth, settings: FilterSettings):
+        pts = np.asarray(sc.boundary.points, dtype=float)
+        self.lo, self.hi = pts.min(axis=0), pts.max(axis=0)
+        self.margin = settings.lost_m
+        top = float(np.hypot(truth.s[:, 2], truth.s[:, 3]).max()) if len(truth.s) else 0.0
+        self.v_max = settings.max_speed_m_s if settings.max_speed_m_s is not None else top + 2.0
+        self.var_v = settings.recovery_velocity_var
+        self.var_yaw = max(float(settings.P0[4, 4]), 0.25)
+        self.var_w = float(settings.P0[5, 5])
+
+    def restart(self, ekf) -> bool:
+        """Restart ``ekf`` if its estimate ran away; whether it did."""
+        x = ekf.x
+        inside = np.all(x[:2] >= self.lo - self.margin) and np.all(x[:2] <= self.hi + self.margin)
+        if np.isfinite(x).all() and inside and math.hypot(x[2], x[3]) <= self.v_max:
+            return False
+        xn = np.zeros(6)
+        xn[:2] = (self.lo + self.hi) / 2.0
+        P = np.zeros((6, 6))
+        P[0, 0], P[1, 1] = (self.hi - self.lo) ** 2 / 12.0  # a uniform position over the plan's box
+        P[2, 2] = P[3, 3] = self.var_v
+        yaw_ok = np.isfinite(x[4]) and np.isfinite(ekf.P[4, 4])
+        xn[4], P[4, 4] = (x[4], max(float(ekf.P[4, 4]), self.var_yaw)) if yaw_ok else (0.0, math.pi**2 / 3.0)
+        P[5, 5] = self.var_w
+        ekf.reset(xn, P)
+        return True
 
 
 def _views(sc: "Scenario", ms: MarkerSet, truth: GroundTruth, settings: FilterSettings, meas, visible):

@@ -84,6 +84,7 @@ class LayoutRuns:
     twin_nees: list | None = None
     twin_nis: list | None = None
     recoveries: list | None = None  # per trajectory (runs,) re-initialisations of each flight
+    runaways: list | None = None  # per trajectory (runs,) restarts of each flight after a runaway estimate
     rejected: list | None = None  # per trajectory (runs, steps) markers rejected by the gate
 
     @property
@@ -107,6 +108,7 @@ class LayoutRuns:
         n_lost, n_flights, n_ever = int(end_lost.sum()), end_lost.size, int(ever_lost.sum())
         time_lost = self._per_run([e > self.lost_m for e in self.position_error])
         rec = np.stack(self.recoveries, axis=1) if self.recoveries is not None else np.zeros_like(end_lost, dtype=int)
+        run = np.stack(self.runaways, axis=1) if self.runaways is not None else np.zeros_like(end_lost, dtype=int)
         rej = (float(np.concatenate(self.rejected, axis=1).sum() / max(1, np.concatenate(self.n_seen, axis=1).sum()))
                if self.rejected is not None else None)
         all_pos = np.concatenate(self.position_error, axis=1)
@@ -137,6 +139,8 @@ class LayoutRuns:
             "recoveries": int(rec.sum()),
             "recoveries_per_flight": float(rec.mean()),
             "recovered_flights_fraction": float((rec > 0).mean()),
+            "runaway_restarts": int(run.sum()),
+            "runaway_flights_fraction": float((run > 0).mean()),
             "gate_rejected_fraction": rej,
             "lost_threshold_m": self.lost_m,
             "nees_in_band_fraction": nees_ok,
@@ -323,7 +327,7 @@ def _fly_runs(sc: "Scenario", name: str, runs, M: int, fixed, seed: int, setting
     from markeropt.site.site import resident
 
     sc = resident(sc)
-    acc = {k: [[] for _ in truths] for k in ("pos", "yaw", "n", "nees", "nis", "rec", "rej")}
+    acc = {k: [[] for _ in truths] for k in ("pos", "yaw", "n", "nees", "nis", "rec", "rej", "run")}
     acc["twin"] = [[0.0, 0.0] for _ in truths]
     first = None
     vis_fixed = None
@@ -350,6 +354,7 @@ def _fly_runs(sc: "Scenario", name: str, runs, M: int, fixed, seed: int, setting
                 acc["nees"][j].append(f.nees)
             acc["nis"][j].append(f.nis)
             acc["rec"][j].append(f.recoveries)
+            acc["run"][j].append(f.runaways)
             acc["rej"][j].append(f.rejected if f.rejected is not None else np.zeros(len(f.nis), dtype=int))
     acc["first"] = first
     return acc
@@ -419,11 +424,12 @@ def run_study(sc: "Scenario", markers, *, runs: int = 50, seed: int = 0, setting
     for i, name in enumerate(layouts):
         mine = parts[i : done * len(layouts) : len(layouts)]
         stack = {k: [np.array([a for p in mine for a in p[k][j]]) for j in range(len(truths))]
-                 for k in ("pos", "yaw", "n", "nees", "nis", "rec", "rej")}
+                 for k in ("pos", "yaw", "n", "nees", "nis", "rec", "rej", "run")}
         first = mine[0]["first"] if mine else None
         twins = [[sum(p["twin"][j][i] for p in mine) for j in range(len(truths))] for i in (0, 1)] if twin_draws else (None, None)
         out[name] = LayoutRuns(name, first if first is not None else (), stack["pos"], stack["yaw"], stack["n"],
                                stack["nees"], stack["nis"], settings.lost_m, *twins,
                                recoveries=stack["rec"] if settings.recovering else None,
+                               runaways=stack["run"] if settings.guarding else None,
                                rejected=stack["rej"] if settings.gating else None)
     return Study(sc.name, M, tuple(truths), out, settings, seed, status=status, runs=spans[done - 1].stop if done else 0)
