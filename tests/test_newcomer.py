@@ -117,3 +117,97 @@ def test_runaway_estimates_restart_and_are_counted():
         assert paper.runaway is None and paper.runaways == 0  # the paper's filter has no guard
     calm = fly(room1, ms, sample_trajectory(room1.trajectories[0]), FilterSettings(), np.random.default_rng(0))
     assert calm.runaways == 0  # lost in blind stretches (CV) but inside the plan: never restarted
+
+
+# 6. units: what looks wrong and what to try ------------------------------------------------------------
+
+def test_a_plan_in_millimetres_is_told_about_units(tmp_path, capsys):
+    mm = tmp_path / "mm.toml"
+    mm.write_text('name = "mm"\n[[boundary]]\npoints = [[0, 0], [4000, 0], [4000, 3000], [0, 3000]]\n')
+    assert main(["info", str(mm)]) == 2
+    err = capsys.readouterr().err
+    assert "poses.grid_m: asks for about" in err and "the outline spans 4000 × 3000 m" in err
+    assert "in metres" in err and "millimetres" in err and "--units" in err and "Traceback" not in err
+
+
+def test_an_angle_in_radians_is_warned_about(tmp_path, caplog):
+    import logging
+
+    import markeropt as mo
+
+    sc = tmp_path / "fov.toml"
+    sc.write_text('name = "fov"\n[camera]\nfov_deg = 1.64\nmax_incidence_deg = 1.2\n'
+                  '[[boundary]]\npoints = [[0, 0], [4, 0], [4, 3], [0, 3]]\n')
+    with caplog.at_level(logging.WARNING, logger="markeropt"):
+        mo.load_scenario(sc)
+    text = caplog.text
+    assert "camera.fov_deg: 1.64° is very small" in text and "1.64 rad would be 94°" in text
+    assert "camera.max_incidence_deg: 1.2° is very small" in text and "69°" in text
+    caplog.clear()
+    with caplog.at_level(logging.WARNING, logger="markeropt"):
+        mo.load_scenario(BOX)
+    assert "very small" not in caplog.text
+
+
+def test_import_units_are_the_documented_list_and_checked_early(tmp_path, capsys):
+    dxf = ROOT / "tests" / "data" / "real" / "woodshed_frame_plan.dxf"
+    out = tmp_path / "w.toml"
+    proc = subprocess.run([sys.executable, "-m", "markeropt", "import", str(dxf), "--units", "furlong", "-o", str(out)],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "argument --units: invalid choice: 'furlong'" in proc.stderr
+    t0 = time.perf_counter()
+    assert main(["-q", "import", str(dxf), "--units", "km", "-o", str(out)]) == 2
+    assert time.perf_counter() - t0 < 30  # refused before the arrangement (it ran for minutes)
+    err = capsys.readouterr().err
+    assert f"{dxf}: --units: the drawing spans" in err and "more than any building floor" in err and not out.exists()
+    for unit in ("mm", "cm", "dm", "m", "km", "in", "ft", "yd"):
+        assert unit in (ROOT / "docs" / "cli.md").read_text().split("[--units ")[1].split("]")[0].split("|")
+
+
+def test_an_imported_plan_that_fails_names_the_drawing_not_the_unwritten_file(tmp_path, capsys):
+    import ezdxf
+
+    doc = ezdxf.new()
+    doc.header["$INSUNITS"] = 6  # metres
+    doc.modelspace().add_lwpolyline([(0, 0), (4, 0), (4, 3), (0, 3)], close=True, dxfattribs={"layer": "walls"})
+    dxf, tpl, out = tmp_path / "box.dxf", tmp_path / "tpl.toml", tmp_path / "b.toml"
+    doc.saveas(dxf)
+    # a template whose pose grid is fine for its own 1 m room and far too fine for the 4 × 3 m plan
+    tpl.write_text("[poses]\ngrid_m = 0.005\nheadings = 8\n[[boundary]]\npoints = [[0, 0], [1, 0], [1, 1], [0, 1]]\n")
+    assert main(["-q", "import", str(dxf), "--template", str(tpl), "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"markeropt: error: {dxf}: poses.grid_m: asks for about")
+    assert f"the plan as imported, its outline 4 × 3 m; {out} was not written" in err and not out.exists()
+
+
+# 7. the reference's keys ------------------------------------------------------------------------------
+
+def test_a_trajectory_outside_the_room_names_its_waypoint(tmp_path, capsys):
+    sc = tmp_path / "t.toml"
+    sc.write_text('name = "t"\n[[boundary]]\npoints = [[0, 0], [4, 0], [4, 3], [0, 3]]\n'
+                  '[[trajectory]]\nname = "out"\nwaypoints = [[1, 1], [2, 2], [6, 1]]\n')
+    assert main(["info", str(sc)]) == 2
+    assert f"{sc}: trajectory[0].waypoints[2]: trajectory is outside the boundary (point (6, 1))" in capsys.readouterr().err
+    ref = (ROOT / "docs" / "reference" / "scenario_file.md").read_text()
+    assert "| `waypoints` |" in ref and "| `size_m` |" in ref
+
+
+# 8. the importer's own output loads without a warning ---------------------------------------------
+
+def test_an_imported_map_loads_without_warnings(tmp_path):
+    out = tmp_path / "depot.toml"
+    proc = subprocess.run([sys.executable, "-m", "markeropt", "import", str(ROOT / "tests" / "data" / "real" / "depot.yaml"),
+                           "-o", str(out)], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0 and "warning" not in proc.stderr, proc.stderr
+    info = subprocess.run([sys.executable, "-m", "markeropt", "info", str(out)], capture_output=True, text=True, timeout=120)
+    assert info.returncode == 0 and "warning" not in info.stderr, info.stderr
+
+
+def test_overlap_probes_lie_inside_non_convex_obstacles():
+    from markeropt.io.scenario_checks import _inner_point
+    from markeropt.model.geometry import points_in_polygon
+
+    u = np.array([[0, 0], [3, 0], [3, 3], [2, 3], [2, 1], [1, 1], [1, 3], [0, 3]], dtype=float)  # a U: its mean is outside
+    assert not points_in_polygon(u.mean(axis=0)[None], u)[0]
+    for poly in (u, u[::-1]):
+        assert points_in_polygon(_inner_point(poly)[None], poly)[0]

@@ -6,6 +6,7 @@ import sys
 
 from markeropt.cli.common import EXIT_OK, out_path
 from markeropt.errors import MarkeroptError
+from markeropt.io.importers.dxf_entities import UNITS
 from markeropt.site.site import site_of
 
 __all__ = ["register", "cmd_import"]
@@ -64,7 +65,18 @@ def cmd_import(args) -> int:
     with step(args, f"reading {args.plan}"):
         plan = read_plan(args.plan, **opts)
     with step(args, "validating the scenario and generating its poses"):
-        sc = write_plan(plan, out, name=args.name, description=f"imported from {args.plan}", template=args.template)
+        try:
+            sc = write_plan(plan, out, name=args.name, description=f"imported from {args.plan}", template=args.template)
+        except MarkeroptError as e:
+            if e.path != str(out):
+                raise
+            # the scenario that fails is the drawing's, never written: name the drawing, its size and units
+            import numpy as np
+
+            w, h = np.ptp(np.asarray(plan.boundary.points, dtype=float), axis=0)
+            units = f" read with --units {args.units}" if getattr(args, "units", None) else ""
+            raise type(e)(f"{e.problem} (the plan as imported{units}, its outline {w:.4g} × {h:.4g} m; "
+                          f"{out} was not written)", path=args.plan, key=e.key) from None
     summary = {
         "scenario": str(out), "name": sc.name, "walls": len(site_of(sc).walls), "boundary_edges": len(sc.boundary.points),
         "obstacles": len(sc.obstacles), "thin_walls": len(sc.thin_walls), "unmountable_walls": int((~site_of(sc).walls.mountable).sum()),
@@ -103,7 +115,8 @@ def register(sub) -> None:
                    "(default without --layers: those whose names say window, door or glass — A-GLAZ, A-DOOR, A-WIND, "
                    "windows, doors_marker, Fenster, Tür, Glas …; a door layer's arcs are read as the door shut across "
                    "its opening; '' for none)")
-    s.add_argument("--units", help="DXF: drawing unit (mm, cm, m, in, ft), overrides $INSUNITS")
+    s.add_argument("--units", choices=sorted(UNITS, key=UNITS.get), metavar="UNIT",
+                   help=f"DXF: drawing unit ({', '.join(sorted(UNITS, key=UNITS.get))}), overrides $INSUNITS")
     s.add_argument("--snap", type=float, metavar="M", help="DXF: ends closer than M metres join (default 0.001)")
     s.add_argument("--gap-m", metavar="M", help="DXF: a loose line end stopping less than M metres short of "
                    "another line is joined to it (default 0.01; 0: off)")

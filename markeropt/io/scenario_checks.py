@@ -53,6 +53,17 @@ def _warn(path, key, problem) -> None:
     logging.getLogger("markeropt").warning(f"warning: {': '.join(str(x) for x in (path, key) if x)}: {problem}")
 
 
+def _inner_point(arr: np.ndarray) -> np.ndarray:
+    """A point inside the polygon ``arr``, 1 µm in from the middle of its longest edge (the vertices'
+    mean, which catches a duplicate, lies outside a non-convex polygon and may sit in a neighbour)."""
+    d = np.roll(arr, -1, axis=0) - arr
+    e = int(np.argmax(np.hypot(d[:, 0], d[:, 1])))
+    x, y = arr[:, 0], arr[:, 1]
+    ccw = float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))) > 0
+    n = np.array([-d[e, 1], d[e, 0]]) / max(float(np.hypot(*d[e])), 1e-300)  # left of the edge
+    return arr[e] + d[e] / 2 + (1 if ccw else -1) * 1e-6 * n
+
+
 def _strictly_inside(pts, poly) -> np.ndarray:
     """Points inside ``poly`` and farther than 1e-7 m from its edges (the distances of
     :func:`~markeropt.model.geometry.point_segment_distance`, to all edges at once)."""
@@ -110,7 +121,7 @@ def check_geometry(sc: Scenario, path) -> None:
                 raise ScenarioError(f"lies along edge {e} of {what}: that edge is already a wall (remove the [[wall]], or "
                                     f"mark the edge unmountable)", path=path, key=f"wall[{i}]")
     obs = [ob.array for ob in sc.obstacles]
-    probes = [np.vstack([arr, (arr + np.roll(arr, -1, axis=0)) / 2, arr.mean(axis=0)[None, :]]) for arr in obs]
+    probes = [np.vstack([arr, (arr + np.roll(arr, -1, axis=0)) / 2, _inner_point(arr)[None, :]]) for arr in obs]
     boxes = np.array([_bbox(arr) for arr in obs]).reshape(-1, 4)
     for j in range(len(obs)):
         for i in np.flatnonzero(_boxes_meet(boxes[j:j + 1], boxes[:j])[0]):  # in order: the first obstacle it overlaps is named

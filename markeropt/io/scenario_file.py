@@ -16,7 +16,7 @@ import numpy as np
 
 from markeropt.errors import ScenarioError
 from markeropt.io.atomic import write_atomic
-from markeropt.io.scenario_checks import check_geometry, check_slots
+from markeropt.io.scenario_checks import _warn, check_geometry, check_slots
 from markeropt.io.table import Table, array_of_tables
 from markeropt.model.geometry import (TOL, path_enters_polygon, point_segment_distance, points_in_polygon, polygon_is_simple,
                                       any_segments_intersect, signed_area)
@@ -86,8 +86,8 @@ def _inside_boundary(boundary: Polygon, pts, t: Table, what: str):
         on_edge |= point_segment_distance(pts, p, q) <= 1e-7
     if not np.all(inside | on_edge):
         i = int(np.flatnonzero(~(inside | on_edge))[0])
-        t.fail("points" if what == "obstacle" else ("from" if i == 0 else "to"),
-               f"{what} is outside the boundary (point ({float(pts[i][0]):g}, {float(pts[i][1]):g}))")
+        key = {"obstacle": "points", "trajectory": f"waypoints[{i}]"}.get(what, "from" if i == 0 else "to")
+        t.fail(key, f"{what} is outside the boundary (point ({float(pts[i][0]):g}, {float(pts[i][1]):g}))")
 
 
 def _zone(t: Table, i: int) -> Zone:
@@ -117,6 +117,10 @@ def _camera(data, path) -> Camera:
     inc = cam_t.number("max_incidence_deg", Camera.max_incidence_deg)
     if not 0 < inc <= 90:
         cam_t.fail("max_incidence_deg", f"must be in (0, 90] degrees, not {inc!r}")
+    for key, v, top in (("fov_deg", fov, math.pi), ("max_incidence_deg", inc, math.pi / 2)):
+        if v <= top:  # a value a radian could be: say what it would mean in degrees
+            _warn(path, f"camera.{key}", f"{v:g}° is very small; the key is in degrees, and {v:g} rad would be "
+                                         f"{math.degrees(v):.0f}° (write {math.degrees(v):.0f} if that is meant)")
     return Camera(
         fov_deg=fov,
         range_m=cam_t.number("range_m", Camera.range_m, positive=True, allow_inf=True),

@@ -69,6 +69,10 @@ def _area(pts) -> float:
     return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
 
 
+#: An outline wider than this (m) is reported as a probable unit mistake when it is too large to load.
+UNITS_SUSPECT_M = 1000.0
+
+
 def _check_size(sc: "Scenario") -> None:
     """Refuse a pose set too large to allocate, with one line naming the key, the size and the override."""
     key, n, *cells = estimate_poses(sc)
@@ -79,8 +83,14 @@ def _check_size(sc: "Scenario") -> None:
     # the grid's candidate points are allocated before the free-space test: bound them too
     if n > limit or (cells and cells[0] > 20 * limit):
         n_say = f"{n:.3g}" if n >= 1e6 else f"{int(n)}"
-        raise ScenarioError(f"asks for about {n_say} {what}, more than the limit {limit} (set MARKEROPT_MAX_POSES to raise it)",
-                            path=sc.source, key=key)
+        pts = np.asarray(sc.boundary.points, dtype=float)
+        w, h = pts.max(axis=0) - pts.min(axis=0)
+        units = ""
+        if max(w, h) > UNITS_SUSPECT_M:  # no building floor is this large: a plan in millimetres or inches?
+            units = (f"; the outline spans {w:.4g} × {h:.4g} m — scenario files are in metres: a plan drawn in "
+                     f"millimetres needs its coordinates ÷ 1000 (for a DXF, markeropt import --units names its unit)")
+        raise ScenarioError(f"asks for about {n_say} {what}, more than the limit {limit} (set MARKEROPT_MAX_POSES to raise it)"
+                            + units, path=sc.source, key=key)
 
 
 @dataclass(frozen=True, eq=False)

@@ -58,6 +58,23 @@ from markeropt.io.importers.plan import Plan, PlanWall
 __all__ = ["read_dxf", "UNITS", "layer_role"]
 
 
+#: A drawing wider than this, in metres, is no building floor: its unit is wrong (m).
+MAX_EXTENT_M = 2000.0
+
+
+def _check_extent(segs: np.ndarray, units, path) -> None:
+    """Refuse a drawing whose size in metres no floor has — a unit mistake, said before the slow steps."""
+    if not len(segs):
+        return
+    pts = np.asarray(segs, dtype=float).reshape(-1, 2)
+    w, h = np.ptp(pts, axis=0)
+    if max(w, h) > MAX_EXTENT_M:
+        source = f"--units {units}" if units is not None else "its $INSUNITS"
+        raise ScenarioError(f"the drawing spans {w:.4g} × {h:.4g} m read in the unit of {source}, more than any "
+                            f"building floor ({MAX_EXTENT_M:g} m): is the unit right? Try --units mm, cm, m, in or ft",
+                            path=path, key="--units" if units is not None else "$INSUNITS")
+
+
 def read_dxf(path, *, layers=None, unmountable_layers=None, units=None, snap_m: float = 1e-3,
              arc_tolerance_m: float = 0.01, room=None, wall_thickness_m: float = 0.65, gap_m: float = 0.01) -> Plan:
     """Read a DXF drawing into a :class:`~markeropt.io.importers.plan.Plan` (rules in the module docstring).
@@ -91,6 +108,7 @@ def read_dxf(path, *, layers=None, unmountable_layers=None, units=None, snap_m: 
     path = Path(path)
     pieces, bad_layers, notes = _read_pieces(path, layers, unmountable_layers, units, arc_tolerance_m)
     segs, descs, mountable, stretches = _segments(pieces, bad_layers, path)
+    _check_extent(segs, units, path)
     segs, closed = close_gaps(segs, snap_m, gap_m)
     if closed:
         notes.append(f"{closed} line end(s) stopping less than {gap_m:g} m short of another line joined to it")

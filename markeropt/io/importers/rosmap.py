@@ -12,7 +12,7 @@ The steps (see docs/user_guide.md, "Importing a plan"):
    the boundary, each hole (occupied or unknown cells enclosed by free space) an obstacle. Holes
    smaller than ``min_obstacle_m2`` are treated as free (sensor speckle).
 4. **Simplification** with Douglas–Peucker at ``tolerance_m`` (default: one cell); a polygon that
-   would then self-intersect or touch another is simplified again at half the tolerance, down to
+   would then self-intersect, touch another or swallow one is simplified again at half the tolerance, down to
    the raw traced outline, which is always valid.
 5. Cell coordinates become metres with ``resolution`` and ``origin`` [x, y, yaw] (the pose of the
    lower-left pixel, yaw counter-clockwise).
@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from markeropt.errors import ScenarioError
-from markeropt.model.geometry import signed_area
+from markeropt.model.geometry import points_in_polygon, signed_area
 from markeropt.io.importers.plan import Plan, PlanPolygon, drop_collinear
 
 __all__ = ["read_map_yaml", "read_occupancy", "classify_cells", "trace_outlines", "simplify_closed"]
@@ -240,8 +240,10 @@ def _touching(a0, a1, b0, b1, tol=1e-9) -> np.ndarray:
     return proper | on(B0, B1, A0, d1) | on(B0, B1, A1, d2) | on(A0, A1, B0, d3) | on(A0, A1, B1, d4)
 
 
-def _valid(poly, others) -> bool:
-    """A simple polygon of non-zero area that touches none of ``others`` (bounding boxes first)."""
+def _valid(poly, others, apart_from: int = 1) -> bool:
+    """A simple polygon of non-zero area that touches none of ``others`` (bounding boxes first) and
+    neither holds nor lies inside any of ``others[apart_from:]`` (the obstacles, after the outline:
+    simplifying one can swallow a small one nearby without their edges meeting)."""
     if len(poly) < 3 or abs(signed_area(poly)) <= 0:
         return False
     a0, a1 = poly, np.roll(poly, -1, axis=0)
@@ -262,6 +264,9 @@ def _valid(poly, others) -> bool:
     for j in np.flatnonzero(np.all((o_hi >= lo) & (o_lo <= hi), axis=1)):
         o = others[j]
         if _touching(a0, a1, o, np.roll(o, -1, axis=0)).any():
+            return False
+        # no edges meet: one vertex each tells whether one holds the other
+        if j >= apart_from and (points_in_polygon(poly[:1], o)[0] or points_in_polygon(o[:1], poly)[0]):
             return False
     return True
 
