@@ -141,9 +141,20 @@ def test_no_import_cycle(graph):
 
 
 def test_no_module_is_loaded_by_name():
-    """Commands and back ends are imported explicitly, so the graph above is the whole truth."""
-    hits = [str(p.relative_to(PACKAGE.parent)) for p in PACKAGE.rglob("*.py") if "import_module(" in p.read_text(encoding="utf-8")]
+    """Commands and back ends are imported explicitly, so the graph above is the whole truth. The one
+    exception is the façade's lazy loading, whose table must name exactly the modules and names its
+    ``TYPE_CHECKING`` imports (which the graph reads) name."""
+    facade = PACKAGE / "__init__.py"
+    hits = [str(p.relative_to(PACKAGE.parent)) for p in PACKAGE.rglob("*.py")
+            if p != facade and "import_module(" in p.read_text(encoding="utf-8")]
     assert not hits, f"importlib.import_module in {hits}"
+    import markeropt
+
+    tree = ast.parse(facade.read_text(encoding="utf-8"))
+    typed = {alias.name: node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)
+             and node.module and node.module.startswith("markeropt.") for alias in node.names}
+    assert typed == markeropt._WHERE
+    assert set(markeropt.__all__) == set(markeropt._WHERE)
 
 
 def test_nothing_writes_into_a_frozen_object():

@@ -211,3 +211,25 @@ def test_overlap_probes_lie_inside_non_convex_obstacles():
     assert not points_in_polygon(u.mean(axis=0)[None], u)[0]
     for poly in (u, u[::-1]):
         assert points_in_polygon(_inner_point(poly)[None], poly)[0]
+
+
+# 9. progress into a log: one line an interval ------------------------------------------------------
+
+def test_solve_progress_into_a_file_is_one_line_an_interval(tmp_path):
+    err = tmp_path / "err.txt"
+    with open(err, "w") as f:
+        t0 = time.perf_counter()
+        proc = subprocess.run([sys.executable, "-m", "markeropt", "solve", str(ROOM1), "-M", "10", "--time-limit", "8"],
+                              stdout=subprocess.PIPE, stderr=f, text=True, cwd=tmp_path, timeout=120,
+                              env={**os.environ, "MARKEROPT_PROGRESS_S": "3"})
+        took = time.perf_counter() - t0
+    assert proc.returncode == 0
+    text = err.read_text().splitlines()
+    beats = [ln for ln in text if ln.endswith("...")]  # the heartbeat's, when no report came for 3 s
+    lines = [ln for ln in text if "incumbent" in ln and ln not in beats]  # the solver's reports
+    phases = {ln.split()[2] for ln in lines}
+    assert lines and phases <= {"slots", "continuous"}
+    assert len(lines) + len(beats) <= len(phases) + took / 3 + 1, text  # each phase's first, then one every 3 s
+    times = [float(ln.split()[0]) for ln in lines]
+    same = [b - a for (a, pa), (b, pb) in zip(zip(times, lines), zip(times[1:], lines[1:])) if pa.split()[2] == pb.split()[2]]
+    assert all(gap >= 3 - 0.2 for gap in same), text

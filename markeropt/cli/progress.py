@@ -13,7 +13,7 @@ import time
 from contextlib import contextmanager
 from pathlib import Path
 
-__all__ = ["step", "bar", "emit_json", "stdout_to_stderr", "heartbeat", "Heartbeat"]
+__all__ = ["step", "bar", "emit_json", "stdout_to_stderr", "heartbeat", "Heartbeat", "progress_interval"]
 
 
 def _console(args):
@@ -93,7 +93,7 @@ def emit_json(target: str | None, data) -> None:
         write_atomic(Path(target), text)
 
 
-def _interval() -> float:
+def progress_interval() -> float:
     """Seconds between heartbeat lines: ``MARKEROPT_PROGRESS_S`` if set, else 5 on a terminal, 30 otherwise."""
     import os
 
@@ -122,7 +122,7 @@ class Heartbeat:
 
         self.quiet = getattr(args, "quiet", False)
         self.what, self.t0, self.last = what, time.perf_counter(), time.perf_counter()
-        self.interval = _interval()
+        self.interval = progress_interval()
         self._stop = threading.Event()
         self._thread = None if self.quiet else threading.Thread(target=self._run, name="markeropt-heartbeat", daemon=True)
 

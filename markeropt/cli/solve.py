@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import math
 import sys
+import time
 
 import numpy as np
 
@@ -17,10 +18,16 @@ __all__ = ["register", "cmd_solve", "progress_printer"]
 
 
 def progress_printer(args, hb=None):
-    """A progress callback that prints incumbent, bound and gap to stderr (rich when available);
-    ``hb``, a :class:`~markeropt.cli.progress.Heartbeat`, hears of each line."""
+    """A progress callback that prints incumbent, bound and gap to stderr (rich when available): the
+    first report of each phase, then one line at most every few seconds on a terminal, every 30 s
+    off one (``MARKEROPT_PROGRESS_S``); ``hb``, a :class:`~markeropt.cli.progress.Heartbeat`, hears
+    of each report."""
     if args.quiet:
         return None
+    from markeropt.cli.progress import progress_interval
+
+    every = progress_interval()
+    shown = {"phase": object(), "at": -math.inf}
     try:
         from rich.console import Console
 
@@ -35,6 +42,10 @@ def progress_printer(args, hb=None):
             hb.touch()
             hb.say(f"solving ({args.method}): incumbent {100 * d['incumbent'] / args._total_weight:.3f} %, "
                    f"nodes {d['nodes']}" if getattr(args, "target", None) is None else f"solving ({args.method})")
+        now = time.perf_counter()
+        if d.get("phase") == shown["phase"] and now - shown["at"] < every:
+            return  # the heartbeat speaks if nothing else does
+        shown.update(phase=d.get("phase"), at=now)
         tw = args._total_weight
         if getattr(args, "target", None) is not None:  # fewest markers: incumbent and bound are counts
             lower = math.ceil(d["bound"] - 1e-6) if math.isfinite(d["bound"]) else "—"
