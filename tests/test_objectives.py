@@ -351,3 +351,13 @@ def test_exact_candidates_are_refused_for_two_views(sc):
     res = mo.solve_placement(sc, target_coverage=0.8, candidates="exact")  # q = 1: the robust cells
     assert res.status == "optimal" and res.info["candidates"]["kind"] == "robust cells" and res.M <= 3
     assert res.guarantee == "robust cells" and res.bound_scope == "slots"  # over those candidates only
+
+
+def test_an_infeasible_zone_says_the_fewest_markers_that_meet_it():
+    sc = _room(zone=[{"kind": "must_cover", "points": CORNER, "min_coverage": 0.5, "min_views": 2}])
+    res = mo.solve_placement(sc, 2)
+    n = res.info["fewest_markers"]
+    assert res.status == "infeasible" and res.info["fewest_markers_proven"]
+    assert f"the fewest markers that meet the zones: {n} (proven)" in res.message
+    assert mo.solve_placement(sc, n).status == "optimal"  # n suffice ...
+    assert mo.solve_placement(sc, n - 1).status == "infeasible"  # ... and n − 1 do not

@@ -153,7 +153,7 @@ def solve_objective(sc, M, *, min_views=1, objective="coverage", redundancy_weig
     floors = _floors(sc, model)
     why = _unreachable(model, floors, M)
     if why:
-        return _infeasible(sc, M, why, t0, name, info)
+        return _infeasible(sc, M, why + _fewest_note(model, floors, q, remaining, threads, highs_options, info), t0, name, info)
     start = _start(model, M, q, {q: 1.0} if objective != "weighted" else {1: 1.0, q: lam}, floors)
     message, status_cap = "", None
     if objective == "lexicographic":
@@ -176,7 +176,8 @@ def solve_objective(sc, M, *, min_views=1, objective="coverage", redundancy_weig
                                  threads=threads, mip_rel_gap=mip_rel_gap, progress=progress, options=highs_options)
     if out.status == "infeasible":
         return _infeasible(sc, M, f"no layout of {M} markers meets the constraints ({'; '.join(f.label for f in floors)}): "
-                                  f"{out.message}", t0, name, info)
+                                  f"{out.message}" + _fewest_note(model, floors, q, remaining, threads, highs_options, info),
+                           t0, name, info)
     norm = model.total_weight * (1.0 + lam if objective == "weighted" else 1.0)
     cols = out.columns if len(out.columns) else (start if start is not None else np.zeros(0, dtype=np.int64))
     if not len(cols):
@@ -194,6 +195,24 @@ def solve_objective(sc, M, *, min_views=1, objective="coverage", redundancy_weig
                     gap=max(0.0, (bound - coverage) / max(coverage, 1e-12)), status=status, method="milp",
                     runtime_s=time.perf_counter() - t0, message=message + out.message, nodes=out.nodes, info=info,
                     objective=name)
+
+
+def _fewest_note(model, floors, q, remaining, threads, highs_options, info) -> str:
+    """When no layout of M markers meets the must-cover zones: the fewest markers that do (the
+    set-cover form of :func:`_min_markers` on the zones' floors alone), for the message and
+    ``info["fewest_markers"]`` (with ``info["fewest_markers_proven"]``)."""
+    zones = [f for f in floors if f.label.startswith("zone")]
+    if not zones or _unreachable(model, zones):
+        return ""
+    out = solve_multicover_highs(model, objective=None, M=None, floors=tuple(zones), start=_greedy_prefix(model, zones, q),
+                                 time_limit=remaining(), threads=threads, progress=None, options=highs_options)
+    if not len(out.columns):
+        return ""
+    n, proven = len(out.columns), out.status == "optimal"
+    info.update(fewest_markers=n, fewest_markers_proven=proven)
+    lower = max(1, int(np.ceil(out.bound - 1e-6))) if np.isfinite(out.bound) else 1
+    return (f"; the fewest markers that meet the zones: {n} (proven)" if proven else
+            f"; {n} markers meet the zones (at least {lower} are needed; not proven fewest before the limit)")
 
 
 def _no_layout(sc, M, out, t0, name, info, bound) -> Placement:
