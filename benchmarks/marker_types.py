@@ -1,7 +1,7 @@
 """Marker types under a budget on the paper's rooms: what the exact solve proves, and the mix it picks.
 
     python -m benchmarks.marker_types [--budgets 2,3,4,6] [--whycon-cost 1.5] [--time-limit 60]
-                                      [--solver branch-and-cut|highs] [--no-hull] [--json benchmarks/marker_types.json]
+                                      [--solver scip|branch-and-cut|highs] [--no-hull] [--json benchmarks/marker_types.json]
 
 Types: ArUco (range 4.4 m, cost 1) and WhyCon (range 13.181 m, cost ``--whycon-cost``), both with the
 rooms' triangle range model. For each room and budget: status, coverage, proven bound, seconds, the
@@ -28,7 +28,7 @@ def main(argv=None) -> int:
     ap.add_argument("--budgets", default="2,3,4,6")
     ap.add_argument("--whycon-cost", type=float, default=1.5)
     ap.add_argument("--time-limit", type=float, default=60.0)
-    ap.add_argument("--solver", default="branch-and-cut", choices=("branch-and-cut", "highs"))
+    ap.add_argument("--solver", default="scip", choices=("scip", "branch-and-cut", "highs"))
     ap.add_argument("--no-hull", action="store_true", help="only the plain budget row (no integer-hull facets)")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args(argv)

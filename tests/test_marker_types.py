@@ -79,7 +79,7 @@ def _brute_force(sc, budget, M=None):
     return best(0, float(budget), 0, 0, frozenset())
 
 
-@pytest.mark.parametrize("solver", ["branch-and-cut", "highs"])
+@pytest.mark.parametrize("solver", ["scip", "branch-and-cut", "highs"])
 @pytest.mark.parametrize("budget, M", [(2.0, None), (3.5, None), (5.0, None), (5.0, 2)])
 def test_budget_optimum_equals_brute_force(budget, M, solver):
     sc = _tiny()
@@ -204,7 +204,7 @@ def test_greedy_budget_is_a_heuristic_within_the_budget():
 def test_time_limit_is_never_optimal():
     sc = mo.load_scenario(__import__("pathlib").Path(__file__).parent.parent / "models" / "room1.toml")
     sc = replace(sc, marker_types=(MarkerType("aruco", 4.4, 1.0), MarkerType("whycon", 13.181, 3.0)))
-    for solver in ("branch-and-cut", "highs"):
+    for solver in ("scip", "branch-and-cut", "highs"):
         res = mo.solve_placement(sc, budget=8, time_limit=1.0, solver=solver)
         assert res.status == "time_limit" and not res.success
         assert res.bound >= res.coverage and res.info["cost"] <= 8
@@ -329,3 +329,9 @@ def test_decimal_costs_that_add_up_to_the_budget_are_affordable():
     fixed = mo.solve_placement(replace(sc, marker_types=()), 3, polish=False)
     assert res.status == "optimal" and len(res.markers) == 3
     assert res.covered_weight == pytest.approx(fixed.covered_weight, abs=1e-9)
+
+
+def test_budget_runs_on_scip_by_default():
+    sc = _tiny()
+    res = mo.solve_placement(sc, budget=3.5)
+    assert res.info["solver"] == "scip" and "SCIP" in res.message and res.status == "optimal"

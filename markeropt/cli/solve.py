@@ -214,7 +214,7 @@ def register(subparsers) -> None:
     add_time_limit_option(s)
     s.add_argument("--threads", type=int, default=None, help="solver threads: the LP solver's in SCIP and our branch-and-cut (their tree search is sequential), HiGHS MIP's own")
     s.add_argument("--solver", default=None, choices=MILP_SOLVERS,
-                   help="exact solver of the milp method: our Benders cuts in SCIP's tree (scip, the default for -M), "
+                   help="exact solver of the milp method: our Benders cuts in SCIP's tree (scip, the default for -M and --budget), "
                         "our branch-and-Benders-cut on HiGHS LPs (branch-and-cut, the default for the other objectives), "
                         "or HiGHS's MIP (highs)")
     s.add_argument("--seed", type=int, default=None, help="seed of randomised methods")

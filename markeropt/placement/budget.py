@@ -6,9 +6,10 @@
               z_k = 1 when pose k sees a marker within that marker's type range (eqs. 4–12).
 
 Solved exactly on the reduced model of :mod:`markeropt.formulations.budget`, started from the
-cost-effective greedy, by the branch-and-Benders-cut of :mod:`markeropt.solvers.benders` with the budget
-row in its master (default) or by HiGHS's MIP (``solver="highs"``); the result carries the proven
-bound like every other MILP solve.
+cost-effective greedy, by the Benders cuts in SCIP's tree with the budget rows in its master
+(default, as for a fixed M: :mod:`markeropt.solvers.scip_bc`), by the branch-and-Benders-cut of
+:mod:`markeropt.solvers.benders` on HiGHS LPs (``solver="branch-and-cut"``) or by HiGHS's MIP
+(``solver="highs"``); the result carries the proven bound like every other MILP solve.
 """
 from __future__ import annotations
 
@@ -28,6 +29,7 @@ from markeropt.model.scenario import Scenario
 from markeropt.solvers.benders import branch_and_cut
 from markeropt.solvers.greedy import budget_greedy, budget_rounding, heuristic_outcome
 from markeropt.solvers.highs import solve_cover_highs
+from markeropt.solvers.scip_bc import scip_branch_and_cut
 from markeropt.solvers.outcome import SolveOutcome
 
 __all__ = ["solve_budget"]
@@ -56,20 +58,20 @@ def _validate(sc, budget, M, method, time_limit=None, threads=None):
 
 
 def solve_budget(sc: Scenario, budget: float, *, M: int | None = None, method: str = "milp", time_limit=None,
-                 threads=None, progress=None, mip_rel_gap: float = 1e-6, solver: str = "branch-and-cut",
+                 threads=None, progress=None, mip_rel_gap: float = 1e-6, solver: str = "scip",
                  highs_options: dict | None = None, n_groups: int = 512, hull: bool = True, seed=None) -> Placement:
     """Best layout of typed markers costing at most ``budget`` (and at most ``M`` markers, if given).
 
     Called by :func:`markeropt.solve_placement` with ``budget=...``. ``method="milp"`` proves its
     bound (status "optimal" within ``mip_rel_gap``, or "time_limit"/"interrupted" with the bound);
-    ``"greedy"`` is the cost-effective greedy, status "heuristic". ``solver``: "branch-and-cut"
-    (default) or "highs", as for a fixed M. ``hull=False`` keeps only the plain row Σ cost·x ≤ B
+    ``"greedy"`` is the cost-effective greedy, status "heuristic". ``solver``: "scip" (default),
+    "branch-and-cut" or "highs", as for a fixed M. ``hull=False`` keeps only the plain row Σ cost·x ≤ B
     (no integer-hull facets; for benchmarks). Each marker records its ``type``;
     ``info`` holds ``budget``, ``cost`` (spent), ``max_markers`` and the count of each ``types``.
     """
     _validate(sc, budget, M, method, time_limit, threads)
-    if solver not in ("branch-and-cut", "highs"):
-        raise SolverError(f"`solver` must be 'branch-and-cut' or 'highs', not {solver!r}", key="solver")
+    if solver not in ("scip", "branch-and-cut", "highs"):
+        raise SolverError(f"`solver` must be 'scip', 'branch-and-cut' or 'highs', not {solver!r}", key="solver")
     t0 = time.perf_counter()
     budget = float(budget)
     cand = typed_candidates(sc)
@@ -93,7 +95,13 @@ def solve_budget(sc: Scenario, budget: float, *, M: int | None = None, method: s
         else:  # the plain budget row only (for comparison)
             rows = (cost[None, :], np.array([budget]))
         info["budget_rows"] = len(rows[1])
-        if solver == "branch-and-cut":
+        if solver == "scip":
+            out = scip_branch_and_cut(model, cap, start=start, time_limit=time_limit, threads=threads,
+                                      mip_rel_gap=mip_rel_gap, progress=progress, side_rows=rows,
+                                      faces=cand.face[model.columns])
+            info.update(cuts=out.info["cuts"], lp_solves=out.info["lp_solves"],
+                        root_bound=out.info["root_bound"] / model.total_weight)
+        elif solver == "branch-and-cut":
             out = branch_and_cut(model, cap, start=start, time_limit=time_limit, mip_rel_gap=mip_rel_gap,
                                  progress=progress, n_groups=n_groups, side_rows=rows,
                                  heuristic=lambda x: budget_rounding(model, cost, budget, M, x))

@@ -122,8 +122,8 @@ def solve_placement(
     method : {"milp", "sa", "greedy"}
         ``"milp"`` solves the covering MILP over the slots (or, with ``candidates="exact"``, over the
         maximal cells of the seen-interval arrangement) exactly, by branch-and-Benders-cut: the group
-        Benders cuts in SCIP's tree (``solver="scip"``, the default for a fixed M and plain coverage;
-        the other objectives and the budget default to ``"branch-and-cut"``), our own tree with every
+        Benders cuts in SCIP's tree (``solver="scip"``, the default for a fixed M, plain coverage and
+        the budget; the other objectives default to ``"branch-and-cut"``), our own tree with every
         node LP solved by HiGHS (``solver="branch-and-cut"``) or HiGHS's MIP solver on the whole
         reduced model (``solver="highs"``); the bound is proven either way. ``"sa"`` is the
         paper's simulated annealing over continuous positions (best of ``restarts`` runs) and

@@ -156,9 +156,9 @@ def _settings(m, scip_defaults: bool) -> None:
 
 
 def _build(model, M, cuts, *, time_limit, threads, mip_rel_gap, integral, node_limit, window, faces, progress, t0, W,
-           verbose, scip_defaults=False):
-    """SCIP's model: x and θ, Σx ≤ M, the conflicts, the window counts branched on first, SCIP's limits,
-    and the constraint handler that separates the Benders cuts."""
+           verbose, scip_defaults=False, side_rows=None):
+    """SCIP's model: x and θ, Σx ≤ M, the conflicts, the side rows G x ≤ h, the window counts
+    branched on first, SCIP's limits, and the constraint handler that separates the Benders cuts."""
     C, G = model.n_cols, cuts.G
     m = Model("markeropt-cover")
     if not verbose:
@@ -189,6 +189,11 @@ def _build(model, M, cuts, *, time_limit, threads, mip_rel_gap, integral, node_l
     m.addCons(quicksum(x) <= M, name="budget")
     for a, b in np.asarray(model.conflicts, dtype=np.int64).reshape(-1, 2):
         m.addCons(x[int(a)] + x[int(b)] <= 1, name=f"sep{a}_{b}")
+    if side_rows is not None:  # e.g. a budget Σ cost·x ≤ B and its integer-hull facets (formulations/budget.py)
+        G_rows, h = side_rows
+        for i, (g, hi) in enumerate(zip(np.atleast_2d(G_rows), np.atleast_1d(h))):
+            nz = np.flatnonzero(g)
+            m.addCons(quicksum(float(g[c]) * x[int(c)] for c in nz) <= float(hi), name=f"side{i}")
     windows, priority = _nested_windows(model, window, faces)
     counts = []
     for i, (win, pr) in enumerate(zip(windows, priority)):
@@ -223,7 +228,7 @@ def _add_start(m, model, cuts, x, theta, windows, counts, start) -> None:
 
 
 
-def _outcome(m, model, M, x, hdlr, windows, start, *, integral, mip_rel_gap, W, G, t0) -> SolveOutcome:
+def _outcome(m, model, M, x, hdlr, windows, start, *, integral, mip_rel_gap, W, G, t0, side_rows=None) -> SolveOutcome:
     """The best layout SCIP or the start holds, with SCIP's dual bound and a status it has proven."""
     start = np.sort(np.asarray(start, dtype=np.int64))
     scip_status = m.getStatus()
@@ -232,7 +237,7 @@ def _outcome(m, model, M, x, hdlr, windows, start, *, integral, mip_rel_gap, W, 
         xb = np.array([m.getSolVal(m.getBestSol(), v) for v in x])
         cols = np.flatnonzero(xb > 0.5)
         v = model.covered_weight(cols)
-        if len(cols) <= M and v > best:
+        if len(cols) <= M and v > best and _meets_side_rows(cols, side_rows):
             best_cols, best = cols, v
     dual = float(m.getDualbound())
     if not np.isfinite(dual):
@@ -267,6 +272,14 @@ def _outcome(m, model, M, x, hdlr, windows, start, *, integral, mip_rel_gap, W, 
     )
 
 
+def _meets_side_rows(cols, side_rows) -> bool:
+    """Whether the layout ``cols`` keeps G x ≤ h (with SCIP's feasibility tolerance)."""
+    if side_rows is None:
+        return True
+    G_rows, h = side_rows
+    return bool(np.all(np.atleast_2d(G_rows)[:, cols].sum(axis=1) <= np.atleast_1d(h) + 1e-6))
+
+
 def scip_branch_and_cut(
     model: CoverModel,
     M: int,
@@ -283,6 +296,7 @@ def scip_branch_and_cut(
     faces=None,
     verbose: bool = False,
     scip_defaults: bool = False,
+    side_rows: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> SolveOutcome:
     """Maximise covered weight over layouts of at most M columns with SCIP's branch-and-cut.
 
@@ -303,6 +317,8 @@ def scip_branch_and_cut(
     faces : (C,) face of each column: windows stay on one face (see :func:`wall_windows`).
     scip_defaults : keep SCIP's own separators, heuristics and branching reliability (the settings of
         the first version of this engine, for benchmarks.milp --scip-settings).
+    side_rows : (G, h), extra rows G x ≤ h over the columns (a budget and its hull facets); ``start``
+        must keep them.
     """
     if Model is None:
         raise SolverError("solver='scip' needs pyscipopt (pip install pyscipopt), or pass solver='branch-and-cut'",
@@ -316,14 +332,15 @@ def scip_branch_and_cut(
     m, x, theta, windows, counts, hdlr = _build(model, M, cuts, time_limit=time_limit, threads=threads,
                                                 mip_rel_gap=mip_rel_gap, integral=integral, node_limit=node_limit,
                                                 window=window, faces=faces, progress=progress, t0=t0, W=W, verbose=verbose,
-                                                scip_defaults=scip_defaults)
+                                                scip_defaults=scip_defaults, side_rows=side_rows)
     _add_start(m, model, cuts, x, theta, windows, counts, start)
     try:
         with _signals_stop(hdlr):
             m.optimize()
     except KeyboardInterrupt:  # raised outside the solve's callbacks (a handler installed meanwhile)
         hdlr.interrupted = True
-    return _outcome(m, model, M, x, hdlr, windows, start, integral=integral, mip_rel_gap=mip_rel_gap, W=W, G=cuts.G, t0=t0)
+    return _outcome(m, model, M, x, hdlr, windows, start, integral=integral, mip_rel_gap=mip_rel_gap, W=W, G=cuts.G, t0=t0,
+                    side_rows=side_rows)
 
 
 
