@@ -40,12 +40,40 @@ def _links(path: Path):
 
 @pytest.fixture(scope="module")
 def api(tmp_path_factory):
+    """The API reference, built by docs/build_api.py and published where docs/api.md says a user
+    opens it: docs/_build/api/index.html (git ignores it; a CI run leaves it there)."""
     pytest.importorskip("pdoc")
     out = tmp_path_factory.mktemp("api")
     run = subprocess.run([sys.executable, str(ROOT / "docs" / "build_api.py"), "-o", str(out)],
                          cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stderr[-3000:]
+    _publish(out, ROOT / "docs" / "_build" / "api")
     return out
+
+
+def _publish(src: Path, dest: Path) -> None:
+    """Copy the built pages to ``dest`` whole: under a lock (test workers may build at once), into a
+    sibling folder first, then swapped in, so a reader never sees half a reference."""
+    import fcntl
+    import shutil
+
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    with open(dest.parent / ".api.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        fresh, old = dest.with_name(dest.name + ".new"), dest.with_name(dest.name + ".old")
+        for p in (fresh, old):
+            shutil.rmtree(p, ignore_errors=True)
+        shutil.copytree(src, fresh)
+        if dest.exists():
+            dest.rename(old)
+        fresh.rename(dest)
+        shutil.rmtree(old, ignore_errors=True)
+
+
+def test_api_reference_lands_where_the_docs_say(api):
+    index = ROOT / "docs" / "_build" / "api" / "index.html"  # pdoc's redirect to the package's page
+    assert index.is_file() and (ROOT / "docs" / "_build" / "api" / "markeropt.html").stat().st_size > 1000
+    assert "docs/_build/api/index.html" in (ROOT / "docs" / "api.md").read_text(encoding="utf-8")
 
 
 @pytest.mark.parametrize("module", MAIN_MODULES)

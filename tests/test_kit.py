@@ -180,7 +180,7 @@ def test_cli_kit_and_errors(scenario, tmp_path, capsys):
     out = json.loads(capsys.readouterr().out)
     assert out["markers"] == 4 and out["dictionary"] == "DICT_6X6_250"
     assert main(["kit", sc, str(layout), "-o", str(tmp_path / "k2"), "--size-mm", "400"]) == 2
-    assert "more than a a4 page" in capsys.readouterr().err
+    assert "more than an A4 page" in capsys.readouterr().err
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"markers": [{"wall": 99, "face": "left", "offset_m": 1.0}]}))
     assert main(["kit", sc, str(bad), "-o", str(tmp_path / "k3")]) == 2

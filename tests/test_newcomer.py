@@ -233,3 +233,27 @@ def test_solve_progress_into_a_file_is_one_line_an_interval(tmp_path):
     times = [float(ln.split()[0]) for ln in lines]
     same = [b - a for (a, pa), (b, pb) in zip(zip(times, lines), zip(times[1:], lines[1:])) if pa.split()[2] == pb.split()[2]]
     assert all(gap >= 3 - 0.2 for gap in same), text
+
+
+# 12. the small ones ---------------------------------------------------------------------------------
+
+def test_a_bad_method_is_refused_before_loading_naming_the_flag(tmp_path):
+    missing = tmp_path / "nowhere.toml"  # never read: the flag is checked first
+    for cmd in (["solve", missing, "-M", "2"], ["curve", missing, "-M", "1:2"]):
+        proc = subprocess.run([sys.executable, "-m", "markeropt", *map(str, cmd), "--method", "milpp"],
+                              capture_output=True, text=True, timeout=60)
+        assert proc.returncode == 2 and "argument --method: invalid choice: 'milpp'" in proc.stderr, proc.stderr
+        assert "nowhere.toml" not in proc.stderr
+    from markeropt.placement.options import METHOD_NAMES
+    from markeropt.placement.solve import METHODS
+
+    assert tuple(METHODS) == METHOD_NAMES
+
+
+def test_a_placement_repr_is_one_short_line():
+    import markeropt as mo
+
+    res = mo.solve_placement(mo.load_scenario(BOX), 3, method="greedy")
+    r = repr(res)
+    assert "\n" not in r and len(r) < 220 and r.startswith("Placement(method='greedy', status='heuristic', M=3")
+    assert "markers=<3 markers>" in r and str(res) != r  # str stays the full summary

@@ -6,6 +6,7 @@ import sys
 from markeropt.cli import signals
 from markeropt.cli.common import (EXIT_OK, add_dask_option, add_time_limit_option, check_seed, out_path, parse_range, time_limit_of,
                                   write_json)
+from markeropt.placement.options import METHOD_NAMES
 
 __all__ = ["register", "cmd_curve"]
 
@@ -95,7 +96,7 @@ def register(subparsers) -> None:
                               epilog="example: markeropt curve models/room1.toml --M 1:20 --time-limit 60 --plot curve.png")
     s.add_argument("scenario")
     s.add_argument("-M", "--M", dest="M", default="1:20", help="A:B or a comma list (default 1:20); -M and --M alike")
-    s.add_argument("--method", default="milp")
+    s.add_argument("--method", default="milp", choices=METHOD_NAMES, help="milp (exact, default), greedy, sa")
     add_time_limit_option(s, "each M ")
     s.add_argument("--threads", type=int, default=None)
     s.add_argument("--seed", type=int, default=None)

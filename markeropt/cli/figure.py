@@ -13,6 +13,7 @@ from pathlib import Path
 
 from markeropt.cli.common import EXIT_OK, check_seed, out_path, parse_range
 from markeropt.errors import MarkeroptError
+from markeropt.placement.options import METHOD_NAMES
 from markeropt.site.site import site_of
 
 __all__ = ["register", "cmd_figure", "FIGURES"]
@@ -157,7 +158,7 @@ def register(sub) -> None:
     s.add_argument("-o", "--output", required=True, metavar="PATH", help="PATH.png, PATH.svg, PATH.pdf, or PATH (PNG and SVG)")
     s.add_argument("--layout", metavar="FILE", help="layout: a layout JSON (markeropt solve --json)")
     s.add_argument("-M", "--M", dest="M", metavar="M", help="layout: number of markers to place; curve: A:B or a list (default 1:20)")
-    s.add_argument("--method", default="milp", help="how to place markers (milp, greedy, sa; default milp)")
+    s.add_argument("--method", default="milp", choices=METHOD_NAMES, help="how to place markers (milp, greedy, sa; default milp)")
     s.add_argument("--time-limit", type=float, default=None, metavar="S", help="per solve")
     s.add_argument("--seed", type=int, default=None)
     s.add_argument("--spacing", type=float, default=None, metavar="M", help="landscape: slot spacing (default: the scenario's)")

@@ -11,7 +11,7 @@ from markeropt.cli import signals
 from markeropt.cli.common import (EXIT_ERROR, EXIT_OK, add_dask_option, add_time_limit_option, check_seed, out_path, time_limit_of,
                                   write_json)
 from markeropt.errors import MarkeroptError
-from markeropt.placement.options import MILP_SOLVERS
+from markeropt.placement.options import METHOD_NAMES, MILP_SOLVERS
 from markeropt.site.site import site_of
 
 __all__ = ["register", "cmd_solve", "progress_printer"]
@@ -210,7 +210,7 @@ def register(subparsers) -> None:
                    help="instead of -M: the fewest markers whose coverage (≥ Q views) reaches SHARE, e.g. 0.8 (certified)")
     s.add_argument("--budget", type=float, default=None, metavar="B",
                    help="choose marker types ([[marker_type]]) and positions with total cost ≤ B instead of a fixed M")
-    s.add_argument("--method", default="milp", help="milp (exact, default), greedy, sa")
+    s.add_argument("--method", default="milp", choices=METHOD_NAMES, help="milp (exact, default), greedy, sa")
     add_time_limit_option(s)
     s.add_argument("--threads", type=int, default=None, help="solver threads: the LP solver's in SCIP and our branch-and-cut (their tree search is sequential), HiGHS MIP's own")
     s.add_argument("--solver", default=None, choices=MILP_SOLVERS,

@@ -16,7 +16,10 @@ import numpy as np
 
 from markeropt.errors import SolverError
 
-__all__ = ["PATHS", "COMMON", "MILP_SOLVERS", "DEFAULT_SOLVER", "check_options", "milp_path", "check_whole", "check_number", "check_limits"]
+__all__ = ["PATHS", "COMMON", "MILP_SOLVERS", "METHOD_NAMES", "DEFAULT_SOLVER", "check_options", "milp_path", "check_whole", "check_number", "check_limits"]
+
+#: The placement methods of ``solve_placement(method=...)`` (the command line's ``--method`` choices).
+METHOD_NAMES = ("milp", "greedy", "sa")
 
 #: The values of ``solver`` on the compact MILP path: our branch-and-Benders-cut on HiGHS node LPs
 #: (solvers/benders.py), HiGHS's MIP (solvers/highs.py), the Benders cuts in SCIP's tree (solvers/scip_bc.py).

@@ -141,6 +141,13 @@ class Placement:
         """The layout file of docs/reference/layout_file.md: the fields above, ``markers`` as a list of objects."""
         return json.dumps(self.to_dict(), indent=indent, default=_jsonable)
 
+    def __repr__(self) -> str:
+        """One line, as scipy's results print in a list: the fields a reader checks first."""
+        b = "None" if self.bound is None else f"{self.bound:.6g}"
+        return (f"Placement(method={self.method!r}, status={self.status!r}, M={self.M}, coverage={self.coverage:.6g}, "
+                f"bound={b}, bound_scope={self.bound_scope!r}, runtime_s={self.runtime_s:.3g}, "
+                f"markers=<{len(self.markers)} markers>)")
+
     def __str__(self) -> str:
         if self.objective == "min_markers":
             b = "—" if self.bound is None else f"{self.bound:g}"

@@ -34,7 +34,8 @@ def page_size_mm(page: str, size_m: float, quiet_m: float) -> tuple[float, float
     if need[0] > w + 1e-9 or need[1] > h + 1e-9:
         raise MarkeroptError(
             f"a {1000 * size_m:g} mm marker with a {1000 * quiet_m:g} mm quiet zone needs {need[0]:.0f} x {need[1]:.0f} mm, "
-            f"more than a {page} page ({w:g} x {h:g} mm): use --page fit, a larger page, or a smaller --size-mm", key="--page")
+            f"more than {_page_name(page)} page ({w:g} x {h:g} mm): use --page fit, a larger page, or a smaller --size-mm",
+            key="--page")
     return w, h
 
 
@@ -134,3 +135,9 @@ def markers_pdf(markers, dictionary, *, size_m: float, quiet_m: float, page: str
             plt.close(fig)
             advance()
     return buf.getvalue()
+
+
+def _page_name(page: str) -> str:
+    """The page in words, with its article: "an A4", "a US Letter"."""
+    name = {"letter": "US Letter"}.get(page, page.upper())
+    return f"{'an' if name[0] in 'AEFHILMNORSX' else 'a'} {name}"
