@@ -257,3 +257,23 @@ def test_a_placement_repr_is_one_short_line():
     r = repr(res)
     assert "\n" not in r and len(r) < 220 and r.startswith("Placement(method='greedy', status='heuristic', M=3")
     assert "markers=<3 markers>" in r and str(res) != r  # str stays the full summary
+
+
+def test_marker_labels_stay_in_the_room_and_apart():
+    import markeropt as mo
+    from markeropt.model.geometry import points_in_polygon
+    from markeropt.reports.plotting import _arrow_length, label_positions, plot_layout
+
+    room1 = mo.load_scenario(ROOM1)
+    res = mo.solve_placement(room1, 20, method="greedy")
+    ax = plot_layout(room1, res.markers)
+    texts = [t for t in ax.texts if t.get_text().isdigit()]
+    assert sorted(int(t.get_text()) for t in texts) == list(range(20))
+    pos = np.array([t.get_position() for t in texts])
+    arrow = _arrow_length(room1)
+    assert points_in_polygon(pos, room1.boundary.array).all()  # none off the plan, into the title or ticks
+    d = np.hypot(*(pos[:, None] - pos[None]).transpose(2, 0, 1))
+    assert d[np.triu_indices(len(pos), 1)].min() >= arrow - 1e-9
+    # back to back on a partition: each label on its marker's own side
+    p = label_positions(np.array([[1.0, 1.0], [1.0, 1.0]]), np.array([[0.0, 1.0], [0.0, -1.0]]), 0.45)
+    assert p[0, 1] > 1.0 > p[1, 1]

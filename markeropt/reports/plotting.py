@@ -90,13 +90,40 @@ def plot_layout(sc: "Scenario", markers: Iterable, ax=None, *, title: str | None
         cb = plt.colorbar(sc_, ax=ax, fraction=0.035, pad=0.02)
         cb.set_label("share of headings that see a marker")
     labels = [str(i) for i in range(len(markers))] if labels is None else [str(v) for v in labels]
-    for i, m in enumerate(markers):
-        mx, my, nx, ny = (m.x, m.y, m.nx, m.ny) if hasattr(m, "x") else (m["x"], m["y"], m["nx"], m["ny"])
+    xy = np.array([(m.x, m.y) if hasattr(m, "x") else (m["x"], m["y"]) for m in markers], dtype=float).reshape(-1, 2)
+    n = np.array([(m.nx, m.ny) if hasattr(m, "nx") else (m["nx"], m["ny"]) for m in markers], dtype=float).reshape(-1, 2)
+    arrow = _arrow_length(sc)
+    for (mx, my), (nx, ny) in zip(xy, n):
         ax.plot(mx, my, "s", ms=7, color="tab:red", mec="white", zorder=6)
-        ax.annotate("", xy=(mx + 0.45 * nx, my + 0.45 * ny), xytext=(mx, my), arrowprops=dict(arrowstyle="->", color="tab:red", lw=1.5), zorder=6)
-        ax.text(mx - 0.35 * nx, my - 0.35 * ny, labels[i], fontsize=8, ha="center", va="center", color="tab:red", zorder=7)
+        ax.annotate("", xy=(mx + arrow * nx, my + arrow * ny), xytext=(mx, my),
+                    arrowprops=dict(arrowstyle="->", color="tab:red", lw=1.5), zorder=6)
+    for label, p in zip(labels, label_positions(xy, n, arrow)):
+        ax.text(*p, label, fontsize=8, ha="center", va="center", color="tab:red", zorder=7,
+                bbox=dict(boxstyle="round,pad=0.15", fc="white", ec="none", alpha=0.75))
     ax.set_title(title or f"{sc.name}: {len(markers)} markers, coverage {100 * ev.coverage:.1f} %")
     return ax
+
+
+def _arrow_length(sc: "Scenario") -> float:
+    """The facing arrow's length, m: 4.5 % of the plan's diagonal (0.45 m in a 10 m room), so a floor's
+    arrows and labels keep their size on the page."""
+    pts = np.asarray(sc.boundary.points, dtype=float)
+    return 0.045 * float(np.hypot(*np.ptp(pts, axis=0)))
+
+
+def label_positions(xy: np.ndarray, normal: np.ndarray, arrow: float) -> np.ndarray:
+    """Where each marker's label goes: in front of it, past its arrow's tip — inside the room it faces,
+    so labels of markers back to back on a partition fall on their own sides and none runs off the
+    plan into the title or the ticks — pushed further out along the marker's normal while it would
+    sit within one arrow length of a label already placed."""
+    out = np.empty_like(np.asarray(xy, dtype=float))
+    for i, (p, nv) in enumerate(zip(xy, normal)):
+        for k in range(8):
+            q = p + (1.6 + 0.8 * k) * arrow * nv
+            if i == 0 or np.hypot(*(out[:i] - q).T).min() >= arrow:
+                break
+        out[i] = q
+    return out
 
 
 def save_figure(fig_or_ax, path) -> None:
