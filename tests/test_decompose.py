@@ -173,3 +173,25 @@ def test_restricted_columns_keep_the_optimum_over_them(three):
         best = max(float(model.weight[full[:, list(c)].any(axis=1)].sum())
                    for c in itertools.combinations(range(int(keep.sum())), M))
         assert brute(sub, M) == best
+
+
+def test_cli_prints_the_parts_and_workers_give_the_serial_result(three, tmp_path, capsys):
+    from markeropt.cli.main import main
+
+    sc, _, _ = three
+    path = tmp_path / "rooms.toml"
+    mo.save_scenario(sc, path)
+    docs = []
+    for workers in ("1", "2"):
+        out = tmp_path / f"w{workers}.json"
+        assert main(["-q", "solve", str(path), "-M", "5", "--workers", workers, "--json", str(out)]) == 0
+        text = capsys.readouterr().out
+        assert "3 independent parts" in text and "part walls slots weight % markers coverage %  bound %" in text
+        docs.append(__import__("json").loads(out.read_text()))
+    one, two = docs
+    assert one["coverage"] == two["coverage"] and one["markers"] == two["markers"]
+    rows = one["info"]["decomposition"]["parts"]
+    assert len(rows) == 3 and sum(r["markers"] for r in rows) <= 5
+    assert sum(r["coverage"] for r in rows) == pytest.approx(one["info"]["slot_coverage"], abs=1e-12)
+    assert main(["solve", str(path), "-M", "5", "--workers", "2", "--dask", "tcp://127.0.0.1:1"]) == 2
+    assert "--workers: runs the visibility and a floor's parts in local processes" in capsys.readouterr().err

@@ -117,6 +117,20 @@ def add_dask_option(s) -> None:
                    help="run the parts that split cleanly on the Dask scheduler at ADDRESS (tcp://host:8786); same results")
 
 
+def add_workers_option(s, what: str) -> None:
+    """Add ``--workers N`` (local processes for ``what``) to the subcommand parser ``s``."""
+    s.add_argument("--workers", type=int, default=1, metavar="N", help=f"{what} in N local processes at a time (default 1)")
+
+
+def check_workers(args, what: str) -> None:
+    """``--workers`` is a whole number ≥ 1, and not given with ``--dask`` (which runs ``what`` on a scheduler)."""
+    if args.workers < 1:
+        raise MarkeroptError(f"must be a whole number ≥ 1, not {args.workers}", key="--workers")
+    if args.workers > 1 and getattr(args, "dask", None):
+        raise MarkeroptError(f"runs {what} in local processes; --dask runs them on a scheduler: give one of the two",
+                             key="--workers")
+
+
 #: The default ``--time-limit`` of ``solve``, ``curve`` and ``front`` (per solve), seconds.
 DEFAULT_TIME_LIMIT_S = 300.0
 

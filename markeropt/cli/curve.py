@@ -4,8 +4,8 @@ from __future__ import annotations
 import sys
 
 from markeropt.cli import signals
-from markeropt.cli.common import (EXIT_OK, add_dask_option, add_time_limit_option, check_seed, out_path, parse_range, time_limit_of,
-                                  write_json)
+from markeropt.cli.common import (EXIT_OK, add_dask_option, add_time_limit_option, add_workers_option, check_seed, check_workers,
+                                  out_path, parse_range, time_limit_of, write_json)
 from markeropt.placement.options import METHOD_NAMES
 
 __all__ = ["register", "cmd_curve"]
@@ -43,11 +43,7 @@ def cmd_curve(args) -> int:
     check_seed(args.seed)
     if args.threads is not None and args.threads < 1:
         raise MarkeroptError(f"must be a whole number ≥ 1, not {args.threads}", key="--threads")
-    if args.workers < 1:
-        raise MarkeroptError(f"must be a whole number ≥ 1, not {args.workers}", key="--workers")
-    if args.workers > 1 and args.dask:
-        raise MarkeroptError("runs the values of M in local processes; --dask runs them on a scheduler: give one of the two",
-                             key="--workers")
+    check_workers(args, "the values of M")
     json_path = out_path(args.json, "--json", stdout=True)
     plot_path = out_path(args.plot, "--plot", plot=True)
     time_limit = time_limit_of(args)
@@ -102,8 +98,6 @@ def register(subparsers) -> None:
     s.add_argument("--seed", type=int, default=None)
     s.add_argument("--json", metavar="FILE", help='write {"scenario", "method", "status", "results"} (\'-\' for stdout)')
     s.add_argument("--plot", metavar="PNG", help="draw coverage and bound vs M")
-    s.add_argument("--workers", type=int, default=1, metavar="N",
-                   help="solve N values of M at a time in local processes (default 1); on Ctrl-C the ones in flight "
-                        "are dropped and those done are kept")
+    add_workers_option(s, "solve the values of M (on Ctrl-C the ones in flight are dropped and those done kept)")
     add_dask_option(s)
     s.set_defaults(func=cmd_curve)

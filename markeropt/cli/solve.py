@@ -8,8 +8,8 @@ import time
 import numpy as np
 
 from markeropt.cli import signals
-from markeropt.cli.common import (EXIT_ERROR, EXIT_OK, add_dask_option, add_time_limit_option, check_seed, out_path, time_limit_of,
-                                  write_json)
+from markeropt.cli.common import (EXIT_ERROR, EXIT_OK, add_dask_option, add_time_limit_option, add_workers_option, check_seed,
+                                  check_workers, out_path, time_limit_of, write_json)
 from markeropt.errors import MarkeroptError
 from markeropt.placement.options import METHOD_NAMES, MILP_SOLVERS
 from markeropt.site.site import site_of
@@ -62,6 +62,7 @@ def progress_printer(args, hb=None):
 
 def _check_args(args, value_path) -> None:
     """Refuse contradictory or out-of-range options before the scenario is loaded."""
+    check_workers(args, "the visibility and a floor's parts")
     if args.budget is not None and args.target is not None:
         raise MarkeroptError("a budget maximises coverage; --target asks for the fewest markers: give one", key="--budget")
     if args.M is None and args.target is None and args.budget is None:
@@ -99,13 +100,15 @@ def _ask(args) -> str:
 
 def _solve(args, sc, hb=None):
     """Run the placement the options ask for (on Dask with ``--dask``)."""
-    from markeropt.parallel import dask_executor
+    from markeropt.parallel import dask_executor, process_executor
     from markeropt.placement.solve import solve_placement
 
     extra = {"solver": args.solver} if args.method == "milp" and args.solver is not None else {}
     if args.objective == "weighted":
         extra["redundancy_weight"] = args.redundancy_weight
-    with dask_executor(args.dask) as executor:
+    # the visibility's blocks and a floor's independent parts as tasks, on Dask or on --workers processes
+    with dask_executor(args.dask) as on_dask, process_executor(args.workers) as local:
+        executor = on_dask or local
         return solve_placement(
             sc, args.M, budget=args.budget, method=args.method, time_limit=args._time_limit, threads=args.threads,
             seed=args.seed, progress=progress_printer(args, hb) if args.method == "milp" else None, min_views=args.min_views,
@@ -128,9 +131,28 @@ def _plot_slot_values(sc, res, value_path) -> None:
                                  f"(LP bound {100 * v.lp_bound / model.total_weight:.2f} %)"), value_path)
 
 
+def _print_parts(res, first: int = 8) -> None:
+    """A floor solved part by part: one line per part (the heaviest ``first``), then what the rest adds up to."""
+    dec = res.info.get("decomposition") or {}
+    rows = dec.get("parts") or []
+    if not rows:
+        return
+    print(f"  {len(rows)} independent parts (closed walls and doors between them), {dec.get('rounds', 0)} rounds, "
+          f"{dec.get('part_solves', 0)} part solves; over the slots:")
+    print(f"    {'part':>4} {'walls':>5} {'slots':>5} {'weight %':>8} {'markers':>7} {'coverage %':>10} {'bound %':>8}")
+    for i, r in enumerate(rows[:first]):
+        print(f"    {i:4d} {len(r['walls']):5d} {r['slots']:5d} {100 * r['weight']:8.3f} {r['markers']:7d} "
+              f"{100 * r['coverage']:10.3f} {100 * r['bound']:8.3f}")
+    rest = rows[first:]
+    if rest:
+        print(f"    … {len(rest)} more parts: weight {100 * sum(r['weight'] for r in rest):.3f} %, "
+              f"{sum(r['markers'] for r in rest)} markers, coverage {100 * sum(r['coverage'] for r in rest):.3f} %")
+
+
 def _print_result(args, res) -> None:
     """The result, its coverage by views, spending and one line per marker, on stdout."""
     print(res)
+    _print_parts(res)
     if res.objective != "coverage":
         cov = ", ".join(f"≥{k}: {100 * v:.3f} %" for k, v in res.info.get("coverage_by_views", {}).items())
         if cov:
@@ -221,5 +243,6 @@ def register(subparsers) -> None:
     s.add_argument("--json", metavar="FILE", help="write the layout (docs/reference/layout_file.md format; '-' for stdout)")
     s.add_argument("--plot", metavar="PNG", help="draw the layout with a coverage heatmap")
     s.add_argument("--plot-value", metavar="PNG", help="draw each slot's marginal value from the LP relaxation's duals (cvxpy)")
+    add_workers_option(s, "run the visibility's blocks and a floor's independent parts (milp)")
     add_dask_option(s)
     s.set_defaults(func=cmd_solve)
