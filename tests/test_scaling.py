@@ -199,3 +199,19 @@ def test_cli_curve_with_dask_prints_the_serial_table(dask_client, tmp_path, caps
     assert strip(serial) == strip(dist)
     a, b = (json.loads((tmp_path / f).read_text())["results"] for f in ("a.json", "b.json"))
     assert [r["markers"] for r in a] == [r["markers"] for r in b]
+
+
+def test_a_floors_parts_on_dask_equal_serial(dask_client):
+    from markeropt.candidates.candidates import slot_candidates
+    from markeropt.formulations.cover import reduce_cover
+    from markeropt.solvers.decompose import solve_decomposed
+    from tests.test_decompose import ENGINE, rooms
+
+    cand = slot_candidates(rooms(3))
+    model = reduce_cover(cand)
+    faces = cand.face[model.columns]
+    serial = solve_decomposed(model, 10, ENGINE, mip_rel_gap=1e-9, faces=faces)
+    dist = solve_decomposed(model, 10, ENGINE, mip_rel_gap=1e-9, faces=faces, executor=dask_client.get_executor())
+    assert serial.status == dist.status == "optimal" and serial.info["part_solves"] > 0
+    assert (dist.objective, dist.bound) == (serial.objective, serial.bound)
+    assert np.array_equal(dist.columns, serial.columns) and dist.info == serial.info
