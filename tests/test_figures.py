@@ -194,3 +194,18 @@ def test_curve_gain_is_per_added_marker():
     heights = [p.get_height() for p in fig.axes[1].patches]
     assert heights == pytest.approx([10.0, 5.0, 2.0])  # 10 points for the first, then 20/4 and 10/5
     assert fig.axes[1].get_legend().get_texts()[0].get_text() == "gain per added marker since the previous M"
+
+
+def test_plan_figures_grow_with_the_plan_and_number_the_walls():
+    import markeropt as mo
+    from markeropt.reports.plotting import figure_size, plot_plan
+    from tests._factory import scenario
+
+    room1 = mo.load_scenario(__import__("pathlib").Path(__file__).resolve().parent.parent / "models" / "room1.toml")
+    floor = scenario(boundary=[{"points": [[0, 0], [100, 0], [100, 30], [0, 30]]}], poses={"grid_m": 2.0, "headings": 4})
+    (w1, h1), (w2, h2) = figure_size(room1), figure_size(floor)
+    assert w1 == 8.0 and 8.0 <= w2 <= 40.0 and w2 > 3 * w1  # a 100 m floor gets room to be read
+    assert abs(h2 / w2 - 0.3) < 1e-9  # its own aspect, not a room's clipped one
+    ax = plot_plan(room1, walls=True, poses=False, slots=False)
+    numbers = sorted(int(t.get_text()) for t in ax.texts)
+    assert numbers == list(range(len(mo.site_of(room1).walls)))  # every wall, by the number layouts use

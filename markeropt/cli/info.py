@@ -60,7 +60,7 @@ def cmd_info(args) -> int:
     if plot:
         from markeropt.reports.plotting import plot_plan, save_figure
 
-        save_figure(plot_plan(sc), plot)
+        save_figure(plot_plan(sc, walls=args.walls), plot)
         print(f"  plan written to {plot}")
     return EXIT_OK
 
@@ -69,7 +69,7 @@ def register(subparsers) -> None:
     s = subparsers.add_parser("info", help="summarise a scenario", description="Walls, faces, poses and slots of a scenario.",
                               epilog="example: markeropt info models/room1.toml --plot plan.png")
     s.add_argument("scenario")
-    s.add_argument("--walls", action="store_true", help="list every wall")
+    s.add_argument("--walls", action="store_true", help="list every wall (and, with --plot, number the walls on the plan)")
     s.add_argument("--plot", metavar="PNG", help="draw the plan with poses and slots")
     s.add_argument("--json", metavar="FILE", help="write the summary as JSON ('-' for stdout)")
     s.set_defaults(func=cmd_info)

@@ -12,7 +12,7 @@ from markeropt.site.site import site_of
 if TYPE_CHECKING:
     from markeropt.model.scenario import Scenario
 
-__all__ = ["plot_plan", "plot_layout", "save_figure"]
+__all__ = ["plot_plan", "plot_layout", "save_figure", "figure_size"]
 
 
 def _mpl():
@@ -24,16 +24,25 @@ def _mpl():
     return plt
 
 
-def plot_plan(sc: "Scenario", ax=None, *, poses: bool = True, slots: bool = True, title: str | None = None):
-    """Draw walls (mountable solid, unmountable dashed), face normals, poses and slots."""
+def plot_plan(sc: "Scenario", ax=None, *, poses: bool = True, slots: bool = True, title: str | None = None,
+              walls: bool = False):
+    """Draw walls (mountable solid, unmountable dashed), face normals, poses and slots; ``walls``:
+    each wall's number at its middle (the numbers layouts and ``unmountable_edges`` use)."""
     plt = _mpl()
     if ax is None:
-        _, ax = plt.subplots(figsize=(8, 8 * _aspect(sc)))
+        _, ax = plt.subplots(figsize=figure_size(sc))
     w = site_of(sc).walls
+    lw = 2.2 if len(w) < 200 else 1.0
     for j in range(len(w)):
         (x0, y0), (x1, y1) = w.start[j], w.end[j]
-        ax.plot([x0, x1], [y0, y1], color="black" if w.mountable[j] else "tab:gray", lw=2.2 if w.mountable[j] else 1.6,
+        ax.plot([x0, x1], [y0, y1], color="black" if w.mountable[j] else "tab:gray", lw=lw if w.mountable[j] else 0.7 * lw,
                 ls="-" if w.mountable[j] else "--", solid_capstyle="round", zorder=3)
+    if walls:
+        mid = (np.asarray(w.start) + np.asarray(w.end)) / 2.0
+        size = 7 if len(w) < 100 else 4
+        for j, (x, y) in enumerate(mid):
+            ax.text(x, y, str(j), fontsize=size, ha="center", va="center", color="tab:purple", zorder=8,
+                    bbox=dict(boxstyle="round,pad=0.1", fc="white", ec="none", alpha=0.8))
     if sc.obstacles:
         for o in sc.obstacles:
             ax.fill(*o.array.T, color="0.85", zorder=1)
@@ -60,6 +69,30 @@ def _aspect(sc) -> float:
     return float(np.clip(span[1] / span[0], 0.4, 1.6))
 
 
+#: Inches of figure per metre of plan beyond a room's size, and the largest side, inches.
+INCH_PER_M, MAX_INCH = 0.3, 40.0
+
+
+def figure_size(sc: "Scenario") -> tuple[float, float]:
+    """A plan figure's (width, height) in inches from the plan's extent: 8 inches wide up to a room's
+    12 m, then 0.3 inch a metre (a 100 m floor: 30 inches, its rooms and numbers legible), the
+    height by the plan's aspect (within 0.4–1.6 for rooms), neither side above 40 inches."""
+    pts = sc.boundary.array
+    span = np.maximum(pts.max(axis=0) - pts.min(axis=0), 1e-9)
+    width = float(np.clip(INCH_PER_M * span[0] + 4.4, 8.0, MAX_INCH))
+    aspect = float(span[1] / span[0]) if max(span) > 12.0 else _aspect(sc)
+    scale = min(1.0, MAX_INCH / (width * aspect))  # a tall plan: both sides shrink together
+    return width * scale, max(width * aspect * scale, 3.0)
+
+
+def _points_per_metre(sc: "Scenario", ax) -> float:
+    """Marker-size points per metre of plan on ``ax`` (for squares a grid cell wide)."""
+    pts = sc.boundary.array
+    span = max(float(np.ptp(pts[:, 0])), 1e-9)
+    width_in = ax.figure.get_size_inches()[0] * ax.get_position().width
+    return 72.0 * width_in / span
+
+
 def coverage_grid(sc: "Scenario", views: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per position: the share of its (weighted) headings that see at least one marker."""
     poses = site_of(sc).poses
@@ -80,13 +113,14 @@ def plot_layout(sc: "Scenario", markers: Iterable, ax=None, *, title: str | None
     plt = _mpl()
     markers = list(markers)
     if ax is None:
-        _, ax = plt.subplots(figsize=(8, 8 * _aspect(sc)))
+        _, ax = plt.subplots(figsize=figure_size(sc))
     ev = evaluate_coverage(sc, markers, detail=True)
     plot_plan(sc, ax, poses=False, slots=False, title=title)
     if heatmap:
         x, y, share = coverage_grid(sc, ev.views)
         g = sc.pose_settings.grid_m if sc.pose_settings.random is None and sc.pose_settings.file is None else None
-        sc_ = ax.scatter(x, y, c=share, cmap="viridis", vmin=0, vmax=1, s=(g * 40) ** 2 if g else 6, marker="s", zorder=1, linewidths=0)
+        cell = (0.9 * g * _points_per_metre(sc, ax)) ** 2 if g else 6  # a square a grid cell wide
+        sc_ = ax.scatter(x, y, c=share, cmap="viridis", vmin=0, vmax=1, s=cell, marker="s", zorder=1, linewidths=0)
         cb = plt.colorbar(sc_, ax=ax, fraction=0.035, pad=0.02)
         cb.set_label("share of headings that see a marker")
     labels = [str(i) for i in range(len(markers))] if labels is None else [str(v) for v in labels]
@@ -145,7 +179,7 @@ def plot_slot_values(sc: "Scenario", values: np.ndarray, markers: Iterable = (),
     """
     plt = _mpl()
     if ax is None:
-        _, ax = plt.subplots(figsize=(8, 8 * _aspect(sc)))
+        _, ax = plt.subplots(figsize=figure_size(sc))
     plot_plan(sc, ax, poses=False, slots=False, title=title)
     s = site_of(sc).slots
     share = 100 * np.asarray(values, dtype=float) / site_of(sc).poses.total_weight
