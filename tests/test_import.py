@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import markeropt as mo
 import numpy as np
@@ -214,3 +215,48 @@ def test_vectorised_touching_test_agrees_with_the_geometry_kernel():
     got = _touching(P[:, :2], P[:, 2:], Q[:, :2], Q[:, 2:])
     ref = np.array([[segments_intersect(p[:2], p[2:], q[:2], q[2:]) for q in Q] for p in P])
     assert np.array_equal(got, ref)
+
+
+def _gappy_dxf(path):
+    """Two rooms joined by an open 1 m doorway, every wall stopping 3 cm short of the corner (no line
+    meets another: the vector route finds no room), and a 0.5 m column."""
+    doc = ezdxf.new(units=6)
+    m = doc.modelspace()
+    g, W, H = 0.03, 8.0, 5.0
+    for a, b in [((g, 0), (W - g, 0)), ((W, g), (W, H - g)), ((W - g, H), (g, H)), ((0, H - g), (0, g)),
+                 ((4.0, g), (4.0, 2.0)), ((4.0, 3.0), (4.0, H - g))]:
+        m.add_line(a, b, dxfattribs={"layer": "walls"})
+    m.add_lwpolyline([(1.5, 1.5), (2.0, 1.5), (2.0, 2.0), (1.5, 2.0)], close=True, dxfattribs={"layer": "walls"})
+    doc.saveas(path)
+    return path
+
+
+def test_a_drawing_the_vector_route_cannot_close_is_read_as_a_raster(tmp_path):
+    from markeropt.io.importers.dxf import read_dxf
+    from markeropt.model.geometry import signed_area
+
+    dxf = _gappy_dxf(tmp_path / "gappy.dxf")
+    with pytest.raises(ScenarioError, match="no room"):
+        read_dxf(dxf, route="vector")
+    plan = read_dxf(dxf)  # auto: the vector route, then the raster one
+    assert any("read as a raster of 5 cm cells (the vector route found no room)" in n for n in plan.notes)
+    area = abs(signed_area(np.array(plan.boundary.points)))
+    assert 8 * 5 - 1.0 < area < 8 * 5  # the floor, inset by at most a cell along its walls
+    (column,) = plan.obstacles
+    assert 0.25 <= abs(signed_area(np.array(column.points))) <= 0.6 ** 2 + 1e-9
+    assert read_dxf(dxf, route="raster").boundary == plan.boundary
+    sc = import_plan(dxf, tmp_path / "g.toml")  # the whole floor: both rooms, through the doorway
+    xy = mo.site_of(sc).poses.positions
+    assert (xy[:, 0] < 3.9).any() and (xy[:, 0] > 4.1).any()
+
+
+def test_the_raster_route_agrees_with_the_vector_route_on_a_real_plan_and_hides_no_error():
+    from markeropt.io.importers.dxf import read_dxf
+    from markeropt.model.geometry import signed_area
+
+    real = Path(__file__).parent / "data" / "real"
+    area = lambda p: abs(signed_area(np.array(p.boundary.points))) - sum(abs(signed_area(np.array(o.points))) for o in p.obstacles)  # noqa: E731
+    vec, ras = read_dxf(real / "spike_floorplan.dxf", route="vector"), read_dxf(real / "spike_floorplan.dxf", route="raster")
+    assert abs(area(ras) - area(vec)) <= 0.03 * area(vec)  # 164.0 vs 160.1 m²: a cell along every wall
+    with pytest.raises(ScenarioError, match="no room: .*read as a raster, the largest enclosed space holds only"):
+        read_dxf(real / "woodshed_frame_plan.dxf")  # a frame plan: neither route finds a floor without --layers

@@ -38,7 +38,8 @@ def cmd_import(args) -> int:
     out_path(args.json, "--json", stdout=True)
     kind = args.plan.lower().rsplit(".", 1)[-1]
     if kind == "dxf":
-        opts = {"layers": _names(args.layers), "unmountable_layers": _names(args.unmountable_layers), "units": args.units}
+        opts = {"layers": _names(args.layers), "unmountable_layers": _names(args.unmountable_layers), "units": args.units,
+                "route": args.route or "auto"}
         if args.snap is not None:
             if not args.snap > 0:
                 raise MarkeroptError(f"must be a number of metres > 0, not {args.snap:g}", key="--snap")
@@ -55,7 +56,7 @@ def cmd_import(args) -> int:
                 raise MarkeroptError(f"must be 'all', a room number or X,Y, not {r!r}", key="--room") from None
     else:
         for flag, v in (("--layers", args.layers), ("--unmountable-layers", args.unmountable_layers), ("--units", args.units),
-                        ("--gap-m", args.gap_m)):
+                        ("--gap-m", args.gap_m), ("--route", args.route)):
             if v is not None:
                 raise MarkeroptError("applies to DXF drawings only", key=flag)
         if args.room is not None:
@@ -115,6 +116,9 @@ def register(sub) -> None:
                    "(default without --layers: those whose names say window, door or glass — A-GLAZ, A-DOOR, A-WIND, "
                    "windows, doors_marker, Fenster, Tür, Glas …; a door layer's arcs are read as the door shut across "
                    "its opening; '' for none)")
+    s.add_argument("--route", choices=("auto", "vector", "raster"), default=None,
+                   help="DXF: read the lines as a plane arrangement (vector), drawn into 5 cm cells and read as a map "
+                        "(raster), or the vector route and the raster one when it finds no room (auto, the default)")
     s.add_argument("--units", choices=sorted(UNITS, key=UNITS.get), metavar="UNIT",
                    help=f"DXF: drawing unit ({', '.join(sorted(UNITS, key=UNITS.get))}), overrides $INSUNITS")
     s.add_argument("--snap", type=float, metavar="M", help="DXF: ends closer than M metres join (default 0.001)")

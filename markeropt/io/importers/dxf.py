@@ -75,8 +75,16 @@ def _check_extent(segs: np.ndarray, units, path) -> None:
                             path=path, key="--units" if units is not None else "$INSUNITS")
 
 
+#: How a drawing is read: "vector" (its lines as a plane arrangement), "raster" (drawn into cells and
+#: read as a map, :mod:`.dxf_raster`), "auto" (the vector route, the raster one when it finds no room).
+ROUTES = ("auto", "vector", "raster")
+#: What the vector route says when it finds no room it trusts: then "auto" takes the raster route.
+_NO_ROOM = ("no closed outline", "no room", "doubtful outline")
+
+
 def read_dxf(path, *, layers=None, unmountable_layers=None, units=None, snap_m: float = 1e-3,
-             arc_tolerance_m: float = 0.01, room=None, wall_thickness_m: float = 0.65, gap_m: float = 0.01) -> Plan:
+             arc_tolerance_m: float = 0.01, room=None, wall_thickness_m: float = 0.65, gap_m: float = 0.01,
+             route: str = "auto", raster_m: float | None = None) -> Plan:
     """Read a DXF drawing into a :class:`~markeropt.io.importers.plan.Plan` (rules in the module docstring).
 
     Parameters
@@ -98,6 +106,9 @@ def read_dxf(path, *, layers=None, unmountable_layers=None, units=None, snap_m: 
     room : None or "all" (every room as one floor), (x, y) (the room holding this point, metres) or
         an int k (the k-th room by area, 0 = largest).
     wall_thickness_m : closed shapes thinner than this (2·area/perimeter) are wall material, not rooms.
+    route : "auto" (default): the vector route, and when it finds no closed room or a doubtful
+        outline, the raster route (a note says so and why); "vector" or "raster" alone.
+    raster_m : the raster route's cell, m (default 0.05).
 
     Raises
     ------
@@ -106,9 +117,50 @@ def read_dxf(path, *, layers=None, unmountable_layers=None, units=None, snap_m: 
         has no closed room, or the outline found is doubtful.
     """
     path = Path(path)
+    if route not in ROUTES:
+        raise ScenarioError(f"must be one of {', '.join(ROUTES)}, not {route!r}", path=path, key="--route")
     pieces, bad_layers, notes = _read_pieces(path, layers, unmountable_layers, units, arc_tolerance_m)
     segs, descs, mountable, stretches = _segments(pieces, bad_layers, path)
     _check_extent(segs, units, path)
+    if route == "raster":
+        plan, _ = _raster(segs, mountable, path, room, raster_m, notes, "asked for (--route raster)")
+        return plan
+    try:
+        return _vector(path, segs, descs, mountable, stretches, list(notes), snap_m=snap_m, gap_m=gap_m, room=room,
+                       wall_thickness_m=wall_thickness_m)
+    except ScenarioError as e:
+        if route == "vector" or not e.problem.startswith(_NO_ROOM) or isinstance(room, (int, np.integer)):
+            raise
+        try:
+            plan, held = _raster(segs, mountable, path, room, raster_m, notes, f"the vector route found {e.problem.split(':')[0]}")
+        except ScenarioError as e2:  # the vector route's error says what to try; the raster's why it did not help
+            raise ScenarioError(f"{e.problem}; read as a raster: {e2.problem}", path=path, key=e.key) from None
+        if held < 0.5 and (room is None or room == "all"):  # the raster's floor is no more trusted than the vector's
+            raise ScenarioError(f"{e.problem}; read as a raster, the largest enclosed space holds only {100 * held:.0f} % "
+                                "of the drawing's lines either", path=path, key=e.key) from None
+        return plan
+
+
+def _raster(segs, mountable, path, room, raster_m, notes, why) -> tuple[Plan, float]:
+    """The raster route (:mod:`.dxf_raster`) with the drawing's notes and one saying why it was taken,
+    and the share of the drawing's line length its outline holds (within two cells of it or inside)."""
+    from markeropt.io.importers.dxf_raster import RASTER_M, raster_plan
+    from markeropt.io.importers.dxf_outline import near_outline
+    from markeropt.model.geometry import points_in_polygon
+
+    seed = None if room is None or room == "all" else tuple(float(v) for v in room)
+    plan, res = raster_plan(segs, mountable, path, res=RASTER_M if raster_m is None else float(raster_m), seed_xy=seed)
+    outline = np.asarray(plan.boundary.points, dtype=float)
+    mid, length = 0.5 * (segs[:, 0] + segs[:, 1]), np.hypot(*(segs[:, 1] - segs[:, 0]).T)
+    inside = points_in_polygon(mid, outline) | near_outline(mid, outline, 2 * res)
+    held = float(length[inside].sum() / max(length.sum(), 1e-12))
+    note = (f"read as a raster of {100 * res:g} cm cells ({why}): the free space enclosed by the lines is the floor "
+            f"(holding {100 * held:.0f} % of the lines), the wall bands and shapes inside it obstacles")
+    return Plan(plan.boundary, plan.obstacles, plan.walls, tuple(dict.fromkeys([*notes, note, *plan.notes]))), held
+
+
+def _vector(path, segs, descs, mountable, stretches, notes, *, snap_m, gap_m, room, wall_thickness_m) -> Plan:
+    """The vector route: the segments as a plane arrangement, its faces sorted into rooms and walls."""
     segs, closed = close_gaps(segs, snap_m, gap_m)
     if closed:
         notes.append(f"{closed} line end(s) stopping less than {gap_m:g} m short of another line joined to it")

@@ -28,7 +28,7 @@ from markeropt.errors import ScenarioError
 from markeropt.model.geometry import points_in_polygon, signed_area
 from markeropt.io.importers.plan import Plan, PlanPolygon, drop_collinear
 
-__all__ = ["read_map_yaml", "read_occupancy", "classify_cells", "trace_outlines", "simplify_closed"]
+__all__ = ["read_map_yaml", "read_occupancy", "classify_cells", "trace_outlines", "simplify_closed", "grid_plan"]
 
 _YAML_KEYS = {"image", "resolution", "origin", "negate", "occupied_thresh", "free_thresh", "mode"}
 
@@ -290,24 +290,39 @@ def read_rosmap(path, *, tolerance_m: float | None = None, min_obstacle_m2: floa
     ScenarioError
         Bad YAML keys, an unreadable image, no free space, or ``seed_xy`` not in free space.
     """
-    from scipy import ndimage
-
     path = Path(path)
     meta = read_map_yaml(path)
     res = meta["resolution"]
+    values = read_occupancy(meta["image"])
+    free = classify_cells(values, meta)
+    if not free.any():
+        raise ScenarioError(f"no free cell (free_thresh = {meta['free_thresh']}, negate = {int(meta['negate'])})",
+                            path=path, key="free_thresh")
+    return grid_plan(free, occupied_cells(values, meta), res, meta["origin"], tolerance_m=tolerance_m,
+                     min_obstacle_m2=min_obstacle_m2, seed_xy=seed_xy, mount_unknown=mount_unknown,
+                     source=meta["image"].name, path=path)
+
+
+def grid_plan(free: np.ndarray, occ: np.ndarray, res: float, origin, *, tolerance_m: float | None = None,
+              min_obstacle_m2: float | None = None, seed_xy=None, mount_unknown: bool = False, source: str = "the grid",
+              path=None, outside: bool = False) -> Plan:
+    """Steps 3–5 of the module docstring on a grid: ``free`` and ``occ`` (rows bottom to top, cell
+    (r, c) at ``origin`` + (c, r)·``res``), the free region at ``seed_xy`` (default: the largest; with
+    ``outside``, the largest that does not touch the grid's border — a drawing's surroundings), its
+    outline the boundary and its holes the obstacles. Used by the map route and by DXF drawings read
+    as a raster (:mod:`markeropt.io.importers.dxf`)."""
+    from scipy import ndimage
+
     tol = res if tolerance_m is None else float(tolerance_m)
     if tol < 0:
         raise ScenarioError(f"must be ≥ 0, not {tol}", key="--tolerance")
     min_area = 4 * res * res if min_obstacle_m2 is None else float(min_obstacle_m2)
-    ox, oy, oyaw = meta["origin"]
+    ox, oy, oyaw = origin
     cos, sin = math.cos(oyaw), math.sin(oyaw)
-
-    values = read_occupancy(meta["image"])
-    free = _remove_saddles(classify_cells(values, meta))
-    occ = occupied_cells(values, meta)
+    free = _remove_saddles(free)
     labels, n = ndimage.label(free)  # 4-connectivity
     if n == 0:
-        raise ScenarioError(f"no free cell (free_thresh = {meta['free_thresh']}, negate = {int(meta['negate'])})", path=path, key="free_thresh")
+        raise ScenarioError("no free cell", path=path)
     if seed_xy is not None:
         dx, dy = seed_xy[0] - ox, seed_xy[1] - oy
         c, r = int(math.floor((cos * dx + sin * dy) / res)), int(math.floor((-sin * dx + cos * dy) / res))
@@ -315,7 +330,13 @@ def read_rosmap(path, *, tolerance_m: float | None = None, min_obstacle_m2: floa
             raise ScenarioError(f"({seed_xy[0]}, {seed_xy[1]}) is not in free space", path=path, key="--seed")
         keep = labels[r, c]
     else:
-        keep = int(np.argmax(np.bincount(labels.ravel())[1:])) + 1
+        sizes = np.bincount(labels.ravel())
+        sizes[0] = 0
+        if outside:  # the surroundings touch the border: they are no room
+            sizes[np.unique(np.r_[labels[0], labels[-1], labels[:, 0], labels[:, -1]])] = 0
+            if not sizes.any():
+                raise ScenarioError("no enclosed free space: every free cell reaches the drawing's edge", path=path)
+        keep = int(np.argmax(sizes))
     region = labels == keep
     # fill small holes: enclosed non-region components below the area limit
     holes, nh = ndimage.label(~region)
@@ -356,7 +377,7 @@ def read_rosmap(path, *, tolerance_m: float | None = None, min_obstacle_m2: floa
         return tuple(i for i, ok in enumerate(_edge_mountable(p, region, occ)) if not ok)
 
     boundary = PlanPolygon(tuple(map(tuple, to_world(done[0]).tolist())), bad_edges(done[0]),
-                           f"outline of the free space in {meta['image'].name}")
+                           f"outline of the free space in {source}")
     obstacles = tuple(PlanPolygon(tuple(map(tuple, to_world(p[::-1]).tolist())), bad_edges(p[::-1]), f"hole {k} in the free space")
                       for k, p in enumerate(done[1:]))
     n_bad = len(boundary.unmountable) + sum(len(o.unmountable) for o in obstacles)
