@@ -444,3 +444,18 @@ def test_continuous_bound_meets_scip_continuous_optimum():
     assert res.covered_weight == pytest.approx(cont.covered_weight) == pytest.approx(5.0)
     assert res.bound * res.total_weight == pytest.approx(5.0)
     assert res.info["slot_covered_weight"] == pytest.approx(4.0)
+
+
+def test_polish_stops_at_its_deadline_and_never_lowers_coverage():
+    import time
+
+    import markeropt as mo
+    from markeropt.candidates.exact import polish_layout
+
+    sc = mo.load_scenario(__import__("pathlib").Path(__file__).resolve().parent.parent / "models" / "room1.toml")
+    start = mo.solve_placement(sc, 8, method="greedy").markers
+    t = time.perf_counter()
+    now = polish_layout(sc, start, deadline=t)  # already due: nothing moves
+    assert time.perf_counter() - t < 1.0 and [(m.face, m.offset_m) for m in now] == [(m.face, m.offset_m) for m in start]
+    full = polish_layout(sc, start)
+    assert mo.evaluate_coverage(sc, full) >= mo.evaluate_coverage(sc, start)

@@ -23,6 +23,7 @@ point: on the millimetre grid the kit prints, inside an open cell, never on the 
 """
 from __future__ import annotations
 
+import time
 from typing import TYPE_CHECKING, Iterable
 
 import numpy as np
@@ -284,7 +285,8 @@ def robust_layout(sc: "Scenario", markers: Iterable) -> list[Marker]:
     return [marker_on_face(sc, int(f), float(o)) for f, o in zip(face, offset)]
 
 
-def polish_layout(sc: "Scenario", markers: Iterable, *, rounds: int = 20, any_face: bool = True) -> list[Marker]:
+def polish_layout(sc: "Scenario", markers: Iterable, *, rounds: int = 20, any_face: bool = True,
+                  deadline: float | None = None) -> list[Marker]:
     """Move each marker, the others fixed, to the best point of any face (``any_face=False``: of its
     own face); never lowers coverage.
 
@@ -294,7 +296,8 @@ def polish_layout(sc: "Scenario", markers: Iterable, *, rounds: int = 20, any_fa
     single-marker relocation (a continuous 1-swap). It is never the end of a seen interval, so the
     coverage it claims holds at the position written, rounded to the millimetre. A move is kept
     only when the re-evaluated coverage (eq. 13) strictly rises, so ties keep the old position. Up to
-    ``rounds`` passes over the markers, stopping early when nothing moves.
+    ``rounds`` passes over the markers, stopping early when nothing moves, or at ``deadline`` (a
+    ``time.perf_counter()`` value; every move kept improves the layout, so it may stop anywhere).
     """
     face, offset = resolve_markers(sc, markers)
     face, offset = face.copy(), offset.copy()
@@ -302,6 +305,8 @@ def polish_layout(sc: "Scenario", markers: Iterable, *, rounds: int = 20, any_fa
     for _ in range(rounds):
         moved = False
         for i in range(len(face)):
+            if deadline is not None and time.perf_counter() >= deadline:
+                return [marker_on_face(sc, int(f), float(o)) for f, o in zip(face, offset)]
             rest = np.arange(len(face)) != i
             free = marker_views(sc, list(zip(face[rest], offset[rest]))) == 0
             best_f, best_x, _ = _relocation(sc, free, face, offset, i, any_face)

@@ -180,10 +180,13 @@ def _polished(sc, res: Placement, t0: float, *, solve, time_limit, mip_rel_gap, 
     if res.status == "interrupted" or not res.markers:
         return res
     t1 = time.perf_counter()
-    markers = polish_layout(sc, res.markers)
+    # the polish takes at most half of the time left; the continuous bound gets the rest
+    deadline = None if time_limit is None else t1 + 0.5 * max(0.0, time_limit - (t1 - t0))
+    markers = polish_layout(sc, res.markers, deadline=deadline)
     moved = sum(a.wall != b.wall or a.face != b.face or abs(a.offset_m - b.offset_m) > 1e-12
                 for a, b in zip(res.markers, markers))
-    polish = {"moved": int(moved), "time_s": round(time.perf_counter() - t1, 4)}
+    polish = {"moved": int(moved), "time_s": round(time.perf_counter() - t1, 4),
+              "stopped_by_time": bool(deadline is not None and time.perf_counter() >= deadline)}
     left = None if time_limit is None else max(0.05, time_limit - (time.perf_counter() - t0))
     try:
         cb = continuous_bound(sc, res.M, markers, solve_model=solve, time_limit=left, mip_rel_gap=mip_rel_gap,
