@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import functools
 import itertools
+from dataclasses import replace
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
@@ -131,7 +132,7 @@ def test_parts_on_an_executor_give_the_serial_result(three):
 
 def test_solve_placement_splits_a_floor_and_agrees_with_the_whole(three):
     sc, _, _ = three
-    split = mo.solve_placement(sc, 5, time_limit=60)
+    split = mo.solve_placement(sc, 5, time_limit=60, decompose=True)
     whole = mo.solve_placement(sc, 5, time_limit=60, decompose=False)
     assert "3 independent parts" in split.message and "independent parts" not in whole.message
     assert split.info["slot_status"] == whole.info["slot_status"] == "optimal"
@@ -154,7 +155,7 @@ def test_decompose_option_is_checked(three):
 def test_continuous_bound_split_agrees_with_the_whole(three, M):
     sc, _, _ = three
     res = mo.solve_placement(sc, M, time_limit=60, decompose=False)
-    split = continuous_bound(sc, M, res.markers, solve_model=ENGINE, time_limit=60, mip_rel_gap=1e-9)
+    split = continuous_bound(sc, M, res.markers, solve_model=ENGINE, time_limit=60, mip_rel_gap=1e-9, decompose=True)
     whole = continuous_bound(sc, M, res.markers, solve_model=ENGINE, time_limit=60, mip_rel_gap=1e-9,
                              decompose=False)
     assert split.info["decomposition"]["parts"] == 3 and "decomposition" not in whole.info
@@ -184,7 +185,7 @@ def test_cli_prints_the_parts_and_workers_give_the_serial_result(three, tmp_path
     docs = []
     for workers in ("1", "2"):
         out = tmp_path / f"w{workers}.json"
-        assert main(["-q", "solve", str(path), "-M", "5", "--workers", workers, "--json", str(out)]) == 0
+        assert main(["-q", "solve", str(path), "-M", "5", "--workers", workers, "--json", str(out), "--decompose", "on"]) == 0
         text = capsys.readouterr().out
         assert "3 independent parts" in text and "part walls slots weight % markers coverage %  bound %" in text
         docs.append(__import__("json").loads(out.read_text()))
@@ -195,3 +196,27 @@ def test_cli_prints_the_parts_and_workers_give_the_serial_result(three, tmp_path
     assert sum(r["coverage"] for r in rows) == pytest.approx(one["info"]["slot_coverage"], abs=1e-12)
     assert main(["solve", str(path), "-M", "5", "--workers", "2", "--dask", "tcp://127.0.0.1:1"]) == 2
     assert "--workers: runs the visibility and a floor's parts in local processes" in capsys.readouterr().err
+
+
+def test_by_default_the_whole_model_goes_first_and_the_parts_only_if_it_is_not_proven(three, monkeypatch):
+    import markeropt.placement.milp as milp
+
+    sc, _, _ = three
+    easy = mo.solve_placement(sc, 5, time_limit=60)  # the whole model certifies three small rooms at once
+    assert easy.info["whole_first"]["status"] == "optimal" and "decomposition" not in easy.info
+    split = mo.solve_placement(sc, 5, time_limit=60, decompose=True)
+    assert easy.info["slot_coverage"] == pytest.approx(split.info["slot_coverage"], abs=1e-12)
+    # a whole model not proven within its budget (here: a solver that proves nothing): the parts take over
+    real = milp.solve_model
+
+    def unproven(model, M, start, **kw):
+        out = real(model, M, start, **kw)
+        return replace(out, status="time_limit", bound=model.total_weight) if model.n_cols > 30 else out
+
+    monkeypatch.setattr(milp, "solve_model", unproven)
+    hard = mo.solve_placement(sc, 10, time_limit=60, polish=False)
+    assert hard.info["whole_first"]["status"] == "time_limit" and len(hard.info["decomposition"]["parts"]) == 3
+    assert hard.status == "optimal"  # every part is small enough for the real engine: the floor is certified
+    monkeypatch.undo()
+    ref = mo.solve_placement(sc, 10, time_limit=60, decompose=False, polish=False)
+    assert ref.status == "optimal" and hard.coverage == pytest.approx(ref.coverage, abs=1e-12)

@@ -104,6 +104,8 @@ def _solve(args, sc, hb=None):
     from markeropt.placement.solve import solve_placement
 
     extra = {"solver": args.solver} if args.method == "milp" and args.solver is not None else {}
+    if args.decompose != "auto":  # the milp path of -M says if it takes it
+        extra["decompose"] = args.decompose == "on"
     if args.objective == "weighted":
         extra["redundancy_weight"] = args.redundancy_weight
     # the visibility's blocks and a floor's independent parts as tasks, on Dask or on --workers processes
@@ -243,6 +245,9 @@ def register(subparsers) -> None:
     s.add_argument("--json", metavar="FILE", help="write the layout (docs/reference/layout_file.md format; '-' for stdout)")
     s.add_argument("--plot", metavar="PNG", help="draw the layout with a coverage heatmap")
     s.add_argument("--plot-value", metavar="PNG", help="draw each slot's marginal value from the LP relaxation's duals (cvxpy)")
+    s.add_argument("--decompose", choices=("auto", "on", "off"), default="auto",
+                   help="a floor whose rooms a camera cannot see across: auto (default) tries the whole model for "
+                        "a short while, then solves part by part, M shared exactly; on: part by part at once; off: whole")
     add_workers_option(s, "run the visibility's blocks and a floor's independent parts (milp)")
     add_dask_option(s)
     s.set_defaults(func=cmd_solve)

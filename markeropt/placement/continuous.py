@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import functools
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Callable
 
 import numpy as np
@@ -37,7 +37,7 @@ from markeropt.coverage.evaluate import SlotRuns, evaluate_coverage
 from markeropt.formulations.cover import CoverModel, reduce_cover, restrict_columns
 from markeropt.site.site import site_of
 from markeropt.solvers.benders import integral_weights, integrality_margin
-from markeropt.solvers.decompose import solve_decomposed, weighted_parts
+from markeropt.solvers.decompose import solve_decomposed, weighted_parts, whole_first_budget
 from markeropt.solvers.greedy import greedy_swap
 from markeropt.solvers.lagrangian import column_bounds, lagrangian_bound, lp_duals
 from markeropt.solvers.outcome import SolveOutcome
@@ -184,7 +184,8 @@ def continuous_bound(sc: "Scenario", M: int, markers, *, solve_model: Callable, 
     engine, as :func:`markeropt.placement.milp.solve_model` bound to its solver. When the cells
     split into independent parts (a floor), each part is bounded by the same route and M shared
     among them exactly (:mod:`markeropt.solvers.decompose`), the parts as tasks on ``executor``
-    (``decompose=False``: the whole model at once)."""
+    (``decompose=False``: the whole model at once; None, the default: the whole model first for a
+    short budget, the parts only if it is not proven by then; True: the parts at once)."""
     t0 = time.perf_counter()
     markers = tuple(markers)
     total = float(site_of(sc).poses.weight.sum())
@@ -200,16 +201,28 @@ def continuous_bound(sc: "Scenario", M: int, markers, *, solve_model: Callable, 
         return ContinuousBound(covered, covered, markers, "optimal", 0, info)
     faces = cand.face[model.columns]
     parts = weighted_parts(model) if decompose is not False else []
-    if len(parts) >= 2:
+    split = len(parts) >= 2
+    route = functools.partial(cell_route, model, M, covered, solve_model=solve_model, faces=faces, mip_rel_gap=mip_rel_gap,
+                              threads=threads, progress=progress)
+    out = None
+    if split and decompose is None:  # the whole model first, briefly: an easy floor needs no parts
+        t_w = time.perf_counter()
+        out = route(time_limit=whole_first_budget(left()))
+        info["whole_first"] = {"status": out.status, "time_s": round(time.perf_counter() - t_w, 3), "parts": len(parts)}
+        split = out.status != "optimal"
+    if split:
         engine = functools.partial(part_route, solve_model=solve_model, threads=threads)
-        out = solve_decomposed(model, M, engine, time_limit=left(), mip_rel_gap=mip_rel_gap, faces=faces,
-                               executor=executor, parts=parts, target=covered,
-                               progress=None if progress is None else functools.partial(_continuous_phase, progress, covered))
+        whole, out = out, solve_decomposed(model, M, engine, time_limit=left(), mip_rel_gap=mip_rel_gap, faces=faces,
+                                           executor=executor, parts=parts, target=covered,
+                                           progress=None if progress is None else functools.partial(_continuous_phase, progress, covered))
+        if whole is not None:  # both bounds hold for every layout: the better of the two, and the better layout
+            out = replace(out, bound=min(out.bound, max(whole.bound, covered)))
+            if whole.columns is not None and (out.columns is None or whole.objective > out.objective):
+                out = replace(out, columns=whole.columns, objective=whole.objective)
         info["decomposition"] = {k: v for k, v in out.info.items() if k != "parts"}
         info["decomposition"]["parts"] = len(parts)
     else:
-        out = cell_route(model, M, covered, solve_model=solve_model, faces=faces, time_limit=left(),
-                         mip_rel_gap=mip_rel_gap, threads=threads, progress=progress)
+        out = out if out is not None else route(time_limit=left())
         info.update({k: (v / total if k in ("lagrangian_bound", "engine_bound") else v) for k, v in out.info.items()})
     bound = max(float(out.bound), covered)
     best = markers

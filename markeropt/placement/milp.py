@@ -20,7 +20,7 @@ from markeropt.placement.options import DEFAULT_SOLVER, MILP_SOLVERS
 from markeropt.placement.result import Placement
 from markeropt.site.site import site_of
 from markeropt.solvers.benders import branch_and_cut
-from markeropt.solvers.decompose import solve_decomposed, weighted_parts
+from markeropt.solvers.decompose import solve_decomposed, weighted_parts, whole_first_budget
 from markeropt.solvers.greedy import MULTI_STARTS, greedy_swap, multi_start_swap, swap_search
 from markeropt.solvers.highs import solve_cover_highs
 
@@ -75,10 +75,12 @@ def solve_milp(sc, M, *, time_limit, threads, progress, mip_rel_gap=1e-6, solver
     (:func:`_polished`, docs/exact.md). With a time limit the slot MILP gets ``SLOT_SHARE`` of it.
     ``polish=False``: the MILP's layout on its candidates with its bound over them. ``cut_pool``
     (a :class:`~markeropt.solvers.cut_pool.CutPool`, branch-and-cut only): cuts shared by the solves of
-    one model for several M, as the coverage curve does. ``decompose`` (None: when the model splits
-    into two or more parts some pose sees; True, False): solve part by part and share M among the
-    parts' curves exactly (:mod:`markeropt.solvers.decompose`), the parts' solves as tasks on
-    ``executor``."""
+    one model for several M, as the coverage curve does. ``decompose``: True, solve part by part and
+    share M among the parts' curves exactly (:mod:`markeropt.solvers.decompose`), the parts' solves as
+    tasks on ``executor``; False, the whole model; None (default), when the model splits into two or
+    more parts some pose sees, the whole model first for a short budget
+    (:func:`~markeropt.solvers.decompose.whole_first_budget`), then part by part if that did not
+    certify it (``info["whole_first"]``)."""
     if formulation == "literal":
         opts.pop("seed", None)  # the literal model is solved deterministically
         from markeropt.placement.literal import solve_literal  # the paper's eqs. 2–13, linearised (big-M)
@@ -125,13 +127,29 @@ def solve_milp(sc, M, *, time_limit, threads, progress, mip_rel_gap=1e-6, solver
     slot_progress = progress
     if polish and progress is not None:  # the slot phase's figures are over the slots; the continuous phase's follow
         slot_progress = functools.partial(_phase, progress, cand.kind)
+    faces = cand.face[model.columns]
+    whole = None
+    if split and decompose is None:  # the whole model first, briefly: an easy floor needs no parts
+        t_w = time.perf_counter()
+        whole = solve(model, M, greedy_swap(model, M), time_limit=whole_first_budget(time_limit), mip_rel_gap=mip_rel_gap,
+                      progress=slot_progress, faces=faces, cut_pool=cut_pool if solver == "branch-and-cut" else None)
+        if whole.status in ("optimal", "interrupted"):
+            split = False
+        elif time_limit is not None:
+            time_limit = max(0.05, time_limit - (time.perf_counter() - t_w))
+        info["whole_first"] = {"status": whole.status, "time_s": round(time.perf_counter() - t_w, 3), "parts": len(parts)}
     if split:
-        out = solve_decomposed(model, M, solve, time_limit=time_limit, mip_rel_gap=mip_rel_gap,
-                               faces=cand.face[model.columns], executor=executor, progress=slot_progress, parts=parts)
+        out = solve_decomposed(model, M, solve, time_limit=time_limit, mip_rel_gap=mip_rel_gap, faces=faces,
+                               executor=executor, progress=slot_progress, parts=parts)
+        if whole is not None and whole.objective > out.objective:  # its layout; the parts' bound holds for every one
+            out = replace(out, columns=whole.columns, objective=whole.objective)
         info["decomposition"] = {**out.info, "parts": _part_rows(sc, cand, parts, out.info["parts"])}
+    elif whole is not None:  # certified (or stopped) before the split
+        out = whole
+        info.update(out.info)
     else:
         out = solve(model, M, start, time_limit=time_limit, mip_rel_gap=mip_rel_gap, progress=slot_progress,
-                    faces=cand.face[model.columns],  # solver="scip": its window counts stay on one face
+                    faces=faces,  # solver="scip": its window counts stay on one face
                     cut_pool=cut_pool if solver == "branch-and-cut" else None)
         info.update(out.info)
     gap = max(0.0, (out.bound - out.objective) / max(out.objective, 1e-12))

@@ -41,7 +41,18 @@ from markeropt.solvers.benders import integral_weights, integrality_margin
 from markeropt.solvers.greedy import greedy, greedy_swap
 from markeropt.solvers.outcome import SolveOutcome
 
-__all__ = ["allocate", "solve_decomposed", "Curve", "weighted_parts"]
+__all__ = ["allocate", "solve_decomposed", "Curve", "weighted_parts", "whole_first_budget", "WHOLE_FIRST_S"]
+
+#: ``decompose=None``: the whole model is tried first for this long (seconds), or this share of the
+#: time limit if less; a floor it certifies needs no parts (benchmarks/floor.py: on floors of 1–16
+#: like rooms the whole model certifies 3–5 times faster than the parts), one it does not is split.
+WHOLE_FIRST_S, WHOLE_FIRST_SHARE = 30.0, 0.1
+
+
+def whole_first_budget(time_limit: float | None) -> float:
+    """Seconds for the whole model before a floor is split (:data:`WHOLE_FIRST_S`)."""
+    return WHOLE_FIRST_S if time_limit is None else max(0.05, min(WHOLE_FIRST_S, WHOLE_FIRST_SHARE * time_limit))
+
 
 
 def allocate(curves: list[np.ndarray], M: int) -> tuple[float, np.ndarray]:
