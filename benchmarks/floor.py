@@ -7,9 +7,10 @@
 Two measurements, each solve in this process, the default path (slots, polish, the continuous bound):
 
 * **growth**: floors of n rooms of 6 × 5 m in a row with a pillar in each, each wall between two
-  rooms closed (a shut door is a wall to a camera), M = ``--M-per-room``
-  × n, solved part by part (the default) and as one model (``decompose=False``) side by side on the
-  same instance: time to certify, status and gap of each, and their ratio;
+  rooms closed (a shut door is a wall to a camera), M = ``--M-per-room`` × n, solved three ways
+  side by side on the same instance — the default (``decompose=None``: the whole model first for
+  a while, then part by part), part by part at once (``decompose=True``) and as one model
+  (``decompose=False``): time to certify and status of each;
 * **the real floor**: the Tübingen floor of tests/data/real (46 rooms, 1,057 m²), imported once, at
   each M of ``--real`` with ``--real-time-limit``: status, coverage, bound and gap over the slots and
   over continuous positions, the parts, and the wall time against the limit (the command's time
@@ -60,11 +61,13 @@ def growth(rooms, per_room: int, time_limit: float) -> list[dict]:
     for n in rooms:
         sc = row_of_rooms(n)
         M = per_room * n
-        split, whole = _solve(sc, M, time_limit), _solve(sc, M, time_limit, decompose=False)
+        auto, parts = _solve(sc, M, time_limit), _solve(sc, M, time_limit, decompose=True)
+        whole = _solve(sc, M, time_limit, decompose=False)
         out.append({"rooms": n, "M": M, "poses": len(mo.site_of(sc).poses), "slots": len(mo.site_of(sc).slots),
-                    "split": split, "whole": whole, "ratio": round(whole["wall_s"] / max(split["wall_s"], 1e-9), 2)})
-        print(f"{n:3d} rooms, M = {M:3d}: split {split['status']} {split['wall_s']:7.1f} s, "
-              f"whole {whole['status']} {whole['wall_s']:7.1f} s, ratio {out[-1]['ratio']}", flush=True)
+                    "auto": auto, "parts": parts, "whole": whole,
+                    "ratio": round(whole["wall_s"] / max(auto["wall_s"], 1e-9), 2)})
+        print(f"{n:3d} rooms, M = {M:3d}: auto {auto['status']} {auto['wall_s']:7.1f} s, parts {parts['status']} "
+              f"{parts['wall_s']:7.1f} s, whole {whole['status']} {whole['wall_s']:7.1f} s", flush=True)
     return out
 
 
@@ -90,12 +93,12 @@ def real_floor(Ms, time_limit: float, workers: int) -> list[dict]:
 
 
 def table(doc: dict) -> str:
-    lines = ["| rooms | M | poses | slots | split: status | s | whole: status | gap | s | whole / split |",
-             "|---:|---:|---:|---:|---|---:|---|---:|---:|---:|"]
+    lines = ["| rooms | M | poses | slots | default (auto) | s | parts at once | s | whole model | s | whole / auto |",
+             "|---:|---:|---:|---:|---|---:|---|---:|---|---:|---:|"]
     for g in doc.get("growth", []):
-        s, w = g["split"], g["whole"]
-        lines.append(f"| {g['rooms']} | {g['M']} | {g['poses']} | {g['slots']} | {s['status']} | {s['wall_s']:.1f} | "
-                     f"{w['status']} | {100 * (w['gap'] or 0):.3f} % | {w['wall_s']:.1f} | {g['ratio']:.2f} |")
+        a, p, w = g["auto"], g["parts"], g["whole"]
+        lines.append(f"| {g['rooms']} | {g['M']} | {g['poses']} | {g['slots']} | {a['status']} | {a['wall_s']:.1f} | "
+                     f"{p['status']} | {p['wall_s']:.1f} | {w['status']} | {w['wall_s']:.1f} | {g['ratio']:.2f} |")
     if doc.get("real"):
         lines += ["", "| floor M | status | coverage | bound | gap | slots: status | slot gap | parts | wall s | limit s |",
                   "|---:|---|---:|---:|---:|---|---:|---:|---:|---:|"]

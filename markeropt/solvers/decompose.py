@@ -39,14 +39,18 @@ from markeropt.formulations.cover import CoverModel
 from markeropt.parallel import executor_workers, map_ordered
 from markeropt.solvers.benders import integral_weights, integrality_margin
 from markeropt.solvers.greedy import greedy, greedy_swap
+from markeropt.solvers.lagrangian import lagrangian_bound, lp_duals
 from markeropt.solvers.outcome import SolveOutcome
 
 __all__ = ["allocate", "solve_decomposed", "Curve", "weighted_parts", "whole_first_budget", "WHOLE_FIRST_S"]
 
 #: ``decompose=None``: the whole model is tried first for this long (seconds), or this share of the
-#: time limit if less; a floor it certifies needs no parts (benchmarks/floor.py: on floors of 1–16
-#: like rooms the whole model certifies 3–5 times faster than the parts), one it does not is split.
-WHOLE_FIRST_S, WHOLE_FIRST_SHARE = 30.0, 0.1
+#: time limit if less; a floor it certifies needs no parts (benchmarks/floor.py: on floors of 4–16
+#: like rooms the whole model certifies up to 3 times faster than the parts, which must each be
+#: proven at two or three m), one it does not is split.
+WHOLE_FIRST_S, WHOLE_FIRST_SHARE = 60.0, 0.25
+#: Seconds at most for each part's LP (:meth:`Curve.lagrangian`).
+LP_S = 10.0
 
 
 def whole_first_budget(time_limit: float | None) -> float:
@@ -124,6 +128,19 @@ class Curve:
     @property
     def cap(self) -> int:
         return len(self.lo) - 1
+
+    def lagrangian(self, m: int, time_limit: float | None = None) -> None:
+        """Bound the whole upper curve by one LP: with the cover rows' duals u at ``m`` (clipped to
+        [0, w]), D_k(u) = Σ_r (w_r − u_r) + (the k largest entries of Aᵀu) bounds the part at every
+        k (the Lagrangian dual function of the cover rows, conflicts relaxed; exact for any u)."""
+        if self.model is None or self.cap < 2:
+            return
+        u = lp_duals(self.model, max(1, min(m, self.cap)), time_limit=time_limit, threads=1)
+        _, g = lagrangian_bound(self.model, self.cap, u)
+        top = np.sort(np.maximum(g, 0.0))[::-1][: self.cap]
+        d = float((self.model.weight - u).sum()) + np.r_[0.0, np.cumsum(top)]
+        self.hi[1:] = np.minimum(self.hi[1:], d[1: self.cap + 1])
+        self.tighten()
 
     def value(self, which: str, M: int) -> np.ndarray:
         """The lower or upper curve for m = 0..min(M, cap) (beyond cap nothing more is gained)."""
@@ -207,6 +224,13 @@ def solve_decomposed(model: CoverModel, M: int, solve_part: Callable, *, time_li
     W = model.total_weight
     integral = integral_weights(model.weight)
     curves = [Curve.start(p.model, M) for p in parts]
+    # one LP per part bounds its whole curve, at the markers its weight would get (few engine runs then)
+    total = sum(p.weight for p in parts) or 1.0
+    for p, c in zip(parts, curves):
+        left = None if time_limit is None else time_limit - (time.perf_counter() - t0)
+        if left is not None and left < 1.0:
+            break
+        c.lagrangian(int(round(M * p.weight / total)), time_limit=None if left is None else min(left / 4, LP_S))
     workers = max(1, executor_workers(executor))
     rounds, solves, nodes, status = 0, 0, 0, "optimal"
     tol = 1e-9 * max(1.0, W)
