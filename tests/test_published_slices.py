@@ -4,9 +4,9 @@ The notebooks and benchmarks that produce the published numbers take minutes to 
 re-run in CI; these tests re-run a cheap slice so that the committed numbers cannot silently drift
 from what the code computes:
 
-* ``benchmarks/milp_vs_sa.json`` (docs/sa.md, Figs. 8–9): room 1, ArUco range 4.4 m, M = 1..3 — the
-  certified slot optimum, its bound, greedy's coverage (exact), and the recorded MILP and SA layouts
-  re-evaluated to their recorded coverages;
+* ``benchmarks/milp_vs_sa.json`` (docs/sa.md, Figs. 8–9; the default marker model): room 1, ArUco
+  range 4.4 m, M = 1..3 — the certified slot optimum, its bound, greedy's coverage (exact), and the
+  recorded slot, default and SA layouts re-evaluated to their recorded coverages;
 * ``docs/img/layout_room1.json`` / ``layout_room2.json`` (the layouts flown in docs/studies/paper_filter.md
   and the first column of the table in docs/fine_coverage.md): the recorded markers re-evaluated
   give the recorded coverage and weights, and the docs print those numbers; room 1's greedy layout
@@ -20,10 +20,10 @@ docs table edited by hand away from its JSON.
 The MILP's default may polish its layout off the slots (coverage ≥ the slot optimum); the JSON
 records the slot optimum, so the MILP runs with ``polish=False``.
 
-Every number here was published under the paper's point model (a marker is its centre, hung exactly:
-``mo.paper_model``, docs/marker_model.md) — the model the notebooks that made them load — so each
-scenario is loaded with ``mo.paper_model``. Under the default whole-marker model these coverages are
-lower; those tables can only be kept by the point model and are not re-run here.
+The milp_vs_sa slice is under the default marker model, as that notebook now runs. The layouts of
+the localisation study were published under the paper's point model (a marker is its centre, hung
+exactly: ``mo.paper_model``, docs/marker_model.md) — the model the notebook that made them loads —
+so those scenarios are loaded with ``mo.paper_model``.
 """
 from __future__ import annotations
 
@@ -46,7 +46,7 @@ def milp_vs_sa():
 
 @pytest.fixture(scope="module")
 def room1_aruco():
-    sc = mo.paper_model(mo.load_scenario(ROOT / "models/room1.toml"))  # the paper's point model, as the notebook
+    sc = mo.load_scenario(ROOT / "models/room1.toml")  # the default marker model, as the notebook loads it
     return replace(sc, camera=replace(sc.camera, range_m=4.4))  # as the notebook builds it
 
 
@@ -77,9 +77,11 @@ def test_milp_vs_sa_room1_aruco_slice(milp_vs_sa, room1_aruco, M):
     assert res.coverage == pytest.approx(rec["milp"], abs=1e-12)
     assert res.bound == pytest.approx(rec["bound"], abs=1e-12)
     assert mo.solve_placement(sc, M, method="greedy").coverage == pytest.approx(rec["greedy"], abs=1e-12)
-    # the published layouts reach the published numbers
+    # the published layouts reach the published numbers, and the default's stays under its bound
     assert mo.evaluate_coverage(sc, _layout(sc, rec["milp_markers"])) == pytest.approx(rec["milp"], abs=1e-12)
     assert mo.evaluate_coverage(sc, _layout(sc, rec["sa_markers"])) == pytest.approx(rec["sa"], abs=1e-12)
+    assert mo.evaluate_coverage(sc, _layout(sc, rec["default_markers"])) == pytest.approx(rec["default"], abs=1e-12)
+    assert rec["milp"] <= rec["default"] <= rec["cbound"] + 1e-12
 
 
 @pytest.mark.parametrize("room, pct", [("room1", "79.59"), ("room2", "72.44")])
