@@ -366,6 +366,14 @@ def table(report: dict) -> str:
         out.append(f"| {Path(r['model']).stem} M = {r['M']} | " + " | ".join(
             f"{n[k]['bound']:.5f} in {n[k]['s']:g} s" for k in ("ipm_prefix", "ipm_plain", "dual_simplex_warm",
                                                                  "lagrangian_parent_duals")) + " |")
+    engines = [r for r in report["rows"] if r.get("engine", {}).get("windows of 8")]
+    if engines:
+        out += ["", "| case | SCIP on the fixed cells | kept cells | windows of 8 | windows of 8 + face counts |", "|---|---|---|---|---|"]
+        for r in engines:
+            e = r["engine"]
+            out.append(f"| {Path(r['model']).stem} M = {r['M']} | {e['time_limit']:g} s | {e['kept_columns']} | " + " | ".join(
+                f"{e[k]['bound']:.5f} ({100 * e[k]['closed']:.1f} %, {e[k]['nodes']} nodes)"
+                for k in ("windows of 8", "windows of 8 + face counts")) + " |")
     return "\n".join(out)
 
 

@@ -47,6 +47,11 @@ if TYPE_CHECKING:
 
 __all__ = ["ContinuousBound", "continuous_bound", "relaxed_cells", "cell_route", "part_route"]
 
+#: SCIP's window counts on the cells: of 8 cells, and one per wall segment (a face count) branched on
+#: first. On room 1 M = 6's 5,474 fixed cells, 60 s of SCIP close 75 % of the gap between the LP
+#: and the best layout with face counts and none without (benchmarks/continuous_relaxations.json).
+CELL_WINDOWS = (8, 1_000_000)
+
 #: Seconds the engine needs at least to be worth starting; with less left, D(u) is the bound.
 ENGINE_MIN_S = 1.0
 
@@ -154,7 +159,7 @@ def cell_route(model: CoverModel, M: int, covered: float, *, solve_model: Callab
                   "phase": "continuous"})
 
     out = solve_model(sub, min(M, max(1, sub.n_cols)), start, time_limit=left(), mip_rel_gap=mip_rel_gap,
-                      progress=None if progress is None else report, faces=faces[kept])
+                      progress=None if progress is None else report, faces=faces[kept], window=CELL_WINDOWS)
     # two valid bounds: the engine's over the kept columns (or a dropped column's D_c), and D(u)
     bound = max(min(D, max(float(out.bound), dropped_bound)), covered)
     info.update({"engine_status": out.status, "engine_bound": float(out.bound)})

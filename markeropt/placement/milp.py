@@ -36,17 +36,19 @@ def assemble_placement(sc, cand: Candidates, model: CoverModel, cols, M, **field
 
 
 def solve_model(model: CoverModel, M, start, *, solver, time_limit, threads, mip_rel_gap, progress, n_groups,
-                 highs_options, faces=None, cut_pool=None):
+                 highs_options, faces=None, cut_pool=None, window=None):
     """Solve a covering model exactly (``n_groups``: the θ's of the engine's master, None for the
     engine's own default; ``cut_pool``: a :class:`~markeropt.solvers.cut_pool.CutPool`
-    whose cuts branch-and-cut starts from and adds to): a :class:`~markeropt.solvers.outcome.SolveOutcome` in covered
+    whose cuts branch-and-cut starts from and adds to; ``window``: SCIP's window counts, None for its
+    default — the other engines have none): a :class:`~markeropt.solvers.outcome.SolveOutcome` in covered
     weight whose ``info`` is what the Placement's ``info`` gets (cuts, LP solves, root bound as coverage)."""
     if solver == "scip":
         # SCIP's tree, our group Benders cuts in its constraint handler (solvers/scip_bc.py)
         from markeropt.solvers.scip_bc import scip_branch_and_cut
 
         out = scip_branch_and_cut(model, M, start=start, time_limit=time_limit, threads=threads, mip_rel_gap=mip_rel_gap,
-                                  progress=progress, n_groups=n_groups, faces=faces)
+                                  progress=progress, n_groups=n_groups, faces=faces,
+                                  **({} if window is None else {"window": window}))
         return replace(out, info={**out.info, "root_bound": out.info["root_bound"] / model.total_weight})
     if solver == "branch-and-cut":
         # node LPs of C + G columns, solved by HiGHS; the tree and the Benders cuts are ours
