@@ -93,12 +93,15 @@ def real_floor(Ms, time_limit: float, workers: int) -> list[dict]:
 
 
 def table(doc: dict) -> str:
-    lines = ["| rooms | M | poses | slots | default (auto) | s | parts at once | s | whole model | s | whole / auto |",
-             "|---:|---:|---:|---:|---|---:|---|---:|---|---:|---:|"]
+    def cell(r):  # wall time, and the gaps where not certified: over the slots / over continuous positions
+        slot = r["slot_bound"] / r["slot_coverage"] - 1.0 if r["slot_coverage"] else 0.0
+        return (f"{r['wall_s']:.1f} s" if r["status"] == "optimal" else
+                f"{r['wall_s']:.1f} s, slots {100 * slot:.2f} %, continuous {100 * (r['gap'] or 0):.2f} %")
+
+    lines = ["| rooms | M | poses | slots | default (auto) | parts at once | whole model |", "|---:|---:|---:|---:|---|---|---|"]
     for g in doc.get("growth", []):
-        a, p, w = g["auto"], g["parts"], g["whole"]
-        lines.append(f"| {g['rooms']} | {g['M']} | {g['poses']} | {g['slots']} | {a['status']} | {a['wall_s']:.1f} | "
-                     f"{p['status']} | {p['wall_s']:.1f} | {w['status']} | {w['wall_s']:.1f} | {g['ratio']:.2f} |")
+        lines.append(f"| {g['rooms']} | {g['M']} | {g['poses']} | {g['slots']} | {cell(g['auto'])} | {cell(g['parts'])} | "
+                     f"{cell(g['whole'])} |")
     if doc.get("real"):
         lines += ["", "| floor M | status | coverage | bound | gap | slots: status | slot gap | parts | wall s | limit s |",
                   "|---:|---|---:|---:|---:|---|---:|---:|---:|---:|"]
