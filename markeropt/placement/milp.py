@@ -143,8 +143,10 @@ def solve_milp(sc, M, *, time_limit, threads, progress, mip_rel_gap=1e-6, solver
     if split:
         out = solve_decomposed(model, M, solve, time_limit=time_limit, mip_rel_gap=mip_rel_gap, faces=faces,
                                executor=executor, progress=slot_progress, parts=parts)
-        if whole is not None and whole.objective > out.objective:  # its layout; the parts' bound holds for every one
-            out = replace(out, columns=whole.columns, objective=whole.objective)
+        if whole is not None:  # both bounds hold for every layout: the lesser; and the better layout
+            out = replace(out, bound=max(min(out.bound, whole.bound), out.objective))
+            if whole.objective > out.objective:
+                out = replace(out, columns=whole.columns, objective=whole.objective, bound=max(out.bound, whole.objective))
         info["decomposition"] = {**out.info, "parts": _part_rows(sc, cand, parts, out.info["parts"])}
     elif whole is not None:  # certified (or stopped) before the split
         out = whole
