@@ -222,9 +222,13 @@ def cmd_simulate(args) -> int:
         def progress(p):  # the heartbeat says how far the runs are
             hb.say(f"flying, {p['runs_done']} of {p['runs']} runs of each layout done")
 
-        # the Monte-Carlo runs as tasks; Ctrl-C keeps the runs every layout has flown
-        study = run_study(sc, markers, runs=args.runs, seed=args.seed, settings=settings, executor=executor,
-                          twin_draws=args.twin, layouts=layouts, progress=progress)
+        # the Monte-Carlo runs as tasks; Ctrl-C is only recorded meanwhile (an interrupt raised inside
+        # CasADi's native code would come back as a SystemError) and ends the study after the task in hand,
+        # keeping the runs every layout has flown
+        with signals.holding():
+            study = run_study(sc, markers, runs=args.runs, seed=args.seed, settings=settings, executor=executor,
+                              twin_draws=args.twin, layouts=layouts, progress=progress,
+                              stop=lambda: signals.received() is not None)
     doc = study.to_dict()
     doc["layout_file"] = str(args.layout)
     with signals.holding():  # a second Ctrl-C waits for the files

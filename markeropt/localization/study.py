@@ -362,7 +362,8 @@ def _fly_runs(sc: "Scenario", name: str, runs, M: int, fixed, seed: int, setting
 
 def run_study(sc: "Scenario", markers, *, runs: int = 50, seed: int = 0, settings: FilterSettings | None = None,
               truths: list[GroundTruth] | None = None, layouts=("given", "random", "even"), executor=None,
-              twin_draws: int = 0, progress: Callable[[dict], None] | None = None) -> Study:
+              twin_draws: int = 0, progress: Callable[[dict], None] | None = None,
+              stop: Callable[[], bool] | None = None) -> Study:
     """Fly every trajectory ``runs`` times with the given, random and even layouts of M = len(markers).
 
     ``markers``: a :class:`~markeropt.placement.result.Placement`, :class:`~markeropt.site.markers.Marker` objects,
@@ -375,7 +376,10 @@ def run_study(sc: "Scenario", markers, *, runs: int = 50, seed: int = 0, setting
     sums up to rounding: they are added in task order). Ctrl-C (``KeyboardInterrupt``) stops the
     study: it returns with ``status = "interrupted"`` and the spans of runs every layout has flown
     (``runs`` says how many), or re-raises when there is none. ``progress``, if given, is called
-    with ``{"runs_done", "runs"}`` each time every layout has flown another span of runs.
+    with ``{"runs_done", "runs"}`` each time every layout has flown another span of runs; ``stop``,
+    if given, is asked after each task and ends the study as Ctrl-C does when it says True (the
+    command line's way: its signals are only recorded meanwhile, for an interrupt raised inside
+    CasADi's or HiGHS's native code surfaces as a ``SystemError``).
 
     ``twin_draws`` = B > 0: every flight also records its filter's linearisation and draws B
     linear-Gaussian twins (:mod:`~markeropt.localization.twin`, own seeds ``[seed, r, trajectory,
@@ -415,7 +419,14 @@ def run_study(sc: "Scenario", markers, *, runs: int = 50, seed: int = 0, setting
             parts.append(p)
             if progress is not None and len(parts) % len(layouts) == 0:
                 progress({"runs_done": spans[len(parts) // len(layouts) - 1].stop, "runs": runs})
+            if stop is not None and stop():
+                status = "interrupted"
+                break
     except KeyboardInterrupt:
+        status = "interrupted"
+    except SystemError as e:  # Ctrl-C raised inside a native call comes back wrapped
+        if not isinstance(e.__cause__ or e.__context__, KeyboardInterrupt):
+            raise
         status = "interrupted"
     done = len(parts) // len(layouts)
     if done == 0 and status == "interrupted":
