@@ -11,7 +11,7 @@ import logging
 import numpy as np
 
 from markeropt.errors import ScenarioError
-from markeropt.model.geometry import point_segment_distance, points_in_polygon
+from markeropt.model.geometry import point_segment_distance, points_in_polygon, signed_area
 from markeropt.model.scenario import Scenario
 from markeropt.site.site import site_of
 
@@ -58,8 +58,7 @@ def _inner_point(arr: np.ndarray) -> np.ndarray:
     mean, which catches a duplicate, lies outside a non-convex polygon and may sit in a neighbour)."""
     d = np.roll(arr, -1, axis=0) - arr
     e = int(np.argmax(np.hypot(d[:, 0], d[:, 1])))
-    x, y = arr[:, 0], arr[:, 1]
-    ccw = float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))) > 0
+    ccw = signed_area(arr) > 0
     n = np.array([-d[e, 1], d[e, 0]]) / max(float(np.hypot(*d[e])), 1e-300)  # left of the edge
     return arr[e] + d[e] / 2 + (1 if ccw else -1) * 1e-6 * n
 

@@ -201,10 +201,10 @@ def _fewest_note(model, floors, q, remaining, threads, highs_options, info) -> s
     """When no layout of M markers meets the must-cover zones: the fewest markers that do (the
     set-cover form of :func:`_min_markers` on the zones' floors alone), for the message and
     ``info["fewest_markers"]`` (with ``info["fewest_markers_proven"]``)."""
-    zones = [f for f in floors if f.label.startswith("zone")]
+    zones = tuple(floors)  # the callers' floors are the zones' (no target, no lexicographic stage)
     if not zones or _unreachable(model, zones):
         return ""
-    out = solve_multicover_highs(model, objective=None, M=None, floors=tuple(zones), start=_greedy_prefix(model, zones, q),
+    out = solve_multicover_highs(model, objective=None, M=None, floors=zones, start=_greedy_prefix(model, zones, q),
                                  time_limit=remaining(), threads=threads, progress=None, options=highs_options)
     if not len(out.columns):
         return ""
