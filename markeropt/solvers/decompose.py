@@ -46,7 +46,7 @@ __all__ = ["allocate", "solve_decomposed", "Curve", "weighted_parts", "whole_fir
 
 #: ``decompose=None``: the whole model is tried first for this long (seconds), or this share of the
 #: time limit if less; a floor it certifies needs no parts (benchmarks/floor.py: on floors of 4–16
-#: like rooms the whole model certifies up to 3 times faster than the parts, which must each be
+#: like rooms the whole model certifies 1.4–3.9 times faster than the parts, which must each be
 #: proven at two or three m), one it does not is split.
 WHOLE_FIRST_S, WHOLE_FIRST_SHARE = 60.0, 0.25
 #: Seconds at most for each part's LP (:meth:`Curve.lagrangian`).
