@@ -49,24 +49,25 @@ def _labels(model: CoverModel) -> tuple[int, np.ndarray, np.ndarray]:
 
 
 def sub_model(model: CoverModel, rows: np.ndarray, cols: np.ndarray) -> CoverModel:
-    """The model restricted to ``rows`` and ``cols`` (a union of parts: no row sees a column outside
-    ``cols``), columns renumbered in order. ``columns`` keeps the original candidate indices and
-    ``total_weight`` the whole model's, so values add up across parts."""
-    rows, cols = np.asarray(rows, dtype=np.int64), np.asarray(cols, dtype=np.int64)
+    """The model restricted to ``rows`` and ``cols``, columns renumbered in order. A row's runs are
+    clipped to ``cols`` (the columns of ``cols`` inside one run of consecutive columns are consecutive
+    once renumbered); a row left seeing nothing is kept with no run. ``columns`` keeps the original
+    candidate indices and ``total_weight`` the whole model's, so values add up across parts."""
+    rows, cols = np.asarray(rows, dtype=np.int64), np.sort(np.asarray(cols, dtype=np.int64))
     row_rank = np.full(model.n_rows, -1, dtype=np.int64)
     row_rank[rows] = np.arange(len(rows))
     col_rank = np.full(model.n_cols, -1, dtype=np.int64)
     col_rank[cols] = np.arange(len(cols))
     keep = row_rank[model.run_row] >= 0
-    first, stop = model.run_first[keep], model.run_stop[keep]
-    # every column of a kept run is in ``cols``, so the run stays consecutive after renumbering
-    new_first = col_rank[first]
+    new_first = np.searchsorted(cols, model.run_first[keep])
+    new_stop = np.searchsorted(cols, model.run_stop[keep])
+    some = new_stop > new_first
     cf = col_rank[model.conflicts.reshape(-1, 2)]
     cf = cf[(cf >= 0).all(axis=1)]
     pose_row = model.row_of_pose
     row_of_pose = np.where(pose_row >= 0, row_rank[np.maximum(pose_row, 0)], -1)
-    return CoverModel(weight=model.weight[rows], run_row=row_rank[model.run_row[keep]], run_first=new_first,
-                      run_stop=new_first + (stop - first), columns=model.columns[cols], conflicts=cf.reshape(-1, 2),
+    return CoverModel(weight=model.weight[rows], run_row=row_rank[model.run_row[keep]][some], run_first=new_first[some],
+                      run_stop=new_stop[some], columns=model.columns[cols], conflicts=cf.reshape(-1, 2),
                       row_of_pose=row_of_pose, total_weight=model.total_weight,
                       stats={"rows": len(rows), "columns": len(cols)})
 

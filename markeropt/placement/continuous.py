@@ -35,6 +35,7 @@ from markeropt.candidates.candidates import Candidates
 from markeropt.candidates.exact import _best_point, cell_candidates, maximal_cells, polish_layout, robust_points
 from markeropt.coverage.evaluate import SlotRuns, evaluate_coverage
 from markeropt.formulations.cover import CoverModel, reduce_cover, restrict_columns
+from markeropt.formulations.split import wall_blocks
 from markeropt.site.site import site_of
 from markeropt.solvers.benders import integral_weights, integrality_margin
 from markeropt.solvers.decompose import solve_decomposed, weighted_parts, whole_first_budget
@@ -54,6 +55,9 @@ CELL_WINDOWS = (8, 1_000_000)
 
 #: Seconds the engine needs at least to be worth starting; with less left, D(u) is the bound.
 ENGINE_MIN_S = 1.0
+#: A part of more cells than this is split for its bound (:mod:`markeropt.formulations.split`; a
+#: shipped room has 6,000–10,000 cells and is bounded whole).
+SPLIT_CELLS = 20_000
 
 #: Half the window (m) in which a degenerate cell (a single point, a knife edge) is realised robustly.
 REALISE_WINDOW_M = 0.05
@@ -205,7 +209,8 @@ def continuous_bound(sc: "Scenario", M: int, markers, *, solve_model: Callable, 
         info.update({"lagrangian_bound": covered / total, "lp_time_s": 0.0, "kept_columns": 0, "time_s": 0.0})
         return ContinuousBound(covered, covered, markers, "optimal", 0, info)
     faces = cand.face[model.columns]
-    parts = weighted_parts(model) if decompose is not False else []
+    blocks = wall_blocks(faces, cand.offset[model.columns])
+    parts = weighted_parts(model, SPLIT_CELLS, blocks) if decompose is not False else []
     split = len(parts) >= 2
     route = functools.partial(cell_route, model, M, covered, solve_model=solve_model, faces=faces, mip_rel_gap=mip_rel_gap,
                               threads=threads, progress=progress)

@@ -14,6 +14,7 @@ from markeropt.candidates.exact import exact_candidates, polish_layout
 from markeropt.candidates.candidates import Candidates, slot_candidates
 from markeropt.errors import SolverError
 from markeropt.formulations.cover import CoverModel, reduce_cover
+from markeropt.formulations.split import SPLIT_COLS, wall_blocks
 from markeropt.placement.assemble import assemble, assemble_columns, layout_markers
 from markeropt.placement.continuous import continuous_bound
 from markeropt.placement.options import DEFAULT_SOLVER, MILP_SOLVERS
@@ -112,7 +113,9 @@ def solve_milp(sc, M, *, time_limit, threads, progress, mip_rel_gap=1e-6, solver
     model = reduce_cover(cand)
     if decompose not in (None, True, False):
         raise SolverError(f"`decompose` must be None, True or False, not {decompose!r}", key="decompose")
-    parts = weighted_parts(model) if decompose is not False else []
+    faces = cand.face[model.columns]
+    blocks = wall_blocks(faces, cand.offset[model.columns])
+    parts = weighted_parts(model, SPLIT_COLS, blocks) if decompose is not False else []
     split = len(parts) >= 2 or (decompose is True and len(parts) >= 1)
     info = {"model": dict(model.stats)}
     if not split:  # one part: the whole model's start (a split model starts each part from its own)
@@ -129,7 +132,6 @@ def solve_milp(sc, M, *, time_limit, threads, progress, mip_rel_gap=1e-6, solver
     slot_progress = progress
     if polish and progress is not None:  # the slot phase's figures are over the slots; the continuous phase's follow
         slot_progress = functools.partial(_phase, progress, cand.kind)
-    faces = cand.face[model.columns]
     whole = None
     if split and decompose is None:  # the whole model first, briefly: an easy floor needs no parts
         t_w = time.perf_counter()

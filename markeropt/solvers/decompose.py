@@ -22,7 +22,10 @@ curve is valid for every m from what is proven anywhere on it:
   their coverage: averaging over the m-subsets of a coverage function).
 
 The floor is ``optimal`` when the two DPs meet within the tolerance; otherwise its bound is the upper
-DP's. The sub-solves are tasks for an executor (:mod:`markeropt.parallel`): the parts of one round
+DP's. Parts may also overlap (a part split by the poses seen from both sides,
+:mod:`markeropt.formulations.split`): the upper DP still bounds the floor, the lower DP's layout is
+then evaluated on the whole model (a row two parts cover counts once), and when every pair the upper
+allocation uses is proven the rest of the gap is the split's own ("node_limit"). The sub-solves are tasks for an executor (:mod:`markeropt.parallel`): the parts of one round
 run side by side, and the result is the serial one.
 """
 from __future__ import annotations
@@ -36,9 +39,10 @@ import numpy as np
 
 from markeropt.formulations.components import Part, model_parts
 from markeropt.formulations.cover import CoverModel
+from markeropt.formulations.split import double_counted, split_parts
 from markeropt.parallel import executor_workers, map_ordered
 from markeropt.solvers.benders import integral_weights, integrality_margin
-from markeropt.solvers.greedy import greedy, greedy_swap
+from markeropt.solvers.greedy import greedy, greedy_swap, swap_search
 from markeropt.solvers.lagrangian import lagrangian_bound, lp_duals
 from markeropt.solvers.outcome import SolveOutcome
 
@@ -51,6 +55,8 @@ __all__ = ["allocate", "solve_decomposed", "Curve", "weighted_parts", "whole_fir
 WHOLE_FIRST_S, WHOLE_FIRST_SHARE = 60.0, 0.25
 #: Seconds at most for each part's LP (:meth:`Curve.lagrangian`).
 LP_S = 10.0
+#: Swap rounds on the whole model for the layout of overlapping parts.
+SPLIT_SWAP_ROUNDS = 20
 
 
 def whole_first_budget(time_limit: float | None) -> float:
@@ -183,9 +189,19 @@ class Curve:
         np.maximum(hi, lo, out=hi)
 
 
-def weighted_parts(model: CoverModel) -> list[Part]:
-    """The parts of ``model`` some pose sees (the others are worth nothing), heaviest first."""
-    return [p for p in model_parts(model) if p.weight > 0]
+def _columns(parts: list[Part], curves: list["Curve"], alloc: np.ndarray) -> np.ndarray:
+    """The model columns of the layout that takes ``alloc[i]`` markers from part i's lower curve."""
+    return np.concatenate([p.cols[c.cols[m]] for p, c, m in zip(parts, curves, alloc) if m > 0]
+                          or [np.empty(0, dtype=np.int64)]).astype(np.int64)
+
+
+def weighted_parts(model: CoverModel, split_cols: int | None = None, blocks: np.ndarray | None = None) -> list[Part]:
+    """The parts of ``model`` some pose sees (the others are worth nothing), heaviest first; with
+    ``split_cols``, each part of more columns split by the poses seen from both sides, each block
+    kept whole (``blocks``: a label per column, :func:`~markeropt.formulations.split.wall_blocks`;
+    :func:`~markeropt.formulations.split.split_parts`: overlapping parts, a valid bound)."""
+    parts = [p for p in model_parts(model) if p.weight > 0]
+    return parts if split_cols is None else split_parts(parts, split_cols, blocks=blocks)
 
 
 def _floor_proven(ub: float, lb: float, W: float, integral: bool, mip_rel_gap: float) -> bool:
@@ -234,8 +250,11 @@ def solve_decomposed(model: CoverModel, M: int, solve_part: Callable, *, time_li
     workers = max(1, executor_workers(executor))
     rounds, solves, nodes, status = 0, 0, 0, "optimal"
     tol = 1e-9 * max(1.0, W)
+    overlap = double_counted(parts) > 0
     while True:
         lb, lo_alloc = allocate([c.value("lo", M) for c in curves], M)
+        if overlap:  # the parts' values add up to more than the layout covers: evaluate it whole
+            lb = model.covered_weight(_columns(parts, curves, lo_alloc))
         ub, hi_alloc = allocate([c.value("hi", M) for c in curves], M)
         if progress is not None:
             progress({"incumbent": lb, "bound": ub, "gap": (ub - lb) / max(lb, 1e-12), "nodes": nodes,
@@ -248,7 +267,7 @@ def solve_decomposed(model: CoverModel, M: int, solve_part: Callable, *, time_li
         if left is not None and left <= 0.05:
             status = "time_limit"
             break
-        if not todo:  # cannot happen: the upper allocation's pairs are all closed, so the DPs meet
+        if not todo:  # independent parts: cannot happen (the DPs meet); split parts: the split's own gap
             status = "node_limit"
             break
         # the pairs of a round run side by side; a pair left open runs again with four times the time
@@ -265,19 +284,26 @@ def solve_decomposed(model: CoverModel, M: int, solve_part: Callable, *, time_li
         if status == "interrupted":
             break
     lb, lo_alloc = allocate([c.value("lo", M) for c in curves], M)
+    columns = _columns(parts, curves, lo_alloc)
+    if len(columns) < min(M, model.n_cols):  # markers the allocation does not need: anywhere they fit
+        columns = greedy(model, M, start=columns)
+    if overlap:  # the layout evaluated whole, improved by swaps on the whole model
+        columns = swap_search(model, columns, max_rounds=SPLIT_SWAP_ROUNDS)
+        lb = model.covered_weight(columns)
+        if status == "optimal" and not _floor_proven(ub, max(lb, target or 0.0), W, integral, mip_rel_gap):
+            status = "node_limit"
     ub = max(ub, lb)
     if status == "optimal" and integral and math.floor(ub + integrality_margin(W)) <= round(lb):
         ub = lb
-    columns = np.concatenate([p.cols[c.cols[m]] for p, c, m in zip(parts, curves, lo_alloc) if m > 0]
-                             or [np.empty(0, dtype=np.int64)]).astype(np.int64)
-    if len(columns) < min(M, model.n_cols):  # markers the allocation does not need: anywhere they fit
-        columns = greedy(model, M, start=columns)
     info = {"parts": [{"columns": len(p.cols), "rows": len(p.rows), "weight": p.weight, "markers": int(m),
                        "covered": float(c.lo[m]), "bound": float(c.hi[m]), "engine_runs": int(c.solved.sum())}
                       for p, c, m in zip(parts, curves, lo_alloc)],
             "rounds": rounds, "part_solves": solves}
-    msg = (f"{len(parts)} independent parts; {solves} part solves in {rounds} rounds; "
+    kind = "parts split by the poses seen from both sides" if overlap else "independent parts"
+    msg = (f"{len(parts)} {kind}; {solves} part solves in {rounds} rounds; "
            f"allocation {'proven' if status == 'optimal' else 'open'}")
+    if overlap:
+        info["double_counted"] = double_counted(parts)
     return SolveOutcome(columns=columns, objective=float(model.covered_weight(columns)) if len(columns) else 0.0,
                         bound=float(ub), status=status, nodes=nodes, message=msg, info=info,
                         gap=max(0.0, (ub - lb) / max(lb, 1e-12)), runtime_s=time.perf_counter() - t0)
