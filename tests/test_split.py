@@ -126,3 +126,32 @@ def test_solve_placement_splits_a_large_part_and_keeps_bound_above_coverage(door
     assert split.info["decomposition"]["double_counted"] > 0
     assert split.bound + 1e-12 >= whole.coverage >= split.coverage - 1e-12
     assert split.coverage == pytest.approx(mo.evaluate_coverage(sc, split.markers), abs=1e-12)
+
+
+def test_cli_prints_the_split_and_plots_the_parts_beside_the_plan(doorway, monkeypatch, tmp_path, capsys):
+    import json
+
+    import markeropt.placement.milp as milp
+    from markeropt.cli.main import main
+    from markeropt.reports.figures import figure_floor
+
+    sc, _, model = doorway
+    path = tmp_path / "doorway.toml"
+    mo.save_scenario(sc, path)
+    monkeypatch.setattr(milp, "SPLIT_COLS", model.n_cols - 1)
+    out, png = tmp_path / "r.json", tmp_path / "r.png"
+    assert main(["-q", "solve", str(path), "-M", "4", "--decompose", "on", "--json", str(out), "--plot", str(png)]) == 0
+    text = capsys.readouterr().out
+    doc = json.loads(out.read_text())
+    dec = doc["info"]["decomposition"]
+    assert f"{len(dec['parts'])} parts (closed walls and doors between most; the poses seen across a cut" in text
+    assert f"{100 * dec['double_counted']:.2f} % of the weight" in text and 0 < dec["double_counted"] < 1
+    assert png.stat().st_size > 10_000
+    fig = figure_floor(sc, doc["markers"], dec["parts"])
+    plan, table = fig.axes[0], fig.axes[1]
+    labels = {t.get_text() for t in plan.texts}
+    assert {f"P{i}" for i in range(len(dec["parts"]))} <= labels
+    cells = table.tables[0].get_celld()
+    assert max(r for r, _ in cells) == len(dec["parts"])  # a header and one row per part
+    for r in dec["parts"]:  # each part's middle lies on the plan
+        assert 0.0 <= r["xy"][0] <= 6.0 and 0.0 <= r["xy"][1] <= 3.0

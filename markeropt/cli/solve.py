@@ -139,8 +139,12 @@ def _print_parts(res, first: int = 8) -> None:
     rows = dec.get("parts") or []
     if not rows:
         return
-    print(f"  {len(rows)} independent parts (closed walls and doors between them), {dec.get('rounds', 0)} rounds, "
-          f"{dec.get('part_solves', 0)} part solves; over the slots:")
+    if dec.get("double_counted"):  # a part split by the poses seen from both sides (open doorways)
+        kind = (f"parts (closed walls and doors between most; the poses seen across a cut, "
+                f"{100 * dec['double_counted']:.2f} % of the weight, counted in each: the split-pose bound)")
+    else:
+        kind = "independent parts (closed walls and doors between them)"
+    print(f"  {len(rows)} {kind}, {dec.get('rounds', 0)} rounds, {dec.get('part_solves', 0)} part solves; over the slots:")
     print(f"    {'part':>4} {'walls':>5} {'slots':>5} {'weight %':>8} {'markers':>7} {'coverage %':>10} {'bound %':>8}")
     for i, r in enumerate(rows[:first]):
         print(f"    {i:4d} {len(r['walls']):5d} {r['slots']:5d} {100 * r['weight']:8.3f} {r['markers']:7d} "
@@ -199,7 +203,14 @@ def cmd_solve(args) -> int:
             from markeropt.reports.plotting import plot_layout, save_figure
 
             what = ask if args.target is None else f"M = {res.M}"
-            save_figure(plot_layout(sc, res.markers, title=f"{sc.name}, {what} ({res.method}, {res.status})"), plot_path)
+            title = f"{sc.name}, {what} ({res.method}, {res.status})"
+            parts = (res.info.get("decomposition") or {}).get("parts")
+            if parts:  # a floor solved part by part: its parts on the plan and their table beside it
+                from markeropt.reports.figures import figure_floor
+
+                save_figure(figure_floor(sc, res.markers, parts, title=title), plot_path)
+            else:
+                save_figure(plot_layout(sc, res.markers, title=title), plot_path)
     if value_path and not interrupted:
         with heartbeat(args, "LP value of every slot (cvxpy)"):
             _plot_slot_values(sc, res, value_path)

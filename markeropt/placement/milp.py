@@ -29,6 +29,9 @@ __all__ = ["solve_milp", "layout_markers", "assemble_placement", "SLOT_SHARE"]
 
 #: Share of a time limit the slot MILP gets when its layout is polished; the continuous bound has the rest.
 SLOT_SHARE = 0.5
+#: Share of the slot MILP's time the multi-start swap search may take at most (on a 46-room floor
+#: its 24 starts take 93 s; on a room, under a second).
+START_SHARE = 0.1
 
 
 def assemble_placement(sc, cand: Candidates, model: CoverModel, cols, M, **fields) -> Placement:
@@ -121,7 +124,9 @@ def solve_milp(sc, M, *, time_limit, threads, progress, mip_rel_gap=1e-6, solver
     if not split:  # one part: the whole model's start (a split model starts each part from its own)
         start = greedy_swap(model, M)
         info["greedy_start"] = float(model.covered_weight(start) / model.total_weight)
-        start = multi_start_swap(model, M, starts=MULTI_STARTS, start=start)  # seeded: deterministic
+        # seeded, so deterministic — unless the time limit's share for the starts stops them first
+        deadline = None if time_limit is None else t0 + START_SHARE * time_limit
+        start = multi_start_swap(model, M, starts=MULTI_STARTS, start=start, deadline=deadline)
         info["multi_start"] = float(model.covered_weight(start) / model.total_weight)
     info.update({"tolerance": mip_rel_gap, "solver": solver,
             "candidates": {"kind": cand.kind, "count": len(cand), "conflicts": len(cand.conflicts)},
@@ -150,6 +155,8 @@ def solve_milp(sc, M, *, time_limit, threads, progress, mip_rel_gap=1e-6, solver
             if whole.objective > out.objective:
                 out = replace(out, columns=whole.columns, objective=whole.objective, bound=max(out.bound, whole.objective))
         info["decomposition"] = {**out.info, "parts": _part_rows(sc, cand, parts, out.info["parts"])}
+        if "double_counted" in out.info:  # split parts: the weight counted in two of them, as a share
+            info["decomposition"]["double_counted"] = out.info["double_counted"] / model.total_weight
     elif whole is not None:  # certified (or stopped) before the split
         out = whole
         info.update(out.info)
@@ -179,7 +186,10 @@ def _part_rows(sc, cand: Candidates, parts, rows) -> list[dict]:
     out = []
     for p, r in zip(parts, rows):
         f = np.unique(cand.face[p.model.columns])
-        out.append({"walls": sorted({int(w) for w in faces.wall[f]}), "slots": r["columns"], "rows": r["rows"],
+        # the part's middle on the plan (the median of its candidates: a long wall it shares stays out)
+        xy = np.median(faces.point(cand.face[p.model.columns], cand.offset[p.model.columns]), axis=0)
+        out.append({"walls": sorted({int(w) for w in faces.wall[f]}), "xy": [float(xy[0]), float(xy[1])],
+                    "slots": r["columns"], "rows": r["rows"],
                     "weight": r["weight"] / total, "markers": r["markers"], "coverage": r["covered"] / total,
                     "bound": r["bound"] / total, "engine_runs": r["engine_runs"]})
     return out

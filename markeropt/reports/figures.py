@@ -1,6 +1,8 @@
 """The paper's result figures (Figs. 6–9) for any scenario, as matplotlib figures.
 
 - :func:`figure_layout`: plan, a layout and the coverage heatmap (the layouts of Figs. 10–11).
+- :func:`figure_floor`: the same for a floor solved part by part, each part numbered on the plan
+  and its markers, coverage and bound in a table beside it.
 - :func:`figure_landscape`: the single-marker landscape (Figs. 6–7): the share of poses one marker
   covers (M = 1, eq. 13) at every slot of every wall — on the plan and unrolled along the walls.
 - :func:`figure_curve`: coverage vs number of markers M (Figs. 8–9), with the proven bound when the
@@ -22,13 +24,14 @@ from typing import TYPE_CHECKING, Iterable, Sequence
 import numpy as np
 
 from markeropt.coverage.evaluate import coverage_matrix, evaluate_coverage
-from markeropt.reports.plotting import _aspect, _mpl, plot_layout, plot_plan
+from markeropt.reports.plotting import _aspect, _mpl, figure_size, plot_layout, plot_plan
 from markeropt.site.site import site_of
 
 if TYPE_CHECKING:
     from markeropt.model.scenario import Scenario
 
-__all__ = ["Landscape", "single_marker_landscape", "figure_layout", "figure_landscape", "figure_curve", "curve_rows"]
+__all__ = ["Landscape", "single_marker_landscape", "figure_layout", "figure_floor", "figure_landscape", "figure_curve",
+           "curve_rows"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -117,6 +120,46 @@ def figure_layout(sc: "Scenario", markers: Iterable, *, title: str | None = None
     ax = plot_layout(sc, markers, labels=labels,
                      title=title or f"{sc.name}: {len(markers)} markers cover {100 * ev.coverage:.1f} % of the poses")
     return ax.figure
+
+
+#: Parts listed one by one in :func:`figure_floor`'s table (the rest in one row).
+FLOOR_ROWS = 20
+
+
+def figure_floor(sc: "Scenario", markers: Iterable, parts: Sequence[dict], *, title: str | None = None,
+                 first: int = FLOOR_ROWS):
+    """A floor solved part by part: the plan with the layout and its heatmap, each part's number at
+    its middle, and beside it a table of the parts (``parts``: the rows of a result's
+    ``info["decomposition"]["parts"]``, heaviest first) — walls, slots, weight, markers, coverage
+    and bound over the slots, the ``first`` heaviest one by one, the rest together."""
+    plt = _mpl()
+    markers = list(markers)
+    w, h = figure_size(sc)
+    fig = plt.figure(figsize=(w + 6.0, max(h, 0.25 * min(len(parts), first) + 2.0)), layout="constrained")
+    grid = fig.add_gridspec(1, 2, width_ratios=[w, 6.0])
+    ax, tab = fig.add_subplot(grid[0]), fig.add_subplot(grid[1])
+    ev = evaluate_coverage(sc, markers, detail=True)
+    plot_layout(sc, markers, ax, title=title or f"{sc.name}: {len(markers)} markers cover {100 * ev.coverage:.1f} % "
+                f"of the poses, {len(parts)} parts")
+    for i, r in enumerate(parts[:first]):
+        if "xy" in r:
+            ax.text(*r["xy"], f"P{i}", fontsize=8, ha="center", va="center", color="tab:purple", zorder=8,
+                    bbox=dict(boxstyle="round,pad=0.2", fc="white", ec="tab:purple", alpha=0.85))
+    head = ["part", "walls", "slots", "weight %", "markers", "coverage %", "bound %"]
+    cells = [[f"P{i}", len(r["walls"]), r["slots"], f"{100 * r['weight']:.2f}", r["markers"], f"{100 * r['coverage']:.2f}",
+              f"{100 * r['bound']:.2f}"] for i, r in enumerate(parts[:first])]
+    rest = parts[first:]
+    if rest:
+        cells.append([f"{len(rest)} more", sum(len(r["walls"]) for r in rest), sum(r["slots"] for r in rest),
+                      f"{100 * sum(r['weight'] for r in rest):.2f}", sum(r["markers"] for r in rest),
+                      f"{100 * sum(r['coverage'] for r in rest):.2f}", f"{100 * sum(r['bound'] for r in rest):.2f}"])
+    tab.axis("off")
+    table = tab.table(cellText=[[str(c) for c in row] for row in cells], colLabels=head, loc="upper center",
+                      cellLoc="right", colLoc="right")
+    table.auto_set_font_size(False)
+    table.set_fontsize(8)
+    tab.set_title("each part over the slots (coverage and bound: shares of the whole floor)", fontsize=9)
+    return fig
 
 
 def curve_rows(results) -> list[dict]:

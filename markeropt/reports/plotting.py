@@ -166,7 +166,8 @@ def save_figure(fig_or_ax, path) -> None:
     fig = fig_or_ax.figure if hasattr(fig_or_ax, "figure") and not hasattr(fig_or_ax, "savefig") else fig_or_ax
     buf = io.BytesIO()
     fmt = str(path).rsplit(".", 1)[-1].lower()
-    fig.tight_layout()
+    if fig.get_layout_engine() is None:  # a figure that brought its own layout keeps it
+        fig.tight_layout()
     fig.savefig(buf, format=fmt, dpi=150)
     plt.close(fig)
     write_atomic(path, buf.getvalue())

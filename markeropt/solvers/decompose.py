@@ -288,7 +288,8 @@ def solve_decomposed(model: CoverModel, M: int, solve_part: Callable, *, time_li
     if len(columns) < min(M, model.n_cols):  # markers the allocation does not need: anywhere they fit
         columns = greedy(model, M, start=columns)
     if overlap:  # the layout evaluated whole, improved by swaps on the whole model
-        columns = swap_search(model, columns, max_rounds=SPLIT_SWAP_ROUNDS)
+        columns = swap_search(model, columns, max_rounds=SPLIT_SWAP_ROUNDS,
+                              deadline=None if time_limit is None else t0 + time_limit)
         lb = model.covered_weight(columns)
         if status == "optimal" and not _floor_proven(ub, max(lb, target or 0.0), W, integral, mip_rel_gap):
             status = "node_limit"

@@ -11,6 +11,8 @@ and swap search the true objective Σ w·[views ≥ q]: a start for the MILP, no
 """
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import scipy.sparse as sp
 
@@ -52,9 +54,9 @@ def greedy(model: CoverModel, M: int, *, A: sp.csr_matrix | None = None, start=(
 
 
 def swap_search(model: CoverModel, chosen, *, A: sp.csr_matrix | None = None, max_rounds: int = 10_000,
-                q: int = 1) -> np.ndarray:
+                q: int = 1, deadline: float | None = None) -> np.ndarray:
     """Best-improvement 1-swap local search from ``chosen`` on Σ w·[views ≥ q]; stops at a 1-swap
-    local optimum.
+    local optimum, after ``max_rounds`` swaps, or at ``deadline`` (``time.perf_counter()`` seconds).
 
     For chosen o and unchosen i: Δ(o, i) = gain(i) − loss(o) + Σ_{rows seen by both, views = q} w
     − Σ_{rows seen by both, views = q − 1} w (gain(i) counts rows at q − 1 views, loss(o) rows at q),
@@ -66,7 +68,7 @@ def swap_search(model: CoverModel, chosen, *, A: sp.csr_matrix | None = None, ma
     chosen = np.array(chosen, dtype=np.int64)
     w = model.weight
     for _ in range(max_rounds):
-        if len(chosen) == 0:
+        if len(chosen) == 0 or (deadline is not None and time.perf_counter() >= deadline):
             break
         views = np.asarray(A[:, chosen].sum(axis=1)).ravel()
         gain = At @ (w * (views == q - 1))  # (C,)
@@ -103,9 +105,10 @@ MULTI_STARTS = 24
 
 
 def multi_start_swap(model: CoverModel, M: int, *, starts: int = MULTI_STARTS, seed: int = 0, start=None,
-                     A: sp.csr_matrix | None = None) -> np.ndarray:
+                     A: sp.csr_matrix | None = None, deadline: float | None = None) -> np.ndarray:
     """The best of ``start`` (default :func:`greedy_swap`) and ``starts`` swap searches from random
-    conflict-free layouts of M columns (seeded: deterministic); ties keep the earlier layout."""
+    conflict-free layouts of M columns (seeded: deterministic unless ``deadline``, a
+    ``time.perf_counter()`` time, stops them first); ties keep the earlier layout."""
     A = model.matrix() if A is None else A
     best = greedy_swap(model, M) if start is None else np.sort(np.asarray(start, dtype=np.int64))
     best_v = model.covered_weight(best)
@@ -114,6 +117,8 @@ def multi_start_swap(model: CoverModel, M: int, *, starts: int = MULTI_STARTS, s
     B = _conflict_matrix(model)
     rng = np.random.default_rng(seed)
     for _ in range(starts):
+        if deadline is not None and time.perf_counter() >= deadline:
+            break
         chosen, blocked = [], np.zeros(model.n_cols, dtype=bool)
         for c in rng.permutation(model.n_cols):
             if len(chosen) == M:
@@ -121,7 +126,7 @@ def multi_start_swap(model: CoverModel, M: int, *, starts: int = MULTI_STARTS, s
             if not blocked[c]:
                 chosen.append(int(c))
                 _block(blocked, B, int(c))
-        cols = swap_search(model, chosen, A=A)
+        cols = swap_search(model, chosen, A=A, deadline=deadline)
         v = model.covered_weight(cols)
         if v > best_v:
             best, best_v = cols, v
