@@ -1,16 +1,25 @@
 """A whole floor, part by part (issue 29; docs/scaling.md, "A floor part by part").
 
-    python -m benchmarks.floor [--rooms 1,2,4,8,16,32,46] [--M-per-room 2] [--time-limit 60]
-                               [--real M,...] [--real-time-limit 300] [--workers 1] [--json benchmarks/floor.json]
+    python -m benchmarks.floor [--rooms 1,2,4,8,16,32,46] [--doorways 4,16,46] [--M-per-room 3]
+                               [--time-limit 60] [--real M,...] [--real-time-limit 300] [--workers 1]
+                               [--json benchmarks/floor.json]
     python -m benchmarks.floor --table benchmarks/floor.json
 
-Two measurements, each solve in this process, the default path (slots, polish, the continuous bound):
+Three measurements, each solve in this process, the default path (slots, polish, the continuous bound):
 
 * **growth**: floors of n rooms of 6 × 5 m in a row with a pillar in each, each wall between two
   rooms closed (a shut door is a wall to a camera), M = ``--M-per-room`` × n, solved three ways
   side by side on the same instance — the default (``decompose=None``: the whole model first for
   a while, then part by part), part by part at once (``decompose=True``) and as one model
   (``decompose=False``): time to certify and status of each;
+* **doorways**: the same floors with a 1 m doorway open in the middle of each wall between two rooms
+  (M = ``--doorways-M-per-room`` × n), one part however many rooms: where the whole model does not
+  certify, the part is split by the poses seen from both sides (the split-pose bound), the three
+  modes side by side again;
+* **speed-up**: the closed floor of ``--speedup-rooms`` rooms solved part by part
+  (``decompose=True``) serially and with its parts' solves on ``--workers`` local processes, back to
+  back, each to its certificate: the ratio of the wall times and whether the two results are equal
+  (layout, coverage, bound);
 * **the real floor**: the Tübingen floor of tests/data/real (46 rooms, 1,057 m²), imported once, at
   each M of ``--real`` with ``--real-time-limit``: status, coverage, bound and gap over the slots and
   over continuous positions, the parts, and the wall time against the limit (the command's time
@@ -33,14 +42,17 @@ from markeropt.parallel import process_executor
 
 ROOT = Path(__file__).resolve().parent.parent
 REAL = ROOT / "tests" / "data" / "real" / "tuebingen_sand_floor.dxf"
+#: Width of the doorway in each dividing wall of the doorway sweep.
+DOORWAY_M = 1.0
 
 
-def row_of_rooms(n: int, w: float = 6.0, h: float = 5.0):
+def row_of_rooms(n: int, w: float = 6.0, h: float = 5.0, doorway_m: float = 0.0):
     """n rooms of w × h m in a row, a 1 × 1 m pillar in each; the walls between them closed (a shut
-    door is a wall to a camera)."""
+    door is a wall to a camera), or, with ``doorway_m``, open in their middle that wide."""
     from tests._factory import scenario
 
-    walls = [{"from": [w * i, 0.0], "to": [w * i, h]} for i in range(1, n)]
+    ends = [(0.0, h)] if doorway_m <= 0 else [(0.0, (h - doorway_m) / 2), ((h + doorway_m) / 2, h)]
+    walls = [{"from": [w * i, a], "to": [w * i, b]} for i in range(1, n) for a, b in ends]
     pillars = [{"points": [[w * i + 2.0, 2.0], [w * i + 3.0, 2.0], [w * i + 3.0, 3.0], [w * i + 2.0, 3.0]]} for i in range(n)]
     return scenario(boundary=[{"points": [[0, 0], [w * n, 0], [w * n, h], [0, h]]}], wall=walls, obstacle=pillars,
                     poses={"grid_m": 0.4, "headings": 8, "clearance_m": 0.3})
@@ -53,13 +65,14 @@ def _solve(sc, M, time_limit, executor=None, **kw) -> dict:
     return {"status": r.status, "coverage": r.coverage, "bound": r.bound, "gap": r.gap,
             "slot_status": r.info.get("slot_status"), "slot_coverage": r.info.get("slot_coverage"),
             "slot_bound": r.info.get("slot_bound"), "parts": len(dec.get("parts") or []) or None,
-            "part_solves": dec.get("part_solves"), "wall_s": round(time.perf_counter() - t, 2)}
+            "part_solves": dec.get("part_solves"), "double_counted": dec.get("double_counted"),
+            "wall_s": round(time.perf_counter() - t, 2)}
 
 
-def growth(rooms, per_room: int, time_limit: float) -> list[dict]:
+def growth(rooms, per_room: int, time_limit: float, doorway_m: float = 0.0) -> list[dict]:
     out = []
     for n in rooms:
-        sc = row_of_rooms(n)
+        sc = row_of_rooms(n, doorway_m=doorway_m)
         M = per_room * n
         auto, parts = _solve(sc, M, time_limit), _solve(sc, M, time_limit, decompose=True)
         whole = _solve(sc, M, time_limit, decompose=False)
@@ -68,6 +81,27 @@ def growth(rooms, per_room: int, time_limit: float) -> list[dict]:
                     "ratio": round(whole["wall_s"] / max(auto["wall_s"], 1e-9), 2)})
         print(f"{n:3d} rooms, M = {M:3d}: auto {auto['status']} {auto['wall_s']:7.1f} s, parts {parts['status']} "
               f"{parts['wall_s']:7.1f} s, whole {whole['status']} {whole['wall_s']:7.1f} s", flush=True)
+    return out
+
+
+def speedup(n: int, per_room: int, workers: int, time_limit: float) -> dict:
+    """The closed floor of n rooms part by part, serially and on ``workers`` processes, back to back."""
+    sc, M = row_of_rooms(n), per_room * n
+    mo.site_of(sc).visibility  # noqa: B018 - the kernel once, outside both timings
+    runs = {}
+    for w in (1, workers):
+        with process_executor(w) as executor:
+            t = time.perf_counter()
+            r = mo.solve_placement(sc, M, time_limit=time_limit, executor=executor, decompose=True)
+            runs[w] = (r, time.perf_counter() - t)
+    (a, ta), (b, tb) = runs[1], runs[workers]
+    same = (a.status == b.status and a.coverage == b.coverage and a.bound == b.bound
+            and [(m.wall, m.face, m.offset_m) for m in a.markers] == [(m.wall, m.face, m.offset_m) for m in b.markers])
+    out = {"rooms": n, "M": M, "workers": workers, "status": [a.status, b.status], "serial_s": round(ta, 2),
+           "workers_s": round(tb, 2), "speedup": round(ta / tb, 2), "same_result": same,
+           "part_solves": (a.info.get("decomposition") or {}).get("part_solves")}
+    print(f"{n} closed rooms, M = {M}, part by part: serial {ta:.1f} s, {workers} workers {tb:.1f} s "
+          f"({out['speedup']:.2f}x), same result: {same}", flush=True)
     return out
 
 
@@ -98,17 +132,32 @@ def table(doc: dict) -> str:
         return (f"{r['wall_s']:.1f} s" if r["status"] == "optimal" else
                 f"{r['wall_s']:.1f} s, slots {100 * slot:.2f} %, continuous {100 * (r['gap'] or 0):.2f} %")
 
-    lines = ["| rooms | M | poses | slots | default (auto) | parts at once | whole model |", "|---:|---:|---:|---:|---|---|---|"]
-    for g in doc.get("growth", []):
-        lines.append(f"| {g['rooms']} | {g['M']} | {g['poses']} | {g['slots']} | {cell(g['auto'])} | {cell(g['parts'])} | "
-                     f"{cell(g['whole'])} |")
+    def parts(r):  # how the part split: groups, and the weight counted in two of them
+        return (f"{r['parts']} groups, {100 * r['double_counted']:.1f} % counted twice" if r.get("double_counted")
+                else f"{r['parts'] or 1} part{'s' if (r['parts'] or 1) > 1 else ''}")
+
+    lines = []
+    for key, head in (("growth", "rooms"), ("doorways", "rooms, doorways")):
+        if not doc.get(key):
+            continue
+        lines += ["" if lines else None, f"| {head} | M | poses | slots | default (auto) | parts at once | whole model |",
+                  "|---:|---:|---:|---:|---|---|---|"]
+        for g in doc[key]:
+            lines.append(f"| {g['rooms']} | {g['M']} | {g['poses']} | {g['slots']} | {cell(g['auto'])} | "
+                         f"{cell(g['parts'])} ({parts(g['parts'])}) | {cell(g['whole'])} |")
+    lines = [v for v in lines if v is not None]
+    if doc.get("speedup"):
+        u = doc["speedup"]
+        lines += ["", "| rooms | M | part solves | serial | workers | speed-up | same result |", "|---:|---:|---:|---:|---:|---:|---|",
+                  f"| {u['rooms']} | {u['M']} | {u['part_solves']} | {u['serial_s']:.1f} s | {u['workers']}: {u['workers_s']:.1f} s | "
+                  f"{u['speedup']:.2f}× | {'yes' if u['same_result'] else 'no'} |"]
     if doc.get("real"):
-        lines += ["", "| floor M | status | coverage | bound | gap | slots: status | slot gap | parts | wall s | limit s |",
-                  "|---:|---|---:|---:|---:|---|---:|---:|---:|---:|"]
+        lines += ["", "| floor M | status | coverage | bound | gap | slots: status | slot gap | parts | workers | wall s | limit s |",
+                  "|---:|---|---:|---:|---:|---|---:|---:|---:|---:|---:|"]
         for r in doc["real"]:
             sg = r["slot_bound"] / r["slot_coverage"] - 1.0
             lines.append(f"| {r['M']} | {r['status']} | {100 * r['coverage']:.3f} % | {100 * r['bound']:.3f} % | "
-                         f"{100 * r['gap']:.3f} % | {r['slot_status']} | {100 * sg:.3f} % | {r['parts']} | "
+                         f"{100 * r['gap']:.3f} % | {r['slot_status']} | {100 * sg:.3f} % | {r['parts']} | {r.get('workers', 1)} | "
                          f"{r['wall_s']:.1f} | {r['time_limit_s']:g} |")
     return "\n".join(lines)
 
@@ -116,8 +165,11 @@ def table(doc: dict) -> str:
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--rooms", default="1,2,4,8,16,32,46", help="floor sizes of the growth sweep ('' for none)")
+    ap.add_argument("--doorways", default="4,16,46", help="floor sizes of the doorway sweep ('' for none)")
     ap.add_argument("--M-per-room", type=int, default=3)
+    ap.add_argument("--doorways-M-per-room", type=int, default=2)
     ap.add_argument("--time-limit", type=float, default=60.0)
+    ap.add_argument("--speedup-rooms", type=int, default=16, help="closed floor of the speed-up measurement (0 for none)")
     ap.add_argument("--real", default="50,100", help="M values on the real floor ('' for none)")
     ap.add_argument("--real-time-limit", type=float, default=300.0)
     ap.add_argument("--workers", type=int, default=1)
@@ -127,8 +179,22 @@ def main(argv=None) -> None:
     if a.table:
         print(table(json.loads(a.table.read_text())))
         return
-    doc = {"growth": growth([int(v) for v in a.rooms.split(",") if v], a.M_per_room, a.time_limit),
-           "real": real_floor([int(v) for v in a.real.split(",") if v], a.real_time_limit, a.workers)}
+    def sizes(arg):
+        return [int(v) for v in arg.split(",") if v]
+
+    # the sweeps asked for replace theirs in an existing JSON; the others stay as measured before
+    doc = json.loads(a.json.read_text()) if a.json and a.json.exists() else {}
+    if sizes(a.rooms):
+        doc["growth"] = growth(sizes(a.rooms), a.M_per_room, a.time_limit)
+    if sizes(a.doorways):
+        doc["doorways"] = growth(sizes(a.doorways), a.doorways_M_per_room, a.time_limit, doorway_m=DOORWAY_M)
+    if a.speedup_rooms:
+        doc["speedup"] = speedup(a.speedup_rooms, a.M_per_room, max(a.workers, 2), 600.0)
+    if sizes(a.real):  # rows of another M, limit or worker count measured before are kept
+        new = real_floor(sizes(a.real), a.real_time_limit, a.workers)
+        key = lambda r: (r["M"], r["time_limit_s"], r.get("workers", 1))  # noqa: E731
+        fresh = {key(r) for r in new}
+        doc["real"] = sorted([r for r in doc.get("real", []) if key(r) not in fresh] + new, key=key)
     if a.json:
         write_atomic(a.json, json.dumps(doc, indent=1))
     print(table(doc))

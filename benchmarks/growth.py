@@ -16,6 +16,9 @@ peak memory (``ru_maxrss``, the whole process: Python, numpy and the scenario in
 * ROS maps: ``markeropt import`` of a synthetic 100 m x 100 m map at 5 cm (benchmarks/import_speed.py's
   generator: an outer wall, 0 → 1,000 random boxes, the ring wall from 10 boxes on), 10 → ~3,500 walls, and
   ``load_scenario`` of the file written — the load-time validation every command pays (``--only rosmaps``);
+* floor: the time to certify a floor of n rooms in a row (one room → 46, closed walls between them,
+  M = 3 per room, 60 s limit) under the default and part by part and as one model
+  (:func:`benchmarks.floor.growth`; ``--only floor``);
 * Dask: the kernel on a LocalCluster with 1 and with 2 single-threaded worker processes, side by
   side, alternated, best of 2 each, and the speedup.
 
@@ -35,11 +38,14 @@ import time
 from pathlib import Path
 
 import markeropt as mo
+from benchmarks import floor
 
 ROOT = Path(__file__).resolve().parent.parent
 JSON = ROOT / "benchmarks" / "growth.json"
 M_SWEEP = [1, 2, 5, 10, 20, 40, 80, 160, 320]
 POSES_SWEEP = [1_000, 10_000, 100_000, 1_000_000]
+#: Rooms of the floor sweep (``--quick``: the first two).
+FLOOR_ROOMS, FLOOR_QUICK = [1, 4, 16, 46], [1, 4]
 DOC = ROOT / "docs" / "scaling.md"
 IMG = ROOT / "docs" / "img"
 
@@ -226,6 +232,8 @@ def run(quick: bool) -> dict:
     res["M"] = [_measure(k, 200, 10_000, M=M) for k in kinds for M in M_sweep]
     print("largest sites (2,000 walls, 10^6 poses)", flush=True)
     res["big"] = [] if quick else [_measure(k, 2000, 1_000_000, M=10) for k in kinds]
+    print("floor: 1 → 46 rooms", flush=True)
+    res["floor"] = floor.growth(FLOOR_QUICK if quick else FLOOR_ROOMS, 3, 60.0)
     print("Dask LocalCluster, 1 vs 2 workers", flush=True)
     res["dask"] = _dask_speedup("warehouse", 400, 50_000 if quick else 300_000)
     print("ROS maps: import and load, 10 → ~3,500 walls", flush=True)
@@ -324,6 +332,10 @@ def tables(res: dict) -> str:
     for r in res["M"]:
         lines.append(f"| {r['kind']} | {r['M']} | {f(r['t_certify'])} | {r['status']} | {r['gap']:.1e} | "
                      f"{100 * r['coverage']:.3f} | {100 * r['bound']:.3f} | {r['nodes']} | {r['load']:.1f} |")
+    if res.get("floor"):
+        lines += ["", "**Floor** (n rooms of 6 × 5 m in a row, closed walls between them, M = 3 per room, 60 s limit; "
+                  "a time is to certification over continuous positions, else the gaps left at the limit):", "",
+                  floor.table({"growth": res["floor"]})]
     d = res["dask"]
     b = d["best"]
     lines += ["", f"**Dask** (warehouse, {d['walls']} walls, {d['poses']:,} poses; LocalCluster of single-threaded worker "
@@ -351,7 +363,7 @@ def main(argv=None) -> None:
     p.add_argument("--quick", action="store_true")
     p.add_argument("--child", help=argparse.SUPPRESS)
     p.add_argument("--from-json", action="store_true", help="redraw plots and tables from benchmarks/growth.json")
-    p.add_argument("--only", choices=("poses", "M", "dask", "big", "rosmaps"),
+    p.add_argument("--only", choices=("poses", "M", "dask", "big", "rosmaps", "floor"),
                    help="remeasure one part and update benchmarks/growth.json")
     p.add_argument("--rosmap-child", type=int, help=argparse.SUPPRESS)
     a = p.parse_args(argv)
@@ -378,6 +390,8 @@ def main(argv=None) -> None:
             res["poses"] = [_measure(k, 200, p, M=10) for k in ("warehouse", "office") for p in POSES_SWEEP]
         elif a.only == "big":
             res["big"] = [_measure(k, 2000, 1_000_000, M=10) for k in ("warehouse", "office")]
+        elif a.only == "floor":
+            res["floor"] = floor.growth(FLOOR_ROOMS, 3, 60.0)
         elif a.only == "M":
             res["M"] = [_measure(k, 200, 10_000, M=M) for k in ("warehouse", "office") for M in M_SWEEP]
         if a.only:

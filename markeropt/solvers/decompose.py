@@ -108,8 +108,8 @@ class Curve:
     def start(cls, model: CoverModel, M: int) -> "Curve":
         """Greedy's prefixes as the lower curve and the closed-form bounds as the upper one."""
         cap = min(M, model.n_cols)
-        A = model.matrix().tocsc()
-        order = greedy(model, cap, A=A.tocsr())
+        A = model.matrix()
+        order = greedy(model, cap, A=A)
         # greedy(m) = the first m columns of one greedy run: each row counts from its first column in the order
         at = np.full(model.n_cols, cap + 1, dtype=np.int64)
         at[order] = np.arange(1, len(order) + 1)

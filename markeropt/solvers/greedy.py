@@ -40,17 +40,34 @@ def greedy(model: CoverModel, M: int, *, A: sp.csr_matrix | None = None, start=(
     for c in chosen:
         blocked[c] = True
         blocked[B.indices[B.indptr[c] : B.indptr[c + 1]]] = True
+    w = np.asarray(model.weight, dtype=float)
+    gain = At @ (w * (views < q))
+    tol = 1e-12 * max(1.0, float(w.sum()))
     while len(chosen) < min(M, model.n_cols):
-        gain = At @ (model.weight * (views < q))
-        gain[blocked] = -1.0
-        c = int(np.argmax(gain))
-        if gain[c] < 0:
+        g = np.where(blocked, -1.0, gain)
+        best = g.max() if len(g) else -1.0
+        if best < 0:
             break  # every remaining candidate conflicts with a chosen one
+        # ties to the lowest index, within the rounding of the gains' updates
+        c = int(np.flatnonzero(g >= best - tol)[0])
         chosen.append(c)
         blocked[c] = True
         blocked[B.indices[B.indptr[c] : B.indptr[c + 1]]] = True
-        views += A[:, c].toarray().ravel()
+        lo, hi = At.indptr[c], At.indptr[c + 1]
+        rows = At.indices[lo:hi]
+        before = views[rows].copy()
+        _add_views(views, At, c)
+        done = rows[(before < q) & (views[rows] >= q)]  # rows that reach q views no longer count for anyone
+        if len(done):
+            gain -= A[done].T @ w[done]
     return np.array(chosen, dtype=np.int64)
+
+
+def _add_views(views: np.ndarray, At: sp.csr_matrix, c: int) -> None:
+    """Add column c's entries to ``views``, from the transposed matrix (a CSR column slice reads
+    every row)."""
+    lo, hi = At.indptr[c], At.indptr[c + 1]
+    views[At.indices[lo:hi]] += At.data[lo:hi]
 
 
 def swap_search(model: CoverModel, chosen, *, A: sp.csr_matrix | None = None, max_rounds: int = 10_000,
@@ -164,7 +181,7 @@ def budget_greedy(model: CoverModel, cost: np.ndarray, budget: float, M: int | N
         chosen.append(c)
         left -= cost[c]
         _block(blocked, B, c)
-        views += A[:, c].toarray().ravel()
+        _add_views(views, At, c)
     if model.n_cols and not len(start):
         single = np.where(cost <= budget, At @ model.weight, -1.0)
         best = int(np.argmax(single))
