@@ -158,7 +158,7 @@ def test_continuous_bound_split_agrees_with_the_whole(three, M):
     split = continuous_bound(sc, M, res.markers, solve_model=ENGINE, time_limit=60, mip_rel_gap=1e-9, decompose=True)
     whole = continuous_bound(sc, M, res.markers, solve_model=ENGINE, time_limit=60, mip_rel_gap=1e-9,
                              decompose=False)
-    assert split.info["decomposition"]["parts"] == 3 and "decomposition" not in whole.info
+    assert len(split.info["decomposition"]["parts"]) == 3 and "decomposition" not in whole.info
     assert split.status == whole.status == "optimal"
     assert split.bound == whole.bound >= split.covered == mo.evaluate_coverage(sc, split.markers, detail=True).covered_weight
 
@@ -220,3 +220,70 @@ def test_by_default_the_whole_model_goes_first_and_the_parts_only_if_it_is_not_p
     monkeypatch.undo()
     ref = mo.solve_placement(sc, 10, time_limit=60, decompose=False, polish=False)
     assert ref.status == "optimal" and hard.coverage == pytest.approx(ref.coverage, abs=1e-12)
+
+
+def brute_views(model, M, q):
+    """The best weight of rows seeing ≥ q of any M columns (no conflicts here), by enumeration."""
+    A = (model.matrix().toarray() > 0).astype(int)
+    return max(float(model.weight[A[:, list(cols)].sum(axis=1) >= q].sum())
+               for cols in itertools.combinations(range(model.n_cols), M))
+
+
+@pytest.fixture(scope="module")
+def three_views():
+    from markeropt.formulations.multicover import multicover_model
+
+    sc = rooms(3)
+    return sc, multicover_model(slot_candidates(sc), {2})
+
+
+def test_q_coverage_curves_bound_the_true_curves(three_views):
+    # q = 2 is no coverage function: c(1) = 0 < c(2); the upper curve keeps only the bounds valid for it
+    _, model = three_views
+    for p in weighted_parts(model):
+        c = Curve.start(p.model, 4, q=2)
+        assert c.hi[1] == c.lo[1] == 0.0
+        for m in range(2, min(4, p.model.n_cols) + 1):
+            exact = brute_views(p.model, m, 2)
+            assert c.lo[m] <= exact + 1e-9 <= c.hi[m] + 2e-9, (m, c.lo[m], exact, c.hi[m])
+
+
+@pytest.mark.parametrize("M", [2, 3])
+def test_q_coverage_part_by_part_equals_brute_force(three_views, M):
+    from markeropt.placement.objectives import _multicover_part
+
+    _, model = three_views
+    engine = functools.partial(_multicover_part, 2, 1, None)
+    out = solve_decomposed(model, M, engine, mip_rel_gap=1e-9, q=2)
+    assert out.status == "optimal"
+    assert out.objective == pytest.approx(brute_views(model, M, 2)) and out.bound == pytest.approx(out.objective)
+
+
+def test_min_views_on_a_floor_part_by_part_equals_one_model(three_views):
+    # (at M = 5 and 7 the one model is still open after 60 s, the parts certify in 28 and 33 s)
+    sc, _ = three_views
+    M = 4
+    split = mo.solve_placement(sc, M, min_views=2, mip_rel_gap=1e-9, time_limit=120)
+    whole = mo.solve_placement(sc, M, min_views=2, mip_rel_gap=1e-9, time_limit=120, decompose=False)
+    assert split.status == whole.status == "optimal"
+    assert len(split.info["decomposition"]["parts"]) == 3 and "decomposition" not in whole.info
+    assert split.coverage == pytest.approx(whole.coverage, abs=1e-12) and split.bound >= split.coverage
+    # the layout the result prints, evaluated independently, sees q = 2 markers where it claims
+    ev = mo.evaluate_coverage(sc, split.markers, detail=True)
+    assert float(ev.views.__ge__(2) @ mo.site_of(sc).poses.weight) / ev.total_weight == pytest.approx(split.coverage)
+    with ProcessPoolExecutor(2) as pool:
+        parallel = mo.solve_placement(sc, M, min_views=2, mip_rel_gap=1e-9, time_limit=120, executor=pool)
+    assert parallel.coverage == split.coverage and [m.to_dict() for m in parallel.markers] == \
+        [m.to_dict() for m in split.markers]
+
+
+def test_cli_min_views_on_a_floor_prints_the_parts(three_views, tmp_path, capsys):
+    from markeropt.cli.main import main
+
+    sc, _ = three_views
+    path = tmp_path / "three.toml"
+    mo.save_scenario(sc, path)
+    assert main(["--quiet", "solve", str(path), "-M", "4", "--min-views", "2", "--plot", str(tmp_path / "f.png")]) == 0
+    out = capsys.readouterr().out
+    assert "3 independent parts" in out and "optimal" in out
+    assert (tmp_path / "f.png").stat().st_size > 10_000

@@ -25,7 +25,7 @@ from markeropt.solvers.decompose import solve_decomposed, weighted_parts, whole_
 from markeropt.solvers.greedy import MULTI_STARTS, greedy_swap, multi_start_swap, swap_search
 from markeropt.solvers.highs import solve_cover_highs
 
-__all__ = ["solve_milp", "layout_markers", "assemble_placement", "SLOT_SHARE"]
+__all__ = ["solve_milp", "layout_markers", "assemble_placement", "part_rows", "SLOT_SHARE"]
 
 #: Share of a time limit the slot MILP gets when its layout is polished; the continuous bound has the rest.
 SLOT_SHARE = 0.5
@@ -154,7 +154,7 @@ def solve_milp(sc, M, *, time_limit, threads, progress, mip_rel_gap=1e-6, solver
             out = replace(out, bound=max(min(out.bound, whole.bound), out.objective))
             if whole.objective > out.objective:
                 out = replace(out, columns=whole.columns, objective=whole.objective, bound=max(out.bound, whole.objective))
-        info["decomposition"] = {**out.info, "parts": _part_rows(sc, cand, parts, out.info["parts"])}
+        info["decomposition"] = {**out.info, "parts": part_rows(sc, cand, parts, out.info["parts"])}
         if "double_counted" in out.info:  # split parts: the weight counted in two of them, as a share
             info["decomposition"]["double_counted"] = out.info["double_counted"] / model.total_weight
     elif whole is not None:  # certified (or stopped) before the split
@@ -178,7 +178,7 @@ def solve_milp(sc, M, *, time_limit, threads, progress, mip_rel_gap=1e-6, solver
                      mip_rel_gap=mip_rel_gap, threads=threads, progress=progress, decompose=decompose, executor=executor)
 
 
-def _part_rows(sc, cand: Candidates, parts, rows) -> list[dict]:
+def part_rows(sc, cand: Candidates, parts, rows) -> list[dict]:
     """Each part's row of ``info["decomposition"]["parts"]`` with the walls its candidates lie on,
     and its values as coverage of the whole scenario."""
     faces = site_of(sc).faces

@@ -10,12 +10,17 @@ Reached through :func:`markeropt.solve_placement` (docs/objectives.md):
 - ``target_coverage=t`` and no M: the fewest markers whose coverage (≥ q views) reaches t;
 - must-cover ``[[zone]]``s: constraints of any of these, and of plain 1-coverage.
 
+``min_views=q`` alone on a model that splits into independent parts (a floor) is solved part by part,
+M shared exactly among the parts' q-coverage curves (:mod:`markeropt.solvers.decompose`; the parts'
+solves as tasks on ``executor``); ``decompose=False`` keeps one model.
+
 Every result is a :class:`~markeropt.placement.result.Placement` whose ``coverage`` and ``bound`` are in the
 units of the objective optimised (``objective`` says which) and whose layout was re-evaluated by
 :func:`~markeropt.coverage.evaluate.evaluate_coverage`, independently of the model.
 """
 from __future__ import annotations
 
+import functools
 import time
 
 import numpy as np
@@ -27,10 +32,11 @@ from markeropt.errors import SolverError
 from markeropt.formulations.multicover import Floor, floor_weights, multicover_model, views_per_row
 from markeropt.site.markers import resolve_markers
 from markeropt.placement.assemble import assemble, assemble_empty, layout_markers
-from markeropt.placement.milp import solve_milp
+from markeropt.placement.milp import part_rows, solve_milp
 from markeropt.placement.options import check_number, check_whole
 from markeropt.placement.result import Placement
 from markeropt.solvers.greedy import greedy, greedy_swap
+from markeropt.solvers.decompose import solve_decomposed, weighted_parts
 from markeropt.solvers.multicover import solve_multicover_highs
 from markeropt.coverage.zones import must_cover_requirements, zone_report
 from markeropt.site.site import site_of
@@ -115,9 +121,11 @@ def _evaluate(sc, markers, q, objective, lam):
 
 def solve_objective(sc, M, *, min_views=1, objective="coverage", redundancy_weight=1.0, target_coverage=None,
                     time_limit=None, threads=None, progress=None, mip_rel_gap=1e-6, highs_options=None,
-                    candidates="slots", solver="branch-and-cut") -> Placement:
+                    candidates="slots", solver="branch-and-cut", decompose=None, executor=None) -> Placement:
     """Solve one of the objectives of this module; see :func:`markeropt.solve_placement`."""
     _check(min_views, objective, redundancy_weight, target_coverage, M)
+    if decompose not in (None, True, False):
+        raise SolverError(f"`decompose` must be None, True or False, not {decompose!r}", key="decompose")
     if candidates not in ("slots", "exact"):
         raise SolverError(f"`candidates` must be 'slots' or 'exact' here, not {candidates!r} ('refine' certifies plain "
                           "1-coverage only: no min_views, objective, target_coverage or must-cover zones)",
@@ -172,8 +180,15 @@ def solve_objective(sc, M, *, min_views=1, objective="coverage", redundancy_weig
         obj = {q: 1.0}
     else:
         obj = {q: 1.0} if objective == "coverage" else {1: 1.0, q: lam}
-    out = solve_multicover_highs(model, objective=obj, M=M, floors=floors, start=start, time_limit=remaining(),
-                                 threads=threads, mip_rel_gap=mip_rel_gap, progress=progress, options=highs_options)
+    parts = weighted_parts(model) if objective == "coverage" and not floors and decompose is not False else []
+    if len(parts) >= 2 or (decompose is True and parts):  # independent parts: M shared exactly among their curves
+        engine = functools.partial(_multicover_part, q, threads, highs_options)
+        out = solve_decomposed(model, M, engine, time_limit=remaining(), mip_rel_gap=mip_rel_gap, executor=executor,
+                               progress=progress, parts=parts, q=q)
+        info["decomposition"] = {**out.info, "parts": part_rows(sc, cand, parts, out.info["parts"])}
+    else:
+        out = solve_multicover_highs(model, objective=obj, M=M, floors=floors, start=start, time_limit=remaining(),
+                                     threads=threads, mip_rel_gap=mip_rel_gap, progress=progress, options=highs_options)
     if out.status == "infeasible":
         return _infeasible(sc, M, f"no layout of {M} markers meets the constraints ({'; '.join(f.label for f in floors)}): "
                                   f"{out.message}" + _fewest_note(model, floors, q, remaining, threads, highs_options, info),
@@ -195,6 +210,13 @@ def solve_objective(sc, M, *, min_views=1, objective="coverage", redundancy_weig
                     gap=max(0.0, (bound - coverage) / max(coverage, 1e-12)), status=status, method="milp",
                     runtime_s=time.perf_counter() - t0, message=message + out.message, nodes=out.nodes, info=info,
                     objective=name)
+
+
+def _multicover_part(q, threads, highs_options, model, m, start, *, time_limit, mip_rel_gap, progress, faces):
+    """One part of a floor at m markers, maximising its weight seeing ≥ q (the engine of
+    :func:`~markeropt.solvers.decompose.solve_decomposed`; module level, so that it pickles)."""
+    return solve_multicover_highs(model, objective={q: 1.0}, M=m, start=start, time_limit=time_limit, threads=threads,
+                                  mip_rel_gap=mip_rel_gap, progress=progress, options=highs_options)
 
 
 def _fewest_note(model, floors, q, remaining, threads, highs_options, info) -> str:

@@ -184,7 +184,7 @@ def solve_placement(
             == "objectives":
         return _solve_objective(scenario, M, method, min_views=min_views, objective=objective,
                                 target_coverage=target_coverage, time_limit=time_limit, threads=threads, seed=seed,
-                                progress=progress, **options)
+                                progress=progress, executor=executor, **options)
     M = _validate(scenario, M, method, time_limit, threads)
     if executor is not None and (method == "sa" or milp_path(options) == "milp" and method == "milp"):
         options["executor"] = executor  # SA's restarts, or the parts of a floor, as tasks
@@ -224,6 +224,6 @@ def _solve_objective(sc, M, method, *, time_limit, threads, seed, **kw) -> Place
         raise SolverError("formulation='literal' models the paper's eq. 13 only; min_views, objective, target_coverage "
                           "and must-cover zones use the compact model", key="formulation")
     check_options("objectives", method, [k for k in kw if k not in ("min_views", "objective", "target_coverage",
-                                                                     "progress")])
+                                                                     "progress", "executor")])
     kw.pop("formulation", None)
     return solve_objective(sc, M, time_limit=time_limit, threads=threads, **kw)

@@ -21,6 +21,13 @@ curve is valid for every m from what is proven anywhere on it:
   layout in two), ``c(m′) ≤ c(m)·m′/m`` for m′ > m (the best m of m′ markers keep at least m/m′ of
   their coverage: averaging over the m-subsets of a coverage function).
 
+Coverage by at least q markers (``q ≥ 2``, ``min_views``) is separable over the parts too, but it
+is not a coverage function: one marker sees no row q times, so subadditivity and the ratio bound
+fail (c(2) > c(1) + c(1) = 0), and so do Nemhauser–Wolsey and the Lagrangian bound of the cover
+rows. What holds: ``hi(m) = 0`` for m < q; ``hi(m) ≤`` (the m heaviest columns) / q (a row counted
+needs q of the chosen columns); ``≤`` the weight of the rows that see at least q columns; and
+monotonicity. The rest comes from the engine.
+
 The floor is ``optimal`` when the two DPs meet within the tolerance; otherwise its bound is the upper
 DP's. Parts may also overlap (a part split by the poses seen from both sides,
 :mod:`markeropt.formulations.split`): the upper DP still bounds the floor, the lower DP's layout is
@@ -100,34 +107,39 @@ class Curve:
     conflicts: bool
     status: dict = field(default_factory=dict)
     model: CoverModel | None = None
+    q: int = 1
 
     #: Seconds the engine gets at a pair the first time; each rerun of a pair still open gets 4×.
     FIRST_S = 2.0
 
     @classmethod
-    def start(cls, model: CoverModel, M: int) -> "Curve":
-        """Greedy's prefixes as the lower curve and the closed-form bounds as the upper one."""
+    def start(cls, model: CoverModel, M: int, q: int = 1) -> "Curve":
+        """Greedy's prefixes as the lower curve and the closed-form bounds as the upper one (for
+        coverage by at least ``q`` markers)."""
         cap = min(M, model.n_cols)
         A = model.matrix()
-        order = greedy(model, cap, A=A)
-        # greedy(m) = the first m columns of one greedy run: each row counts from its first column in the order
+        order = greedy(model, cap, A=A, q=q)
+        # greedy(m) = the first m columns of one greedy run: each row counts from its q-th column in the order
         at = np.full(model.n_cols, cap + 1, dtype=np.int64)
         at[order] = np.arange(1, len(order) + 1)
-        first = np.full(model.n_rows, cap + 1, dtype=np.int64)
-        Ac = A.tocoo()
-        np.minimum.at(first, Ac.row, at[Ac.col])
-        lo = np.bincount(np.minimum(first, cap + 1), weights=model.weight, minlength=cap + 2)[: cap + 1].cumsum()
+        lo = np.bincount(np.minimum(_qth(A, at, q, cap + 1), cap + 1), weights=model.weight,
+                         minlength=cap + 2)[: cap + 1].cumsum()
         cols = [np.asarray(order[:m], dtype=np.int64) for m in range(cap + 1)]
         for m in range(len(order) + 1, cap + 1):  # greedy stopped (conflicts block the rest): its layout stands
             cols[m] = cols[len(order)]
         colw = np.sort(np.asarray(A.T @ model.weight).ravel())[::-1]
-        hi = np.minimum(np.r_[0.0, np.cumsum(colw)][: cap + 1], float(model.weight.sum()))
+        seen_q = float(model.weight[np.diff(A.indptr) >= q].sum())  # rows that can reach q views at all
+        hi = np.minimum(np.r_[0.0, np.cumsum(colw)][: cap + 1] / q, seen_q)
         conflicts = len(model.conflicts) > 0
-        if not conflicts:
-            m = np.arange(1, cap + 1)
-            hi[1:] = np.minimum(hi[1:], lo[1:] / (1.0 - (1.0 - 1.0 / m) ** m))
-        hi[1] = colw[0] if len(colw) else 0.0  # one marker: the heaviest column, exactly
-        c = cls(lo, np.maximum(hi, lo), cols, np.zeros(cap + 1, dtype=np.int64), conflicts, model=model)
+        if q == 1:
+            if not conflicts:
+                m = np.arange(1, cap + 1)
+                hi[1:] = np.minimum(hi[1:], lo[1:] / (1.0 - (1.0 - 1.0 / m) ** m))
+            if cap >= 1:
+                hi[1] = colw[0] if len(colw) else 0.0  # one marker: the heaviest column, exactly
+        else:
+            hi[:q] = 0.0  # fewer than q markers: no row sees q of them
+        c = cls(lo, np.maximum(hi, lo), cols, np.zeros(cap + 1, dtype=np.int64), conflicts, model=model, q=q)
         c.tighten()
         return c
 
@@ -139,7 +151,7 @@ class Curve:
         """Bound the whole upper curve by one LP: with the cover rows' duals u at ``m`` (clipped to
         [0, w]), D_k(u) = Σ_r (w_r − u_r) + (the k largest entries of Aᵀu) bounds the part at every
         k (the Lagrangian dual function of the cover rows, conflicts relaxed; exact for any u)."""
-        if self.model is None or self.cap < 2:
+        if self.model is None or self.cap < 2 or self.q > 1:  # the cover rows' dual bounds 1-coverage only
             return
         u = lp_duals(self.model, max(1, min(m, self.cap)), time_limit=time_limit, threads=1)
         _, g = lagrangian_bound(self.model, self.cap, u)
@@ -159,7 +171,7 @@ class Curve:
     def start_at(self, m: int) -> np.ndarray:
         """The engine's start at m: the best layout known there, greedy + swap if it has fewer than m."""
         cols = self.cols[m]
-        return cols if len(cols) == m else greedy_swap(self.model, m)
+        return cols if len(cols) == m else greedy_swap(self.model, m, q=self.q)
 
     def record(self, m: int, out: SolveOutcome) -> None:
         """The engine's result at m: its layout if better, its bound."""
@@ -180,6 +192,10 @@ class Curve:
             if lo[m - 1] > lo[m]:  # the layout for m − 1 is one for m too
                 lo[m], self.cols[m] = lo[m - 1], self.cols[m - 1]
         n = len(hi)
+        if self.q > 1:  # q-coverage: monotone only (module docstring)
+            hi[:] = np.minimum.accumulate(hi[::-1])[::-1]
+            np.maximum(hi, lo, out=hi)
+            return
         for _ in range(2):
             for m in range(2, n):
                 hi[m] = min(hi[m], min(hi[j] + hi[m - j] for j in range(1, m // 2 + 1)))
@@ -187,6 +203,31 @@ class Curve:
             hi[1:] = np.minimum(hi[1:], ratio)
             hi[:] = np.minimum.accumulate(hi[::-1])[::-1]  # hi(m) ≤ hi(m + 1)
         np.maximum(hi, lo, out=hi)
+
+
+def _qth(A, at: np.ndarray, q: int, none: int) -> np.ndarray:
+    """For each row of ``A``, the q-th smallest ``at`` of its columns (``none`` if it has fewer)."""
+    Ac = A.tocoo()
+    if q == 1:
+        first = np.full(A.shape[0], none, dtype=np.int64)
+        np.minimum.at(first, Ac.row, at[Ac.col])
+        return first
+    order = np.lexsort((at[Ac.col], Ac.row))
+    rows, pos = Ac.row[order], at[Ac.col][order]
+    start = np.searchsorted(rows, np.arange(A.shape[0]))
+    count = np.bincount(rows, minlength=A.shape[0])
+    out = np.full(A.shape[0], none, dtype=np.int64)
+    ok = count >= q
+    out[ok] = pos[start[ok] + q - 1]
+    return out
+
+
+def _value(model: CoverModel, cols, q: int) -> float:
+    """The weight of the rows of ``model`` that see at least q of ``cols``."""
+    if q == 1:
+        return float(model.covered_weight(cols))
+    views = np.asarray(model.matrix()[:, np.asarray(cols, dtype=np.int64)].sum(axis=1)).ravel()
+    return float(model.weight[views >= q].sum())
 
 
 def _columns(parts: list[Part], curves: list["Curve"], alloc: np.ndarray) -> np.ndarray:
@@ -210,14 +251,15 @@ def _floor_proven(ub: float, lb: float, W: float, integral: bool, mip_rel_gap: f
     return ub <= lb + max(1e-9 * max(1.0, W), mip_rel_gap * lb)
 
 
-def _solve_part(solve_part: Callable, model: CoverModel, m: int, start, budget, deadline, mip_rel_gap: float, faces):
+def _solve_part(solve_part: Callable, model: CoverModel, m: int, start, budget, deadline, mip_rel_gap: float, faces,
+                q: int = 1):
     """One (part, m) task: the engine for ``budget`` seconds, but not past ``deadline`` (wall-clock
     epoch seconds, so that tasks queued behind others on a busy executor keep the command's limit)."""
     limit = budget
     if deadline is not None:
         limit = min(budget, deadline - time.time())
         if limit <= 0.05:  # the floor's time is up: the start stands, nothing proven
-            return SolveOutcome(columns=np.asarray(start, dtype=np.int64), objective=model.covered_weight(start),
+            return SolveOutcome(columns=np.asarray(start, dtype=np.int64), objective=_value(model, start, q),
                                 bound=None, status="time_limit", message="not run: the time limit was reached")
     return solve_part(model, m, start, time_limit=limit, mip_rel_gap=mip_rel_gap, progress=None, faces=faces)
 
@@ -225,7 +267,7 @@ def _solve_part(solve_part: Callable, model: CoverModel, m: int, start, budget, 
 def solve_decomposed(model: CoverModel, M: int, solve_part: Callable, *, time_limit: float | None = None,
                      mip_rel_gap: float = 1e-6, faces: np.ndarray | None = None, executor=None,
                      progress: Callable | None = None, parts: list[Part] | None = None,
-                     target: float | None = None) -> SolveOutcome:
+                     target: float | None = None, q: int = 1) -> SolveOutcome:
     """The covering MILP of ``model`` with M markers, part by part (module docstring): a
     :class:`SolveOutcome` in covered weight, its columns those of ``model``.
 
@@ -234,12 +276,13 @@ def solve_decomposed(model: CoverModel, M: int, solve_part: Callable, *, time_li
     pickle to run on ``executor``); ``faces``: each model column's face, for engines that use them.
     ``info["parts"]`` lists each weighted part: its columns, weight, markers and values. ``target``:
     a covered weight known to be reachable (a layout found elsewhere): the search also stops, "optimal",
-    once the upper allocation proves nothing beats it."""
+    once the upper allocation proves nothing beats it. ``q``: maximise the weight of the rows seeing
+    at least q markers (the engine must optimise the same; independent parts only)."""
     t0 = time.perf_counter()
     parts = weighted_parts(model) if parts is None else parts
     W = model.total_weight
     integral = integral_weights(model.weight)
-    curves = [Curve.start(p.model, M) for p in parts]
+    curves = [Curve.start(p.model, M, q) for p in parts]
     # one LP per part bounds its whole curve, at the markers its weight would get (few engine runs then)
     total = sum(p.weight for p in parts) or 1.0
     for p, c in zip(parts, curves):
@@ -251,6 +294,8 @@ def solve_decomposed(model: CoverModel, M: int, solve_part: Callable, *, time_li
     rounds, solves, nodes, status = 0, 0, 0, "optimal"
     tol = 1e-9 * max(1.0, W)
     overlap = double_counted(parts) > 0
+    if overlap and q > 1:
+        raise ValueError("parts split by the poses seen from both sides bound 1-coverage only")
     while True:
         lb, lo_alloc = allocate([c.value("lo", M) for c in curves], M)
         if overlap:  # the parts' values add up to more than the layout covers: evaluate it whole
@@ -273,7 +318,7 @@ def solve_decomposed(model: CoverModel, M: int, solve_part: Callable, *, time_li
         # the pairs of a round run side by side; a pair left open runs again with four times the time
         deadline = None if left is None else time.time() + left
         tasks = [(solve_part, parts[i].model, m, curves[i].start_at(m), None if left is None else curves[i].budget(m),
-                  deadline, mip_rel_gap, None if faces is None else faces[parts[i].cols]) for i, m in todo]
+                  deadline, mip_rel_gap, None if faces is None else faces[parts[i].cols], q) for i, m in todo]
         for (i, m), out in zip(todo, map_ordered(_solve_part, tasks, executor)):
             curves[i].record(m, out)
             nodes += int(out.nodes or 0)
@@ -286,7 +331,7 @@ def solve_decomposed(model: CoverModel, M: int, solve_part: Callable, *, time_li
     lb, lo_alloc = allocate([c.value("lo", M) for c in curves], M)
     columns = _columns(parts, curves, lo_alloc)
     if len(columns) < min(M, model.n_cols):  # markers the allocation does not need: anywhere they fit
-        columns = greedy(model, M, start=columns)
+        columns = greedy(model, M, start=columns, q=q)
     if overlap:  # the layout evaluated whole, improved by swaps on the whole model
         columns = swap_search(model, columns, max_rounds=SPLIT_SWAP_ROUNDS,
                               deadline=None if time_limit is None else t0 + time_limit)
@@ -305,6 +350,6 @@ def solve_decomposed(model: CoverModel, M: int, solve_part: Callable, *, time_li
            f"allocation {'proven' if status == 'optimal' else 'open'}")
     if overlap:
         info["double_counted"] = double_counted(parts)
-    return SolveOutcome(columns=columns, objective=float(model.covered_weight(columns)) if len(columns) else 0.0,
+    return SolveOutcome(columns=columns, objective=_value(model, columns, q) if len(columns) else 0.0,
                         bound=float(ub), status=status, nodes=nodes, message=msg, info=info,
                         gap=max(0.0, (ub - lb) / max(lb, 1e-12)), runtime_s=time.perf_counter() - t0)
