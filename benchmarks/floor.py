@@ -16,6 +16,8 @@ Three measurements, each solve in this process, the default path (slots, polish,
   (M = ``--doorways-M-per-room`` × n), one part however many rooms: where the whole model does not
   certify, the part is split by the poses seen from both sides (the split-pose bound), the three
   modes side by side again;
+* **views**: coverage by at least two markers (``min_views=2``) on closed floors of ``--views`` rooms,
+  M = ``--views-M-per-room`` × n, part by part against one model, side by side;
 * **speed-up**: the closed floor of ``--speedup-rooms`` rooms solved part by part
   (``decompose=True``) serially and with its parts' solves on ``--workers`` local processes, back to
   back, each to its certificate: the ratio of the wall times and whether the two results are equal
@@ -84,6 +86,18 @@ def growth(rooms, per_room: int, time_limit: float, doorway_m: float = 0.0) -> l
     return out
 
 
+def views(rooms, per_room: int, time_limit: float, q: int = 2) -> list[dict]:
+    out = []
+    for n in rooms:
+        sc, M = row_of_rooms(n), per_room * n
+        parts = _solve(sc, M, time_limit, min_views=q)
+        whole = _solve(sc, M, time_limit, min_views=q, decompose=False)
+        out.append({"rooms": n, "M": M, "q": q, "parts": parts, "whole": whole})
+        print(f"{n:3d} rooms, M = {M:3d}, q = {q}: parts {parts['status']} {parts['wall_s']:7.1f} s, "
+              f"whole {whole['status']} {whole['wall_s']:7.1f} s", flush=True)
+    return out
+
+
 def speedup(n: int, per_room: int, workers: int, time_limit: float) -> dict:
     """The closed floor of n rooms part by part, serially and on ``workers`` processes, back to back."""
     sc, M = row_of_rooms(n), per_room * n
@@ -146,6 +160,12 @@ def table(doc: dict) -> str:
             lines.append(f"| {g['rooms']} | {g['M']} | {g['poses']} | {g['slots']} | {cell(g['auto'])} | "
                          f"{cell(g['parts'])} ({parts(g['parts'])}) | {cell(g['whole'])} |")
     lines = [v for v in lines if v is not None]
+    if doc.get("views"):
+        def vcell(r):
+            return f"{r['wall_s']:.1f} s" if r["status"] == "optimal" else f"{r['wall_s']:.1f} s, {100 * (r['gap'] or 0):.2f} % open"
+
+        lines += ["", "| rooms, ≥ 2 views | M | part by part | one model |", "|---:|---:|---|---|"]
+        lines += [f"| {v['rooms']} | {v['M']} | {vcell(v['parts'])} | {vcell(v['whole'])} |" for v in doc["views"]]
     if doc.get("speedup"):
         u = doc["speedup"]
         lines += ["", "| rooms | M | part solves | serial | workers | speed-up | same result |", "|---:|---:|---:|---:|---:|---:|---|",
@@ -169,6 +189,8 @@ def main(argv=None) -> None:
     ap.add_argument("--M-per-room", type=int, default=3)
     ap.add_argument("--doorways-M-per-room", type=int, default=2)
     ap.add_argument("--time-limit", type=float, default=60.0)
+    ap.add_argument("--views", default="2,4,8", help="floor sizes of the min_views = 2 sweep ('' for none)")
+    ap.add_argument("--views-M-per-room", type=int, default=3)
     ap.add_argument("--speedup-rooms", type=int, default=16, help="closed floor of the speed-up measurement (0 for none)")
     ap.add_argument("--real", default="50,100", help="M values on the real floor ('' for none)")
     ap.add_argument("--real-time-limit", type=float, default=300.0)
@@ -188,6 +210,8 @@ def main(argv=None) -> None:
         doc["growth"] = growth(sizes(a.rooms), a.M_per_room, a.time_limit)
     if sizes(a.doorways):
         doc["doorways"] = growth(sizes(a.doorways), a.doorways_M_per_room, a.time_limit, doorway_m=DOORWAY_M)
+    if sizes(a.views):
+        doc["views"] = views(sizes(a.views), a.views_M_per_room, a.time_limit)
     if a.speedup_rooms:
         doc["speedup"] = speedup(a.speedup_rooms, a.M_per_room, max(a.workers, 2), 600.0)
     if sizes(a.real):  # rows of another M, limit or worker count measured before are kept

@@ -158,7 +158,7 @@ def test_continuous_bound_split_agrees_with_the_whole(three, M):
     split = continuous_bound(sc, M, res.markers, solve_model=ENGINE, time_limit=60, mip_rel_gap=1e-9, decompose=True)
     whole = continuous_bound(sc, M, res.markers, solve_model=ENGINE, time_limit=60, mip_rel_gap=1e-9,
                              decompose=False)
-    assert len(split.info["decomposition"]["parts"]) == 3 and "decomposition" not in whole.info
+    assert split.info["decomposition"]["parts"] == 3 and "decomposition" not in whole.info
     assert split.status == whole.status == "optimal"
     assert split.bound == whole.bound >= split.covered == mo.evaluate_coverage(sc, split.markers, detail=True).covered_weight
 
@@ -287,3 +287,18 @@ def test_cli_min_views_on_a_floor_prints_the_parts(three_views, tmp_path, capsys
     out = capsys.readouterr().out
     assert "3 independent parts" in out and "optimal" in out
     assert (tmp_path / "f.png").stat().st_size > 10_000
+
+
+def test_a_parts_lp_is_built_and_its_duals_bound_it(three):
+    # a part's runs, clipped to its columns, touch where columns of other parts lay between them:
+    # merged, so that the prefix form holds each prefix sum once (HiGHS refused the part before)
+    from markeropt.solvers.highs_model import build_highs
+    from markeropt.solvers.lagrangian import lagrangian_bound, lp_duals
+
+    _, _, model = three
+    for p in weighted_parts(model):
+        h, layout = build_highs(p.model, 2, prefix=True)
+        assert h.getNumCol() == layout["n_cols"] and h.getNumRow() == layout["n_rows"]
+        assert np.array_equal(p.model.matrix().toarray(), model.matrix()[p.rows][:, p.cols].toarray())
+        bound = lagrangian_bound(p.model, 2, lp_duals(p.model, 2))[0]
+        assert brute(p.model, 2) - 1e-9 <= bound < float(p.model.weight.sum())

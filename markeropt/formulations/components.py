@@ -62,14 +62,34 @@ def sub_model(model: CoverModel, rows: np.ndarray, cols: np.ndarray) -> CoverMod
     new_first = np.searchsorted(cols, model.run_first[keep])
     new_stop = np.searchsorted(cols, model.run_stop[keep])
     some = new_stop > new_first
+    run_row, run_first, run_stop = _merge_runs(row_rank[model.run_row[keep]][some], new_first[some], new_stop[some])
     cf = col_rank[model.conflicts.reshape(-1, 2)]
     cf = cf[(cf >= 0).all(axis=1)]
     pose_row = model.row_of_pose
     row_of_pose = np.where(pose_row >= 0, row_rank[np.maximum(pose_row, 0)], -1)
-    return CoverModel(weight=model.weight[rows], run_row=row_rank[model.run_row[keep]][some], run_first=new_first[some],
-                      run_stop=new_stop[some], columns=model.columns[cols], conflicts=cf.reshape(-1, 2),
+    return CoverModel(weight=model.weight[rows], run_row=run_row, run_first=run_first,
+                      run_stop=run_stop, columns=model.columns[cols], conflicts=cf.reshape(-1, 2),
                       row_of_pose=row_of_pose, total_weight=model.total_weight,
                       stats={"rows": len(rows), "columns": len(cols)})
+
+
+def _merge_runs(row: np.ndarray, first: np.ndarray, stop: np.ndarray):
+    """Runs of one row that touch or overlap once clipped (the columns between them left out) as one
+    run: a model's runs are maximal, and the prefix form would otherwise hold a prefix sum twice in
+    a row (HiGHS refuses duplicate entries)."""
+    if len(row) == 0:
+        return row, first, stop
+    order = np.lexsort((first, row))
+    row, first, stop = row[order], first[order], stop[order]
+    new_row = np.r_[True, row[1:] != row[:-1]]
+    # the furthest stop so far within each row: a running maximum, the rows offset apart
+    offset = (np.cumsum(new_row) - 1) * (int(stop.max()) + 1)
+    reach = np.maximum.accumulate(stop + offset) - offset
+    new = new_row.copy()
+    new[1:] |= first[1:] > reach[:-1]
+    starts = np.flatnonzero(new)
+    ends = np.r_[starts[1:], len(row)] - 1
+    return row[starts], first[starts], reach[ends]
 
 
 def model_parts(model: CoverModel) -> list[Part]:

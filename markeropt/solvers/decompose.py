@@ -23,10 +23,11 @@ curve is valid for every m from what is proven anywhere on it:
 
 Coverage by at least q markers (``q ≥ 2``, ``min_views``) is separable over the parts too, but it
 is not a coverage function: one marker sees no row q times, so subadditivity and the ratio bound
-fail (c(2) > c(1) + c(1) = 0), and so do Nemhauser–Wolsey and the Lagrangian bound of the cover
-rows. What holds: ``hi(m) = 0`` for m < q; ``hi(m) ≤`` (the m heaviest columns) / q (a row counted
-needs q of the chosen columns); ``≤`` the weight of the rows that see at least q columns; and
-monotonicity. The rest comes from the engine.
+fail (c(2) > c(1) + c(1) = 0), and so does Nemhauser–Wolsey. What holds: ``hi(m) = 0`` for m < q;
+``hi(m) ≤`` (the m heaviest columns) / q (a row counted needs q of the chosen columns); ``≤`` the
+weight of the rows that see at least q columns; and monotonicity. The LP of q·y_r ≤ Σ x is no
+tighter than the heaviest columns / q until rows saturate (on three 3 × 3 m rooms it equals it), so
+no LP is spent on it. The rest comes from the engine.
 
 The floor is ``optimal`` when the two DPs meet within the tolerance; otherwise its bound is the upper
 DP's. Parts may also overlap (a part split by the poses seen from both sides,
@@ -46,6 +47,7 @@ import numpy as np
 
 from markeropt.formulations.components import Part, model_parts
 from markeropt.formulations.cover import CoverModel
+from markeropt.formulations.multicover import views_per_row
 from markeropt.formulations.split import double_counted, split_parts
 from markeropt.parallel import executor_workers, map_ordered
 from markeropt.solvers.benders import integral_weights, integrality_margin
@@ -151,7 +153,7 @@ class Curve:
         """Bound the whole upper curve by one LP: with the cover rows' duals u at ``m`` (clipped to
         [0, w]), D_k(u) = Σ_r (w_r − u_r) + (the k largest entries of Aᵀu) bounds the part at every
         k (the Lagrangian dual function of the cover rows, conflicts relaxed; exact for any u)."""
-        if self.model is None or self.cap < 2 or self.q > 1:  # the cover rows' dual bounds 1-coverage only
+        if self.model is None or self.cap < 2 or self.q > 1:  # q > 1: module docstring
             return
         u = lp_duals(self.model, max(1, min(m, self.cap)), time_limit=time_limit, threads=1)
         _, g = lagrangian_bound(self.model, self.cap, u)
@@ -226,8 +228,7 @@ def _value(model: CoverModel, cols, q: int) -> float:
     """The weight of the rows of ``model`` that see at least q of ``cols``."""
     if q == 1:
         return float(model.covered_weight(cols))
-    views = np.asarray(model.matrix()[:, np.asarray(cols, dtype=np.int64)].sum(axis=1)).ravel()
-    return float(model.weight[views >= q].sum())
+    return float(model.weight[views_per_row(model, cols) >= q].sum())
 
 
 def _columns(parts: list[Part], curves: list["Curve"], alloc: np.ndarray) -> np.ndarray:
