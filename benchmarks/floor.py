@@ -17,7 +17,7 @@ Three measurements, each solve in this process, the default path (slots, polish,
   certify, the part is split by the poses seen from both sides (the split-pose bound), the three
   modes side by side again;
 * **views**: coverage by at least two markers (``min_views=2``) on closed floors of ``--views`` rooms,
-  M = ``--views-M-per-room`` × n, part by part against one model, side by side;
+  M = ``--views-M-per-room`` × n, the default, part by part and one model, side by side;
 * **speed-up**: the closed floor of ``--speedup-rooms`` rooms solved part by part
   (``decompose=True``) serially and with its parts' solves on ``--workers`` local processes, back to
   back, each to its certificate: the ratio of the wall times and whether the two results are equal
@@ -90,11 +90,12 @@ def views(rooms, per_room: int, time_limit: float, q: int = 2) -> list[dict]:
     out = []
     for n in rooms:
         sc, M = row_of_rooms(n), per_room * n
-        parts = _solve(sc, M, time_limit, min_views=q)
+        auto = _solve(sc, M, time_limit, min_views=q)
+        parts = _solve(sc, M, time_limit, min_views=q, decompose=True)
         whole = _solve(sc, M, time_limit, min_views=q, decompose=False)
-        out.append({"rooms": n, "M": M, "q": q, "parts": parts, "whole": whole})
-        print(f"{n:3d} rooms, M = {M:3d}, q = {q}: parts {parts['status']} {parts['wall_s']:7.1f} s, "
-              f"whole {whole['status']} {whole['wall_s']:7.1f} s", flush=True)
+        out.append({"rooms": n, "M": M, "q": q, "auto": auto, "parts": parts, "whole": whole})
+        print(f"{n:3d} rooms, M = {M:3d}, q = {q}: auto {auto['status']} {auto['wall_s']:7.1f} s, parts {parts['status']} "
+              f"{parts['wall_s']:7.1f} s, whole {whole['status']} {whole['wall_s']:7.1f} s", flush=True)
     return out
 
 
@@ -164,8 +165,9 @@ def table(doc: dict) -> str:
         def vcell(r):
             return f"{r['wall_s']:.1f} s" if r["status"] == "optimal" else f"{r['wall_s']:.1f} s, {100 * (r['gap'] or 0):.2f} % open"
 
-        lines += ["", "| rooms, ≥ 2 views | M | part by part | one model |", "|---:|---:|---|---|"]
-        lines += [f"| {v['rooms']} | {v['M']} | {vcell(v['parts'])} | {vcell(v['whole'])} |" for v in doc["views"]]
+        lines += ["", "| rooms, ≥ 2 views | M | default (auto) | part by part | one model |", "|---:|---:|---|---|---|"]
+        lines += [f"| {v['rooms']} | {v['M']} | {vcell(v['auto'])} | {vcell(v['parts'])} | {vcell(v['whole'])} |"
+                  for v in doc["views"]]
     if doc.get("speedup"):
         u = doc["speedup"]
         lines += ["", "| rooms | M | part solves | serial | workers | speed-up | same result |", "|---:|---:|---:|---:|---:|---:|---|",

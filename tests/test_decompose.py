@@ -263,7 +263,7 @@ def test_min_views_on_a_floor_part_by_part_equals_one_model(three_views):
     # (at M = 5 and 7 the one model is still open after 60 s, the parts certify in 28 and 33 s)
     sc, _ = three_views
     M = 4
-    split = mo.solve_placement(sc, M, min_views=2, mip_rel_gap=1e-9, time_limit=120)
+    split = mo.solve_placement(sc, M, min_views=2, mip_rel_gap=1e-9, time_limit=120, decompose=True)
     whole = mo.solve_placement(sc, M, min_views=2, mip_rel_gap=1e-9, time_limit=120, decompose=False)
     assert split.status == whole.status == "optimal"
     assert len(split.info["decomposition"]["parts"]) == 3 and "decomposition" not in whole.info
@@ -272,9 +272,25 @@ def test_min_views_on_a_floor_part_by_part_equals_one_model(three_views):
     ev = mo.evaluate_coverage(sc, split.markers, detail=True)
     assert float(ev.views.__ge__(2) @ mo.site_of(sc).poses.weight) / ev.total_weight == pytest.approx(split.coverage)
     with ProcessPoolExecutor(2) as pool:
-        parallel = mo.solve_placement(sc, M, min_views=2, mip_rel_gap=1e-9, time_limit=120, executor=pool)
+        parallel = mo.solve_placement(sc, M, min_views=2, mip_rel_gap=1e-9, time_limit=120, executor=pool,
+                                      decompose=True)
     assert parallel.coverage == split.coverage and [m.to_dict() for m in parallel.markers] == \
         [m.to_dict() for m in split.markers]
+
+
+def test_by_default_min_views_tries_one_model_first(three_views, monkeypatch):
+    # one model first for a quarter of the limit: certified there, no parts; stopped, the parts
+    # finish the proof, and the result keeps the lesser bound and the better layout
+    import markeropt.placement.objectives as objectives
+
+    sc, _ = three_views
+    first = mo.solve_placement(sc, 4, min_views=2, mip_rel_gap=1e-9, time_limit=120)
+    assert first.status == "optimal" and first.info["whole_first"]["status"] == "optimal"
+    assert "decomposition" not in first.info
+    monkeypatch.setattr(objectives, "whole_first_budget", lambda limit: 0.05)
+    then = mo.solve_placement(sc, 4, min_views=2, mip_rel_gap=1e-9, time_limit=120)
+    assert then.info["whole_first"]["status"] != "optimal" and len(then.info["decomposition"]["parts"]) == 3
+    assert then.status == "optimal" and then.coverage == pytest.approx(first.coverage) and then.bound >= then.coverage
 
 
 def test_cli_min_views_on_a_floor_prints_the_parts(three_views, tmp_path, capsys):
@@ -283,7 +299,8 @@ def test_cli_min_views_on_a_floor_prints_the_parts(three_views, tmp_path, capsys
     sc, _ = three_views
     path = tmp_path / "three.toml"
     mo.save_scenario(sc, path)
-    assert main(["--quiet", "solve", str(path), "-M", "4", "--min-views", "2", "--plot", str(tmp_path / "f.png")]) == 0
+    assert main(["--quiet", "solve", str(path), "-M", "4", "--min-views", "2", "--decompose", "on",
+                 "--plot", str(tmp_path / "f.png")]) == 0
     out = capsys.readouterr().out
     assert "3 independent parts" in out and "optimal" in out
     assert (tmp_path / "f.png").stat().st_size > 10_000

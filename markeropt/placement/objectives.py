@@ -12,7 +12,9 @@ Reached through :func:`markeropt.solve_placement` (docs/objectives.md):
 
 ``min_views=q`` alone on a model that splits into independent parts (a floor) is solved part by part,
 M shared exactly among the parts' q-coverage curves (:mod:`markeropt.solvers.decompose`; the parts'
-solves as tasks on ``executor``); ``decompose=False`` keeps one model.
+solves as tasks on ``executor``): by default (``decompose=None``) after the one model had a quarter
+of the time limit and did not certify it, at once with ``decompose=True``; ``decompose=False``
+keeps one model.
 
 Every result is a :class:`~markeropt.placement.result.Placement` whose ``coverage`` and ``bound`` are in the
 units of the objective optimised (``objective`` says which) and whose layout was re-evaluated by
@@ -22,6 +24,7 @@ from __future__ import annotations
 
 import functools
 import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -36,7 +39,7 @@ from markeropt.placement.milp import part_rows, solve_milp
 from markeropt.placement.options import check_number, check_whole
 from markeropt.placement.result import Placement
 from markeropt.solvers.greedy import greedy, greedy_swap
-from markeropt.solvers.decompose import solve_decomposed, weighted_parts
+from markeropt.solvers.decompose import solve_decomposed, weighted_parts, whole_first_budget
 from markeropt.solvers.multicover import solve_multicover_highs
 from markeropt.coverage.zones import must_cover_requirements, zone_report
 from markeropt.site.site import site_of
@@ -181,14 +184,26 @@ def solve_objective(sc, M, *, min_views=1, objective="coverage", redundancy_weig
     else:
         obj = {q: 1.0} if objective == "coverage" else {1: 1.0, q: lam}
     parts = weighted_parts(model) if objective == "coverage" and not floors and decompose is not False else []
-    if len(parts) >= 2 or (decompose is True and parts):  # independent parts: M shared exactly among their curves
+    split = len(parts) >= 2 or (decompose is True and len(parts) >= 1)
+    whole = None
+    if not split or decompose is None:  # one model; by default first, for a while, on a floor
+        limit = remaining() if not split else whole_first_budget(remaining())
+        whole = solve_multicover_highs(model, objective=obj, M=M, floors=floors, start=start, time_limit=limit,
+                                       threads=threads, mip_rel_gap=mip_rel_gap, progress=progress, options=highs_options)
+        if split:
+            info["whole_first"] = {"status": whole.status, "parts": len(parts)}
+            split = whole.status not in ("optimal", "interrupted", "infeasible")
+    if split:  # independent parts: M shared exactly among their curves
         engine = functools.partial(_multicover_part, q, threads, highs_options)
         out = solve_decomposed(model, M, engine, time_limit=remaining(), mip_rel_gap=mip_rel_gap, executor=executor,
                                progress=progress, parts=parts, q=q)
         info["decomposition"] = {**out.info, "parts": part_rows(sc, cand, parts, out.info["parts"])}
+        if whole is not None:  # both bounds hold for every layout: the lesser; and the better layout
+            out = replace(out, bound=max(min(out.bound, whole.bound), out.objective))
+            if whole.objective > out.objective and len(whole.columns):
+                out = replace(out, columns=whole.columns, objective=whole.objective, bound=max(out.bound, whole.objective))
     else:
-        out = solve_multicover_highs(model, objective=obj, M=M, floors=floors, start=start, time_limit=remaining(),
-                                     threads=threads, mip_rel_gap=mip_rel_gap, progress=progress, options=highs_options)
+        out = whole
     if out.status == "infeasible":
         return _infeasible(sc, M, f"no layout of {M} markers meets the constraints ({'; '.join(f.label for f in floors)}): "
                                   f"{out.message}" + _fewest_note(model, floors, q, remaining, threads, highs_options, info),
