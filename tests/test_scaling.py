@@ -215,3 +215,19 @@ def test_a_floors_parts_on_dask_equal_serial(dask_client):
     assert serial.status == dist.status == "optimal" and serial.info["part_solves"] > 0
     assert (dist.objective, dist.bound) == (serial.objective, serial.bound)
     assert np.array_equal(dist.columns, serial.columns) and dist.info == serial.info
+
+
+def test_a_floors_parts_on_four_dask_workers_equal_serial():
+    # four rooms behind closed walls: four parts, a task for each worker in every round
+    distributed = pytest.importorskip("distributed")
+    from tests.test_decompose import rooms
+
+    sc = rooms(4)
+    serial = mo.solve_placement(sc, 10, time_limit=300, mip_rel_gap=1e-9, decompose=True)
+    with distributed.LocalCluster(n_workers=4, threads_per_worker=1, processes=True, dashboard_address=None,
+                                  silence_logs=50) as cluster, distributed.Client(cluster) as client:
+        dist = mo.solve_placement(sc, 10, time_limit=300, mip_rel_gap=1e-9, decompose=True,
+                                  executor=client.get_executor())
+    assert serial.status == dist.status == "optimal" and len(serial.info["decomposition"]["parts"]) == 4
+    assert (dist.coverage, dist.bound) == (serial.coverage, serial.bound)
+    assert [m.to_dict() for m in dist.markers] == [m.to_dict() for m in serial.markers]
