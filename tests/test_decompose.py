@@ -260,7 +260,6 @@ def test_q_coverage_part_by_part_equals_brute_force(three_views, M):
 
 
 def test_min_views_on_a_floor_part_by_part_equals_one_model(three_views):
-    # (at M = 5 and 7 the one model is still open after 60 s, the parts certify in 28 and 33 s)
     sc, _ = three_views
     M = 4
     split = mo.solve_placement(sc, M, min_views=2, mip_rel_gap=1e-9, time_limit=120, decompose=True)
