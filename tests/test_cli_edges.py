@@ -144,6 +144,7 @@ def test_sigterm_during_solve_writes_the_layout_and_exits_143(tmp_path):
     assert data["status"] == "interrupted" and len(data["markers"]) == 12 and data["bound"] is not None
 
 
+@pytest.mark.slow
 def test_ctrl_c_stops_the_whole_curve_and_keeps_the_part_done(tmp_path):
     out = tmp_path / "curve.json"
     proc = _start(["curve", ROOM1, "--M", "3,12,13,14", "--json", out], tmp_path)
@@ -311,6 +312,7 @@ def test_files_honour_the_umask(tmp_path):
 
 # 9. progress -----------------------------------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_progress_lines_on_stderr_and_quiet_silences(tmp_path):
     env = {"MARKEROPT_PROGRESS_S": "0.3"}
     r = _run("curve", ROOM1, "--M", "3,4", "--time-limit", "none", env=env, cwd=tmp_path)
@@ -341,6 +343,7 @@ def test_curve_workers_bad_values(tmp_path, capsys, extra, part):
     assert part in _one_line(capsys.readouterr().err)
 
 
+@pytest.mark.slow
 def test_ctrl_c_stops_the_workers_and_keeps_the_part_done(tmp_path):
     out = tmp_path / "curve.json"
     proc = _start(["curve", ROOM1, "--M", "3,12,13,14", "--workers", "2", "--threads", "1", "--json", out], tmp_path)

@@ -113,6 +113,7 @@ def test_single_marker_pnp_is_exact_without_noise():
         assert fix.chi2 < 1e-12 and fix.dof == 1
 
 
+@pytest.mark.slow
 def test_single_marker_pnp_is_within_its_covariance_with_noise():
     """Over 2000 noisy readings the fix's NEES averages 3 (three pose components) and its residual
     χ²(1): the corners' 1 px² propagated honestly. (Seen 45° off its normal at 1.4 m; nearly

@@ -259,6 +259,7 @@ def test_q_coverage_part_by_part_equals_brute_force(three_views, M):
     assert out.objective == pytest.approx(brute_views(model, M, 2)) and out.bound == pytest.approx(out.objective)
 
 
+@pytest.mark.slow
 def test_min_views_on_a_floor_part_by_part_equals_one_model(three_views):
     sc, _ = three_views
     M = 4
@@ -277,6 +278,7 @@ def test_min_views_on_a_floor_part_by_part_equals_one_model(three_views):
         [m.to_dict() for m in split.markers]
 
 
+@pytest.mark.slow
 def test_by_default_min_views_tries_one_model_first(three_views, monkeypatch):
     # one model first for a quarter of the limit: certified there, no parts; stopped, the parts
     # finish the proof, and the result keeps the lesser bound and the better layout
@@ -292,6 +294,7 @@ def test_by_default_min_views_tries_one_model_first(three_views, monkeypatch):
     assert then.status == "optimal" and then.coverage == pytest.approx(first.coverage) and then.bound >= then.coverage
 
 
+@pytest.mark.slow
 def test_cli_min_views_on_a_floor_prints_the_parts(three_views, tmp_path, capsys):
     from markeropt.cli.main import main
 

@@ -70,6 +70,7 @@ def _publish(src: Path, dest: Path) -> None:
         shutil.rmtree(old, ignore_errors=True)
 
 
+@pytest.mark.slow
 def test_api_reference_lands_where_the_docs_say(api):
     index = ROOT / "docs" / "_build" / "api" / "index.html"  # pdoc's redirect to the package's page
     assert index.is_file() and (ROOT / "docs" / "_build" / "api" / "markeropt.html").stat().st_size > 1000

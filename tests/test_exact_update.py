@@ -46,6 +46,7 @@ def test_exact_update_is_the_kalman_update_where_the_pixel_is_linear(room1):
     np.testing.assert_allclose(C, ekf.P, rtol=0.03, atol=0.03 * np.outer(sd, sd).max())
 
 
+@pytest.mark.slow
 def test_at_the_first_fix_the_exact_posterior_is_not_gaussian_and_the_update_matches_it(room1):
     """Room 1's "west loop" starts with one marker in view; 150 first fixes from the paper's P0
     (20 cm, 1°) and 1 px. The exact posterior's NEES has mean 6 (within 4 standard errors) — as it

@@ -39,6 +39,7 @@ def test_baseline_covers_every_instance():
     assert RECORD["slowdown"] == baseline.SLOWDOWN and RECORD["bound_rtol"] == baseline.BOUND_RTOL
 
 
+@pytest.mark.slow
 def test_the_recorded_optima_are_the_brute_force_optima():
     """Every number in baseline.json was the code's own output; this side is not. For each record
     with M ≤ BRUTE_MAX_M, the recorded brute-force optimum equals a fresh enumeration and the recorded

@@ -14,6 +14,7 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("solver", ["branch-and-cut", "highs"])
 def test_ctrl_c_writes_best_layout_with_bound(tmp_path, solver):
     out = tmp_path / "layout.json"

@@ -34,6 +34,7 @@ def test_continuous_model_names_the_papers_components():
     assert default_gamma_bound(sc) >= 10.0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("M", [1, 2])
 def test_scip_continuous_optimum_is_at_least_the_slot_optimum(M):
     sc = micro()

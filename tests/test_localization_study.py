@@ -108,6 +108,7 @@ def test_random_layout_is_seeded_and_uses_distinct_slots(room1):
     assert len({(mk.wall, mk.face, mk.offset_m) for mk in a}) == 10
 
 
+@pytest.mark.slow
 def test_seeded_study_repeats_exactly(room1):
     res = mo.solve_placement(room1, 5, method="greedy")
     settings = FilterSettings()
@@ -214,6 +215,7 @@ def test_consistency_on_a_study_flight_where_the_model_holds(room1):
     assert study["nees_above"] >= 0.9, study
 
 
+@pytest.mark.slow
 def test_implicit_second_order_imu_filter_is_the_most_consistent_on_the_study_flights(room1):
     """All five flights of room 1 (corners, tangent, fixed and spinning yaw, blind stretches), the
     preintegrated IMU, 30 runs, greedy M = 10 layout, every in-view step counted: fusing each pixel
@@ -294,6 +296,7 @@ def test_consistency_bands_hold_95_percent_of_chi2_draws():
     assert consistency_bands([nees], [nis], [n])["nees_above"] == 1.0
 
 
+@pytest.mark.slow
 def test_batch_first_fix_makes_the_spinning_crossing_consistent_with_the_papers_p0(room1):
     """The flight and layout of the test above with Q matched (σ → 0) and the paper's P0 (20 cm,
     1°), 30 runs, seed 0: the EKF's NEES is above its band at every in-view step and its NIS inside

@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 from scipy import stats
 
 from markeropt.cli.main import main
@@ -54,6 +55,7 @@ def test_simulate_warns_about_a_layout_of_another_scenario(tmp_path, capsys):
     assert f"markeropt: warning: {lay}: the layout was saved for scenario 'box4x3', not 'room1'" in err
 
 
+@pytest.mark.slow
 def test_ctrl_c_during_simulate_keeps_the_runs_done(tmp_path):
     lay, out = tmp_path / "box.json", tmp_path / "out.json"
     assert main(["-q", "solve", str(BOX), "-M", "2", "--method", "greedy", "--json", str(lay)]) == 0
@@ -215,6 +217,7 @@ def test_overlap_probes_lie_inside_non_convex_obstacles():
 
 # 9. progress into a log: one line an interval ------------------------------------------------------
 
+@pytest.mark.slow
 def test_solve_progress_into_a_file_is_one_line_an_interval(tmp_path):
     err = tmp_path / "err.txt"
     with open(err, "w") as f:

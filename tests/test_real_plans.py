@@ -219,6 +219,7 @@ def test_woodshed_two_line_frame_walls_and_door_swing(tmp_path, capsys):
     assert len(err) == 1 and "no room" in err[0] and "--layers" in err[0]
 
 
+@pytest.mark.slow
 def test_tuebingen_sand_floor_windows_and_doors_close_the_rooms(tmp_path):
     # A robot's map of a university floor (cogsys-tuebingen/cslibs_vectormaps, BSD-3-Clause), unitless in metres
     # (the one option, --units m): two-line walls with ARC ends on layer walls, the windows as INSERT blocks across

@@ -25,6 +25,7 @@ def run(name: str, monkeypatch) -> list[str]:
     return [o.get("text", "") for c in nb.cells if c.cell_type == "code" for o in c.outputs if o.output_type == "stream"]
 
 
+@pytest.mark.slow
 def test_milp_vs_sa_quick(monkeypatch):
     text = "".join(run("milp_vs_sa.ipynb", monkeypatch))
     assert "quick=True" in text
@@ -32,6 +33,7 @@ def test_milp_vs_sa_quick(monkeypatch):
     assert "SA above the slot optimum:" in text and ", below: 0" in text
 
 
+@pytest.mark.slow
 def test_landscape_quick(monkeypatch):
     text = "".join(run("landscape.ipynb", monkeypatch))
     assert "quick=True" in text

@@ -162,6 +162,7 @@ def test_visibility_on_dask_equals_serial(small_sites, dask_client, monkeypatch)
     assert _same(V.seen_intervals(sc, executor=dask_client.get_executor()), ref)
 
 
+@pytest.mark.slow
 def test_curve_and_sa_restarts_on_dask_equal_serial(dask_client):
     sc = mo.load_scenario(MODELS / "room1.toml")
     ex = dask_client.get_executor()
@@ -188,6 +189,7 @@ def test_flight_study_on_dask_equals_serial(dask_client):
     assert json.dumps(one) == json.dumps(two)
 
 
+@pytest.mark.slow
 def test_cli_curve_with_dask_prints_the_serial_table(dask_client, tmp_path, capsys):
     path = MODELS / "room1.toml"
     assert main(["-q", "curve", str(path), "--M", "1:2", "--json", str(tmp_path / "a.json")]) == 0
@@ -217,6 +219,7 @@ def test_a_floors_parts_on_dask_equal_serial(dask_client):
     assert np.array_equal(dist.columns, serial.columns) and dist.info == serial.info
 
 
+@pytest.mark.slow
 def test_a_floors_parts_on_four_dask_workers_equal_serial():
     # four rooms behind closed walls: four parts, a task for each worker in every round
     distributed = pytest.importorskip("distributed")

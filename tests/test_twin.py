@@ -60,6 +60,7 @@ def test_twins_are_consistent_by_construction(room1, greedy):
     assert np.isnan(nis[:, ~seen]).all() and np.all(np.abs(nis[:, seen].mean(axis=0) / f.n_seen[seen] - 1) <= 0.1)
 
 
+@pytest.mark.slow
 def test_consistency_test_rejects_the_papers_filter_and_accepts_the_near_linear_regime(room1, greedy):
     """Room 1's five flights, 30 runs, greedy layout, 100 twins per flight. The twins keep their
     run-averaged NEES inside the 95 % band at 95 % of the in-view steps on average (measured

@@ -293,6 +293,7 @@ def test_interval_kernel_agrees_with_point_test_in_nonconvex_rooms(seed, shape, 
     _check_kernel_against_point_test(sc, seed)
 
 
+@pytest.mark.slow
 @settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(**ROOMS)
 def test_interval_kernel_agrees_with_whole_marker_test(seed, range_model, finite, incidence):
@@ -300,6 +301,7 @@ def test_interval_kernel_agrees_with_whole_marker_test(seed, range_model, finite
     _check_kernel_against_whole_marker_test(_random_scenario(seed, range_model, finite, incidence, paper=False), seed)
 
 
+@pytest.mark.slow
 @settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(**NONCONVEX_ROOMS)
 def test_interval_kernel_agrees_with_whole_marker_test_in_nonconvex_rooms(seed, shape, rotate, kinds, range_model):
@@ -471,6 +473,7 @@ def test_weighted_coverage_counts_weights_of_whole_markers():
     assert ev.coverage == pytest.approx(float(weight[seen].sum() / weight.sum()), abs=1e-12)
 
 
+@pytest.mark.slow
 @settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 10**6))
 def test_sparse_matrix_agrees_with_whole_marker_test_at_the_slots(seed):
