@@ -1,11 +1,13 @@
 """A whole floor, part by part (issue 29; docs/scaling.md, "A floor part by part").
 
-    python -m benchmarks.floor [--rooms 1,2,4,8,16,32,46] [--doorways 4,16,46] [--M-per-room 3]
-                               [--time-limit 60] [--real M,...] [--real-time-limit 300] [--workers 1]
-                               [--json benchmarks/floor.json]
+    python -m benchmarks.floor [--rooms 1,2,4,8,16,32,46] [--doorways 4,16,46] [--views 2,4,8] [--M-per-room 3]
+                               [--speedup-rooms 16] [--time-limit 60] [--real M,...] [--real-time-limit 300]
+                               [--workers 1] [--json benchmarks/floor.json]
     python -m benchmarks.floor --table benchmarks/floor.json
 
-Three measurements, each solve in this process, the default path (slots, polish, the continuous bound):
+Each sweep given an empty list ('' or 0) is skipped, and its rows in an existing --json are kept.
+
+The measurements, each solve in this process, the default path (slots, polish, the continuous bound):
 
 * **growth**: floors of n rooms of 6 × 5 m in a row with a pillar in each, each wall between two
   rooms closed (a shut door is a wall to a camera), M = ``--M-per-room`` × n, solved three ways
