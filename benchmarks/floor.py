@@ -157,12 +157,11 @@ def table(doc: dict) -> str:
     for key, head in (("growth", "rooms"), ("doorways", "rooms, doorways")):
         if not doc.get(key):
             continue
-        lines += ["" if lines else None, f"| {head} | M | poses | slots | default (auto) | parts at once | whole model |",
-                  "|---:|---:|---:|---:|---|---|---|"]
+        lines += [""] if lines else []
+        lines += [f"| {head} | M | poses | slots | default (auto) | parts at once | whole model |", "|---:|---:|---:|---:|---|---|---|"]
         for g in doc[key]:
             lines.append(f"| {g['rooms']} | {g['M']} | {g['poses']} | {g['slots']} | {cell(g['auto'])} | "
                          f"{cell(g['parts'])} ({parts(g['parts'])}) | {cell(g['whole'])} |")
-    lines = [v for v in lines if v is not None]
     if doc.get("views"):
         def vcell(r):
             return f"{r['wall_s']:.1f} s" if r["status"] == "optimal" else f"{r['wall_s']:.1f} s, {100 * (r['gap'] or 0):.2f} % open"

@@ -26,19 +26,19 @@ from __future__ import annotations
 
 import functools
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
 from markeropt.candidates.candidates import Candidates
 from markeropt.candidates.exact import _best_point, cell_candidates, maximal_cells, polish_layout, robust_points
-from markeropt.coverage.evaluate import SlotRuns, evaluate_coverage
+from markeropt.coverage.evaluate import evaluate_coverage
 from markeropt.formulations.cover import CoverModel, reduce_cover, restrict_columns
 from markeropt.formulations.split import wall_blocks
 from markeropt.site.site import site_of
 from markeropt.solvers.benders import integral_weights, integrality_margin
-from markeropt.solvers.decompose import solve_decomposed, weighted_parts, whole_first_budget
+from markeropt.solvers.decompose import better_of, solve_decomposed, weighted_parts, whole_first_budget
 from markeropt.solvers.greedy import greedy_swap
 from markeropt.solvers.lagrangian import column_bounds, lagrangian_bound, lp_duals
 from markeropt.solvers.outcome import SolveOutcome
@@ -225,10 +225,8 @@ def continuous_bound(sc: "Scenario", M: int, markers, *, solve_model: Callable, 
         whole, out = out, solve_decomposed(model, M, engine, time_limit=left(), mip_rel_gap=mip_rel_gap, faces=faces,
                                            executor=executor, parts=parts, target=covered,
                                            progress=None if progress is None else functools.partial(_continuous_phase, progress, covered))
-        if whole is not None:  # both bounds hold for every layout: the better of the two, and the better layout
-            out = replace(out, bound=min(out.bound, max(whole.bound, covered)))
-            if whole.columns is not None and (out.columns is None or whole.objective > out.objective):
-                out = replace(out, columns=whole.columns, objective=whole.objective)
+        if whole is not None:
+            out = better_of(out, whole, covered)
         info["decomposition"] = {k: v for k, v in out.info.items() if k != "parts"}
         info["decomposition"]["parts"] = len(parts)
     else:

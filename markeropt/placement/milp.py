@@ -17,11 +17,11 @@ from markeropt.formulations.cover import CoverModel, reduce_cover
 from markeropt.formulations.split import SPLIT_COLS, wall_blocks
 from markeropt.placement.assemble import assemble, assemble_columns, layout_markers
 from markeropt.placement.continuous import continuous_bound
-from markeropt.placement.options import DEFAULT_SOLVER, MILP_SOLVERS
+from markeropt.placement.options import DEFAULT_SOLVER, MILP_SOLVERS, check_decompose
 from markeropt.placement.result import Placement
 from markeropt.site.site import site_of
 from markeropt.solvers.benders import branch_and_cut
-from markeropt.solvers.decompose import solve_decomposed, weighted_parts, whole_first_budget
+from markeropt.solvers.decompose import better_of, solve_decomposed, weighted_parts, whole_first_budget
 from markeropt.solvers.greedy import MULTI_STARTS, greedy_swap, multi_start_swap, swap_search
 from markeropt.solvers.highs import solve_cover_highs
 
@@ -29,8 +29,8 @@ __all__ = ["solve_milp", "layout_markers", "assemble_placement", "part_rows", "S
 
 #: Share of a time limit the slot MILP gets when its layout is polished; the continuous bound has the rest.
 SLOT_SHARE = 0.5
-#: Share of the slot MILP's time the multi-start swap search may take at most (on a 46-room floor
-#: its 24 starts take 93 s; on a room, under a second).
+#: Share of the slot MILP's time the multi-start swap search may take at most (on a room its starts
+#: take under a second; on a floor of dozens of rooms they would take longer than the whole limit).
 START_SHARE = 0.1
 
 
@@ -114,8 +114,7 @@ def solve_milp(sc, M, *, time_limit, threads, progress, mip_rel_gap=1e-6, solver
     if not len(cand):  # no open cell holds a robust point (every seen stretch is under a millimetre): the slots
         cand = slot_candidates(sc)
     model = reduce_cover(cand)
-    if decompose not in (None, True, False):
-        raise SolverError(f"`decompose` must be None, True or False, not {decompose!r}", key="decompose")
+    check_decompose(decompose)
     faces = cand.face[model.columns]
     blocks = wall_blocks(faces, cand.offset[model.columns])
     parts = weighted_parts(model, SPLIT_COLS, blocks) if decompose is not False else []
@@ -150,10 +149,8 @@ def solve_milp(sc, M, *, time_limit, threads, progress, mip_rel_gap=1e-6, solver
     if split:
         out = solve_decomposed(model, M, solve, time_limit=time_limit, mip_rel_gap=mip_rel_gap, faces=faces,
                                executor=executor, progress=slot_progress, parts=parts)
-        if whole is not None:  # both bounds hold for every layout: the lesser; and the better layout
-            out = replace(out, bound=max(min(out.bound, whole.bound), out.objective))
-            if whole.objective > out.objective:
-                out = replace(out, columns=whole.columns, objective=whole.objective, bound=max(out.bound, whole.objective))
+        if whole is not None:
+            out = better_of(out, whole, out.objective)
         info["decomposition"] = {**out.info, "parts": part_rows(sc, cand, parts, out.info["parts"])}
         if "double_counted" in out.info:  # split parts: the weight counted in two of them, as a share
             info["decomposition"]["double_counted"] = out.info["double_counted"] / model.total_weight

@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import functools
 import time
-from dataclasses import replace
 
 import numpy as np
 
@@ -36,10 +35,10 @@ from markeropt.formulations.multicover import Floor, floor_weights, multicover_m
 from markeropt.site.markers import resolve_markers
 from markeropt.placement.assemble import assemble, assemble_empty, layout_markers
 from markeropt.placement.milp import part_rows, solve_milp
-from markeropt.placement.options import check_number, check_whole
+from markeropt.placement.options import check_decompose, check_number, check_whole
 from markeropt.placement.result import Placement
 from markeropt.solvers.greedy import greedy, greedy_swap
-from markeropt.solvers.decompose import solve_decomposed, weighted_parts, whole_first_budget
+from markeropt.solvers.decompose import better_of, solve_decomposed, weighted_parts, whole_first_budget
 from markeropt.solvers.multicover import solve_multicover_highs
 from markeropt.coverage.zones import must_cover_requirements, zone_report
 from markeropt.site.site import site_of
@@ -127,8 +126,7 @@ def solve_objective(sc, M, *, min_views=1, objective="coverage", redundancy_weig
                     candidates="slots", solver="branch-and-cut", decompose=None, executor=None) -> Placement:
     """Solve one of the objectives of this module; see :func:`markeropt.solve_placement`."""
     _check(min_views, objective, redundancy_weight, target_coverage, M)
-    if decompose not in (None, True, False):
-        raise SolverError(f"`decompose` must be None, True or False, not {decompose!r}", key="decompose")
+    check_decompose(decompose)
     if candidates not in ("slots", "exact"):
         raise SolverError(f"`candidates` must be 'slots' or 'exact' here, not {candidates!r} ('refine' certifies plain "
                           "1-coverage only: no min_views, objective, target_coverage or must-cover zones)",
@@ -198,10 +196,8 @@ def solve_objective(sc, M, *, min_views=1, objective="coverage", redundancy_weig
         out = solve_decomposed(model, M, engine, time_limit=remaining(), mip_rel_gap=mip_rel_gap, executor=executor,
                                progress=progress, parts=parts, q=q)
         info["decomposition"] = {**out.info, "parts": part_rows(sc, cand, parts, out.info["parts"])}
-        if whole is not None:  # both bounds hold for every layout: the lesser; and the better layout
-            out = replace(out, bound=max(min(out.bound, whole.bound), out.objective))
-            if whole.objective > out.objective and len(whole.columns):
-                out = replace(out, columns=whole.columns, objective=whole.objective, bound=max(out.bound, whole.objective))
+        if whole is not None:
+            out = better_of(out, whole, out.objective)
     else:
         out = whole
     if out.status == "infeasible":

@@ -16,7 +16,8 @@ import numpy as np
 
 from markeropt.errors import SolverError
 
-__all__ = ["PATHS", "COMMON", "MILP_SOLVERS", "METHOD_NAMES", "DEFAULT_SOLVER", "check_options", "milp_path", "check_whole", "check_number", "check_limits"]
+__all__ = ["PATHS", "COMMON", "MILP_SOLVERS", "METHOD_NAMES", "DEFAULT_SOLVER", "check_options", "milp_path", "check_whole", "check_number", "check_limits",
+           "check_decompose"]
 
 #: The placement methods of ``solve_placement(method=...)`` (the command line's ``--method`` choices).
 METHOD_NAMES = ("milp", "greedy", "sa")
@@ -69,6 +70,12 @@ def check_options(path: str, method: str, options) -> None:
 
 def _is_number(value) -> bool:
     return not isinstance(value, bool) and isinstance(value, (int, float, np.integer, np.floating))
+
+
+def check_decompose(decompose) -> None:
+    """``decompose``: None (the whole model first, then the parts), True (the parts at once) or False."""
+    if decompose not in (None, True, False):
+        raise SolverError(f"`decompose` must be None, True or False, not {decompose!r}", key="decompose")
 
 
 def check_whole(value, key: str, minimum: int = 1, *, label: str | None = None, none_ok: bool = False,

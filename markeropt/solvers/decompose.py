@@ -40,7 +40,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import numpy as np
@@ -49,18 +49,18 @@ from markeropt.formulations.components import Part, model_parts
 from markeropt.formulations.cover import CoverModel
 from markeropt.formulations.multicover import views_per_row
 from markeropt.formulations.split import double_counted, split_parts
-from markeropt.parallel import executor_workers, map_ordered
+from markeropt.parallel import map_ordered
 from markeropt.solvers.benders import integral_weights, integrality_margin
 from markeropt.solvers.greedy import greedy, greedy_swap, swap_search
 from markeropt.solvers.lagrangian import lagrangian_bound, lp_duals
 from markeropt.solvers.outcome import SolveOutcome
 
-__all__ = ["allocate", "solve_decomposed", "Curve", "weighted_parts", "whole_first_budget", "WHOLE_FIRST_S"]
+__all__ = ["allocate", "solve_decomposed", "Curve", "weighted_parts", "whole_first_budget", "better_of", "WHOLE_FIRST_S"]
 
 #: ``decompose=None``: the whole model is tried first for this long (seconds), or this share of the
-#: time limit if less; a floor it certifies needs no parts (benchmarks/floor.py: on floors of 4–16
-#: like rooms the whole model certifies 1.4–3.9 times faster than the parts, which must each be
-#: proven at two or three m), one it does not is split.
+#: time limit if less; a floor it certifies needs no parts (benchmarks/floor.json, "growth": on 4
+#: and 16 like rooms the whole model certifies before the parts, which must each be proven at two or
+#: three m), one it does not is split.
 WHOLE_FIRST_S, WHOLE_FIRST_SHARE = 60.0, 0.25
 #: Seconds at most for each part's LP (:meth:`Curve.lagrangian`).
 LP_S = 10.0
@@ -72,6 +72,16 @@ def whole_first_budget(time_limit: float | None) -> float:
     """Seconds for the whole model before a floor is split (:data:`WHOLE_FIRST_S`)."""
     return WHOLE_FIRST_S if time_limit is None else max(0.05, min(WHOLE_FIRST_S, WHOLE_FIRST_SHARE * time_limit))
 
+
+
+def better_of(split: SolveOutcome, whole: SolveOutcome, floor: float) -> SolveOutcome:
+    """Two solves of one model, part by part (``split``) and the whole model first (``whole``): both
+    bounds hold for every layout, so the lesser of them (not below ``floor``, a value some layout
+    reaches), and the better of the two layouts."""
+    out = replace(split, bound=max(min(float(split.bound), float(whole.bound)), floor))
+    if whole.columns is not None and len(whole.columns) and (out.columns is None or whole.objective > out.objective):
+        out = replace(out, columns=whole.columns, objective=whole.objective, bound=max(out.bound, whole.objective))
+    return out
 
 
 def allocate(curves: list[np.ndarray], M: int) -> tuple[float, np.ndarray]:
@@ -210,10 +220,6 @@ class Curve:
 def _qth(A, at: np.ndarray, q: int, none: int) -> np.ndarray:
     """For each row of ``A``, the q-th smallest ``at`` of its columns (``none`` if it has fewer)."""
     Ac = A.tocoo()
-    if q == 1:
-        first = np.full(A.shape[0], none, dtype=np.int64)
-        np.minimum.at(first, Ac.row, at[Ac.col])
-        return first
     order = np.lexsort((at[Ac.col], Ac.row))
     rows, pos = Ac.row[order], at[Ac.col][order]
     start = np.searchsorted(rows, np.arange(A.shape[0]))
@@ -291,7 +297,6 @@ def solve_decomposed(model: CoverModel, M: int, solve_part: Callable, *, time_li
         if left is not None and left < 1.0:
             break
         c.lagrangian(int(round(M * p.weight / total)), time_limit=None if left is None else min(left / 4, LP_S))
-    workers = max(1, executor_workers(executor))
     rounds, solves, nodes, status = 0, 0, 0, "optimal"
     tol = 1e-9 * max(1.0, W)
     overlap = double_counted(parts) > 0

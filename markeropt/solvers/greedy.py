@@ -53,21 +53,21 @@ def greedy(model: CoverModel, M: int, *, A: sp.csr_matrix | None = None, start=(
         chosen.append(c)
         blocked[c] = True
         blocked[B.indices[B.indptr[c] : B.indptr[c + 1]]] = True
-        lo, hi = At.indptr[c], At.indptr[c + 1]
-        rows = At.indices[lo:hi]
-        before = views[rows].copy()
-        _add_views(views, At, c)
-        done = rows[(before < q) & (views[rows] >= q)]  # rows that reach q views no longer count for anyone
+        rows, added = _add_views(views, At, c)
+        after = views[rows]
+        done = rows[(after >= q) & (after - added < q)]  # rows that reach q views no longer count for anyone
         if len(done):
             gain -= A[done].T @ w[done]
     return np.array(chosen, dtype=np.int64)
 
 
-def _add_views(views: np.ndarray, At: sp.csr_matrix, c: int) -> None:
-    """Add column c's entries to ``views``, from the transposed matrix (a CSR column slice reads
-    every row)."""
+def _add_views(views: np.ndarray, At: sp.csr_matrix, c: int) -> tuple[np.ndarray, np.ndarray]:
+    """Add column c's entries to ``views``, read from the transposed matrix (a CSR column slice
+    reads every row); return the rows and what each got."""
     lo, hi = At.indptr[c], At.indptr[c + 1]
-    views[At.indices[lo:hi]] += At.data[lo:hi]
+    rows, added = At.indices[lo:hi], At.data[lo:hi]
+    views[rows] += added
+    return rows, added
 
 
 def swap_search(model: CoverModel, chosen, *, A: sp.csr_matrix | None = None, max_rounds: int = 10_000,
